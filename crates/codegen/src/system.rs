@@ -1,0 +1,120 @@
+//! The runtime interface between a compiled model and the solvers.
+//!
+//! A model is `M y' = f(t, y, d, p)` with a diagonal 0/1 mass matrix `M`:
+//! rows with `differential[i] == true` are states (`y_i' = f_i`), the others
+//! are algebraic residuals (`0 = f_i`). `d` holds the discrete values
+//! (discrete variables and the boolean states of event-generating relations,
+//! as 0.0/1.0); it is piecewise constant and only [`System::update_discrete`]
+//! changes it. `p` is the full parameter vector (table data included), so a
+//! parameter or table change never needs recompiling.
+//!
+//! The solver crate (`kirchhoff-sim`) is generic over this trait: the code
+//! generator's `CompiledModel` implements it, and so can hand-written models
+//! (tests and benchmarks use that to compare against the compiled path).
+
+/// Compressed sparse column pattern of the Jacobian `df/dy` (square, `n x n`).
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct CscPattern {
+    pub n: usize,
+    /// `col_ptr.len() == n + 1`; column `j` holds entries
+    /// `col_ptr[j]..col_ptr[j + 1]`.
+    pub col_ptr: Vec<usize>,
+    /// Row of each entry; sorted within each column.
+    pub row_idx: Vec<usize>,
+}
+
+impl CscPattern {
+    pub fn nnz(&self) -> usize {
+        self.row_idx.len()
+    }
+}
+
+/// Why an evaluation could not produce a value.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum EvalError {
+    /// A value became NaN or infinite; names the variable where it first appeared.
+    #[error("non-finite value of `{variable}` at t = {time}")]
+    NonFinite { variable: String, time: f64 },
+    /// Event iteration did not settle: discrete values kept changing.
+    #[error("event iteration at t = {time} did not settle after {iterations} iterations (chattering); still changing: {changing}")]
+    Chattering { time: f64, iterations: usize, changing: String },
+    /// An external function was called outside its domain.
+    #[error("{function} failed at t = {time}: {message}")]
+    External { function: String, message: String, time: f64 },
+}
+
+/// Whether discrete updates run at the start of a simulation or at an event.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EventMode {
+    /// `initial()` is true; `when` clauses marked for the start fire.
+    Initial,
+    /// An ordinary event (a root or a time event).
+    Event,
+}
+
+/// A compiled (or hand-written) DAE as the solvers see it. Every method is
+/// allocation-free given a workspace from [`System::workspace`].
+pub trait System: Send + Sync {
+    /// Scratch memory for one evaluating thread.
+    type Workspace: Send;
+
+    fn workspace(&self) -> Self::Workspace;
+
+    /// Number of unknowns `y` (states then algebraics in any order).
+    fn n(&self) -> usize;
+    /// Number of discrete values `d`.
+    fn n_discrete(&self) -> usize;
+    /// Number of parameter slots `p`.
+    fn n_params(&self) -> usize;
+    /// Number of zero-crossing functions.
+    fn n_roots(&self) -> usize;
+
+    /// `true` for rows with mass 1 (states), `false` for algebraic rows.
+    fn differential(&self) -> &[bool];
+    /// Names of the `y` entries, for diagnostics and outputs.
+    fn y_names(&self) -> &[String];
+    /// Typical magnitude of each `y` entry (for absolute tolerances).
+    fn nominal(&self) -> &[f64];
+
+    /// Default parameter vector.
+    fn default_params(&self) -> Vec<f64>;
+    /// Start values: states exact (where fixed), algebraics as guesses; and
+    /// the discrete start values. Evaluated from `p`.
+    fn start(&self, p: &[f64], y: &mut [f64], d: &mut [f64]);
+
+    /// `out = f(t, y, d, p)`.
+    fn rhs(&self, t: f64, y: &[f64], d: &[f64], p: &[f64], ws: &mut Self::Workspace, out: &mut [f64]) -> Result<(), EvalError>;
+    /// Sparsity pattern of `df/dy`, fixed for the model's life.
+    fn jacobian_pattern(&self) -> &CscPattern;
+    /// Values of `df/dy` in the order of [`System::jacobian_pattern`].
+    fn jacobian(&self, t: f64, y: &[f64], d: &[f64], p: &[f64], ws: &mut Self::Workspace, values: &mut [f64]) -> Result<(), EvalError>;
+
+    /// Zero-crossing functions; an event is a sign change of any entry.
+    fn roots(&self, t: f64, y: &[f64], d: &[f64], p: &[f64], ws: &mut Self::Workspace, out: &mut [f64]) -> Result<(), EvalError>;
+    /// The first time event strictly after `t` (table breakpoints of time
+    /// tables, sample instants), if any.
+    fn next_time_event(&self, t: f64, d: &[f64], p: &[f64]) -> Option<f64>;
+    /// One pass of event iteration at `(t, y)`: re-evaluates relations and
+    /// `when` conditions with `d` as the current discrete values and `d_pre`
+    /// as the values before the event, writes the new discrete values into
+    /// `d` and state re-initialisations into `y`. Returns `true` if `d` or
+    /// `y` changed, in which case the solver makes the algebraics consistent
+    /// again and calls it once more (with the same `d_pre`) until it returns
+    /// `false`.
+    fn update_discrete(
+        &self,
+        mode: EventMode,
+        t: f64,
+        y: &mut [f64],
+        d_pre: &[f64],
+        d: &mut [f64],
+        p: &[f64],
+        ws: &mut Self::Workspace,
+    ) -> Result<bool, EvalError>;
+
+    /// Names of the output values (every named variable of the model,
+    /// eliminated ones included).
+    fn output_names(&self) -> &[String];
+    /// Evaluates all outputs at `(t, y, d)`.
+    fn outputs(&self, t: f64, y: &[f64], d: &[f64], p: &[f64], ws: &mut Self::Workspace, out: &mut [f64]) -> Result<(), EvalError>;
+}
