@@ -6,11 +6,13 @@
 //! [`Span`] is an opaque source id and byte range that only the front end can
 //! turn back into a file, line and column.
 
+pub mod diagnostic;
 pub mod expr;
 pub mod external;
 pub mod print;
 pub mod units;
 
+pub use diagnostic::{Diagnostic, Label, Severity};
 pub use expr::{BinOp, Builtin, Expr, UnOp};
 pub use external::{ExternalFunction, FunctionRegistry};
 pub use units::Dimension;
