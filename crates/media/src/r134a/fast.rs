@@ -1,0 +1,358 @@
+//! Fast R134a properties: C¹ piecewise-cubic interpolants of the equation
+//! of state, built once per process at first use (a few tens of
+//! milliseconds) and then evaluated in tens of nanoseconds, with analytic
+//! derivatives of the interpolant itself.
+//!
+//! Tables:
+//! - saturation properties against T on −50..100 °C (0.25 K steps);
+//! - saturation properties against ln p over the same range;
+//! - superheated vapour on −50..90 °C saturation temperature, in
+//!   coordinates measured from the saturated-vapour line so that every grid
+//!   point is single-phase: h(ln p, s − s_vap(p)), T(ln p, h − h_vap(p)),
+//!   and h, s (ln p, T − T_sat(p)).
+//!
+//! Every function returns the value and its partial derivatives. Outside a
+//! table the interpolant continues linearly (C¹); below the saturated-vapour
+//! line that continuation is exact for h(p, s) (the two-phase h is linear in
+//! s with slope T_sat) and only a smooth extension for the others.
+
+use super::eos::{self, State, R};
+use super::saturation::{rho_vap_ancillary, saturation_from, saturation_t, SatState};
+use crate::interp::{Grid, Hermite1, Hermite2};
+use std::sync::OnceLock;
+
+/// Lower end of every table (saturation temperature), K.
+pub const T_MIN: f64 = 223.15;
+/// Upper end of the saturation tables, K.
+pub const T_MAX_SAT: f64 = 373.15;
+/// Upper saturation temperature of the superheated-vapour tables, K.
+pub const T_MAX_SUPERHEAT: f64 = 363.15;
+/// Span of the superheated tables above the saturated-vapour line.
+pub const DS_MAX: f64 = 600.0;
+pub const DH_MAX: f64 = 200e3;
+pub const DT_MAX: f64 = 180.0;
+
+const N_SAT: usize = 601;
+const N_U: usize = 141;
+const N_Y: usize = 61;
+
+/// Saturation properties against temperature.
+pub struct SatT {
+    pub p: Hermite1,
+    pub h_liq: Hermite1,
+    pub h_vap: Hermite1,
+    pub s_liq: Hermite1,
+    pub s_vap: Hermite1,
+    pub rho_liq: Hermite1,
+    pub rho_vap: Hermite1,
+    /// (∂h/∂p)_T of the saturated liquid, for subcooled-liquid enthalpy.
+    pub dhdp_liq: Hermite1,
+}
+
+/// Saturation properties against u = ln p.
+pub struct SatP {
+    pub t: Hermite1,
+    pub h_vap: Hermite1,
+    pub s_vap: Hermite1,
+}
+
+/// All interpolation tables.
+pub struct Tables {
+    pub sat_t: SatT,
+    pub sat_p: SatP,
+    /// h(u, s − s_vap(u)).
+    pub h_ps: Hermite2,
+    /// T(u, h − h_vap(u)).
+    pub t_ph: Hermite2,
+    /// h(u, T − T_sat(u)).
+    pub h_tp: Hermite2,
+    /// s(u, T − T_sat(u)).
+    pub s_tp: Hermite2,
+}
+
+static TABLES: OnceLock<Tables> = OnceLock::new();
+
+/// The tables, built on first call. Panics only if the equation of state
+/// fails inside its own validated range, which the tests exclude.
+pub fn tables() -> &'static Tables {
+    TABLES.get_or_init(build)
+}
+
+fn sat_exact(t: f64) -> SatState {
+    saturation_t(t).expect("saturation inside the table range")
+}
+
+fn build_sat_t() -> SatT {
+    let g = Grid::new(T_MIN, T_MAX_SAT, N_SAT);
+    let sats: Vec<SatState> = (0..g.n).map(|i| sat_exact(g.x(i))).collect();
+    let mk = |f: &dyn Fn(&SatState) -> [f64; 2]| Hermite1 {
+        grid: g.clone(),
+        nodes: sats.iter().map(f).collect(),
+    };
+    let dhdp = |t: f64| sat_exact(t).liq.dh_dp_t();
+    SatT {
+        p: mk(&|s| [s.p, s.dp_dt()]),
+        h_liq: mk(&|s| [s.liq.h, s.dh_liq_dt()]),
+        h_vap: mk(&|s| [s.vap.h, s.dh_vap_dt()]),
+        s_liq: mk(&|s| [s.liq.s, s.ds_liq_dt()]),
+        s_vap: mk(&|s| [s.vap.s, s.ds_vap_dt()]),
+        rho_liq: mk(&|s| [s.liq.rho, s.drho_liq_dt()]),
+        rho_vap: mk(&|s| [s.vap.rho, s.drho_vap_dt()]),
+        // Its slope only shapes a small correction term: a central
+        // difference is ample.
+        dhdp_liq: mk(&|s| [s.liq.dh_dp_t(), (dhdp(s.t + 1e-3) - dhdp(s.t - 1e-3)) / 2e-3]),
+    }
+}
+
+fn build_sat_p(sat_t: &SatT) -> SatP {
+    let u0 = sat_t.p.eval(T_MIN).0.ln();
+    let u1 = sat_t.p.eval(T_MAX_SAT).0.ln();
+    let g = Grid::new(u0, u1, 801);
+    let mut sats = Vec::with_capacity(g.n);
+    let mut prev: Option<SatState> = None;
+    for i in 0..g.n {
+        let p = g.x(i).exp();
+        let s = match prev {
+            Some(s) => warm_saturation_p(p, &s),
+            None => super::saturation::saturation_p(p).expect("saturation inside the table range"),
+        };
+        sats.push(s);
+        prev = Some(s);
+    }
+    // d/du = p d/dp = p (d/dT) / (dp/dT).
+    let mk = |f: &dyn Fn(&SatState) -> [f64; 2]| Hermite1 {
+        grid: g.clone(),
+        nodes: sats
+            .iter()
+            .map(|s| {
+                let [v, d] = f(s);
+                [v, d * s.p / s.dp_dt()]
+            })
+            .collect(),
+    };
+    SatP {
+        t: mk(&|s| [s.t, 1.0]),
+        h_vap: mk(&|s| [s.vap.h, s.dh_vap_dt()]),
+        s_vap: mk(&|s| [s.vap.s, s.ds_vap_dt()]),
+    }
+}
+
+// Newton on T from a neighbouring saturation state.
+fn warm_saturation_p(p: f64, from: &SatState) -> SatState {
+    let mut sat = *from;
+    for _ in 0..50 {
+        let step = (sat.p - p) / sat.dp_dt();
+        sat = saturation_from(sat.t - step, sat.liq.rho, sat.vap.rho).expect("saturation inside the table range");
+        if step.abs() < 1e-11 * sat.t {
+            break;
+        }
+    }
+    sat
+}
+
+// Vapour state at (p, y = h or s), 2-D Newton from `guess`, falling back to
+// the robust nested solve.
+fn vapour_py(p: f64, y: f64, guess: &State, is_h: bool) -> State {
+    let pick = |st: &State| {
+        if is_h {
+            (st.h, st.dh_dt, st.dh_drho)
+        } else {
+            (st.s, st.ds_dt, st.ds_drho)
+        }
+    };
+    eos::solve_p_y(p, y, guess.t, guess.rho, pick)
+        .or_else(|_| {
+            if is_h {
+                super::Eos.state_ph(p, y)
+            } else {
+                super::Eos.state_ps(p, y)
+            }
+        })
+        .expect("superheated state inside the table range")
+}
+
+fn vapour_tp(t: f64, p: f64) -> State {
+    eos::density_tp(t, p, p / (R * t)).expect("superheated state inside the table range")
+}
+
+const DU: f64 = 1e-4;
+
+fn build() -> Tables {
+    let sat_t = build_sat_t();
+    let sat_p = build_sat_p(&sat_t);
+    let u0 = sat_t.p.eval(T_MIN).0.ln();
+    let u1 = sat_t.p.eval(T_MAX_SUPERHEAT).0.ln();
+    let gu = Grid::new(u0, u1, N_U);
+
+    // Saturated vapour at u from the interpolants, as a Newton start.
+    let sat_vap_guess = |u: f64| {
+        let t = sat_p.t.eval(u).0;
+        State::new(t, rho_vap_ancillary(t))
+    };
+
+    // h(u, v) with s = v + s_vap(u); every partial is analytic.
+    let h_ps = {
+        let gv = Grid::new(0.0, DS_MAX, N_Y);
+        let mut guess = sat_vap_guess(u0);
+        Hermite2::build(gu.clone(), gv.clone(), |i, j| {
+            let u = gu.x(i);
+            let (sv, sv_u) = sat_p.s_vap.eval(u);
+            if j == 0 {
+                guess = sat_vap_guess(u);
+            }
+            let p = u.exp();
+            let st = vapour_py(p, gv.x(j) + sv, &guess, false);
+            guess = st;
+            let f_v = st.t;
+            let f_u = p / st.rho + st.t * sv_u;
+            let f_uv = p * st.dt_dp_s() + st.t / st.cp * sv_u;
+            [st.h, f_u, f_v, f_uv]
+        })
+    };
+
+    // Generic builder for tables whose cross derivative is a central
+    // difference (in u) of the analytic partial along the second coordinate.
+    let build_fd = |gy: Grid, state: &dyn Fn(f64, f64, &State) -> State, node: &dyn Fn(f64, &State) -> [f64; 3]| {
+        let mut guess = sat_vap_guess(u0);
+        Hermite2::build(gu.clone(), gy.clone(), |i, j| {
+            let u = gu.x(i);
+            let y = gy.x(j);
+            if j == 0 {
+                guess = sat_vap_guess(u);
+            }
+            let st = state(u, y, &guess);
+            guess = st;
+            let [f, f_u, f_y] = node(u, &st);
+            let plus = node(u + DU, &state(u + DU, y, &st))[2];
+            let minus = node(u - DU, &state(u - DU, y, &st))[2];
+            [f, f_u, f_y, (plus - minus) / (2.0 * DU)]
+        })
+    };
+
+    let t_ph = build_fd(
+        Grid::new(0.0, DH_MAX, N_Y),
+        &|u, w, g| vapour_py(u.exp(), w + sat_p.h_vap.eval(u).0, g, true),
+        &|u, st| {
+            let p = u.exp();
+            let hv_u = sat_p.h_vap.eval(u).1;
+            let dt_dp_h = -st.dh_dp_t() / st.cp;
+            [st.t, p * dt_dp_h + hv_u / st.cp, 1.0 / st.cp]
+        },
+    );
+    let tp_state = |u: f64, d: f64, _: &State| vapour_tp(d + sat_p.t.eval(u).0, u.exp());
+    let h_tp = build_fd(Grid::new(0.0, DT_MAX, N_Y), &tp_state, &|u, st| {
+        let ts_u = sat_p.t.eval(u).1;
+        [st.h, u.exp() * st.dh_dp_t() + st.cp * ts_u, st.cp]
+    });
+    let s_tp = build_fd(Grid::new(0.0, DT_MAX, N_Y), &tp_state, &|u, st| {
+        let ts_u = sat_p.t.eval(u).1;
+        [st.s, u.exp() * st.ds_dp_t() + st.cp / st.t * ts_u, st.cp / st.t]
+    });
+    Tables {
+        sat_t,
+        sat_p,
+        h_ps,
+        t_ph,
+        h_tp,
+        s_tp,
+    }
+}
+
+// ---- Public fast functions: value and partials. --------------------------
+
+/// Saturation pressure (Pa) and dp/dT at temperature `t` (K).
+#[inline]
+pub fn p_sat(t: f64) -> (f64, f64) {
+    tables().sat_t.p.eval(t)
+}
+
+/// Saturation temperature (K) and dT/dp at pressure `p` (Pa).
+#[inline]
+pub fn t_sat(p: f64) -> (f64, f64) {
+    let (t, t_u) = tables().sat_p.t.eval(p.ln());
+    (t, t_u / p)
+}
+
+/// Saturated-liquid enthalpy (J/kg) and its T-derivative.
+#[inline]
+pub fn h_liq(t: f64) -> (f64, f64) {
+    tables().sat_t.h_liq.eval(t)
+}
+
+/// Saturated-vapour enthalpy (J/kg) and its T-derivative.
+#[inline]
+pub fn h_vap(t: f64) -> (f64, f64) {
+    tables().sat_t.h_vap.eval(t)
+}
+
+/// Saturated-liquid entropy (J/(kg·K)) and its T-derivative.
+#[inline]
+pub fn s_liq(t: f64) -> (f64, f64) {
+    tables().sat_t.s_liq.eval(t)
+}
+
+/// Saturated-vapour entropy (J/(kg·K)) and its T-derivative.
+#[inline]
+pub fn s_vap(t: f64) -> (f64, f64) {
+    tables().sat_t.s_vap.eval(t)
+}
+
+/// Saturated-liquid density (kg/m³) and its T-derivative.
+#[inline]
+pub fn rho_liq(t: f64) -> (f64, f64) {
+    tables().sat_t.rho_liq.eval(t)
+}
+
+/// Saturated-vapour density (kg/m³) and its T-derivative.
+#[inline]
+pub fn rho_vap(t: f64) -> (f64, f64) {
+    tables().sat_t.rho_vap.eval(t)
+}
+
+/// Enthalpy (J/kg) at pressure `p` (Pa) and entropy `s` (J/(kg·K)) of
+/// superheated vapour, with ∂h/∂p and ∂h/∂s.
+#[inline]
+pub fn h_ps(p: f64, s: f64) -> (f64, f64, f64) {
+    let tb = tables();
+    let u = p.ln();
+    let (sv, sv_u) = tb.sat_p.s_vap.eval(u);
+    let (h, h_u, h_v) = tb.h_ps.eval(u, s - sv);
+    (h, (h_u - h_v * sv_u) / p, h_v)
+}
+
+/// Temperature (K) at pressure `p` and enthalpy `h` of superheated vapour,
+/// with ∂T/∂p and ∂T/∂h.
+#[inline]
+pub fn t_ph(p: f64, h: f64) -> (f64, f64, f64) {
+    let tb = tables();
+    let u = p.ln();
+    let (hv, hv_u) = tb.sat_p.h_vap.eval(u);
+    let (t, t_u, t_w) = tb.t_ph.eval(u, h - hv);
+    (t, (t_u - t_w * hv_u) / p, t_w)
+}
+
+/// Enthalpy and entropy of superheated vapour at (T, p), each with its
+/// partials (∂/∂T, ∂/∂p): ((h, h_T, h_p), (s, s_T, s_p)).
+#[inline]
+pub fn hs_tp(t: f64, p: f64) -> ((f64, f64, f64), (f64, f64, f64)) {
+    let tb = tables();
+    let u = p.ln();
+    let (ts, ts_u) = tb.sat_p.t.eval(u);
+    let d = t - ts;
+    let (h, h_u, h_d) = tb.h_tp.eval(u, d);
+    let (s, s_u, s_d) = tb.s_tp.eval(u, d);
+    ((h, h_d, (h_u - h_d * ts_u) / p), (s, s_d, (s_u - s_d * ts_u) / p))
+}
+
+/// Enthalpy of subcooled (compressed) liquid at temperature `t` and
+/// pressure `p` ≥ p_sat(t): h_liq(t) + (∂h/∂p)_T (p − p_sat(t)), to first
+/// order in the compression (the second-order term is below 1 J/kg for
+/// the few bar of a condenser). Returns (h, ∂h/∂T, ∂h/∂p).
+#[inline]
+pub fn h_subcooled(t: f64, p: f64) -> (f64, f64, f64) {
+    let st = &tables().sat_t;
+    let (hl, hl_t) = st.h_liq.eval(t);
+    let (k, k_t) = st.dhdp_liq.eval(t);
+    let (ps, ps_t) = st.p.eval(t);
+    (hl + k * (p - ps), hl_t + k_t * (p - ps) - k * ps_t, k)
+}
