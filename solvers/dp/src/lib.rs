@@ -15,6 +15,8 @@
 //!    grid point ([`ForwardMode::NearestPolicy`]).
 //!
 //! [`exhaustive`] enumerates all control sequences of small problems to validate the DP.
+//! [`Workers`] gives a stage function per-thread mutable state (for example one ODE solver per
+//! thread) while the function itself stays `Sync`.
 //!
 //! All results are deterministic: entries are written by index, reductions run in a fixed
 //! order, and ties go to the lowest control index, so any thread count gives the same bits.
@@ -53,6 +55,7 @@ mod forward;
 mod grid;
 mod matrix;
 mod problem;
+mod workers;
 
 pub use backward::{backward, BackwardOptions, BackwardSolution, OutOfGrid, Weighting, DEFAULT_PENALTY};
 pub use error::DpError;
@@ -60,3 +63,4 @@ pub use forward::{exhaustive, forward, ForwardMode, Trajectory};
 pub use grid::{Grid, StateGrid};
 pub use matrix::{compute_cost_matrix, ComputeOptions, CostMatrix, Entry, Progress, FORMAT_VERSION};
 pub use problem::{Problem, StageFn, StageOutcome, StageQuery};
+pub use workers::Workers;

@@ -176,3 +176,34 @@ fn progress_reaches_the_total() {
     assert_eq!(seen[0], Progress { done: 0, total });
     assert_eq!(seen.iter().map(|p| p.done).max(), Some(total));
 }
+
+/// A stage function with mutable per-thread scratch state gives the same matrix as a pure one.
+#[test]
+fn workers_give_stateful_stage_functions_deterministic_results() {
+    let created = std::sync::Arc::new(AtomicUsize::new(0));
+    let counter = created.clone();
+    let workers = Workers::new(move || {
+        counter.fetch_add(1, Ordering::SeqCst);
+        Ok(Vec::<f64>::with_capacity(8))
+    });
+    let stateful = |q: &StageQuery| {
+        workers
+            .with(|scratch: &mut Vec<f64>| {
+                // Re-initialised on every call, as a re-started simulation would be.
+                scratch.clear();
+                scratch.extend_from_slice(q.x);
+                wavy(&StageQuery { x: scratch, ..*q })
+            })
+            .and_then(|r| r)
+    };
+    let problem = wavy_problem();
+    let pure = compute_cost_matrix(&problem, &wavy, &ComputeOptions::default()).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let with_state = pool
+        .install(|| compute_cost_matrix(&problem, &stateful, &ComputeOptions::default()))
+        .unwrap();
+    assert_eq!(json(&pure), json(&with_state));
+    let n = created.load(Ordering::SeqCst);
+    assert!((1..=2).contains(&n), "{n} workers created");
+    assert_eq!(workers.idle_count(), n);
+}
