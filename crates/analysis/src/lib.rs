@@ -1,1 +1,837 @@
-//! placeholder until this stage lands.
+//! Structural analysis: the flat DAE to a causal model.
+//!
+//! Steps, in order: validation of ids, alias elimination ([`alias`]), state
+//! detection, conversion to [`CExpr`] with event extraction, maximum matching
+//! of equations to unknowns ([`matching`]) with structural diagnostics, BLT
+//! ordering of the matched dependency graph, explicit solving of scalar
+//! linear blocks and tearing of the rest.
+//!
+//! Diagnostic codes:
+//! - `analysis::E001` under-determined (names the variables no equation determines),
+//! - `analysis::E002` over-determined (names the equations),
+//! - `analysis::E003` high index (an equation constrains states algebraically),
+//! - `analysis::E004` `der()` of a discrete variable,
+//! - `analysis::E005` `when` assigns a continuous variable,
+//! - `analysis::E006` `reinit` of a variable that is not a state,
+//! - `analysis::E007` invalid id or arity in an expression,
+//! - `analysis::W001` conflicting start values of aliased variables (warning).
+
+pub mod alias;
+pub mod cexpr;
+pub mod matching;
+pub mod testing;
+mod text;
+
+pub use alias::{Alias, AliasTarget, VarStart};
+pub use cexpr::{CExpr, Printer, Relation, Unknown};
+pub use text::{blt_text, dae_text};
+
+use kirchhoff_dae::{BinOp, Builtin, Diagnostic, Expr, FlatDae, Span, UnOp, VarId, VarKind, WhenAction};
+use matching::{Bipartite, NONE};
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+/// `unknown := value`, solved from `equation` (index into `FlatDae::equations`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Assign {
+    pub unknown: Unknown,
+    pub value: CExpr,
+    pub equation: usize,
+}
+
+/// `0 = expr`, the residual of `equation`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Residual {
+    pub expr: CExpr,
+    pub equation: usize,
+}
+
+/// One block of the BLT order.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Block {
+    /// A scalar block solved explicitly.
+    Explicit(Assign),
+    /// An algebraic loop (or a nonlinear scalar equation): the tear
+    /// variables become algebraic unknowns of the DAE, `assigns` are computed
+    /// from them in order, and `residuals` (as many as tears) are DAE rows
+    /// with mass 0.
+    Torn {
+        tears: Vec<Unknown>,
+        assigns: Vec<Assign>,
+        residuals: Vec<Residual>,
+    },
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum CAction {
+    Assign { var: VarId, value: CExpr },
+    Reinit { var: VarId, value: CExpr },
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CWhen {
+    pub condition: CExpr,
+    pub actions: Vec<CAction>,
+    /// The condition mentions `initial()`, so it may fire at the start.
+    pub uses_initial: bool,
+    pub span: Span,
+}
+
+/// The result of structural analysis: plain data.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CausalModel {
+    /// States in `FlatDae` order; `y[0..states.len()]`.
+    pub states: Vec<VarId>,
+    /// Algebraic unknowns of the DAE (tear variables), in block order; they
+    /// follow the states in `y`.
+    pub algebraics: Vec<Unknown>,
+    /// Discrete variables in `FlatDae` order; `d[0..discrete.len()]`.
+    pub discrete: Vec<VarId>,
+    /// Eliminated variables and what they equal.
+    pub aliases: Vec<Alias>,
+    /// Effective start of every variable (indexed by `VarId`).
+    pub starts: Vec<VarStart>,
+    /// Blocks in evaluation order.
+    pub blocks: Vec<Block>,
+    /// Event relations; their booleans follow the discrete variables in `d`.
+    pub relations: Vec<Relation>,
+    pub whens: Vec<CWhen>,
+    /// Equations left after alias elimination.
+    pub n_equations: usize,
+    pub warnings: Vec<Diagnostic>,
+}
+
+impl CausalModel {
+    pub fn is_state(&self, v: VarId) -> bool {
+        self.states.binary_search(&v).is_ok()
+    }
+}
+
+struct Conv<'a> {
+    map: &'a [Option<AliasTarget>],
+    relations: Vec<Relation>,
+    keys: HashMap<String, u32>,
+}
+
+fn signed(neg: bool, e: CExpr) -> CExpr {
+    if neg {
+        cexpr::neg(e)
+    } else {
+        e
+    }
+}
+
+impl Conv<'_> {
+    fn rel(&mut self, op: BinOp, lhs: CExpr, rhs: CExpr) -> CExpr {
+        let key = format!("{op:?}|{lhs:?}|{rhs:?}");
+        let n = self.relations.len() as u32;
+        let k = *self.keys.entry(key).or_insert(n);
+        if k == n {
+            self.relations.push(Relation { op, lhs, rhs });
+        }
+        CExpr::Rel(k)
+    }
+
+    fn expr(&mut self, e: &Expr, events: bool) -> CExpr {
+        match e {
+            Expr::Const(c) => CExpr::Const(*c),
+            Expr::Param(p) => CExpr::Param(*p),
+            Expr::Time => CExpr::Time,
+            Expr::Initial => CExpr::Initial,
+            Expr::Var(v) => match &self.map[v.index()] {
+                None => CExpr::Var(*v),
+                Some(AliasTarget::Var { var, negated }) => signed(*negated, CExpr::Var(*var)),
+                Some(AliasTarget::Value(x)) => x.clone(),
+            },
+            Expr::Der(v) => match &self.map[v.index()] {
+                None => CExpr::Der(*v),
+                Some(AliasTarget::Var { var, negated }) => signed(*negated, CExpr::Der(*var)),
+                Some(AliasTarget::Value(_)) => CExpr::Const(0.0),
+            },
+            Expr::Pre(v) => match &self.map[v.index()] {
+                None => CExpr::Pre(*v),
+                Some(AliasTarget::Var { var, negated }) => signed(*negated, CExpr::Pre(*var)),
+                Some(AliasTarget::Value(x)) => x.clone(),
+            },
+            Expr::Unary(UnOp::Neg, a) => cexpr::neg(self.expr(a, events)),
+            Expr::Unary(UnOp::Not, a) => CExpr::Not(Box::new(self.expr(a, events))),
+            Expr::Binary(op, a, b) => {
+                let (l, r) = (self.expr(a, events), self.expr(b, events));
+                if events && matches!(op, BinOp::Lt | BinOp::Le | BinOp::Gt | BinOp::Ge) {
+                    self.rel(*op, l, r)
+                } else {
+                    CExpr::Bin(*op, Box::new(l), Box::new(r))
+                }
+            }
+            Expr::If(c, a, b) => CExpr::If(
+                Box::new(self.expr(c, events)),
+                Box::new(self.expr(a, events)),
+                Box::new(self.expr(b, events)),
+            ),
+            Expr::Call(f, args) => {
+                let args: Vec<CExpr> = args.iter().map(|a| self.expr(a, events)).collect();
+                if !events {
+                    return CExpr::Call(*f, args);
+                }
+                let b = |e: CExpr| Box::new(e);
+                match (f, args.as_slice()) {
+                    (Builtin::Abs, [x]) => {
+                        let r = self.rel(BinOp::Ge, x.clone(), CExpr::Const(0.0));
+                        CExpr::If(b(r), b(x.clone()), b(cexpr::neg(x.clone())))
+                    }
+                    (Builtin::Sign, [x]) => {
+                        let pos = self.rel(BinOp::Gt, x.clone(), CExpr::Const(0.0));
+                        let negr = self.rel(BinOp::Lt, x.clone(), CExpr::Const(0.0));
+                        let inner = CExpr::If(b(negr), b(CExpr::Const(-1.0)), b(CExpr::Const(0.0)));
+                        CExpr::If(b(pos), b(CExpr::Const(1.0)), b(inner))
+                    }
+                    (Builtin::Min, [x, y]) => {
+                        let r = self.rel(BinOp::Le, x.clone(), y.clone());
+                        CExpr::If(b(r), b(x.clone()), b(y.clone()))
+                    }
+                    (Builtin::Max, [x, y]) => {
+                        let r = self.rel(BinOp::Ge, x.clone(), y.clone());
+                        CExpr::If(b(r), b(x.clone()), b(y.clone()))
+                    }
+                    _ => CExpr::Call(*f, args),
+                }
+            }
+            Expr::Table(t, args) => CExpr::Table(*t, args.iter().map(|a| self.expr(a, events)).collect()),
+            Expr::External(x, args) => CExpr::External(*x, args.iter().map(|a| self.expr(a, events)).collect()),
+            Expr::NoEvent(a) => self.expr(a, false),
+        }
+    }
+}
+
+/// Checks ids and arities so later stages can index without panicking.
+fn validate(dae: &FlatDae) -> Vec<Diagnostic> {
+    let mut diags = Vec::new();
+    let mut check = |e: &Expr, span: Span, what: &str| {
+        let mut bad: Option<String> = None;
+        e.visit(&mut |x| {
+            let msg = match x {
+                Expr::Var(v) | Expr::Der(v) | Expr::Pre(v) if v.index() >= dae.variables.len() => {
+                    Some(format!("variable id {}", v.0))
+                }
+                Expr::Param(p) if p.index() >= dae.parameters.len() => Some(format!("parameter id {}", p.0)),
+                Expr::Table(t, args) => match dae.tables.get(t.index()) {
+                    None => Some(format!("table id {}", t.0)),
+                    Some(tab) => {
+                        let want = match tab.data {
+                            kirchhoff_dae::TableData::OneD { .. } => 1,
+                            kirchhoff_dae::TableData::TwoD { .. } => 2,
+                        };
+                        (args.len() != want).then(|| {
+                            format!(
+                                "table `{}` called with {} arguments, expects {want}",
+                                tab.name,
+                                args.len()
+                            )
+                        })
+                    }
+                },
+                Expr::External(x, _) if x.index() >= dae.externals.len() => Some(format!("external id {}", x.0)),
+                Expr::Call(f, args) if args.len() != f.arity() => Some(format!(
+                    "`{}` called with {} arguments, expects {}",
+                    f.name(),
+                    args.len(),
+                    f.arity()
+                )),
+                _ => None,
+            };
+            if bad.is_none() {
+                bad = msg;
+            }
+        });
+        if let Some(m) = bad {
+            diags.push(Diagnostic::error(
+                "analysis::E007",
+                format!("invalid {what}: {m}"),
+                span,
+            ));
+        }
+    };
+    for eq in &dae.equations {
+        check(&eq.lhs, eq.span, "equation");
+        check(&eq.rhs, eq.span, "equation");
+    }
+    for w in &dae.whens {
+        check(&w.condition, w.span, "when condition");
+        for a in &w.actions {
+            match a {
+                WhenAction::Assign { var, value, span } | WhenAction::Reinit { var, value, span } => {
+                    if var.index() >= dae.variables.len() {
+                        check(&Expr::Var(*var), *span, "when action target");
+                    }
+                    check(value, *span, "when action");
+                }
+            }
+        }
+    }
+    for p in &dae.parameters {
+        check(&p.value, p.span, "parameter value");
+    }
+    for v in &dae.variables {
+        if let Some(s) = &v.start {
+            check(s, v.span, "start value");
+        }
+    }
+    diags
+}
+
+fn list(names: &[String], max: usize) -> String {
+    let mut s: Vec<String> = names.iter().take(max).map(|n| format!("`{n}`")).collect();
+    if names.len() > max {
+        s.push(format!("and {} more", names.len() - max));
+    }
+    s.join(", ")
+}
+
+/// Runs the structural analysis. Errors are returned all at once; warnings
+/// of a successful run are in [`CausalModel::warnings`].
+pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
+    let diags = validate(dae);
+    if !diags.is_empty() {
+        return Err(diags);
+    }
+    let nv = dae.variables.len();
+    let mut errors = Vec::new();
+    // States: continuous variables whose derivative appears.
+    let mut is_state = vec![false; nv];
+    for eq in &dae.equations {
+        for side in [&eq.lhs, &eq.rhs] {
+            side.visit(&mut |e| {
+                if let Expr::Der(v) = e {
+                    if dae.var(*v).kind == VarKind::Discrete {
+                        if !is_state[v.index()] {
+                            errors.push(
+                                Diagnostic::error(
+                                    "analysis::E004",
+                                    format!("`der({})` of a discrete variable", dae.var(*v).name),
+                                    eq.span,
+                                )
+                                .with_label(dae.var(*v).span, "declared discrete here")
+                                .with_help("discrete variables change only at events; their derivative is zero"),
+                            );
+                        }
+                    }
+                    is_state[v.index()] = true;
+                }
+            });
+        }
+    }
+    if !errors.is_empty() {
+        return Err(errors);
+    }
+    // Bindings and starts hold no variables: convert them plainly.
+    let to_c = |e: &Expr| plain(e);
+    let ar = alias::eliminate(dae, &is_state, &to_c);
+    let mut conv = Conv {
+        map: &ar.map,
+        relations: Vec::new(),
+        keys: HashMap::new(),
+    };
+
+    struct CEq {
+        lhs: CExpr,
+        rhs: CExpr,
+        index: usize,
+    }
+    let eqs: Vec<CEq> = ar
+        .kept
+        .iter()
+        .map(|&i| {
+            let e = &dae.equations[i];
+            CEq {
+                lhs: conv.expr(&e.lhs, true),
+                rhs: conv.expr(&e.rhs, true),
+                index: i,
+            }
+        })
+        .collect();
+    let mut whens = Vec::new();
+    for w in &dae.whens {
+        let condition = conv.expr(&w.condition, true);
+        let mut uses_initial = false;
+        w.condition.visit(&mut |e| uses_initial |= matches!(e, Expr::Initial));
+        let mut actions = Vec::new();
+        for a in &w.actions {
+            match a {
+                WhenAction::Assign { var, value, span } => {
+                    if dae.var(*var).kind != VarKind::Discrete {
+                        errors.push(
+                            Diagnostic::error(
+                                "analysis::E005",
+                                format!("`when` assigns the continuous variable `{}`", dae.var(*var).name),
+                                *span,
+                            )
+                            .with_help("declare it discrete, or use `reinit` for a state"),
+                        );
+                        continue;
+                    }
+                    actions.push(CAction::Assign {
+                        var: *var,
+                        value: conv.expr(value, false),
+                    });
+                }
+                WhenAction::Reinit { var, value, span } => {
+                    // A reinit of an eliminated alias of a state goes to the state.
+                    let (target, negated) = match &ar.map[var.index()] {
+                        Some(AliasTarget::Var { var: r, negated }) => (*r, *negated),
+                        _ => (*var, false),
+                    };
+                    if !is_state[target.index()] || ar.map[target.index()].is_some() {
+                        errors.push(
+                            Diagnostic::error(
+                                "analysis::E006",
+                                format!("`reinit` of `{}`, which is not a state", dae.var(*var).name),
+                                *span,
+                            )
+                            .with_help("only variables whose `der()` appears in an equation can be re-initialised"),
+                        );
+                        continue;
+                    }
+                    let v = conv.expr(value, false);
+                    actions.push(CAction::Reinit {
+                        var: target,
+                        value: signed(negated, v),
+                    });
+                }
+            }
+        }
+        whens.push(CWhen {
+            condition,
+            actions,
+            uses_initial,
+            span: w.span,
+        });
+    }
+    if !errors.is_empty() {
+        return Err(errors);
+    }
+
+    // Unknowns: der(x) for states, x for other kept continuous variables.
+    let mut unknowns: Vec<Unknown> = Vec::new();
+    let mut unk_of = vec![NONE; nv];
+    let mut states = Vec::new();
+    let mut discrete = Vec::new();
+    for (i, v) in dae.variables.iter().enumerate() {
+        let id = VarId(i as u32);
+        match v.kind {
+            VarKind::Discrete => discrete.push(id),
+            VarKind::Continuous if ar.map[i].is_none() => {
+                unk_of[i] = unknowns.len() as u32;
+                if is_state[i] {
+                    states.push(id);
+                    unknowns.push(Unknown::Der(id));
+                } else {
+                    unknowns.push(Unknown::Var(id));
+                }
+            }
+            VarKind::Continuous => {}
+        }
+    }
+    // Incidence; also which states each equation reads.
+    let mut row_ptr = vec![0u32];
+    let mut cols = Vec::new();
+    let mut eq_states: Vec<Vec<VarId>> = Vec::with_capacity(eqs.len());
+    let mut row = Vec::new();
+    for e in &eqs {
+        row.clear();
+        let mut st = Vec::new();
+        for side in [&e.lhs, &e.rhs] {
+            side.visit(&mut |x| match x {
+                CExpr::Var(v) if unk_of[v.index()] != NONE => {
+                    if is_state[v.index()] {
+                        st.push(*v);
+                    } else {
+                        row.push(unk_of[v.index()]);
+                    }
+                }
+                CExpr::Der(v) if unk_of[v.index()] != NONE => row.push(unk_of[v.index()]),
+                _ => {}
+            });
+        }
+        row.sort_unstable();
+        row.dedup();
+        st.sort_unstable();
+        st.dedup();
+        cols.extend_from_slice(&row);
+        row_ptr.push(cols.len() as u32);
+        eq_states.push(st);
+    }
+    let g = Bipartite {
+        n_rows: eqs.len(),
+        n_cols: unknowns.len(),
+        row_ptr,
+        cols,
+    };
+    let (mr, mc) = matching::hopcroft_karp(&g);
+
+    let free_rows: Vec<u32> = (0..g.n_rows as u32).filter(|&r| mr[r as usize] == NONE).collect();
+    let free_cols = mc.iter().filter(|&&r| r == NONE).count();
+    let printer = kirchhoff_dae::print::ExprPrinter::new(dae);
+    let eq_text = |i: usize| {
+        let e = &dae.equations[i];
+        format!("{} = {}", printer.to_string(&e.lhs), printer.to_string(&e.rhs))
+    };
+    let balance_note = format!("after alias elimination: {} equations, {} unknowns", g.n_rows, g.n_cols);
+    if !free_rows.is_empty() || free_cols > 0 {
+        let mut high_index = false;
+        let mut over_rows: Vec<u32> = Vec::new();
+        for &r in free_rows.iter() {
+            let (rows, _) = matching::over_determined(&g, &mc, &[r]);
+            let mut st: Vec<VarId> = eq_states[r as usize].clone();
+            if st.is_empty() {
+                for &r2 in &rows {
+                    st.extend_from_slice(&eq_states[r2 as usize]);
+                }
+                st.sort_unstable();
+                st.dedup();
+            }
+            if !st.is_empty() {
+                high_index = true;
+                if errors.len() < 20 {
+                    let e = &dae.equations[eqs[r as usize].index];
+                    let names: Vec<String> = st.iter().map(|v| dae.var(*v).name.clone()).collect();
+                    let mut d = Diagnostic::error(
+                        "analysis::E003",
+                        format!(
+                            "equation `{}` constrains states {} algebraically (index > 1)",
+                            eq_text(eqs[r as usize].index),
+                            list(&names, 8)
+                        ),
+                        e.span,
+                    );
+                    for v in st.iter().take(8) {
+                        d = d.with_label(dae.var(*v).span, format!("state `{}`", dae.var(*v).name));
+                    }
+                    for &r2 in rows.iter().filter(|&&r2| r2 != r).take(8) {
+                        d = d.with_label(
+                            dae.equations[eqs[r2 as usize].index].span,
+                            "coupled through this equation",
+                        );
+                    }
+                    errors.push(d.with_note(balance_note.clone()).with_help(
+                        "these states are not independent: merge them into one state, or put a dynamic \
+                         element (a conductance, a resistance) between them",
+                    ));
+                }
+            } else {
+                over_rows.push(r);
+            }
+        }
+        if !over_rows.is_empty() {
+            let (rows, _) = matching::over_determined(&g, &mc, &over_rows);
+            let first = eqs[over_rows[0] as usize].index;
+            let names: Vec<String> = rows
+                .iter()
+                .map(|&r| format!("{}", eq_text(eqs[r as usize].index)))
+                .collect();
+            let mut d = Diagnostic::error(
+                "analysis::E002",
+                format!(
+                    "the model is over-determined: {} equation(s) too many among {}",
+                    over_rows.len(),
+                    list(&names, 6)
+                ),
+                dae.equations[first].span,
+            );
+            for &r in rows.iter().filter(|&&r| eqs[r as usize].index != first).take(10) {
+                d = d.with_label(
+                    dae.equations[eqs[r as usize].index].span,
+                    "involved in the over-determined part",
+                );
+            }
+            errors.push(
+                d.with_note(balance_note.clone())
+                    .with_help("remove the redundant equation, or turn a parameter it fixes into a variable"),
+            );
+        }
+        if free_cols > 0 && !high_index {
+            let gt = g.transpose();
+            let (rows, ucols) = matching::under_determined(&g, &gt, &mr, &mc);
+            let names: Vec<String> = ucols.iter().map(|&c| unknowns[c as usize].name(dae)).collect();
+            let var_of = |u: Unknown| match u {
+                Unknown::Var(v) | Unknown::Der(v) => v,
+            };
+            let span = rows
+                .first()
+                .map(|&r| dae.equations[eqs[r as usize].index].span)
+                .unwrap_or_else(|| dae.var(var_of(unknowns[ucols[0] as usize])).span);
+            let mut d = Diagnostic::error(
+                "analysis::E001",
+                format!(
+                    "the model is under-determined: {} equation(s) missing; no equation can determine {}",
+                    free_cols,
+                    list(&names, 8)
+                ),
+                span,
+            );
+            for &c in ucols.iter().take(8) {
+                let v = var_of(unknowns[c as usize]);
+                d = d.with_label(
+                    dae.var(v).span,
+                    format!("`{}` is not determined", unknowns[c as usize].name(dae)),
+                );
+            }
+            for &r in rows.iter().take(8) {
+                d = d.with_label(dae.equations[eqs[r as usize].index].span, "involves these variables");
+            }
+            errors.push(d.with_note(balance_note.clone()).with_help(
+                "add an equation (a binding, a boundary condition) for one of these variables, \
+                 or connect the port they belong to",
+            ));
+        }
+        return Err(errors);
+    }
+
+    // BLT: equation e depends on the equation matched to each unknown it reads.
+    let mut graph = petgraph::graph::DiGraph::<(), ()>::with_capacity(g.n_rows, g.cols.len());
+    for _ in 0..g.n_rows {
+        graph.add_node(());
+    }
+    for r in 0..g.n_rows {
+        for &c in g.row(r) {
+            let dep = mc[c as usize] as usize;
+            if dep != r {
+                graph.add_edge(
+                    petgraph::graph::NodeIndex::new(r),
+                    petgraph::graph::NodeIndex::new(dep),
+                    (),
+                );
+            }
+        }
+    }
+    // `kosaraju_scc` is iterative (petgraph's `tarjan_scc` recurses and
+    // overflows the stack on long dependency chains) and, like it, returns
+    // the components in reverse topological order: dependencies first.
+    let sccs = petgraph::algo::kosaraju_scc(&graph);
+    let mut blocks = Vec::with_capacity(sccs.len());
+    let mut algebraics = Vec::new();
+    for scc in sccs {
+        let mut rows: Vec<usize> = scc.iter().map(|n| n.index()).collect();
+        rows.sort_unstable();
+        if rows.len() == 1 {
+            let r = rows[0];
+            let u = unknowns[mr[r] as usize];
+            if let Some(value) = cexpr::solve_for(&eqs[r].lhs, &eqs[r].rhs, u) {
+                blocks.push(Block::Explicit(Assign {
+                    unknown: u,
+                    value,
+                    equation: eqs[r].index,
+                }));
+                continue;
+            }
+        }
+        let block = tear(&rows, &g, &mr, &unknowns, &|r| (&eqs[r].lhs, &eqs[r].rhs, eqs[r].index));
+        if let Block::Torn { tears, .. } = &block {
+            algebraics.extend_from_slice(tears);
+        }
+        blocks.push(block);
+    }
+    let mut warnings = ar.warnings;
+    warnings.extend(errors);
+    Ok(CausalModel {
+        states,
+        algebraics,
+        discrete,
+        aliases: ar.aliases,
+        starts: ar.starts,
+        blocks,
+        relations: conv.relations,
+        whens,
+        n_equations: eqs.len(),
+        warnings,
+    })
+}
+
+/// Converts without alias substitution or events (starts, bindings).
+fn plain(e: &Expr) -> CExpr {
+    let f = |x: &Expr| plain(x);
+    match e {
+        Expr::Const(c) => CExpr::Const(*c),
+        Expr::Param(p) => CExpr::Param(*p),
+        Expr::Time => CExpr::Time,
+        Expr::Initial => CExpr::Initial,
+        Expr::Var(v) => CExpr::Var(*v),
+        Expr::Der(v) => CExpr::Der(*v),
+        Expr::Pre(v) => CExpr::Pre(*v),
+        Expr::Unary(UnOp::Neg, a) => cexpr::neg(f(a)),
+        Expr::Unary(UnOp::Not, a) => CExpr::Not(Box::new(f(a))),
+        Expr::Binary(op, a, b) => CExpr::Bin(*op, Box::new(f(a)), Box::new(f(b))),
+        Expr::If(c, a, b) => CExpr::If(Box::new(f(c)), Box::new(f(a)), Box::new(f(b))),
+        Expr::Call(g, args) => CExpr::Call(*g, args.iter().map(f).collect()),
+        Expr::Table(t, args) => CExpr::Table(*t, args.iter().map(f).collect()),
+        Expr::External(x, args) => CExpr::External(*x, args.iter().map(f).collect()),
+        Expr::NoEvent(a) => f(a),
+    }
+}
+
+/// Greedy tearing of one block: repeatedly assign every equation that has a
+/// single unknown left and can be solved for it explicitly; when stuck, tear
+/// the unknown whose tearing lets the most equations be assigned (a one-step
+/// look-ahead, for blocks up to `LOOKAHEAD_MAX` equations), ties broken by
+/// the number of remaining equations it occurs in (Cellier's rule).
+fn tear<'a>(
+    rows: &[usize],
+    g: &Bipartite,
+    mr: &[u32],
+    unknowns: &[Unknown],
+    eq: &dyn Fn(usize) -> (&'a CExpr, &'a CExpr, usize),
+) -> Block {
+    const LOOKAHEAD_MAX: usize = 200;
+    let mut local: HashMap<u32, usize> = HashMap::new();
+    let mut cols: Vec<u32> = Vec::new();
+    for &r in rows {
+        local.insert(mr[r], cols.len());
+        cols.push(mr[r]);
+    }
+    let ne = rows.len();
+    let nu = cols.len();
+    let row_vars: Vec<Vec<usize>> = rows
+        .iter()
+        .map(|&r| g.row(r).iter().filter_map(|c| local.get(c).copied()).collect())
+        .collect();
+    // Whether equation e can be solved explicitly for its k-th unknown.
+    let solvable: Vec<Vec<bool>> = rows
+        .iter()
+        .enumerate()
+        .map(|(e, &r)| {
+            let (lhs, rhs, _) = eq(r);
+            row_vars[e]
+                .iter()
+                .map(|&v| cexpr::solve_for(lhs, rhs, unknowns[cols[v] as usize]).is_some())
+                .collect()
+        })
+        .collect();
+    let mut var_rows: Vec<Vec<usize>> = vec![Vec::new(); nu];
+    for (i, vs) in row_vars.iter().enumerate() {
+        for &v in vs {
+            var_rows[v].push(i);
+        }
+    }
+    #[derive(Clone)]
+    struct State {
+        count: Vec<usize>,
+        known: Vec<bool>,
+        done: Vec<bool>,
+        n_done: usize,
+    }
+    let mut st = State {
+        count: row_vars.iter().map(|v| v.len()).collect(),
+        known: vec![false; nu],
+        done: vec![false; ne],
+        n_done: 0,
+    };
+    // Marks `v` known, then assigns every equation that becomes explicit;
+    // equations left without unknowns become residuals. Records the order
+    // in `log` as (equation, Some(var)) for assignments, (equation, None)
+    // for residuals.
+    let propagate = |st: &mut State, v: usize, log: &mut Vec<(usize, Option<usize>)>| {
+        let mut stack = vec![v];
+        while let Some(v) = stack.pop() {
+            st.known[v] = true;
+            for &e in &var_rows[v] {
+                if st.done[e] {
+                    continue;
+                }
+                st.count[e] -= 1;
+                if st.count[e] == 0 {
+                    st.done[e] = true;
+                    st.n_done += 1;
+                    log.push((e, None));
+                } else if st.count[e] == 1 {
+                    // The count may be stale while a claimed unknown waits on
+                    // the stack; its decrement later turns `e` into a residual.
+                    let Some(k) = row_vars[e].iter().position(|&w| !st.known[w]) else {
+                        continue;
+                    };
+                    if solvable[e][k] {
+                        let w = row_vars[e][k];
+                        st.done[e] = true;
+                        st.n_done += 1;
+                        log.push((e, Some(w)));
+                        // Mark before pushing so other equations do not claim it.
+                        st.known[w] = true;
+                        stack.push(w);
+                    }
+                }
+            }
+        }
+    };
+    let mut log: Vec<(usize, Option<usize>)> = Vec::new();
+    let mut tears = Vec::new();
+    // Equations explicit from the start (one unknown, solvable).
+    for e in 0..ne {
+        if !st.done[e] && st.count[e] == 1 && solvable[e][0] {
+            let w = row_vars[e][0];
+            if !st.known[w] {
+                st.done[e] = true;
+                st.n_done += 1;
+                log.push((e, Some(w)));
+                st.known[w] = true;
+                propagate(&mut st, w, &mut log);
+            }
+        }
+    }
+    while st.n_done < ne {
+        let candidates: Vec<usize> = (0..nu).filter(|&v| !st.known[v]).collect();
+        if candidates.is_empty() {
+            break;
+        }
+        let occ = |v: usize, st: &State| var_rows[v].iter().filter(|&&e| !st.done[e]).count();
+        let best = if ne <= LOOKAHEAD_MAX {
+            let mut best = (0usize, 0usize, usize::MAX);
+            for &v in &candidates {
+                let mut trial = st.clone();
+                let mut tl = Vec::new();
+                propagate(&mut trial, v, &mut tl);
+                let assigned = tl.iter().filter(|(_, w)| w.is_some()).count();
+                let key = (assigned, occ(v, &st));
+                if best.2 == usize::MAX || key > (best.0, best.1) {
+                    best = (key.0, key.1, v);
+                }
+            }
+            best.2
+        } else {
+            let mut best = candidates[0];
+            for &v in &candidates {
+                if occ(v, &st) > occ(best, &st) {
+                    best = v;
+                }
+            }
+            best
+        };
+        tears.push(unknowns[cols[best] as usize]);
+        propagate(&mut st, best, &mut log);
+    }
+    let mut assigns = Vec::new();
+    let mut residuals = Vec::new();
+    for (e, w) in log {
+        let (lhs, rhs, index) = eq(rows[e]);
+        match w {
+            Some(w) => {
+                let u = unknowns[cols[w] as usize];
+                let value = cexpr::solve_for(lhs, rhs, u).expect("checked solvable");
+                assigns.push(Assign {
+                    unknown: u,
+                    value,
+                    equation: index,
+                });
+            }
+            None => residuals.push(Residual {
+                expr: cexpr::sub(lhs.clone(), rhs.clone()),
+                equation: index,
+            }),
+        }
+    }
+    if tears.is_empty() && assigns.len() == 1 && residuals.is_empty() {
+        return Block::Explicit(assigns.pop().expect("one assignment"));
+    }
+    Block::Torn {
+        tears,
+        assigns,
+        residuals,
+    }
+}

@@ -1,0 +1,405 @@
+//! Expressions of the causal model.
+//!
+//! A [`CExpr`] is a flat-DAE expression after alias substitution and event
+//! extraction: relations that generate events are replaced by [`CExpr::Rel`]
+//! (their boolean lives in `d`), and `abs`/`sign`/`min`/`max` outside
+//! `noEvent` are rewritten into `if`s driven by such relations. What remains
+//! of `noEvent` is implicit: a relation still present as [`CExpr::Bin`]
+//! switches without an event.
+
+use kirchhoff_dae::print::fmt_f64;
+use kirchhoff_dae::{BinOp, Builtin, ExternalId, FlatDae, ParamId, TableId, VarId};
+use serde::{Deserialize, Serialize};
+use std::fmt::Write;
+
+/// An unknown of the continuous part: an algebraic variable or the
+/// derivative of a state.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Unknown {
+    Var(VarId),
+    Der(VarId),
+}
+
+impl Unknown {
+    pub fn name(&self, dae: &FlatDae) -> String {
+        match self {
+            Unknown::Var(v) => dae.var(*v).name.clone(),
+            Unknown::Der(v) => format!("der({})", dae.var(*v).name),
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum CExpr {
+    Const(f64),
+    Var(VarId),
+    Param(ParamId),
+    Time,
+    Initial,
+    Der(VarId),
+    Pre(VarId),
+    /// The boolean (0/1) of event relation `k` of [`crate::CausalModel::relations`].
+    Rel(u32),
+    Neg(Box<CExpr>),
+    Not(Box<CExpr>),
+    Bin(BinOp, Box<CExpr>, Box<CExpr>),
+    If(Box<CExpr>, Box<CExpr>, Box<CExpr>),
+    Call(Builtin, Vec<CExpr>),
+    Table(TableId, Vec<CExpr>),
+    External(ExternalId, Vec<CExpr>),
+}
+
+/// An event-generating relation `lhs op rhs` (op one of `< <= > >=`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Relation {
+    pub op: BinOp,
+    pub lhs: CExpr,
+    pub rhs: CExpr,
+}
+
+impl CExpr {
+    pub fn is_const(&self, v: f64) -> bool {
+        matches!(self, CExpr::Const(c) if *c == v)
+    }
+
+    /// Calls `f` on every node, pre-order.
+    pub fn visit<'a>(&'a self, f: &mut impl FnMut(&'a CExpr)) {
+        f(self);
+        match self {
+            CExpr::Neg(a) | CExpr::Not(a) => a.visit(f),
+            CExpr::Bin(_, a, b) => {
+                a.visit(f);
+                b.visit(f);
+            }
+            CExpr::If(c, a, b) => {
+                c.visit(f);
+                a.visit(f);
+                b.visit(f);
+            }
+            CExpr::Call(_, args) | CExpr::Table(_, args) | CExpr::External(_, args) => {
+                for a in args {
+                    a.visit(f);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// True if the unknown occurs in the expression.
+    pub fn contains(&self, u: Unknown) -> bool {
+        let mut found = false;
+        self.visit(&mut |e| {
+            found |= match (e, u) {
+                (CExpr::Var(v), Unknown::Var(w)) => *v == w,
+                (CExpr::Der(v), Unknown::Der(w)) => *v == w,
+                _ => false,
+            }
+        });
+        found
+    }
+
+    /// True if the expression is a plain `Var`/`Der` equal to the unknown.
+    fn is_unknown(&self, u: Unknown) -> bool {
+        match (self, u) {
+            (CExpr::Var(v), Unknown::Var(w)) => *v == w,
+            (CExpr::Der(v), Unknown::Der(w)) => *v == w,
+            _ => false,
+        }
+    }
+}
+
+// Simplifying constructors: they fold constants and drop neutral elements so
+// that solved assignments read like hand-written ones.
+
+pub fn neg(a: CExpr) -> CExpr {
+    match a {
+        CExpr::Const(c) => CExpr::Const(-c),
+        CExpr::Neg(x) => *x,
+        a => CExpr::Neg(Box::new(a)),
+    }
+}
+
+pub fn add(a: CExpr, b: CExpr) -> CExpr {
+    match (a, b) {
+        (CExpr::Const(x), CExpr::Const(y)) => CExpr::Const(x + y),
+        (a, b) if b.is_const(0.0) => a,
+        (a, b) if a.is_const(0.0) => b,
+        (a, CExpr::Neg(b)) => CExpr::Bin(BinOp::Sub, Box::new(a), b),
+        (a, b) => CExpr::Bin(BinOp::Add, Box::new(a), Box::new(b)),
+    }
+}
+
+pub fn sub(a: CExpr, b: CExpr) -> CExpr {
+    match (a, b) {
+        (CExpr::Const(x), CExpr::Const(y)) => CExpr::Const(x - y),
+        (a, b) if b.is_const(0.0) => a,
+        (a, b) if a.is_const(0.0) => neg(b),
+        (a, CExpr::Neg(b)) => add(a, *b),
+        (a, b) => CExpr::Bin(BinOp::Sub, Box::new(a), Box::new(b)),
+    }
+}
+
+pub fn mul(a: CExpr, b: CExpr) -> CExpr {
+    match (a, b) {
+        (CExpr::Const(x), CExpr::Const(y)) => CExpr::Const(x * y),
+        (a, b) if a.is_const(0.0) || b.is_const(0.0) => CExpr::Const(0.0),
+        (a, b) if a.is_const(1.0) => b,
+        (a, b) if b.is_const(1.0) => a,
+        (a, b) if a.is_const(-1.0) => neg(b),
+        (a, b) if b.is_const(-1.0) => neg(a),
+        (a, b) => CExpr::Bin(BinOp::Mul, Box::new(a), Box::new(b)),
+    }
+}
+
+pub fn div(a: CExpr, b: CExpr) -> CExpr {
+    match (a, b) {
+        (a, b) if b.is_const(1.0) => a,
+        (a, b) if b.is_const(-1.0) => neg(a),
+        (a, _) if a.is_const(0.0) => CExpr::Const(0.0),
+        (CExpr::Neg(a), b) => neg(div(*a, b)),
+        (a, b) => CExpr::Bin(BinOp::Div, Box::new(a), Box::new(b)),
+    }
+}
+
+fn if_(c: CExpr, a: CExpr, b: CExpr) -> CExpr {
+    if a == b {
+        a
+    } else {
+        CExpr::If(Box::new(c), Box::new(a), Box::new(b))
+    }
+}
+
+/// `e = a * u + b` with `a`, `b` free of `u`.
+struct Lin {
+    a: CExpr,
+    b: CExpr,
+}
+
+fn linear(e: &CExpr, u: Unknown) -> Option<Lin> {
+    if e.is_unknown(u) {
+        return Some(Lin {
+            a: CExpr::Const(1.0),
+            b: CExpr::Const(0.0),
+        });
+    }
+    if !e.contains(u) {
+        return Some(Lin {
+            a: CExpr::Const(0.0),
+            b: e.clone(),
+        });
+    }
+    match e {
+        CExpr::Neg(x) => {
+            let l = linear(x, u)?;
+            Some(Lin {
+                a: neg(l.a),
+                b: neg(l.b),
+            })
+        }
+        CExpr::Bin(BinOp::Add, x, y) => {
+            let (l, r) = (linear(x, u)?, linear(y, u)?);
+            Some(Lin {
+                a: add(l.a, r.a),
+                b: add(l.b, r.b),
+            })
+        }
+        CExpr::Bin(BinOp::Sub, x, y) => {
+            let (l, r) = (linear(x, u)?, linear(y, u)?);
+            Some(Lin {
+                a: sub(l.a, r.a),
+                b: sub(l.b, r.b),
+            })
+        }
+        CExpr::Bin(BinOp::Mul, x, y) => {
+            if x.contains(u) && y.contains(u) {
+                return None;
+            }
+            if x.contains(u) {
+                let l = linear(x, u)?;
+                Some(Lin {
+                    a: mul(l.a, (**y).clone()),
+                    b: mul(l.b, (**y).clone()),
+                })
+            } else {
+                let l = linear(y, u)?;
+                Some(Lin {
+                    a: mul((**x).clone(), l.a),
+                    b: mul((**x).clone(), l.b),
+                })
+            }
+        }
+        CExpr::Bin(BinOp::Div, x, y) => {
+            if y.contains(u) {
+                return None;
+            }
+            let l = linear(x, u)?;
+            Some(Lin {
+                a: div(l.a, (**y).clone()),
+                b: div(l.b, (**y).clone()),
+            })
+        }
+        CExpr::If(c, x, y) => {
+            if c.contains(u) {
+                return None;
+            }
+            let (l, r) = (linear(x, u)?, linear(y, u)?);
+            Some(Lin {
+                a: if_((**c).clone(), l.a, r.a),
+                b: if_((**c).clone(), l.b, r.b),
+            })
+        }
+        _ => None,
+    }
+}
+
+/// Solves `lhs = rhs` for `u` if `u` occurs linearly with a coefficient that
+/// is not structurally zero. The coefficient may still vanish numerically
+/// (it is the user's model); it is kept as written.
+pub fn solve_for(lhs: &CExpr, rhs: &CExpr, u: Unknown) -> Option<CExpr> {
+    let (l, r) = (linear(lhs, u)?, linear(rhs, u)?);
+    let a = sub(l.a, r.a);
+    if a.is_const(0.0) {
+        return None;
+    }
+    // a*u + b = 0 with b = l.b - r.b, so u = (r.b - l.b) / a.
+    let num = sub(r.b, l.b);
+    Some(div(num, a))
+}
+
+fn prec(op: BinOp) -> u8 {
+    match op {
+        BinOp::Or => 1,
+        BinOp::And => 2,
+        BinOp::Lt | BinOp::Le | BinOp::Gt | BinOp::Ge | BinOp::Eq | BinOp::Ne => 3,
+        BinOp::Add | BinOp::Sub => 4,
+        BinOp::Mul | BinOp::Div => 5,
+        BinOp::Pow => 7,
+    }
+}
+
+/// Prints causal expressions with the names of the DAE. Event relations are
+/// printed as the relation they stand for; relations without events (from
+/// `noEvent`) are wrapped in `noEvent(...)` to tell them apart.
+pub struct Printer<'a> {
+    pub dae: &'a FlatDae,
+    pub relations: &'a [Relation],
+}
+
+impl<'a> Printer<'a> {
+    pub fn print(&self, e: &CExpr) -> String {
+        let mut s = String::new();
+        self.write(&mut s, e, 0);
+        s
+    }
+
+    fn write(&self, w: &mut String, e: &CExpr, outer: u8) {
+        match e {
+            CExpr::Const(v) => {
+                if *v < 0.0 && outer > 0 {
+                    let _ = write!(w, "({})", fmt_f64(*v));
+                } else {
+                    w.push_str(&fmt_f64(*v));
+                }
+            }
+            CExpr::Var(v) => w.push_str(&self.dae.var(*v).name),
+            CExpr::Param(p) => w.push_str(&self.dae.param(*p).name),
+            CExpr::Time => w.push_str("time"),
+            CExpr::Initial => w.push_str("initial()"),
+            CExpr::Der(v) => {
+                let _ = write!(w, "der({})", self.dae.var(*v).name);
+            }
+            CExpr::Pre(v) => {
+                let _ = write!(w, "pre({})", self.dae.var(*v).name);
+            }
+            CExpr::Rel(k) => match self.relations.get(*k as usize) {
+                Some(r) => {
+                    let p = prec(r.op);
+                    if outer > p {
+                        w.push('(');
+                    }
+                    self.write(w, &r.lhs, p);
+                    let _ = write!(w, " {} ", r.op.symbol());
+                    self.write(w, &r.rhs, p + 1);
+                    if outer > p {
+                        w.push(')');
+                    }
+                }
+                None => {
+                    let _ = write!(w, "rel#{k}");
+                }
+            },
+            CExpr::Neg(a) => {
+                if outer > 6 {
+                    w.push('(');
+                }
+                w.push('-');
+                self.write(w, a, 6);
+                if outer > 6 {
+                    w.push(')');
+                }
+            }
+            CExpr::Not(a) => {
+                w.push_str("not ");
+                self.write(w, a, 6);
+            }
+            CExpr::Bin(op, a, b) => {
+                let p = prec(*op);
+                let no_event = matches!(op, BinOp::Lt | BinOp::Le | BinOp::Gt | BinOp::Ge);
+                if no_event {
+                    w.push_str("noEvent(");
+                }
+                let paren = outer > p && !no_event;
+                if paren {
+                    w.push('(');
+                }
+                let (lp, rp) = if *op == BinOp::Pow { (p + 1, p) } else { (p, p + 1) };
+                self.write(w, a, lp);
+                let _ = write!(w, " {} ", op.symbol());
+                self.write(w, b, rp);
+                if paren {
+                    w.push(')');
+                }
+                if no_event {
+                    w.push(')');
+                }
+            }
+            CExpr::If(c, a, b) => {
+                if outer > 0 {
+                    w.push('(');
+                }
+                w.push_str("if ");
+                self.write(w, c, 0);
+                w.push_str(" then ");
+                self.write(w, a, 0);
+                w.push_str(" else ");
+                self.write(w, b, 0);
+                if outer > 0 {
+                    w.push(')');
+                }
+            }
+            CExpr::Call(f, args) => {
+                w.push_str(f.name());
+                self.args(w, args);
+            }
+            CExpr::Table(t, args) => {
+                w.push_str(&self.dae.tables[t.index()].name);
+                self.args(w, args);
+            }
+            CExpr::External(x, args) => {
+                w.push_str(&self.dae.externals[x.index()]);
+                self.args(w, args);
+            }
+        }
+    }
+
+    fn args(&self, w: &mut String, args: &[CExpr]) {
+        w.push('(');
+        for (i, a) in args.iter().enumerate() {
+            if i > 0 {
+                w.push_str(", ");
+            }
+            self.write(w, a, 0);
+        }
+        w.push(')');
+    }
+}

@@ -1,0 +1,533 @@
+//! Test support: build a [`FlatDae`] from short equation strings.
+//!
+//! ```
+//! use kirchhoff_analysis::testing::DaeBuilder;
+//! let mut b = DaeBuilder::new("m");
+//! b.param("C", 2.0);
+//! b.state("T", 300.0);
+//! b.var("Q");
+//! b.eq("C * der(T) = Q");
+//! b.eq("Q = 10 - T");
+//! let dae = b.build();
+//! assert_eq!(dae.equations.len(), 2);
+//! ```
+//!
+//! The parser knows `+ - * / ^`, relations, `and or not`, `if then else`,
+//! `der pre noEvent initial() time`, the built-in functions, tables by name
+//! and externals (any other called name is registered as an external).
+//! Malformed text panics: this is for tests only.
+
+use kirchhoff_dae::{
+    BinOp, Builtin, Dimension, Equation, EquationKind, Expr, ExternalId, Extrapolation, FlatDae, Interpolation, Origin,
+    ParamId, Span, Table, TableData, TableId, UnOp, Unit, VarId, VarKind, Variable, WhenAction, WhenClause,
+};
+
+pub struct DaeBuilder {
+    pub dae: FlatDae,
+    next_span: u32,
+}
+
+impl DaeBuilder {
+    pub fn new(name: &str) -> Self {
+        DaeBuilder {
+            dae: FlatDae {
+                name: name.to_string(),
+                ..FlatDae::default()
+            },
+            next_span: 0,
+        }
+    }
+
+    fn span(&mut self) -> Span {
+        self.next_span += 1;
+        Span::new(0, self.next_span * 10, self.next_span * 10 + 5)
+    }
+
+    fn add_var(&mut self, name: &str, kind: VarKind, start: Option<Expr>, fixed: bool) -> VarId {
+        let span = self.span();
+        self.dae.variables.push(Variable {
+            name: name.to_string(),
+            kind,
+            unit: Unit::dimensionless(),
+            start,
+            fixed,
+            nominal: None,
+            min: None,
+            max: None,
+            input: false,
+            doc: String::new(),
+            span,
+        });
+        VarId(self.dae.variables.len() as u32 - 1)
+    }
+
+    /// A continuous variable without start value.
+    pub fn var(&mut self, name: &str) -> VarId {
+        self.add_var(name, VarKind::Continuous, None, false)
+    }
+
+    /// A continuous variable with a start value (fixed: an initial condition
+    /// if it turns out to be a state).
+    pub fn state(&mut self, name: &str, start: f64) -> VarId {
+        self.add_var(name, VarKind::Continuous, Some(Expr::Const(start)), true)
+    }
+
+    /// A continuous variable with a start guess (not fixed).
+    pub fn guess(&mut self, name: &str, start: f64) -> VarId {
+        self.add_var(name, VarKind::Continuous, Some(Expr::Const(start)), false)
+    }
+
+    pub fn discrete(&mut self, name: &str, start: f64) -> VarId {
+        self.add_var(name, VarKind::Discrete, Some(Expr::Const(start)), true)
+    }
+
+    pub fn param(&mut self, name: &str, value: f64) -> ParamId {
+        self.param_expr(name, Expr::Const(value))
+    }
+
+    /// A parameter whose default is an expression string of other parameters.
+    pub fn param_text(&mut self, name: &str, value: &str) -> ParamId {
+        let e = self.parse(value);
+        self.param_expr(name, e)
+    }
+
+    pub fn param_expr(&mut self, name: &str, value: Expr) -> ParamId {
+        let span = self.span();
+        self.dae.parameters.push(kirchhoff_dae::Parameter {
+            name: name.to_string(),
+            unit: Unit::dimensionless(),
+            value,
+            doc: String::new(),
+            span,
+        });
+        ParamId(self.dae.parameters.len() as u32 - 1)
+    }
+
+    pub fn table1(
+        &mut self,
+        name: &str,
+        x: &[f64],
+        values: &[f64],
+        interp: Interpolation,
+        extrap: Extrapolation,
+    ) -> TableId {
+        self.table(
+            name,
+            TableData::OneD {
+                x: x.to_vec(),
+                values: values.to_vec(),
+            },
+            interp,
+            extrap,
+        )
+    }
+
+    pub fn table2(&mut self, name: &str, x: &[f64], y: &[f64], values: &[f64], extrap: Extrapolation) -> TableId {
+        self.table(
+            name,
+            TableData::TwoD {
+                x: x.to_vec(),
+                y: y.to_vec(),
+                values: values.to_vec(),
+            },
+            Interpolation::Linear,
+            extrap,
+        )
+    }
+
+    fn table(
+        &mut self,
+        name: &str,
+        data: TableData,
+        interpolation: Interpolation,
+        extrapolation: Extrapolation,
+    ) -> TableId {
+        let span = self.span();
+        let n_args = match data {
+            TableData::OneD { .. } => 1,
+            TableData::TwoD { .. } => 2,
+        };
+        self.dae.tables.push(Table {
+            name: name.to_string(),
+            data,
+            interpolation,
+            extrapolation,
+            arg_units: vec![Unit::dimensionless(); n_args],
+            unit: Unit::dimensionless(),
+            span,
+        });
+        TableId(self.dae.tables.len() as u32 - 1)
+    }
+
+    /// Adds `lhs = rhs` from text; returns the equation index.
+    pub fn eq(&mut self, text: &str) -> usize {
+        self.eq_kind(text, EquationKind::User)
+    }
+
+    pub fn eq_kind(&mut self, text: &str, kind: EquationKind) -> usize {
+        let (l, r) = split_eq(text).unwrap_or_else(|| panic!("no `=` in equation `{text}`"));
+        let lhs = self.parse(l);
+        let rhs = self.parse(r);
+        self.eq_expr(lhs, rhs, kind)
+    }
+
+    pub fn eq_expr(&mut self, lhs: Expr, rhs: Expr, kind: EquationKind) -> usize {
+        let span = self.span();
+        self.dae.equations.push(Equation {
+            lhs,
+            rhs,
+            kind,
+            origin: Origin::default(),
+            span,
+        });
+        self.dae.equations.len() - 1
+    }
+
+    /// `when cond then ...`: `assigns` are `(variable, value)` pairs;
+    /// `reinits` likewise.
+    pub fn when(&mut self, cond: &str, assigns: &[(&str, &str)], reinits: &[(&str, &str)]) {
+        let condition = self.parse(cond);
+        let mut actions = Vec::new();
+        for (v, e) in assigns {
+            let var = self
+                .dae
+                .var_by_name(v)
+                .unwrap_or_else(|| panic!("unknown variable `{v}`"));
+            let value = self.parse(e);
+            let span = self.span();
+            actions.push(WhenAction::Assign { var, value, span });
+        }
+        for (v, e) in reinits {
+            let var = self
+                .dae
+                .var_by_name(v)
+                .unwrap_or_else(|| panic!("unknown variable `{v}`"));
+            let value = self.parse(e);
+            let span = self.span();
+            actions.push(WhenAction::Reinit { var, value, span });
+        }
+        let span = self.span();
+        self.dae.whens.push(WhenClause {
+            condition,
+            actions,
+            origin: Origin::default(),
+            span,
+        });
+    }
+
+    pub fn build(self) -> FlatDae {
+        self.dae
+    }
+
+    /// Parses an expression with the names declared so far.
+    pub fn parse(&mut self, text: &str) -> Expr {
+        let toks = lex(text);
+        let mut p = Parser { toks, pos: 0, b: self };
+        let e = p.expr();
+        assert!(p.pos == p.toks.len(), "trailing input in `{text}` at token {}", p.pos);
+        e
+    }
+
+    fn external(&mut self, name: &str) -> ExternalId {
+        match self.dae.externals.iter().position(|n| n == name) {
+            Some(i) => ExternalId(i as u32),
+            None => {
+                self.dae.externals.push(name.to_string());
+                ExternalId(self.dae.externals.len() as u32 - 1)
+            }
+        }
+    }
+}
+
+fn split_eq(text: &str) -> Option<(&str, &str)> {
+    let b = text.as_bytes();
+    for i in 0..b.len() {
+        if b[i] == b'=' {
+            let prev = if i > 0 { b[i - 1] } else { b' ' };
+            let next = if i + 1 < b.len() { b[i + 1] } else { b' ' };
+            if !matches!(prev, b'<' | b'>' | b'=' | b'!') && next != b'=' {
+                return Some((&text[..i], &text[i + 1..]));
+            }
+        }
+    }
+    None
+}
+
+#[derive(Clone, Debug, PartialEq)]
+enum Tok {
+    Num(f64),
+    Ident(String),
+    Sym(&'static str),
+}
+
+fn lex(s: &str) -> Vec<Tok> {
+    let c: Vec<char> = s.chars().collect();
+    let mut i = 0;
+    let mut out = Vec::new();
+    while i < c.len() {
+        let ch = c[i];
+        if ch.is_whitespace() {
+            i += 1;
+        } else if ch.is_ascii_digit() || (ch == '.' && i + 1 < c.len() && c[i + 1].is_ascii_digit()) {
+            let st = i;
+            while i < c.len() && (c[i].is_ascii_digit() || c[i] == '.') {
+                i += 1;
+            }
+            if i < c.len() && (c[i] == 'e' || c[i] == 'E') {
+                i += 1;
+                if i < c.len() && (c[i] == '-' || c[i] == '+') {
+                    i += 1;
+                }
+                while i < c.len() && c[i].is_ascii_digit() {
+                    i += 1;
+                }
+            }
+            let t: String = c[st..i].iter().collect();
+            out.push(Tok::Num(t.parse().unwrap_or_else(|_| panic!("bad number `{t}`"))));
+        } else if ch.is_alphabetic() || ch == '_' {
+            let st = i;
+            while i < c.len() && (c[i].is_alphanumeric() || c[i] == '_' || c[i] == '.') {
+                i += 1;
+            }
+            out.push(Tok::Ident(c[st..i].iter().collect()));
+        } else {
+            let two: String = c[i..(i + 2).min(c.len())].iter().collect();
+            let sym = ["<=", ">=", "==", "<>"].into_iter().find(|s| *s == two);
+            if let Some(s) = sym {
+                out.push(Tok::Sym(s));
+                i += 2;
+            } else {
+                let s = ["+", "-", "*", "/", "^", "(", ")", ",", "<", ">"]
+                    .into_iter()
+                    .find(|s| s.starts_with(ch))
+                    .unwrap_or_else(|| panic!("unexpected character `{ch}`"));
+                out.push(Tok::Sym(s));
+                i += 1;
+            }
+        }
+    }
+    out
+}
+
+struct Parser<'a> {
+    toks: Vec<Tok>,
+    pos: usize,
+    b: &'a mut DaeBuilder,
+}
+
+impl Parser<'_> {
+    fn peek(&self) -> Option<&Tok> {
+        self.toks.get(self.pos)
+    }
+    fn eat_sym(&mut self, s: &str) -> bool {
+        if self.peek()
+            == Some(&Tok::Sym(match s {
+                "+" => "+",
+                "-" => "-",
+                "*" => "*",
+                "/" => "/",
+                "^" => "^",
+                "(" => "(",
+                ")" => ")",
+                "," => ",",
+                "<" => "<",
+                ">" => ">",
+                "<=" => "<=",
+                ">=" => ">=",
+                "==" => "==",
+                _ => "<>",
+            }))
+        {
+            self.pos += 1;
+            true
+        } else {
+            false
+        }
+    }
+    fn eat_word(&mut self, w: &str) -> bool {
+        if matches!(self.peek(), Some(Tok::Ident(s)) if s == w) {
+            self.pos += 1;
+            true
+        } else {
+            false
+        }
+    }
+    fn expect(&mut self, s: &str) {
+        assert!(self.eat_sym(s), "expected `{s}` at token {}", self.pos);
+    }
+    fn expr(&mut self) -> Expr {
+        if self.eat_word("if") {
+            let c = self.expr();
+            assert!(self.eat_word("then"), "expected `then`");
+            let a = self.expr();
+            assert!(self.eat_word("else"), "expected `else`");
+            let b = self.expr();
+            return Expr::If(Box::new(c), Box::new(a), Box::new(b));
+        }
+        let mut a = self.and();
+        while self.eat_word("or") {
+            let b = self.and();
+            a = Expr::binary(BinOp::Or, a, b);
+        }
+        a
+    }
+    fn and(&mut self) -> Expr {
+        let mut a = self.not();
+        while self.eat_word("and") {
+            let b = self.not();
+            a = Expr::binary(BinOp::And, a, b);
+        }
+        a
+    }
+    fn not(&mut self) -> Expr {
+        if self.eat_word("not") {
+            let a = self.not();
+            return Expr::Unary(UnOp::Not, Box::new(a));
+        }
+        let a = self.add();
+        for (s, op) in [
+            ("<=", BinOp::Le),
+            (">=", BinOp::Ge),
+            ("==", BinOp::Eq),
+            ("<>", BinOp::Ne),
+            ("<", BinOp::Lt),
+            (">", BinOp::Gt),
+        ] {
+            if self.eat_sym(s) {
+                let b = self.add();
+                return Expr::binary(op, a, b);
+            }
+        }
+        a
+    }
+    fn add(&mut self) -> Expr {
+        let mut a = self.mul();
+        loop {
+            if self.eat_sym("+") {
+                let b = self.mul();
+                a = Expr::binary(BinOp::Add, a, b);
+            } else if self.eat_sym("-") {
+                let b = self.mul();
+                a = Expr::binary(BinOp::Sub, a, b);
+            } else {
+                return a;
+            }
+        }
+    }
+    fn mul(&mut self) -> Expr {
+        let mut a = self.unary();
+        loop {
+            if self.eat_sym("*") {
+                let b = self.unary();
+                a = Expr::binary(BinOp::Mul, a, b);
+            } else if self.eat_sym("/") {
+                let b = self.unary();
+                a = Expr::binary(BinOp::Div, a, b);
+            } else {
+                return a;
+            }
+        }
+    }
+    fn unary(&mut self) -> Expr {
+        if self.eat_sym("-") {
+            let a = self.unary();
+            return Expr::neg(a);
+        }
+        let a = self.primary();
+        if self.eat_sym("^") {
+            let b = self.unary();
+            return Expr::binary(BinOp::Pow, a, b);
+        }
+        a
+    }
+    fn args(&mut self) -> Vec<Expr> {
+        self.expect("(");
+        let mut v = Vec::new();
+        if self.eat_sym(")") {
+            return v;
+        }
+        loop {
+            v.push(self.expr());
+            if self.eat_sym(")") {
+                return v;
+            }
+            self.expect(",");
+        }
+    }
+    fn var(&self, name: &str) -> VarId {
+        self.b
+            .dae
+            .var_by_name(name)
+            .unwrap_or_else(|| panic!("unknown variable `{name}`"))
+    }
+    fn primary(&mut self) -> Expr {
+        match self.toks.get(self.pos).cloned() {
+            Some(Tok::Num(v)) => {
+                self.pos += 1;
+                Expr::Const(v)
+            }
+            Some(Tok::Sym("(")) => {
+                self.pos += 1;
+                let e = self.expr();
+                self.expect(")");
+                e
+            }
+            Some(Tok::Ident(name)) => {
+                self.pos += 1;
+                let call = self.peek() == Some(&Tok::Sym("("));
+                if !call {
+                    if name == "time" {
+                        return Expr::Time;
+                    }
+                    if let Some(v) = self.b.dae.var_by_name(&name) {
+                        return Expr::Var(v);
+                    }
+                    if let Some(p) = self.b.dae.param_by_name(&name) {
+                        return Expr::Param(p);
+                    }
+                    panic!("unknown name `{name}`");
+                }
+                match name.as_str() {
+                    "initial" => {
+                        self.args();
+                        Expr::Initial
+                    }
+                    "der" | "pre" => {
+                        self.expect("(");
+                        let Some(Tok::Ident(v)) = self.toks.get(self.pos).cloned() else {
+                            panic!("der/pre of a non-name")
+                        };
+                        self.pos += 1;
+                        self.expect(")");
+                        let id = self.var(&v);
+                        if name == "der" {
+                            Expr::Der(id)
+                        } else {
+                            Expr::Pre(id)
+                        }
+                    }
+                    "noEvent" => {
+                        let mut a = self.args();
+                        Expr::NoEvent(Box::new(a.remove(0)))
+                    }
+                    _ => {
+                        let args = self.args();
+                        if let Some(f) = Builtin::from_name(&name) {
+                            Expr::Call(f, args)
+                        } else if let Some(t) = self.b.dae.tables.iter().position(|t| t.name == name) {
+                            Expr::Table(TableId(t as u32), args)
+                        } else {
+                            Expr::External(self.b.external(&name), args)
+                        }
+                    }
+                }
+            }
+            t => panic!("unexpected token {t:?}"),
+        }
+    }
+}
+
+/// A dimensionless-argument helper for test externals.
+pub fn dims(n: usize) -> Vec<Dimension> {
+    vec![Dimension::NONE; n]
+}
