@@ -1,0 +1,395 @@
+//! The diffsol view of a [`System`]: `M y' = f(t, y)` with the discrete
+//! values `d` and parameters `p` held here and fixed during one integration
+//! segment.
+//!
+//! diffsol's operator traits take `&self` and cannot fail, so the model's
+//! workspace sits in a `RefCell`, evaluation errors are parked in `err` (and
+//! the output is poisoned with NaN so that the step fails), and the event
+//! loop in [`crate::sim`] reads them back.
+
+use std::cell::{Cell, RefCell};
+
+use diffsol::{
+    ConstantOp, FaerContext, FaerSparseMat, FaerVec, LinearOp, Matrix, NonLinearOp, NonLinearOpJacobian, OdeEquations,
+    OdeEquationsRef, Op, UnitCallable, Vector, VectorCommon,
+};
+use faer::sparse::{Pair, SymbolicSparseColMat};
+use kirchhoff_codegen::{EvalError, System};
+
+pub(crate) type T = f64;
+pub(crate) type V = FaerVec<f64>;
+pub(crate) type M = FaerSparseMat<f64>;
+pub(crate) type C = FaerContext;
+
+/// Evaluation counters, kept in `Cell`s because diffsol calls through `&self`.
+#[derive(Default)]
+pub(crate) struct Counters {
+    pub rhs: Cell<usize>,
+    pub jac: Cell<usize>,
+}
+
+pub(crate) struct Adapter<'m, S: System> {
+    pub model: &'m S,
+    pub n: usize,
+    pub p: Vec<f64>,
+    pub d: RefCell<Vec<f64>>,
+    pub ws: RefCell<S::Workspace>,
+    /// The first evaluation error since the last [`Adapter::take_error`].
+    pub err: RefCell<Option<EvalError>>,
+    pub counters: Counters,
+    /// Initial value handed to diffsol when a state object is created; the
+    /// event loop overwrites the state right after, so this is only a shape.
+    pub y0: RefCell<Vec<f64>>,
+    ctx: C,
+    jac_sparsity: SymbolicSparseColMat<usize>,
+    /// Position in diffsol's matrix of each entry of the model's pattern, or
+    /// `None` if the two orders agree (the usual case: both sorted CSC).
+    jac_perm: Option<Vec<usize>>,
+    jac_vals: RefCell<Vec<f64>>,
+    mass_sparsity: SymbolicSparseColMat<usize>,
+    mass_diag: Vec<f64>,
+}
+
+/// Builds a faer pattern from the model's CSC pattern and the map from model
+/// entries to faer entries.
+fn faer_pattern(
+    pat: &kirchhoff_codegen::CscPattern,
+) -> Result<(SymbolicSparseColMat<usize>, Option<Vec<usize>>), String> {
+    let n = pat.n;
+    if pat.col_ptr.len() != n + 1 || *pat.col_ptr.last().unwrap_or(&0) != pat.row_idx.len() {
+        return Err(format!(
+            "malformed Jacobian pattern (n = {n}, col_ptr.len() = {})",
+            pat.col_ptr.len()
+        ));
+    }
+    let mut pairs = Vec::with_capacity(pat.nnz());
+    for j in 0..n {
+        for k in pat.col_ptr[j]..pat.col_ptr[j + 1] {
+            let i = pat.row_idx[k];
+            if i >= n {
+                return Err(format!("Jacobian pattern row {i} out of range (n = {n})"));
+            }
+            pairs.push(Pair::new(i, j));
+        }
+    }
+    let (sym, _) = SymbolicSparseColMat::try_new_from_indices(n, n, &pairs).map_err(|e| format!("{e:?}"))?;
+    // Locate every model entry in faer's (sorted, deduplicated) order.
+    let cp = sym.col_ptr();
+    let ri = sym.row_idx();
+    let mut perm = Vec::with_capacity(pairs.len());
+    for j in 0..n {
+        for k in pat.col_ptr[j]..pat.col_ptr[j + 1] {
+            let i = pat.row_idx[k];
+            let pos = (cp[j]..cp[j + 1]).find(|&q| ri[q] == i).ok_or("pattern entry lost")?;
+            perm.push(pos);
+        }
+    }
+    let identity = perm.len() == ri.len() && perm.iter().enumerate().all(|(a, &b)| a == b);
+    Ok((sym, if identity { None } else { Some(perm) }))
+}
+
+impl<'m, S: System> Adapter<'m, S> {
+    pub fn new(model: &'m S, p: Vec<f64>, d: Vec<f64>) -> Result<Self, String> {
+        let n = model.n();
+        let (jac_sparsity, jac_perm) = faer_pattern(model.jacobian_pattern())?;
+        let diag: Vec<Pair<usize, usize>> = (0..n).map(|i| Pair::new(i, i)).collect();
+        let (mass_sparsity, _) =
+            SymbolicSparseColMat::try_new_from_indices(n, n, &diag).map_err(|e| format!("{e:?}"))?;
+        let mass_diag = model
+            .differential()
+            .iter()
+            .map(|&b| if b { 1.0 } else { 0.0 })
+            .collect();
+        Ok(Self {
+            model,
+            n,
+            p,
+            d: RefCell::new(d),
+            ws: RefCell::new(model.workspace()),
+            err: RefCell::new(None),
+            counters: Counters::default(),
+            y0: RefCell::new(vec![0.0; n]),
+            ctx: FaerContext::default(),
+            jac_vals: RefCell::new(vec![0.0; model.jacobian_pattern().nnz()]),
+            jac_sparsity,
+            jac_perm,
+            mass_sparsity,
+            mass_diag,
+        })
+    }
+
+    pub fn has_mass(&self) -> bool {
+        self.mass_diag.iter().any(|&m| m == 0.0)
+    }
+
+    pub fn take_error(&self) -> Option<EvalError> {
+        self.err.borrow_mut().take()
+    }
+
+    fn park(&self, e: EvalError) {
+        let mut slot = self.err.borrow_mut();
+        if slot.is_none() {
+            *slot = Some(e);
+        }
+    }
+
+    /// `out = f(t, y)` with the current `d`, `p`; NaN-poisoned on error.
+    pub fn eval_rhs(&self, t: f64, y: &[f64], out: &mut [f64]) {
+        self.counters.rhs.set(self.counters.rhs.get() + 1);
+        let d = self.d.borrow();
+        let r = self.model.rhs(t, y, &d, &self.p, &mut self.ws.borrow_mut(), out);
+        if let Err(e) = r {
+            out.iter_mut().for_each(|v| *v = f64::NAN);
+            self.park(e);
+        }
+    }
+
+    /// Jacobian values in the model's pattern order.
+    pub fn eval_jac(&self, t: f64, y: &[f64], vals: &mut [f64]) {
+        self.counters.jac.set(self.counters.jac.get() + 1);
+        let d = self.d.borrow();
+        let r = self.model.jacobian(t, y, &d, &self.p, &mut self.ws.borrow_mut(), vals);
+        if let Err(e) = r {
+            vals.iter_mut().for_each(|v| *v = f64::NAN);
+            self.park(e);
+        }
+    }
+
+    pub fn eval_roots(&self, t: f64, y: &[f64], out: &mut [f64]) {
+        let d = self.d.borrow();
+        let r = self.model.roots(t, y, &d, &self.p, &mut self.ws.borrow_mut(), out);
+        if let Err(e) = r {
+            out.iter_mut().for_each(|v| *v = f64::NAN);
+            self.park(e);
+        }
+    }
+}
+
+fn sl(v: &V) -> &[f64] {
+    v.inner().col_as_slice(0)
+}
+fn sl_mut(v: &mut V) -> &mut [f64] {
+    v.inner_mut().col_as_slice_mut(0)
+}
+
+macro_rules! impl_op {
+    ($t:ty, $nout:expr) => {
+        impl<S: System> Op for $t {
+            type T = T;
+            type V = V;
+            type M = M;
+            type C = C;
+            fn context(&self) -> &C {
+                &self.a.ctx
+            }
+            fn nstates(&self) -> usize {
+                self.a.n
+            }
+            #[allow(clippy::redundant_closure_call)]
+            fn nout(&self) -> usize {
+                ($nout)(self.a)
+            }
+            fn nparams(&self) -> usize {
+                0
+            }
+        }
+    };
+}
+
+pub(crate) struct Rhs<'a, 'm, S: System> {
+    a: &'a Adapter<'m, S>,
+}
+pub(crate) struct Mass<'a, 'm, S: System> {
+    a: &'a Adapter<'m, S>,
+}
+pub(crate) struct Root<'a, 'm, S: System> {
+    a: &'a Adapter<'m, S>,
+}
+pub(crate) struct Init<'a, 'm, S: System> {
+    a: &'a Adapter<'m, S>,
+}
+
+impl_op!(Rhs<'_, '_, S>, |a: &Adapter<S>| a.n);
+impl_op!(Mass<'_, '_, S>, |a: &Adapter<S>| a.n);
+impl_op!(Init<'_, '_, S>, |a: &Adapter<S>| a.n);
+impl_op!(Root<'_, '_, S>, |a: &Adapter<S>| a.model.n_roots());
+
+impl<S: System> NonLinearOp for Rhs<'_, '_, S> {
+    fn call_inplace(&self, x: &V, t: T, y: &mut V) {
+        self.a.eval_rhs(t, sl(x), sl_mut(y));
+    }
+}
+
+impl<S: System> NonLinearOpJacobian for Rhs<'_, '_, S> {
+    fn jac_mul_inplace(&self, x: &V, t: T, v: &V, y: &mut V) {
+        let mut vals = self.a.jac_vals.borrow_mut();
+        self.a.eval_jac(t, sl(x), &mut vals);
+        let pat = self.a.model.jacobian_pattern();
+        let (v, y) = (sl(v), sl_mut(y));
+        y.iter_mut().for_each(|e| *e = 0.0);
+        for j in 0..pat.n {
+            let vj = v[j];
+            for k in pat.col_ptr[j]..pat.col_ptr[j + 1] {
+                y[pat.row_idx[k]] += vals[k] * vj;
+            }
+        }
+    }
+
+    fn jacobian_sparsity(&self) -> Option<<M as Matrix>::Sparsity> {
+        Some(self.a.jac_sparsity.clone())
+    }
+
+    fn jacobian_inplace(&self, x: &V, t: T, y: &mut M) {
+        let data = &mut y.inner_mut()[0];
+        match &self.a.jac_perm {
+            None => {
+                let dst = data.val_mut();
+                if dst.len() == self.a.jac_vals.borrow().len() {
+                    self.a.eval_jac(t, sl(x), dst);
+                    return;
+                }
+                // A matrix with some other pattern: fall back to scattering.
+                let mut vals = self.a.jac_vals.borrow_mut();
+                self.a.eval_jac(t, sl(x), &mut vals);
+                scatter(self.a.model.jacobian_pattern(), &vals, data);
+            }
+            Some(perm) => {
+                let mut vals = self.a.jac_vals.borrow_mut();
+                self.a.eval_jac(t, sl(x), &mut vals);
+                let dst = data.val_mut();
+                if dst.len() == self.a.jac_sparsity.row_idx().len() {
+                    dst.iter_mut().for_each(|e| *e = 0.0);
+                    for (k, &q) in perm.iter().enumerate() {
+                        dst[q] += vals[k];
+                    }
+                } else {
+                    scatter(self.a.model.jacobian_pattern(), &vals, data);
+                }
+            }
+        }
+    }
+}
+
+/// Writes model-pattern values into a faer matrix of a different pattern
+/// (entries missing from the destination are dropped, which only happens if
+/// diffsol hands over a matrix that is not ours).
+fn scatter(pat: &kirchhoff_codegen::CscPattern, vals: &[f64], m: &mut faer::sparse::SparseColMat<usize, f64>) {
+    let (sym, dst) = m.parts_mut();
+    let cp = sym.col_ptr();
+    let ri = sym.row_idx();
+    dst.iter_mut().for_each(|e| *e = 0.0);
+    for j in 0..pat.n.min(sym.ncols()) {
+        for k in pat.col_ptr[j]..pat.col_ptr[j + 1] {
+            let i = pat.row_idx[k];
+            if let Some(q) = (cp[j]..cp[j + 1]).find(|&q| ri[q] == i) {
+                dst[q] += vals[k];
+            }
+        }
+    }
+}
+
+impl<S: System> LinearOp for Mass<'_, '_, S> {
+    fn gemv_inplace(&self, x: &V, _t: T, beta: T, y: &mut V) {
+        let (x, y) = (sl(x), sl_mut(y));
+        for ((yi, xi), mi) in y.iter_mut().zip(x).zip(&self.a.mass_diag) {
+            *yi = mi * xi + beta * *yi;
+        }
+    }
+
+    fn sparsity(&self) -> Option<<M as Matrix>::Sparsity> {
+        Some(self.a.mass_sparsity.clone())
+    }
+
+    fn matrix_inplace(&self, _t: T, y: &mut M) {
+        let data = &mut y.inner_mut()[0];
+        let (sym, dst) = data.parts_mut();
+        if dst.len() == self.a.n && sym.row_idx().iter().enumerate().all(|(k, &i)| i == k) {
+            dst.copy_from_slice(&self.a.mass_diag);
+        } else {
+            let cp = sym.col_ptr();
+            let ri = sym.row_idx();
+            for j in 0..sym.ncols() {
+                for q in cp[j]..cp[j + 1] {
+                    dst[q] = if ri[q] == j { self.a.mass_diag[j] } else { 0.0 };
+                }
+            }
+        }
+    }
+}
+
+impl<S: System> NonLinearOp for Root<'_, '_, S> {
+    fn call_inplace(&self, x: &V, t: T, y: &mut V) {
+        self.a.eval_roots(t, sl(x), sl_mut(y));
+    }
+}
+
+impl<S: System> ConstantOp for Init<'_, '_, S> {
+    fn call_inplace(&self, _t: T, y: &mut V) {
+        sl_mut(y).copy_from_slice(&self.a.y0.borrow());
+    }
+}
+
+impl<S: System> Op for Adapter<'_, S> {
+    type T = T;
+    type V = V;
+    type M = M;
+    type C = C;
+    fn context(&self) -> &C {
+        &self.ctx
+    }
+    fn nstates(&self) -> usize {
+        self.n
+    }
+    fn nout(&self) -> usize {
+        self.n
+    }
+    fn nparams(&self) -> usize {
+        0
+    }
+}
+
+impl<'a, 'm, S: System> OdeEquationsRef<'a> for Adapter<'m, S> {
+    type Mass = Mass<'a, 'm, S>;
+    type Rhs = Rhs<'a, 'm, S>;
+    type Root = Root<'a, 'm, S>;
+    type Init = Init<'a, 'm, S>;
+    type Out = UnitCallable<M>;
+    type Reset = UnitCallable<M>;
+}
+
+impl<'m, S: System> OdeEquations for Adapter<'m, S> {
+    fn rhs(&self) -> Rhs<'_, 'm, S> {
+        Rhs { a: self }
+    }
+    fn mass(&self) -> Option<Mass<'_, 'm, S>> {
+        if self.has_mass() {
+            Some(Mass { a: self })
+        } else {
+            None
+        }
+    }
+    fn root(&self) -> Option<Root<'_, 'm, S>> {
+        if self.model.n_roots() > 0 {
+            Some(Root { a: self })
+        } else {
+            None
+        }
+    }
+    fn out(&self) -> Option<UnitCallable<M>> {
+        None
+    }
+    fn init(&self) -> Init<'_, 'm, S> {
+        Init { a: self }
+    }
+    fn set_params(&mut self, _p: &V) {
+        // Parameters live in `self.p` and are set by the simulator directly;
+        // diffsol sees a parameter-free problem.
+    }
+    fn get_params(&self, _p: &mut V) {}
+}
+
+/// Keeps the `Vector` import used (trait methods on `V` above need it).
+#[allow(dead_code)]
+fn _uses_vector(v: &V) -> usize {
+    v.len()
+}

@@ -1,0 +1,768 @@
+//! The event loop: consistent initialisation, stepping, root and time
+//! events, event iteration and integrator restarts.
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::time::Instant;
+
+use diffsol::error::OdeSolverError;
+use diffsol::{
+    BdfState, DiffsolError, FaerSparseLU, OdeBuilder, OdeSolverConfig, OdeSolverMethod, OdeSolverProblem,
+    OdeSolverState, OdeSolverStopReason, RkState, Tableau, Vector, VectorCommon,
+};
+use kirchhoff_codegen::{EventMode, System};
+
+use crate::adapter::{Adapter, M, V};
+use crate::consistent::{worst, Consistency};
+use crate::error::SimError;
+use crate::types::*;
+
+type LS = FaerSparseLU<f64>;
+
+/// Buffers and helpers of one simulator, separate from the diffsol problem so
+/// that a solver can borrow the problem while these are mutated.
+struct Work {
+    cons: Consistency,
+    atol: Vec<f64>,
+    rtol: f64,
+    y: Vec<f64>,
+    dy: Vec<f64>,
+    d_pre: Vec<f64>,
+    d_before: Vec<f64>,
+    y_before: Vec<f64>,
+    outs: Vec<f64>,
+    interp: V,
+    n_states: usize,
+    state_idx: Vec<usize>,
+}
+
+/// A reusable simulator for one model on one thread.
+///
+/// Set-up work (pattern conversion, symbolic factorisation of the algebraic
+/// block, tolerance vectors) happens once in [`Simulator::new`]; each
+/// [`Simulator::run`] only builds a fresh diffsol solver on the stored
+/// problem, so a run's step budget never carries over to the next.
+pub struct Simulator<'m, S: System> {
+    model: &'m S,
+    problem: OdeSolverProblem<Adapter<'m, S>>,
+    work: Work,
+    opts: SimOptions,
+}
+
+/// Outcome of the stepping loop before statistics are attached.
+struct Recorded {
+    t: Vec<f64>,
+    values: Vec<Vec<f64>>,
+    events: usize,
+    steps: usize,
+    rejected: usize,
+    setups: usize,
+}
+
+impl<'m, S: System> Simulator<'m, S> {
+    pub fn new(model: &'m S, opts: &SimOptions) -> Result<Self, SimError> {
+        let n = model.n();
+        let invalid = |message: String| SimError::InvalidInput { message };
+        if model.differential().len() != n || model.nominal().len() != n || model.y_names().len() != n {
+            return Err(invalid("model metadata lengths differ from n".into()));
+        }
+        if model.jacobian_pattern().n != n {
+            return Err(invalid("Jacobian pattern size differs from n".into()));
+        }
+        if !(opts.rtol > 0.0) {
+            return Err(invalid(format!("rtol must be positive, got {}", opts.rtol)));
+        }
+        let atol: Vec<f64> = match &opts.atol {
+            Some(a) if a.len() != n => {
+                return Err(invalid(format!("atol has {} entries, model has {n} unknowns", a.len())))
+            }
+            Some(a) => a.clone(),
+            None => model
+                .nominal()
+                .iter()
+                .map(|&x| opts.atol_scale * if x.is_finite() && x > 0.0 { x } else { 1.0 })
+                .collect(),
+        };
+        if atol.iter().any(|&a| !(a > 0.0) || !a.is_finite()) {
+            return Err(invalid("absolute tolerances must be positive and finite".into()));
+        }
+        let p = model.default_params();
+        if p.len() != model.n_params() {
+            return Err(invalid("default_params length differs from n_params".into()));
+        }
+        let adapter =
+            Adapter::new(model, p, vec![0.0; model.n_discrete()]).map_err(|message| SimError::Setup { message })?;
+        let mut problem = OdeBuilder::<M>::new()
+            .rtol(opts.rtol)
+            .atol(atol.clone())
+            .p(Vec::<f64>::new())
+            .build_from_eqn(adapter)
+            .map_err(|e| SimError::Setup { message: e.to_string() })?;
+        problem.ode_options.max_number_timesteps = opts.max_steps;
+        if let Some(h) = opts.min_step {
+            problem.ode_options.min_timestep = h.max(f64::EPSILON);
+        }
+        let state_idx: Vec<usize> = (0..n).filter(|&i| model.differential()[i]).collect();
+        let work = Work {
+            cons: Consistency::new(model)?,
+            atol,
+            rtol: opts.rtol,
+            y: vec![0.0; n],
+            dy: vec![0.0; n],
+            d_pre: vec![0.0; model.n_discrete()],
+            d_before: vec![0.0; model.n_discrete()],
+            y_before: vec![0.0; n],
+            outs: vec![0.0; model.output_names().len()],
+            interp: V::zeros(n, Default::default()),
+            n_states: state_idx.len(),
+            state_idx,
+        };
+        Ok(Self {
+            model,
+            problem,
+            work,
+            opts: opts.clone(),
+        })
+    }
+
+    pub fn model(&self) -> &'m S {
+        self.model
+    }
+
+    /// Replaces the parameter vector (length `n_params`).
+    pub fn set_params(&mut self, p: &[f64]) {
+        let a = self.problem.eqn_mut();
+        a.p.clear();
+        a.p.extend_from_slice(p);
+    }
+
+    pub fn params(&self) -> &[f64] {
+        &self.problem.eqn().p
+    }
+
+    /// The model's start values at `t0` under the current parameters.
+    pub fn initial_state(&self, t0: f64) -> StartState {
+        let mut y = vec![0.0; self.model.n()];
+        let mut d = vec![0.0; self.model.n_discrete()];
+        self.model.start(self.params(), &mut y, &mut d);
+        StartState {
+            t: t0,
+            y,
+            d,
+            initial: true,
+        }
+    }
+
+    /// Integrates from `start` to `t_end`, recording `out`.
+    pub fn run(&mut self, start: &StartState, t_end: f64, out: &OutputSpec) -> Result<SimResult, SimError> {
+        let wall = Instant::now();
+        let c0 = (
+            self.problem.eqn().counters.rhs.get(),
+            self.problem.eqn().counters.jac.get(),
+            self.work.cons.factorisations,
+        );
+        let r = catch_unwind(AssertUnwindSafe(|| self.run_inner(start, t_end, out)));
+        let rec = match r {
+            Ok(r) => r?,
+            Err(panic) => {
+                let message = panic
+                    .downcast_ref::<String>()
+                    .cloned()
+                    .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                    .unwrap_or_else(|| "panic".into());
+                // The adapter's RefCells may be mid-borrow; a fresh one keeps the simulator usable.
+                self.reset_after_panic();
+                return Err(SimError::Solver {
+                    time: f64::NAN,
+                    message: format!("internal panic: {message}"),
+                });
+            }
+        };
+        let a = self.problem.eqn();
+        let names = match &out.vars {
+            None => self.model.output_names().to_vec(),
+            Some(v) => v.iter().map(|&i| self.model.output_names()[i].clone()).collect(),
+        };
+        let stats = Stats {
+            steps: rec.steps,
+            rejected_steps: rec.rejected,
+            rhs_evals: a.counters.rhs.get() - c0.0,
+            jac_evals: a.counters.jac.get() - c0.1,
+            lu_factorisations: rec.setups + self.work.cons.factorisations - c0.2,
+            events: rec.events,
+            wall: wall.elapsed(),
+        };
+        let final_state = StartState {
+            t: t_end,
+            y: self.work.y.clone(),
+            d: a.d.borrow().clone(),
+            initial: false,
+        };
+        Ok(SimResult {
+            t: rec.t,
+            names,
+            values: rec.values,
+            final_state,
+            stats,
+        })
+    }
+
+    fn reset_after_panic(&mut self) {
+        let a = self.problem.eqn_mut();
+        a.ws = std::cell::RefCell::new(a.model.workspace());
+        a.err = std::cell::RefCell::new(None);
+    }
+
+    fn run_inner(&mut self, start: &StartState, t_end: f64, out: &OutputSpec) -> Result<Recorded, SimError> {
+        let model = self.model;
+        let n = model.n();
+        let invalid = |message: String| SimError::InvalidInput { message };
+        if !start.t.is_finite() || !t_end.is_finite() || t_end < start.t {
+            return Err(invalid(format!(
+                "need finite t0 <= t_end, got t0 = {}, t_end = {t_end}",
+                start.t
+            )));
+        }
+        if start.d.len() != model.n_discrete() {
+            return Err(invalid(format!(
+                "start d has {} entries, model has {}",
+                start.d.len(),
+                model.n_discrete()
+            )));
+        }
+        if self.params().len() != model.n_params() {
+            return Err(invalid(format!(
+                "parameter vector has {} entries, model has {}",
+                self.params().len(),
+                model.n_params()
+            )));
+        }
+        if let Some(v) = &out.vars {
+            if let Some(&bad) = v.iter().find(|&&i| i >= model.output_names().len()) {
+                return Err(invalid(format!(
+                    "output index {bad} out of range ({} outputs)",
+                    model.output_names().len()
+                )));
+            }
+        }
+        let w = &mut self.work;
+        if start.y.len() == n {
+            w.y.copy_from_slice(&start.y);
+        } else if start.y.len() == w.n_states {
+            // Algebraic guesses from the model's start values.
+            let mut dd = vec![0.0; model.n_discrete()];
+            model.start(&self.problem.eqn().p, &mut w.y, &mut dd);
+            for (k, &i) in w.state_idx.iter().enumerate() {
+                w.y[i] = start.y[k];
+            }
+        } else {
+            return Err(invalid(format!(
+                "start y has {} entries; expected {n} (all) or {} (states)",
+                start.y.len(),
+                w.n_states
+            )));
+        }
+        if let Some(i) = w.y.iter().position(|v| !v.is_finite()) {
+            return Err(invalid(format!(
+                "start value of `{}` is not finite",
+                model.y_names()[i]
+            )));
+        }
+        let problem = &self.problem;
+        let a = problem.eqn();
+        a.d.borrow_mut().copy_from_slice(&start.d);
+        a.take_error();
+
+        let mut t = start.t;
+        let mode = if start.initial {
+            EventMode::Initial
+        } else {
+            EventMode::Event
+        };
+        let mut rec = Recorded {
+            t: vec![],
+            values: vec![],
+            events: 0,
+            steps: 0,
+            rejected: 0,
+            setups: 0,
+        };
+        event_iteration(a, w, &self.opts, mode, t)?;
+        let mut sched = Schedule::new(&out.times, t, t_end)?;
+
+        if t_end == t {
+            sched.emit_at(a, w, out, t, &mut rec)?;
+            return Ok(rec);
+        }
+        w.cons.derivatives(a, t, &w.y, &mut w.dy)?;
+        a.y0.borrow_mut().copy_from_slice(&w.y);
+        sched.emit_start(a, w, out, t, &mut rec)?;
+
+        match self.opts.method {
+            Method::Bdf => {
+                let mut state: BdfState<V> =
+                    BdfState::new_without_initialise(problem).map_err(|e| map_err(e, a, w, t, 0.0))?;
+                init_state(&mut state, problem, w, t, self.opts.h0);
+                let solver = problem.bdf_solver::<LS>(state).map_err(|e| map_err(e, a, w, t, 0.0))?;
+                drive(solver, problem, w, &self.opts, out, &mut sched, &mut t, t_end, &mut rec)?;
+            }
+            Method::Esdirk34 => {
+                let mut state: RkState<V> =
+                    RkState::new_without_initialise(problem).map_err(|e| map_err(e, a, w, t, 0.0))?;
+                init_state(&mut state, problem, w, t, self.opts.h0);
+                let solver = problem
+                    .sdirk_solver::<LS, _>(state, Tableau::esdirk34())
+                    .map_err(|e| map_err(e, a, w, t, 0.0))?;
+                drive(solver, problem, w, &self.opts, out, &mut sched, &mut t, t_end, &mut rec)?;
+            }
+        }
+        Ok(rec)
+    }
+}
+
+/// One-shot simulation from the model's start values.
+pub fn simulate<S: System>(
+    model: &S,
+    p: &[f64],
+    t0: f64,
+    t_end: f64,
+    opts: &SimOptions,
+    out: &OutputSpec,
+) -> Result<SimResult, SimError> {
+    let mut sim = Simulator::new(model, opts)?;
+    if p.len() != model.n_params() {
+        return Err(SimError::InvalidInput {
+            message: format!(
+                "parameter vector has {} entries, model has {}",
+                p.len(),
+                model.n_params()
+            ),
+        });
+    }
+    sim.set_params(p);
+    let start = sim.initial_state(t0);
+    sim.run(&start, t_end, out)
+}
+
+fn init_state<St: OdeSolverState<V>, S: System>(
+    state: &mut St,
+    problem: &OdeSolverProblem<Adapter<'_, S>>,
+    w: &Work,
+    t: f64,
+    h0: Option<f64>,
+) {
+    let mut s = state.as_mut();
+    s.y.inner_mut().col_as_slice_mut(0).copy_from_slice(&w.y);
+    s.dy.inner_mut().col_as_slice_mut(0).copy_from_slice(&w.dy);
+    *s.t = t;
+    match h0 {
+        Some(h) => *s.h = h,
+        None => s.set_step_size(1.0, &problem.atol, problem.rtol, &problem.eqn, 1),
+    }
+}
+
+/// Runs event iteration at `(t, w.y)` with `d` in the adapter: makes the
+/// algebraics consistent, calls `update_discrete` until nothing changes.
+/// Returns whether anything changed.
+fn event_iteration<S: System>(
+    a: &Adapter<'_, S>,
+    w: &mut Work,
+    opts: &SimOptions,
+    mode: EventMode,
+    t: f64,
+) -> Result<bool, SimError> {
+    w.d_pre.copy_from_slice(&a.d.borrow());
+    w.cons.make_consistent(a, t, &mut w.y, &w.atol, w.rtol)?;
+    let mut any = false;
+    for _ in 0..opts.max_event_iterations {
+        w.d_before.copy_from_slice(&a.d.borrow());
+        w.y_before.copy_from_slice(&w.y);
+        let changed = {
+            let mut d = a.d.borrow_mut();
+            a.model
+                .update_discrete(mode, t, &mut w.y, &w.d_pre, &mut d, &a.p, &mut a.ws.borrow_mut())?
+        };
+        if !changed {
+            return Ok(any);
+        }
+        any = true;
+        w.cons.make_consistent(a, t, &mut w.y, &w.atol, w.rtol)?;
+    }
+    let d = a.d.borrow();
+    let mut changing: Vec<String> = (0..d.len())
+        .filter(|&i| d[i] != w.d_before[i])
+        .map(|i| format!("d[{i}]"))
+        .collect();
+    changing.extend(
+        (0..w.y.len())
+            .filter(|&i| a.model.differential()[i] && w.y[i] != w.y_before[i])
+            .map(|i| a.model.y_names()[i].clone()),
+    );
+    Err(SimError::Chattering {
+        time: t,
+        iterations: opts.max_event_iterations,
+        changing,
+    })
+}
+
+/// Output times still to be written.
+struct Schedule {
+    times: Vec<f64>,
+    next: usize,
+    steps: bool,
+    t_end: f64,
+}
+
+impl Schedule {
+    fn new(spec: &OutputTimes, t0: f64, t_end: f64) -> Result<Self, SimError> {
+        let tol = 1e-12 * (t_end.abs().max(t0.abs()).max(1.0));
+        let mut times = Vec::new();
+        let mut steps = false;
+        match spec {
+            OutputTimes::Interval(dt) => {
+                if !(*dt > 0.0) || !dt.is_finite() {
+                    return Err(SimError::InvalidInput {
+                        message: format!("output interval must be positive, got {dt}"),
+                    });
+                }
+                let k_max = ((t_end - t0) / dt + 1e-9).floor() as usize;
+                if k_max > 10_000_000 {
+                    return Err(SimError::InvalidInput {
+                        message: format!("output interval {dt} gives more than 10^7 rows"),
+                    });
+                }
+                times.extend((0..=k_max).map(|k| t0 + k as f64 * dt));
+                if *times.last().unwrap() < t_end - tol {
+                    times.push(t_end);
+                } else {
+                    *times.last_mut().unwrap() = times.last().unwrap().min(t_end);
+                }
+            }
+            OutputTimes::At(v) => {
+                if v.windows(2).any(|w| w[1] < w[0]) || v.iter().any(|x| !x.is_finite()) {
+                    return Err(SimError::InvalidInput {
+                        message: "output times must be finite and ascending".into(),
+                    });
+                }
+                times.extend(
+                    v.iter()
+                        .copied()
+                        .filter(|&x| x >= t0 - tol && x <= t_end + tol)
+                        .map(|x| x.clamp(t0, t_end)),
+                );
+            }
+            OutputTimes::Steps => steps = true,
+            OutputTimes::FinalOnly => times.push(t_end),
+        }
+        Ok(Self {
+            times,
+            next: 0,
+            steps,
+            t_end,
+        })
+    }
+
+    fn emit_start<S: System>(
+        &mut self,
+        a: &Adapter<'_, S>,
+        w: &mut Work,
+        out: &OutputSpec,
+        t: f64,
+        rec: &mut Recorded,
+    ) -> Result<(), SimError> {
+        if self.steps {
+            push_row(a, w, out, t, None, rec)?;
+        }
+        self.emit_at(a, w, out, t, rec)
+    }
+
+    /// Writes every pending time equal to `t` from the current `w.y`.
+    fn emit_at<S: System>(
+        &mut self,
+        a: &Adapter<'_, S>,
+        w: &mut Work,
+        out: &OutputSpec,
+        t: f64,
+        rec: &mut Recorded,
+    ) -> Result<(), SimError> {
+        while self.next < self.times.len() && self.times[self.next] <= t {
+            push_row(a, w, out, self.times[self.next], None, rec)?;
+            self.next += 1;
+        }
+        if self.steps && t == self.t_end && rec.t.last() != Some(&t) {
+            push_row(a, w, out, t, None, rec)?;
+        }
+        Ok(())
+    }
+}
+
+/// Records the outputs at `t` from `w.y` (or from `y` if given).
+fn push_row<S: System>(
+    a: &Adapter<'_, S>,
+    w: &mut Work,
+    out: &OutputSpec,
+    t: f64,
+    y: Option<&[f64]>,
+    rec: &mut Recorded,
+) -> Result<(), SimError> {
+    let d = a.d.borrow();
+    let y = y.unwrap_or(&w.y);
+    a.model.outputs(t, y, &d, &a.p, &mut a.ws.borrow_mut(), &mut w.outs)?;
+    let row = match &out.vars {
+        None => w.outs.clone(),
+        Some(v) => v.iter().map(|&i| w.outs[i]).collect(),
+    };
+    rec.t.push(t);
+    rec.values.push(row);
+    Ok(())
+}
+
+/// Writes interpolated rows for pending times `< t_hi` (or `<= t_hi` if `inclusive`).
+fn emit_interpolated<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
+    solver: &Sol,
+    a: &Adapter<'_, S>,
+    w: &mut Work,
+    out: &OutputSpec,
+    sched: &mut Schedule,
+    t_hi: f64,
+    inclusive: bool,
+    rec: &mut Recorded,
+) -> Result<(), SimError> {
+    while sched.next < sched.times.len() {
+        let tk = sched.times[sched.next];
+        if tk > t_hi || (!inclusive && tk == t_hi) {
+            break;
+        }
+        let mut v = std::mem::replace(&mut w.interp, V::zeros(0, Default::default()));
+        let r = solver.interpolate_inplace(tk, &mut v);
+        let res = match r {
+            Ok(()) => push_row(a, w, out, tk, Some(v.inner().col_as_slice(0)), rec),
+            Err(e) => Err(SimError::Solver {
+                time: tk,
+                message: format!("interpolation failed: {e}"),
+            }),
+        };
+        w.interp = v;
+        res?;
+        sched.next += 1;
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
+    mut solver: Sol,
+    problem: &'a OdeSolverProblem<Adapter<'m, S>>,
+    w: &mut Work,
+    opts: &SimOptions,
+    out: &OutputSpec,
+    sched: &mut Schedule,
+    t: &mut f64,
+    t_end: f64,
+    rec: &mut Recorded,
+) -> Result<(), SimError> {
+    let a = problem.eqn();
+    let model = a.model;
+    *solver.config_mut().as_base_mut().maximum_number_timesteps = opts.max_steps;
+    let mut stop = next_stop(a, *t, t_end);
+    set_stop(&mut solver, stop, a, w)?;
+    loop {
+        let h_before = solver.state().h.abs();
+        let reason = match solver.step() {
+            Ok(r) => r,
+            Err(e) => {
+                let st = solver.state();
+                let (tt, h) = (st.t, st.h);
+                w.y.copy_from_slice(st.y.inner().col_as_slice(0));
+                fill_stats(&solver, rec);
+                return Err(map_err(e, a, w, tt, h));
+            }
+        };
+        // A successful step may still have met (and recovered from) an
+        // evaluation error in a rejected trial; that is not a failure.
+        a.take_error();
+        let tn = solver.state().t;
+        match reason {
+            OdeSolverStopReason::InternalTimestep => {
+                emit_interpolated(&solver, a, w, out, sched, tn, true, rec)?;
+                if sched.steps {
+                    let y = solver.state().y.inner().col_as_slice(0).to_vec();
+                    push_row(a, w, out, tn, Some(&y), rec)?;
+                }
+            }
+            OdeSolverStopReason::TstopReached => {
+                emit_interpolated(&solver, a, w, out, sched, tn, false, rec)?;
+                w.y.copy_from_slice(solver.state().y.inner().col_as_slice(0));
+                *t = tn;
+                if tn >= t_end {
+                    sched.emit_at(a, w, out, tn, rec)?;
+                    break;
+                }
+                // A time event.
+                if sched.steps {
+                    push_row(a, w, out, tn, None, rec)?;
+                }
+                rec.events += 1;
+                let changed = event_iteration(a, w, opts, EventMode::Event, tn)?;
+                sched.emit_at(a, w, out, tn, rec)?;
+                if sched.steps {
+                    push_row(a, w, out, tn, None, rec)?;
+                }
+                restart(&mut solver, problem, w, tn, h_before, opts, changed)?;
+                stop = next_stop(a, tn, t_end);
+                set_stop(&mut solver, stop, a, w)?;
+            }
+            OdeSolverStopReason::RootFound(tr, _idx) => {
+                emit_interpolated(&solver, a, w, out, sched, tr, false, rec)?;
+                solver.state_mut_back(tr).map_err(|e| map_err(e, a, w, tr, h_before))?;
+                w.y.copy_from_slice(solver.state().y.inner().col_as_slice(0));
+                *t = tr;
+                if sched.steps {
+                    push_row(a, w, out, tr, None, rec)?;
+                }
+                rec.events += 1;
+                let changed = event_iteration(a, w, opts, EventMode::Event, tr)?;
+                sched.emit_at(a, w, out, tr, rec)?;
+                if sched.steps {
+                    push_row(a, w, out, tr, None, rec)?;
+                }
+                if tr >= t_end {
+                    break;
+                }
+                restart(&mut solver, problem, w, tr, h_before, opts, changed)?;
+                // Discrete changes can move the next time event.
+                let new_stop = next_stop(a, tr, t_end);
+                if new_stop != stop || changed {
+                    stop = new_stop;
+                    set_stop(&mut solver, stop, a, w)?;
+                }
+            }
+        }
+        let _ = model;
+    }
+    fill_stats(&solver, rec);
+    Ok(())
+}
+
+fn fill_stats<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(solver: &Sol, rec: &mut Recorded) {
+    let s = solver.get_statistics();
+    rec.steps = s.number_of_steps;
+    rec.rejected = s.number_of_error_test_failures + s.number_of_nonlinear_solver_fails;
+    rec.setups = s.number_of_linear_solver_setups;
+}
+
+/// Earliest of the next time event and `t_end`.
+fn next_stop<S: System>(a: &Adapter<'_, S>, t: f64, t_end: f64) -> f64 {
+    let d = a.d.borrow();
+    match a.model.next_time_event(t, &d, &a.p) {
+        Some(te) if te > t && te < t_end => te,
+        _ => t_end,
+    }
+}
+
+fn set_stop<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
+    solver: &mut Sol,
+    stop: f64,
+    a: &Adapter<'_, S>,
+    w: &Work,
+) -> Result<(), SimError> {
+    let t = solver.state().t;
+    if stop <= t {
+        return Ok(());
+    }
+    solver.set_stop_time(stop).map_err(|e| map_err(e, a, w, t, 0.0))
+}
+
+/// Restarts the integrator at `t` from `w.y` after an event.
+#[allow(clippy::too_many_arguments)]
+fn restart<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
+    solver: &mut Sol,
+    problem: &'a OdeSolverProblem<Adapter<'m, S>>,
+    w: &mut Work,
+    t: f64,
+    h_before: f64,
+    opts: &SimOptions,
+    changed: bool,
+) -> Result<(), SimError> {
+    let a = problem.eqn();
+    if !changed {
+        // Nothing changed: keep the interpolated state; diffsol restarts at
+        // order 1 from it after `state_mut_back`, the step size stays.
+        return Ok(());
+    }
+    w.cons.derivatives(a, t, &w.y, &mut w.dy)?;
+    let mut s = solver.state_mut();
+    s.y.inner_mut().col_as_slice_mut(0).copy_from_slice(&w.y);
+    s.dy.inner_mut().col_as_slice_mut(0).copy_from_slice(&w.dy);
+    *s.t = t;
+    match opts.h0 {
+        Some(h) => *s.h = h,
+        None => {
+            s.set_step_size(1.0, &problem.atol, problem.rtol, &problem.eqn, 1);
+            if h_before > 0.0 && *s.h > h_before {
+                *s.h = h_before;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Maps a diffsol error to a [`SimError`], preferring a parked model
+/// evaluation error (the root cause of most step failures).
+fn map_err<S: System>(e: DiffsolError, a: &Adapter<'_, S>, w: &Work, time: f64, step: f64) -> SimError {
+    if let Some(ev) = a.take_error() {
+        return SimError::Eval(ev);
+    }
+    match e {
+        DiffsolError::OdeSolverError(OdeSolverError::TooManyTimesteps { time, num_steps }) => {
+            SimError::TooManySteps { time, steps: num_steps }
+        }
+        DiffsolError::OdeSolverError(OdeSolverError::StepSizeTooSmall { time }) => {
+            SimError::StepSizeTooSmall { time, step }
+        }
+        DiffsolError::OdeSolverError(OdeSolverError::TooManyNonlinearSolverFailures { time, .. })
+        | DiffsolError::OdeSolverError(OdeSolverError::TooManyErrorTestFailures { time, .. }) => {
+            SimError::NewtonFailure {
+                time,
+                step,
+                worst: worst_contributions(a, w, time, step),
+            }
+        }
+        DiffsolError::NonLinearSolverError(_) => SimError::NewtonFailure {
+            time,
+            step,
+            worst: worst_contributions(a, w, time, step),
+        },
+        other => SimError::Solver {
+            time,
+            message: other.to_string(),
+        },
+    }
+}
+
+/// Variables ranked by weighted contribution at the last accepted state:
+/// algebraic residual / atol, and for states the change over one step
+/// relative to the error weight.
+fn worst_contributions<S: System>(a: &Adapter<'_, S>, w: &Work, t: f64, h: f64) -> Vec<(String, f64)> {
+    let n = w.y.len();
+    let mut f = vec![0.0; n];
+    a.eval_rhs(t, &w.y, &mut f);
+    a.take_error();
+    let diff = a.model.differential();
+    for i in 0..n {
+        let wt = w.atol[i] + w.rtol * w.y[i].abs();
+        f[i] = if diff[i] {
+            f[i] * h.max(f64::EPSILON) / wt
+        } else {
+            f[i] / w.atol[i]
+        };
+    }
+    let idx: Vec<usize> = (0..n).collect();
+    worst(a.model.y_names(), &idx, &f, 5)
+}
+
+impl<'m, S: System> Simulator<'m, S> {
+    /// Absolute tolerances in use (per unknown).
+    pub fn atol(&self) -> &[f64] {
+        &self.work.atol
+    }
+}

@@ -1,0 +1,745 @@
+//! Hand-written [`System`]s for tests and benchmarks, so that the engine can
+//! be checked without the compiler (and the compiled path compared with
+//! them later).
+//!
+//! A model implements [`HandModel`]; [`Hand`] turns it into a `System`. The
+//! Jacobian is written entry by entry through [`JacWriter`] in the same order
+//! on every call: the first call (at the start values) records the pattern,
+//! later calls store values by that order in O(1).
+
+use kirchhoff_codegen::{CscPattern, EvalError, EventMode, System};
+
+/// Receives Jacobian entries `(row, col, value)`.
+pub struct JacWriter<'a> {
+    mode: WriterMode<'a>,
+    k: usize,
+}
+
+enum WriterMode<'a> {
+    Record(&'a mut Vec<(usize, usize)>),
+    Values { perm: &'a [usize], vals: &'a mut [f64] },
+}
+
+impl JacWriter<'_> {
+    #[inline]
+    pub fn set(&mut self, i: usize, j: usize, v: f64) {
+        match &mut self.mode {
+            WriterMode::Record(list) => list.push((i, j)),
+            WriterMode::Values { perm, vals } => vals[perm[self.k]] += v,
+        }
+        self.k += 1;
+    }
+}
+
+/// The equations of a hand-written model.
+pub trait HandModel: Send + Sync {
+    fn names(&self) -> Vec<String>;
+    fn differential(&self) -> Vec<bool>;
+    fn nominal(&self) -> Vec<f64> {
+        vec![1.0; self.names().len()]
+    }
+    fn params(&self) -> Vec<f64>;
+    fn n_discrete(&self) -> usize {
+        0
+    }
+    fn n_roots(&self) -> usize {
+        0
+    }
+    fn start(&self, p: &[f64], y: &mut [f64], d: &mut [f64]);
+    fn rhs(&self, t: f64, y: &[f64], d: &[f64], p: &[f64], out: &mut [f64]) -> Result<(), EvalError>;
+    /// Must emit the same `(row, col)` sequence on every call.
+    fn jac(&self, t: f64, y: &[f64], d: &[f64], p: &[f64], w: &mut JacWriter);
+    fn roots(&self, _t: f64, _y: &[f64], _d: &[f64], _p: &[f64], _out: &mut [f64]) {}
+    fn next_time_event(&self, _t: f64, _d: &[f64], _p: &[f64]) -> Option<f64> {
+        None
+    }
+    fn update_discrete(
+        &self,
+        _mode: EventMode,
+        _t: f64,
+        _y: &mut [f64],
+        _d_pre: &[f64],
+        _d: &mut [f64],
+        _p: &[f64],
+    ) -> bool {
+        false
+    }
+    /// Extra outputs after the `y` entries (names, then values).
+    fn extra_output_names(&self) -> Vec<String> {
+        vec![]
+    }
+    fn extra_outputs(&self, _t: f64, _y: &[f64], _d: &[f64], _p: &[f64], _out: &mut [f64]) {}
+}
+
+/// A [`HandModel`] as a [`System`].
+pub struct Hand<H: HandModel> {
+    pub model: H,
+    names: Vec<String>,
+    differential: Vec<bool>,
+    nominal: Vec<f64>,
+    pattern: CscPattern,
+    /// Call order of Jacobian entries to their CSC position.
+    perm: Vec<usize>,
+    out_names: Vec<String>,
+    n_params: usize,
+}
+
+impl<H: HandModel> Hand<H> {
+    pub fn new(model: H) -> Self {
+        let names = model.names();
+        let n = names.len();
+        let p = model.params();
+        let mut y = vec![0.0; n];
+        let mut d = vec![0.0; model.n_discrete()];
+        model.start(&p, &mut y, &mut d);
+        let mut list = Vec::new();
+        model.jac(
+            0.0,
+            &y,
+            &d,
+            &p,
+            &mut JacWriter {
+                mode: WriterMode::Record(&mut list),
+                k: 0,
+            },
+        );
+        let mut uniq: Vec<(usize, usize)> = list.iter().map(|&(i, j)| (j, i)).collect();
+        uniq.sort();
+        uniq.dedup();
+        let mut col_ptr = vec![0; n + 1];
+        for &(j, _) in &uniq {
+            col_ptr[j + 1] += 1;
+        }
+        for j in 0..n {
+            col_ptr[j + 1] += col_ptr[j];
+        }
+        let row_idx: Vec<usize> = uniq.iter().map(|&(_, i)| i).collect();
+        let perm = list
+            .iter()
+            .map(|&(i, j)| uniq.binary_search(&(j, i)).expect("recorded"))
+            .collect();
+        let mut out_names = names.clone();
+        out_names.extend(model.extra_output_names());
+        Self {
+            differential: model.differential(),
+            nominal: model.nominal(),
+            names,
+            pattern: CscPattern { n, col_ptr, row_idx },
+            perm,
+            out_names,
+            n_params: p.len(),
+            model,
+        }
+    }
+}
+
+impl<H: HandModel> System for Hand<H> {
+    type Workspace = ();
+    fn workspace(&self) {}
+    fn n(&self) -> usize {
+        self.names.len()
+    }
+    fn n_discrete(&self) -> usize {
+        self.model.n_discrete()
+    }
+    fn n_params(&self) -> usize {
+        self.n_params
+    }
+    fn n_roots(&self) -> usize {
+        self.model.n_roots()
+    }
+    fn differential(&self) -> &[bool] {
+        &self.differential
+    }
+    fn y_names(&self) -> &[String] {
+        &self.names
+    }
+    fn nominal(&self) -> &[f64] {
+        &self.nominal
+    }
+    fn default_params(&self) -> Vec<f64> {
+        self.model.params()
+    }
+    fn start(&self, p: &[f64], y: &mut [f64], d: &mut [f64]) {
+        self.model.start(p, y, d)
+    }
+    fn rhs(&self, t: f64, y: &[f64], d: &[f64], p: &[f64], _ws: &mut (), out: &mut [f64]) -> Result<(), EvalError> {
+        self.model.rhs(t, y, d, p, out)
+    }
+    fn jacobian_pattern(&self) -> &CscPattern {
+        &self.pattern
+    }
+    fn jacobian(
+        &self,
+        t: f64,
+        y: &[f64],
+        d: &[f64],
+        p: &[f64],
+        _ws: &mut (),
+        values: &mut [f64],
+    ) -> Result<(), EvalError> {
+        values.iter_mut().for_each(|v| *v = 0.0);
+        self.model.jac(
+            t,
+            y,
+            d,
+            p,
+            &mut JacWriter {
+                mode: WriterMode::Values {
+                    perm: &self.perm,
+                    vals: values,
+                },
+                k: 0,
+            },
+        );
+        Ok(())
+    }
+    fn roots(&self, t: f64, y: &[f64], d: &[f64], p: &[f64], _ws: &mut (), out: &mut [f64]) -> Result<(), EvalError> {
+        self.model.roots(t, y, d, p, out);
+        Ok(())
+    }
+    fn next_time_event(&self, t: f64, d: &[f64], p: &[f64]) -> Option<f64> {
+        self.model.next_time_event(t, d, p)
+    }
+    fn update_discrete(
+        &self,
+        mode: EventMode,
+        t: f64,
+        y: &mut [f64],
+        d_pre: &[f64],
+        d: &mut [f64],
+        p: &[f64],
+        _ws: &mut (),
+    ) -> Result<bool, EvalError> {
+        Ok(self.model.update_discrete(mode, t, y, d_pre, d, p))
+    }
+    fn output_names(&self) -> &[String] {
+        &self.out_names
+    }
+    fn outputs(&self, t: f64, y: &[f64], d: &[f64], p: &[f64], _ws: &mut (), out: &mut [f64]) -> Result<(), EvalError> {
+        let n = y.len();
+        out[..n].copy_from_slice(y);
+        self.model.extra_outputs(t, y, d, p, &mut out[n..]);
+        Ok(())
+    }
+}
+
+fn names(prefix: &str, n: usize) -> Vec<String> {
+    (1..=n).map(|i| format!("{prefix}{i}")).collect()
+}
+
+/// ROBER as an index-1 DAE: `y1' = -k1 y1 + k3 y2 y3`,
+/// `y2' = k1 y1 - k3 y2 y3 - k2 y2²`, `0 = y1 + y2 + y3 - 1`.
+pub struct Robertson;
+
+impl HandModel for Robertson {
+    fn names(&self) -> Vec<String> {
+        names("y", 3)
+    }
+    fn differential(&self) -> Vec<bool> {
+        vec![true, true, false]
+    }
+    fn params(&self) -> Vec<f64> {
+        vec![0.04, 3e7, 1e4]
+    }
+    fn start(&self, _p: &[f64], y: &mut [f64], _d: &mut [f64]) {
+        y.copy_from_slice(&[1.0, 0.0, 0.0]);
+    }
+    fn rhs(&self, _t: f64, y: &[f64], _d: &[f64], p: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
+        let (k1, k2, k3) = (p[0], p[1], p[2]);
+        out[0] = -k1 * y[0] + k3 * y[1] * y[2];
+        out[1] = k1 * y[0] - k3 * y[1] * y[2] - k2 * y[1] * y[1];
+        out[2] = y[0] + y[1] + y[2] - 1.0;
+        Ok(())
+    }
+    fn jac(&self, _t: f64, y: &[f64], _d: &[f64], p: &[f64], w: &mut JacWriter) {
+        let (k1, k2, k3) = (p[0], p[1], p[2]);
+        w.set(0, 0, -k1);
+        w.set(0, 1, k3 * y[2]);
+        w.set(0, 2, k3 * y[1]);
+        w.set(1, 0, k1);
+        w.set(1, 1, -k3 * y[2] - 2.0 * k2 * y[1]);
+        w.set(1, 2, -k3 * y[1]);
+        w.set(2, 0, 1.0);
+        w.set(2, 1, 1.0);
+        w.set(2, 2, 1.0);
+    }
+}
+
+/// Reference solution of ROBER at t = 1e11 (Bari test set).
+pub const ROBERTSON_REF: [f64; 3] = [0.2083340149701255e-7, 0.8333360770334713e-13, 0.9999999791665050];
+
+/// Chemical Akzo Nobel problem (Bari test set, CHEMAKZO), index-1 DAE of 6
+/// unknowns; parameters `k1 k2 k3 k4 kbig kla ks po2 hen`.
+pub struct ChemAkzo;
+
+/// Reference solution of CHEMAKZO at t = 180.
+pub const CHEMAKZO_REF: [f64; 6] = [
+    0.1150794920661702,
+    0.1203831471567715e-2,
+    0.1611562887407974,
+    0.3656156421249283e-3,
+    0.1708010885264404e-1,
+    0.4873531310307455e-2,
+];
+
+impl ChemAkzo {
+    /// Reaction rates `r1..r5` and the oxygen inflow.
+    pub fn rates(y: &[f64], p: &[f64]) -> ([f64; 5], f64) {
+        let (k1, k2, k3, k4, kbig, kla, po2, hen) = (p[0], p[1], p[2], p[3], p[4], p[5], p[7], p[8]);
+        let s2 = y[1].sqrt();
+        let r = [
+            k1 * y[0].powi(4) * s2,
+            k2 * y[2] * y[3],
+            k2 / kbig * y[0] * y[4],
+            k3 * y[0] * y[3] * y[3],
+            k4 * y[5] * y[5] * s2,
+        ];
+        (r, kla * (po2 / hen - y[1]))
+    }
+}
+
+/// Stoichiometry of the five differential rows over the five rates.
+const AKZO_S: [[f64; 5]; 5] = [
+    [-2.0, 1.0, -1.0, -1.0, 0.0],
+    [-0.5, 0.0, 0.0, -1.0, -0.5],
+    [1.0, -1.0, 1.0, 0.0, 0.0],
+    [0.0, -1.0, 1.0, -2.0, 0.0],
+    [0.0, 1.0, -1.0, 0.0, 1.0],
+];
+
+impl HandModel for ChemAkzo {
+    fn names(&self) -> Vec<String> {
+        names("y", 6)
+    }
+    fn differential(&self) -> Vec<bool> {
+        vec![true, true, true, true, true, false]
+    }
+    fn params(&self) -> Vec<f64> {
+        vec![18.7, 0.58, 0.09, 0.42, 34.4, 3.3, 115.83, 0.9, 737.0]
+    }
+    fn start(&self, p: &[f64], y: &mut [f64], _d: &mut [f64]) {
+        let ks = p[6];
+        y.copy_from_slice(&[0.444, 0.00123, 0.0, 0.007, 0.0, ks * 0.444 * 0.007]);
+    }
+    fn rhs(&self, t: f64, y: &[f64], _d: &[f64], p: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
+        if y[1] < 0.0 {
+            return Err(EvalError::External {
+                function: "sqrt".into(),
+                message: "y2 < 0".into(),
+                time: t,
+            });
+        }
+        let (r, fin) = Self::rates(y, p);
+        for i in 0..5 {
+            out[i] = (0..5).map(|k| AKZO_S[i][k] * r[k]).sum::<f64>();
+        }
+        out[1] += fin;
+        out[5] = p[6] * y[0] * y[3] - y[5];
+        Ok(())
+    }
+    fn jac(&self, _t: f64, y: &[f64], _d: &[f64], p: &[f64], w: &mut JacWriter) {
+        let (kla, ks) = (p[5], p[6]);
+        let dr = Self::rate_jac(y, p);
+        for i in 0..5 {
+            for j in 0..6 {
+                let mut v: f64 = (0..5).map(|k| AKZO_S[i][k] * dr[k][j]).sum();
+                if i == 1 && j == 1 {
+                    v -= kla;
+                }
+                w.set(i, j, v);
+            }
+        }
+        w.set(5, 0, ks * y[3]);
+        w.set(5, 3, ks * y[0]);
+        w.set(5, 5, -1.0);
+    }
+}
+
+impl ChemAkzo {
+    /// `dr[k][j]`: derivative of rate `k` with respect to `y_j`.
+    pub fn rate_jac(y: &[f64], p: &[f64]) -> [[f64; 6]; 5] {
+        let (k1, k2, k3, k4, kbig) = (p[0], p[1], p[2], p[3], p[4]);
+        let s2 = y[1].max(0.0).sqrt();
+        let inv = if s2 > 0.0 { 0.5 / s2 } else { 0.0 };
+        let mut dr = [[0.0; 6]; 5];
+        dr[0][0] = 4.0 * k1 * y[0].powi(3) * s2;
+        dr[0][1] = k1 * y[0].powi(4) * inv;
+        dr[1][2] = k2 * y[3];
+        dr[1][3] = k2 * y[2];
+        dr[2][0] = k2 / kbig * y[4];
+        dr[2][4] = k2 / kbig * y[0];
+        dr[3][0] = k3 * y[3] * y[3];
+        dr[3][3] = 2.0 * k3 * y[0] * y[3];
+        dr[4][5] = 2.0 * k4 * y[5] * s2;
+        dr[4][1] = k4 * y[5] * y[5] * inv;
+        dr
+    }
+}
+
+/// Van der Pol oscillator `y1' = y2`, `y2' = mu (1 - y1²) y2 - y1`
+/// (period about `(3 - 2 ln 2) mu`).
+pub struct VanDerPol;
+
+impl HandModel for VanDerPol {
+    fn names(&self) -> Vec<String> {
+        names("y", 2)
+    }
+    fn differential(&self) -> Vec<bool> {
+        vec![true, true]
+    }
+    fn params(&self) -> Vec<f64> {
+        vec![1000.0]
+    }
+    fn start(&self, _p: &[f64], y: &mut [f64], _d: &mut [f64]) {
+        y.copy_from_slice(&[2.0, 0.0]);
+    }
+    fn rhs(&self, _t: f64, y: &[f64], _d: &[f64], p: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
+        out[0] = y[1];
+        out[1] = p[0] * (1.0 - y[0] * y[0]) * y[1] - y[0];
+        Ok(())
+    }
+    fn jac(&self, _t: f64, y: &[f64], _d: &[f64], p: &[f64], w: &mut JacWriter) {
+        w.set(0, 1, 1.0);
+        w.set(1, 0, -2.0 * p[0] * y[0] * y[1] - 1.0);
+        w.set(1, 1, p[0] * (1.0 - y[0] * y[0]));
+    }
+}
+
+/// A chain of `nodes` heat capacitors `C T_i' = P [i = 0] + Q_{i-1} - Q_i`
+/// with algebraic flows `0 = G (T_i - T_{i+1}) - Q_i` and a last flow to
+/// ambient `0 = G_amb (T_last - T_amb) - Q_last`. Unknowns interleaved
+/// `T1, Q1, T2, Q2, ...`; parameters `C G G_amb T_amb P`.
+pub struct HeatChain {
+    pub nodes: usize,
+    /// Start temperature of node `i`.
+    pub t_start: Vec<f64>,
+    pub params: [f64; 5],
+}
+
+impl HeatChain {
+    pub fn new(nodes: usize, t_start: Vec<f64>, params: [f64; 5]) -> Self {
+        Self { nodes, t_start, params }
+    }
+}
+
+impl HandModel for HeatChain {
+    fn names(&self) -> Vec<String> {
+        (1..=self.nodes)
+            .flat_map(|i| [format!("T{i}"), format!("Q{i}")])
+            .collect()
+    }
+    fn differential(&self) -> Vec<bool> {
+        (0..2 * self.nodes).map(|k| k % 2 == 0).collect()
+    }
+    fn nominal(&self) -> Vec<f64> {
+        (0..2 * self.nodes)
+            .map(|k| if k % 2 == 0 { 300.0 } else { 100.0 })
+            .collect()
+    }
+    fn params(&self) -> Vec<f64> {
+        self.params.to_vec()
+    }
+    fn start(&self, _p: &[f64], y: &mut [f64], _d: &mut [f64]) {
+        for i in 0..self.nodes {
+            y[2 * i] = self.t_start[i];
+            y[2 * i + 1] = 0.0;
+        }
+    }
+    fn rhs(&self, _t: f64, y: &[f64], _d: &[f64], p: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
+        let (c, g, g_amb, t_amb, pw) = (p[0], p[1], p[2], p[3], p[4]);
+        let n = self.nodes;
+        for i in 0..n {
+            let q_in = if i == 0 { pw } else { y[2 * i - 1] };
+            out[2 * i] = (q_in - y[2 * i + 1]) / c;
+            out[2 * i + 1] = if i + 1 < n {
+                g * (y[2 * i] - y[2 * i + 2])
+            } else {
+                g_amb * (y[2 * i] - t_amb)
+            } - y[2 * i + 1];
+        }
+        Ok(())
+    }
+    fn jac(&self, _t: f64, _y: &[f64], _d: &[f64], p: &[f64], w: &mut JacWriter) {
+        let (c, g, g_amb) = (p[0], p[1], p[2]);
+        let n = self.nodes;
+        for i in 0..n {
+            if i > 0 {
+                w.set(2 * i, 2 * i - 1, 1.0 / c);
+            }
+            w.set(2 * i, 2 * i + 1, -1.0 / c);
+            if i + 1 < n {
+                w.set(2 * i + 1, 2 * i, g);
+                w.set(2 * i + 1, 2 * i + 2, -g);
+            } else {
+                w.set(2 * i + 1, 2 * i, g_amb);
+            }
+            w.set(2 * i + 1, 2 * i + 1, -1.0);
+        }
+    }
+}
+
+/// A heated room with an on/off thermostat and hysteresis:
+/// `C T' = P u - G (T - T_a)`; `u` (discrete `d[0]`) switches off when
+/// `T >= T_hi` and on when `T <= T_lo`. Parameters `C G P T_a T_lo T_hi T0`.
+pub struct Thermostat;
+
+impl HandModel for Thermostat {
+    fn names(&self) -> Vec<String> {
+        vec!["T".into()]
+    }
+    fn differential(&self) -> Vec<bool> {
+        vec![true]
+    }
+    fn nominal(&self) -> Vec<f64> {
+        vec![20.0]
+    }
+    fn params(&self) -> Vec<f64> {
+        vec![100.0, 1.0, 40.0, 0.0, 19.0, 21.0, 15.0]
+    }
+    fn n_discrete(&self) -> usize {
+        1
+    }
+    fn n_roots(&self) -> usize {
+        2
+    }
+    fn start(&self, p: &[f64], y: &mut [f64], d: &mut [f64]) {
+        y[0] = p[6];
+        d[0] = 1.0;
+    }
+    fn rhs(&self, _t: f64, y: &[f64], d: &[f64], p: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
+        out[0] = (p[2] * d[0] - p[1] * (y[0] - p[3])) / p[0];
+        Ok(())
+    }
+    fn jac(&self, _t: f64, _y: &[f64], _d: &[f64], p: &[f64], w: &mut JacWriter) {
+        w.set(0, 0, -p[1] / p[0]);
+    }
+    fn roots(&self, _t: f64, y: &[f64], _d: &[f64], p: &[f64], out: &mut [f64]) {
+        out[0] = y[0] - p[4];
+        out[1] = y[0] - p[5];
+    }
+    fn update_discrete(
+        &self,
+        _mode: EventMode,
+        _t: f64,
+        y: &mut [f64],
+        d_pre: &[f64],
+        d: &mut [f64],
+        p: &[f64],
+    ) -> bool {
+        let on = d_pre[0] != 0.0;
+        let new = if on && y[0] >= p[5] {
+            0.0
+        } else if !on && y[0] <= p[4] {
+            1.0
+        } else {
+            d_pre[0]
+        };
+        let changed = new != d[0];
+        d[0] = new;
+        changed
+    }
+    fn extra_output_names(&self) -> Vec<String> {
+        vec!["u".into()]
+    }
+    fn extra_outputs(&self, _t: f64, _y: &[f64], d: &[f64], _p: &[f64], out: &mut [f64]) {
+        out[0] = d[0];
+    }
+}
+
+/// A ball dropped from `h0` bouncing with restitution `e`: `h' = v`,
+/// `v' = -g`; at `h <= 0` while falling, `v := -e v`. `d[0]` counts impacts.
+/// Parameters `g e h0`.
+pub struct BouncingBall;
+
+impl HandModel for BouncingBall {
+    fn names(&self) -> Vec<String> {
+        vec!["h".into(), "v".into()]
+    }
+    fn differential(&self) -> Vec<bool> {
+        vec![true, true]
+    }
+    fn params(&self) -> Vec<f64> {
+        vec![9.81, 0.8, 1.0]
+    }
+    fn n_discrete(&self) -> usize {
+        1
+    }
+    fn n_roots(&self) -> usize {
+        1
+    }
+    fn start(&self, p: &[f64], y: &mut [f64], d: &mut [f64]) {
+        y[0] = p[2];
+        y[1] = 0.0;
+        d[0] = 0.0;
+    }
+    fn rhs(&self, _t: f64, y: &[f64], _d: &[f64], p: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
+        out[0] = y[1];
+        out[1] = -p[0];
+        Ok(())
+    }
+    fn jac(&self, _t: f64, _y: &[f64], _d: &[f64], _p: &[f64], w: &mut JacWriter) {
+        w.set(0, 1, 1.0);
+    }
+    fn roots(&self, _t: f64, y: &[f64], _d: &[f64], _p: &[f64], out: &mut [f64]) {
+        out[0] = y[0];
+    }
+    fn update_discrete(
+        &self,
+        _mode: EventMode,
+        _t: f64,
+        y: &mut [f64],
+        _d_pre: &[f64],
+        d: &mut [f64],
+        p: &[f64],
+    ) -> bool {
+        if y[0] <= 0.0 && y[1] < 0.0 {
+            y[1] = -p[1] * y[1];
+            d[0] += 1.0;
+            true
+        } else {
+            false
+        }
+    }
+    fn extra_output_names(&self) -> Vec<String> {
+        vec!["impacts".into()]
+    }
+    fn extra_outputs(&self, _t: f64, _y: &[f64], d: &[f64], _p: &[f64], out: &mut [f64]) {
+        out[0] = d[0];
+    }
+}
+
+/// The same problems written directly as diffsol closures (`OdeBuilder`
+/// with rhs, Jacobian-vector product and mass), the baseline the generic
+/// adapter is measured against.
+pub mod baseline {
+    use diffsol::{FaerSparseLU, FaerSparseMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason, VectorCommon};
+
+    type M = FaerSparseMat<f64>;
+    type LS = FaerSparseLU<f64>;
+
+    /// Final state and step count, or the diffsol error text.
+    pub type Outcome = Result<(Vec<f64>, usize), String>;
+
+    fn run<'a, S: OdeSolverMethod<'a, E>, E: diffsol::OdeEquationsImplicit<T = f64> + 'a>(
+        mut s: S,
+        t_end: f64,
+    ) -> Outcome
+    where
+        E::V: VectorCommon<Inner = faer::Mat<f64>>,
+    {
+        s.set_stop_time(t_end).map_err(|e| e.to_string())?;
+        loop {
+            match s.step().map_err(|e| e.to_string())? {
+                OdeSolverStopReason::TstopReached => break,
+                _ => continue,
+            }
+        }
+        let st = s.state();
+        Ok((
+            st.y.inner().col_as_slice(0).to_vec(),
+            s.get_statistics().number_of_steps,
+        ))
+    }
+
+    pub fn robertson(rtol: f64, atol: &[f64], t_end: f64) -> Outcome {
+        let problem = OdeBuilder::<M>::new()
+            .rtol(rtol)
+            .atol(atol.to_vec())
+            .p([0.04, 3e7, 1e4])
+            .rhs_implicit(
+                |y, p, _t, f| {
+                    f[0] = -p[0] * y[0] + p[2] * y[1] * y[2];
+                    f[1] = p[0] * y[0] - p[2] * y[1] * y[2] - p[1] * y[1] * y[1];
+                    f[2] = y[0] + y[1] + y[2] - 1.0;
+                },
+                |y, p, _t, v, f| {
+                    f[0] = -p[0] * v[0] + p[2] * (y[2] * v[1] + y[1] * v[2]);
+                    f[1] = p[0] * v[0] - p[2] * (y[2] * v[1] + y[1] * v[2]) - 2.0 * p[1] * y[1] * v[1];
+                    f[2] = v[0] + v[1] + v[2];
+                },
+            )
+            .mass(|v, _p, _t, beta, y| {
+                y[0] = v[0] + beta * y[0];
+                y[1] = v[1] + beta * y[1];
+                y[2] *= beta;
+            })
+            .init(|_p, _t, y| y.copy_from_slice(&[1.0, 0.0, 0.0]), 3)
+            .build()
+            .map_err(|e| e.to_string())?;
+        let mut problem = problem;
+        problem.ode_options.max_number_timesteps = usize::MAX;
+        let s = problem.bdf::<LS>().map_err(|e| e.to_string())?;
+        run(s, t_end)
+    }
+
+    pub fn van_der_pol(rtol: f64, atol: f64, t_end: f64) -> Outcome {
+        let problem = OdeBuilder::<M>::new()
+            .rtol(rtol)
+            .atol([atol])
+            .p([1000.0])
+            .rhs_implicit(
+                |y, p, _t, f| {
+                    f[0] = y[1];
+                    f[1] = p[0] * (1.0 - y[0] * y[0]) * y[1] - y[0];
+                },
+                |y, p, _t, v, f| {
+                    f[0] = v[1];
+                    f[1] = (-2.0 * p[0] * y[0] * y[1] - 1.0) * v[0] + p[0] * (1.0 - y[0] * y[0]) * v[1];
+                },
+            )
+            .init(|_p, _t, y| y.copy_from_slice(&[2.0, 0.0]), 2)
+            .build()
+            .map_err(|e| e.to_string())?;
+        let mut problem = problem;
+        problem.ode_options.max_number_timesteps = usize::MAX;
+        let s = problem.bdf::<LS>().map_err(|e| e.to_string())?;
+        run(s, t_end)
+    }
+
+    /// CHEMAKZO with the parameters of [`super::ChemAkzo`].
+    pub fn chemakzo(rtol: f64, atol: f64, t_end: f64) -> Outcome {
+        use super::HandModel;
+        let p = super::ChemAkzo.params();
+        let mut y0 = vec![0.0; 6];
+        super::ChemAkzo.start(&p, &mut y0, &mut []);
+        let problem = OdeBuilder::<M>::new()
+            .rtol(rtol)
+            .atol([atol])
+            .p(p)
+            .rhs_implicit(
+                |y, p, _t, f| {
+                    let (r, fin) = super::ChemAkzo::rates(y, p);
+                    f[0] = -2.0 * r[0] + r[1] - r[2] - r[3];
+                    f[1] = -0.5 * r[0] - r[3] - 0.5 * r[4] + fin;
+                    f[2] = r[0] - r[1] + r[2];
+                    f[3] = -r[1] + r[2] - 2.0 * r[3];
+                    f[4] = r[1] - r[2] + r[4];
+                    f[5] = p[6] * y[0] * y[3] - y[5];
+                },
+                |y, p, _t, v, f| {
+                    let dr = super::ChemAkzo::rate_jac(y, p);
+                    let drv: Vec<f64> = (0..5).map(|k| (0..6).map(|j| dr[k][j] * v[j]).sum()).collect();
+                    f[0] = -2.0 * drv[0] + drv[1] - drv[2] - drv[3];
+                    f[1] = -0.5 * drv[0] - drv[3] - 0.5 * drv[4] - p[5] * v[1];
+                    f[2] = drv[0] - drv[1] + drv[2];
+                    f[3] = -drv[1] + drv[2] - 2.0 * drv[3];
+                    f[4] = drv[1] - drv[2] + drv[4];
+                    f[5] = p[6] * (y[3] * v[0] + y[0] * v[3]) - v[5];
+                },
+            )
+            .mass(|v, _p, _t, beta, y| {
+                for i in 0..5 {
+                    y[i] = v[i] + beta * y[i];
+                }
+                y[5] *= beta;
+            })
+            .init(move |_p, _t, y| y.copy_from_slice(&y0), 6)
+            .build()
+            .map_err(|e| e.to_string())?;
+        let mut problem = problem;
+        problem.ode_options.max_number_timesteps = usize::MAX;
+        let s = problem.bdf::<LS>().map_err(|e| e.to_string())?;
+        run(s, t_end)
+    }
+}

@@ -1,0 +1,139 @@
+//! Options, inputs and results of a simulation run.
+
+use std::time::Duration;
+
+/// Integration method.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Method {
+    /// Variable-order BDF (orders 1–5), diffsol's `Bdf`: the default for stiff DAEs.
+    #[default]
+    Bdf,
+    /// ESDIRK3(4) (diffsol's `Sdirk` with `Tableau::esdirk34`): one-step, so
+    /// cheap restarts after frequent events.
+    Esdirk34,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimOptions {
+    pub method: Method,
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Absolute tolerance per variable = `atol_scale * nominal_i` (unless `atol` is given).
+    pub atol_scale: f64,
+    /// Explicit per-variable absolute tolerances (length `n`), overriding `atol_scale`.
+    pub atol: Option<Vec<f64>>,
+    /// Maximum number of steps of one [`crate::Simulator::run`].
+    pub max_steps: usize,
+    /// Initial step size (and step after each event); `None` = estimated.
+    pub h0: Option<f64>,
+    /// Event-iteration limit per event instant before [`crate::SimError::Chattering`].
+    pub max_event_iterations: usize,
+    /// Minimum step size (`None` = diffsol's default, machine epsilon).
+    pub min_step: Option<f64>,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self {
+            method: Method::Bdf,
+            rtol: 1e-6,
+            atol_scale: 1e-6,
+            atol: None,
+            max_steps: 100_000,
+            h0: None,
+            max_event_iterations: 50,
+            min_step: None,
+        }
+    }
+}
+
+/// When outputs are recorded.
+#[derive(Clone, Debug, PartialEq)]
+pub enum OutputTimes {
+    /// `t0, t0 + dt, ...` and `t_end`.
+    Interval(f64),
+    /// These times (those inside `[t0, t_end]`, ascending).
+    At(Vec<f64>),
+    /// The start, every accepted step, both sides of each event, and the end.
+    Steps,
+    /// Only `t_end`.
+    FinalOnly,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct OutputSpec {
+    pub times: OutputTimes,
+    /// Indices into `System::output_names()`; `None` = all outputs.
+    pub vars: Option<Vec<usize>>,
+}
+
+impl OutputSpec {
+    pub fn final_only() -> Self {
+        Self {
+            times: OutputTimes::FinalOnly,
+            vars: None,
+        }
+    }
+    pub fn interval(dt: f64) -> Self {
+        Self {
+            times: OutputTimes::Interval(dt),
+            vars: None,
+        }
+    }
+    pub fn steps() -> Self {
+        Self {
+            times: OutputTimes::Steps,
+            vars: None,
+        }
+    }
+}
+
+/// A point to start (or continue) a simulation from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StartState {
+    pub t: f64,
+    /// Either all `n` unknowns (algebraics are then start guesses), or only
+    /// the states in the order they appear in `y` (algebraic guesses then
+    /// come from the model's start values).
+    pub y: Vec<f64>,
+    /// Discrete values (length `n_discrete`).
+    pub d: Vec<f64>,
+    /// `true`: the start of an experiment, event iteration runs in
+    /// `EventMode::Initial`. `false`: a continuation (e.g. a previous run's
+    /// `final_state`), relations are re-evaluated as at an ordinary event.
+    pub initial: bool,
+}
+
+/// Solver statistics of one run.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Stats {
+    pub steps: usize,
+    /// Steps rejected by the error test or a Newton failure.
+    pub rejected_steps: usize,
+    pub rhs_evals: usize,
+    pub jac_evals: usize,
+    pub lu_factorisations: usize,
+    /// Event instants handled (roots and time events).
+    pub events: usize,
+    pub wall: Duration,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimResult {
+    pub t: Vec<f64>,
+    /// Names of the selected outputs.
+    pub names: Vec<String>,
+    /// One row per entry of `t`, the selected outputs in `names` order.
+    pub values: Vec<Vec<f64>>,
+    /// State at `t_end` (continuous `y`, discrete `d`), for a restart.
+    pub final_state: StartState,
+    pub stats: Stats,
+}
+
+impl SimResult {
+    /// Column of the output called `name`, if selected.
+    pub fn column(&self, name: &str) -> Option<Vec<f64>> {
+        let j = self.names.iter().position(|n| n == name)?;
+        Some(self.values.iter().map(|r| r[j]).collect())
+    }
+}
