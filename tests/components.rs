@@ -461,13 +461,22 @@ fn refrigerant_cycle_cop_matches_the_reference_cycle() {
         &[],
         10.0,
         1.0,
-        &["cycle.COP", "cycle.Q_cond", "cycle.Q_evap", "cycle.P", "cycle.f_lim"],
+        &[
+            "cycle.COP",
+            "cycle.Q_cond",
+            "cycle.Q_evap",
+            "cycle.P",
+            "cycle.f_lim",
+            "cycle.m_ref",
+        ],
     );
     // MODELLING.md: 2.80 at -10/60 degC with 5 K superheat, 5 K subcooling, eta_is 0.7.
     assert_rel("COP", r.last(0), 2.80, 0.02);
     assert_close("no pressure derating at 60 degC", r.last(4), 1.0, 1e-12);
     assert_rel("condenser heat", r.last(1), r.last(0) * 2500.0, 1e-9);
     assert_close("energy balance", r.last(1) - r.last(2), r.last(3), 1e-6);
+    // MODELLING.md: "a 2.5 kW compressor moves about 0.038 kg/s" there.
+    assert_rel("refrigerant flow", r.last(5), 0.038, 0.03);
 }
 
 #[test]
