@@ -3,8 +3,17 @@
 //! exposed to equations as [`kirchhoff_dae::ExternalFunction`]s through
 //! [`registry`].
 
+pub mod air;
+pub mod coolant;
+pub mod cycle;
+mod dual;
+mod fits;
+mod functions;
 pub mod interp;
+mod poly;
 pub mod r134a;
+
+pub use functions::registry;
 
 use std::fmt;
 

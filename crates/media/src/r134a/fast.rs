@@ -9,7 +9,7 @@
 //! - superheated vapour on −50..90 °C saturation temperature, in
 //!   coordinates measured from the saturated-vapour line so that every grid
 //!   point is single-phase: h(ln p, s − s_vap(p)), T(ln p, h − h_vap(p)),
-//!   and h, s (ln p, T − T_sat(p)).
+//!   and h, s (ln p, T − T_sat(p)); compressed liquid h(ln p, T_sat(p) − T).
 //!
 //! Every function returns the value and its partial derivatives. Outside a
 //! table the interpolant continues linearly (C¹); below the saturated-vapour
@@ -30,11 +30,14 @@ pub const T_MAX_SUPERHEAT: f64 = 363.15;
 /// Span of the superheated tables above the saturated-vapour line.
 pub const DS_MAX: f64 = 600.0;
 pub const DH_MAX: f64 = 200e3;
-pub const DT_MAX: f64 = 180.0;
+pub const DT_MAX: f64 = 220.0;
+/// Subcooling span of the compressed-liquid table, K.
+pub const DT_SUB_MAX: f64 = 40.0;
 
 const N_SAT: usize = 601;
 const N_U: usize = 141;
 const N_Y: usize = 61;
+const N_TP: usize = 89;
 
 /// Saturation properties against temperature.
 pub struct SatT {
@@ -45,8 +48,6 @@ pub struct SatT {
     pub s_vap: Hermite1,
     pub rho_liq: Hermite1,
     pub rho_vap: Hermite1,
-    /// (∂h/∂p)_T of the saturated liquid, for subcooled-liquid enthalpy.
-    pub dhdp_liq: Hermite1,
 }
 
 /// Saturation properties against u = ln p.
@@ -68,6 +69,8 @@ pub struct Tables {
     pub h_tp: Hermite2,
     /// s(u, T − T_sat(u)).
     pub s_tp: Hermite2,
+    /// Compressed-liquid h(u, T_sat(u) − T).
+    pub h_liq_tp: Hermite2,
 }
 
 static TABLES: OnceLock<Tables> = OnceLock::new();
@@ -89,7 +92,6 @@ fn build_sat_t() -> SatT {
         grid: g.clone(),
         nodes: sats.iter().map(f).collect(),
     };
-    let dhdp = |t: f64| sat_exact(t).liq.dh_dp_t();
     SatT {
         p: mk(&|s| [s.p, s.dp_dt()]),
         h_liq: mk(&|s| [s.liq.h, s.dh_liq_dt()]),
@@ -98,9 +100,6 @@ fn build_sat_t() -> SatT {
         s_vap: mk(&|s| [s.vap.s, s.ds_vap_dt()]),
         rho_liq: mk(&|s| [s.liq.rho, s.drho_liq_dt()]),
         rho_vap: mk(&|s| [s.vap.rho, s.drho_vap_dt()]),
-        // Its slope only shapes a small correction term: a central
-        // difference is ample.
-        dhdp_liq: mk(&|s| [s.liq.dh_dp_t(), (dhdp(s.t + 1e-3) - dhdp(s.t - 1e-3)) / 2e-3]),
     }
 }
 
@@ -171,10 +170,6 @@ fn vapour_py(p: f64, y: f64, guess: &State, is_h: bool) -> State {
         .expect("superheated state inside the table range")
 }
 
-fn vapour_tp(t: f64, p: f64) -> State {
-    eos::density_tp(t, p, p / (R * t)).expect("superheated state inside the table range")
-}
-
 const DU: f64 = 1e-4;
 
 fn build() -> Tables {
@@ -211,43 +206,98 @@ fn build() -> Tables {
     };
 
     // Generic builder for tables whose cross derivative is a central
-    // difference (in u) of the analytic partial along the second coordinate.
-    let build_fd = |gy: Grid, state: &dyn Fn(f64, f64, &State) -> State, node: &dyn Fn(f64, &State) -> [f64; 3]| {
-        let mut guess = sat_vap_guess(u0);
-        Hermite2::build(gu.clone(), gy.clone(), |i, j| {
+    // difference (in u) of the analytic partial along the second
+    // coordinate. Each row starts from `init(u)` and every further solve is
+    // warm-started from its neighbour; several tables can share the states.
+    type NodeFn<'a> = &'a dyn Fn(f64, &State) -> [f64; 3];
+    let build_fd = |gy: Grid,
+                    init: &dyn Fn(f64) -> State,
+                    state: &dyn Fn(f64, f64, &State) -> State,
+                    nodes: &[NodeFn]|
+     -> Vec<Hermite2> {
+        let mut data = vec![Vec::with_capacity(gu.n * gy.n); nodes.len()];
+        for i in 0..gu.n {
             let u = gu.x(i);
-            let y = gy.x(j);
-            if j == 0 {
-                guess = sat_vap_guess(u);
+            let mut guess = init(u);
+            for j in 0..gy.n {
+                let y = gy.x(j);
+                let st = state(u, y, &guess);
+                guess = st;
+                let (sp, sm) = (state(u + DU, y, &st), state(u - DU, y, &st));
+                for (k, node) in nodes.iter().enumerate() {
+                    let [f, f_u, f_y] = node(u, &st);
+                    let cross = (node(u + DU, &sp)[2] - node(u - DU, &sm)[2]) / (2.0 * DU);
+                    data[k].push([f, f_u, f_y, cross]);
+                }
             }
-            let st = state(u, y, &guess);
-            guess = st;
-            let [f, f_u, f_y] = node(u, &st);
-            let plus = node(u + DU, &state(u + DU, y, &st))[2];
-            let minus = node(u - DU, &state(u - DU, y, &st))[2];
-            [f, f_u, f_y, (plus - minus) / (2.0 * DU)]
-        })
+        }
+        data.into_iter()
+            .map(|nodes| Hermite2 {
+                gx: gu.clone(),
+                gy: gy.clone(),
+                nodes,
+            })
+            .collect()
     };
 
     let t_ph = build_fd(
         Grid::new(0.0, DH_MAX, N_Y),
+        &sat_vap_guess,
         &|u, w, g| vapour_py(u.exp(), w + sat_p.h_vap.eval(u).0, g, true),
-        &|u, st| {
+        &[&|u, st| {
             let p = u.exp();
             let hv_u = sat_p.h_vap.eval(u).1;
             let dt_dp_h = -st.dh_dp_t() / st.cp;
             [st.t, p * dt_dp_h + hv_u / st.cp, 1.0 / st.cp]
-        },
+        }],
+    )
+    .remove(0);
+    // Vapour densities: Newton from the neighbouring (denser) state stays on
+    // the stable branch of the concave vapour isotherm.
+    let tp_state = |u: f64, d: f64, g: &State| {
+        let (t, p) = (d + sat_p.t.eval(u).0, u.exp());
+        eos::density_tp(t, p, g.rho)
+            .or_else(|_| eos::density_tp(t, p, p / (R * t)))
+            .expect("superheated state")
+    };
+    let mut hs = build_fd(
+        Grid::new(0.0, DT_MAX, N_TP),
+        &sat_vap_guess,
+        &tp_state,
+        &[
+            &|u, st| {
+                let ts_u = sat_p.t.eval(u).1;
+                [st.h, u.exp() * st.dh_dp_t() + st.cp * ts_u, st.cp]
+            },
+            &|u, st| {
+                let ts_u = sat_p.t.eval(u).1;
+                [st.s, u.exp() * st.ds_dp_t() + st.cp / st.t * ts_u, st.cp / st.t]
+            },
+        ],
     );
-    let tp_state = |u: f64, d: f64, _: &State| vapour_tp(d + sat_p.t.eval(u).0, u.exp());
-    let h_tp = build_fd(Grid::new(0.0, DT_MAX, N_Y), &tp_state, &|u, st| {
-        let ts_u = sat_p.t.eval(u).1;
-        [st.h, u.exp() * st.dh_dp_t() + st.cp * ts_u, st.cp]
-    });
-    let s_tp = build_fd(Grid::new(0.0, DT_MAX, N_Y), &tp_state, &|u, st| {
-        let ts_u = sat_p.t.eval(u).1;
-        [st.s, u.exp() * st.ds_dp_t() + st.cp / st.t * ts_u, st.cp / st.t]
-    });
+    let (s_tp, h_tp) = (hs.pop().unwrap(), hs.pop().unwrap());
+    // Liquid densities: Newton on the convex liquid isotherm from a nearby
+    // liquid density.
+    let sat_liq_guess = |u: f64| {
+        let t = sat_p.t.eval(u).0;
+        State::new(t, 1.02 * super::saturation::rho_liq_ancillary(t))
+    };
+    let liq_state = |u: f64, d: f64, g: &State| {
+        let (t, p) = (sat_p.t.eval(u).0 - d, u.exp());
+        eos::density_tp(t, p, g.rho)
+            .or_else(|_| super::Eos.state_tp(t, p))
+            .expect("compressed liquid inside the table range")
+    };
+    let h_liq_tp = build_fd(
+        Grid::new(0.0, DT_SUB_MAX, 41),
+        &sat_liq_guess,
+        &liq_state,
+        &[&|u, st| {
+            let ts_u = sat_p.t.eval(u).1;
+            [st.h, u.exp() * st.dh_dp_t() + st.cp * ts_u, -st.cp]
+        }],
+    )
+    .remove(0);
     Tables {
         sat_t,
         sat_p,
@@ -255,6 +305,7 @@ fn build() -> Tables {
         t_ph,
         h_tp,
         s_tp,
+        h_liq_tp,
     }
 }
 
@@ -345,14 +396,12 @@ pub fn hs_tp(t: f64, p: f64) -> ((f64, f64, f64), (f64, f64, f64)) {
 }
 
 /// Enthalpy of subcooled (compressed) liquid at temperature `t` and
-/// pressure `p` ≥ p_sat(t): h_liq(t) + (∂h/∂p)_T (p − p_sat(t)), to first
-/// order in the compression (the second-order term is below 1 J/kg for
-/// the few bar of a condenser). Returns (h, ∂h/∂T, ∂h/∂p).
+/// pressure `p` (T below T_sat(p), up to 40 K), with (∂h/∂T, ∂h/∂p).
 #[inline]
 pub fn h_subcooled(t: f64, p: f64) -> (f64, f64, f64) {
-    let st = &tables().sat_t;
-    let (hl, hl_t) = st.h_liq.eval(t);
-    let (k, k_t) = st.dhdp_liq.eval(t);
-    let (ps, ps_t) = st.p.eval(t);
-    (hl + k * (p - ps), hl_t + k_t * (p - ps) - k * ps_t, k)
+    let tb = tables();
+    let u = p.ln();
+    let (ts, ts_u) = tb.sat_p.t.eval(u);
+    let (h, h_u, h_d) = tb.h_liq_tp.eval(u, ts - t);
+    (h, -h_d, (h_u + h_d * ts_u) / p)
 }
