@@ -33,10 +33,14 @@ fn main() {
         t0.elapsed().as_secs_f64() * 1e3
     );
     let reg = kirchhoff_media::registry();
-    // Inputs sweep the working range with a stride that is not a multiple
-    // of any grid spacing.
-    let t = |i: usize| 233.15 + ((i * 7919) % 100_000) as f64 * 1.2e-3;
-    let p = |i: usize| 1.5e5 + ((i * 7919) % 100_000) as f64 * 20.0;
+    // Inputs sweep the working range in a scrambled order (4096 values
+    // precomputed, so that the loop overhead stays small).
+    let ts: Vec<f64> = (0..4096)
+        .map(|i| 233.15 + ((i * 7919) % 4096) as f64 * 0.0293)
+        .collect();
+    let ps: Vec<f64> = (0..4096).map(|i| 1.5e5 + ((i * 7919) % 4096) as f64 * 488.0).collect();
+    let t = |i: usize| ts[i & 4095];
+    let p = |i: usize| ps[i & 4095];
     bench("fast::p_sat(T)", N, |i| fast::p_sat(t(i)).0);
     bench("fast::h_vap(T) + derivative", N, |i| {
         let (h, d) = fast::h_vap(t(i));

@@ -1,6 +1,9 @@
 //! Forward-mode dual numbers with N partials, used to carry exact
 //! derivatives through compositions of interpolants (the cycle functions).
 
+// Partials of two operands are combined slot by slot.
+#![allow(clippy::needless_range_loop)]
+
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
 #[derive(Clone, Copy, Debug, PartialEq)]

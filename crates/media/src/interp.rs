@@ -94,11 +94,56 @@ pub type Node2 = [f64; 4];
 pub struct Hermite2 {
     pub gx: Grid,
     pub gy: Grid,
-    /// Row-major, index i·ny + j.
+    /// Node data, row-major, index i·ny + j.
     pub nodes: Vec<Node2>,
+    /// Per cell, the monomial coefficients c[k·4 + l] of
+    /// f = Σ c_kl a^k b^l in the local coordinates a, b ∈ [0, 1].
+    coef: Vec<[f64; 16]>,
 }
 
+// Monomial coefficients of h00, h10, h01, h11.
+const HB: [[f64; 4]; 4] = [
+    [1.0, 0.0, -3.0, 2.0],
+    [0.0, 1.0, -2.0, 1.0],
+    [0.0, 0.0, 3.0, -2.0],
+    [0.0, 0.0, -1.0, 1.0],
+];
+
 impl Hermite2 {
+    /// Builds the table from node data (f, f_x, f_y, f_xy), row-major.
+    pub fn new(gx: Grid, gy: Grid, nodes: Vec<Node2>) -> Hermite2 {
+        assert_eq!(nodes.len(), gx.n * gy.n);
+        let ny = gy.n;
+        let mut coef = Vec::with_capacity((gx.n - 1) * (ny - 1));
+        for i in 0..gx.n - 1 {
+            for j in 0..ny - 1 {
+                let mut c = [0.0; 16];
+                for p in 0..2 {
+                    for q in 0..2 {
+                        let n = nodes[(i + p) * ny + j + q];
+                        // Basis index: value h00/h01 (2p), slope h10/h11 (2p + 1).
+                        let terms = [
+                            (2 * p, 1.0, 2 * q, 1.0, n[0]),
+                            (2 * p + 1, gx.dx, 2 * q, 1.0, n[1]),
+                            (2 * p, 1.0, 2 * q + 1, gy.dx, n[2]),
+                            (2 * p + 1, gx.dx, 2 * q + 1, gy.dx, n[3]),
+                        ];
+                        for (bx, sx, by, sy, v) in terms {
+                            // HB is ordered h00, h10, h01, h11 = basis 0, 1, 2, 3.
+                            for k in 0..4 {
+                                for l in 0..4 {
+                                    c[k * 4 + l] += HB[bx][k] * sx * HB[by][l] * sy * v;
+                                }
+                            }
+                        }
+                    }
+                }
+                coef.push(c);
+            }
+        }
+        Hermite2 { gx, gy, nodes, coef }
+    }
+
     /// Builds the table from a node function.
     pub fn build(gx: Grid, gy: Grid, mut node: impl FnMut(usize, usize) -> Node2) -> Hermite2 {
         let mut nodes = Vec::with_capacity(gx.n * gy.n);
@@ -107,33 +152,32 @@ impl Hermite2 {
                 nodes.push(node(i, j));
             }
         }
-        Hermite2 { gx, gy, nodes }
+        Hermite2::new(gx, gy, nodes)
     }
 
-    /// f, f_x, f_y, f_xy of the cell polynomial at (x, y) inside the grid.
+    /// f, f_x, f_y, f_xy of the cell polynomial at local (a, b).
     #[inline]
     fn cell(&self, i: usize, a: f64, j: usize, b: f64) -> [f64; 4] {
-        let (bx, dbx) = basis(a);
-        let (by, dby) = basis(b);
-        let (hx, hy) = (self.gx.dx, self.gy.dx);
-        let ny = self.gy.n;
-        // Weights of f, h·f_x... for the corners (p, q) with p, q ∈ {0, 1}.
-        let wx = [[bx[0], hx * bx[1]], [bx[2], hx * bx[3]]];
-        let dwx = [[dbx[0] / hx, dbx[1]], [dbx[2] / hx, dbx[3]]];
-        let wy = [[by[0], hy * by[1]], [by[2], hy * by[3]]];
-        let dwy = [[dby[0] / hy, dby[1]], [dby[2] / hy, dby[3]]];
-        let mut out = [0.0; 4];
-        for p in 0..2 {
-            for q in 0..2 {
-                let n = &self.nodes[(i + p) * ny + j + q];
-                // Value-type and slope-type weights in x and y.
-                let (x0, x1, dx0, dx1) = (wx[p][0], wx[p][1], dwx[p][0], dwx[p][1]);
-                let (y0, y1, dy0, dy1) = (wy[q][0], wy[q][1], dwy[q][0], dwy[q][1]);
-                out[0] += x0 * y0 * n[0] + x1 * y0 * n[1] + x0 * y1 * n[2] + x1 * y1 * n[3];
-                out[1] += dx0 * y0 * n[0] + dx1 * y0 * n[1] + dx0 * y1 * n[2] + dx1 * y1 * n[3];
-                out[2] += x0 * dy0 * n[0] + x1 * dy0 * n[1] + x0 * dy1 * n[2] + x1 * dy1 * n[3];
-                out[3] += dx0 * dy0 * n[0] + dx1 * dy0 * n[1] + dx0 * dy1 * n[2] + dx1 * dy1 * n[3];
+        let c = &self.coef[i * (self.gy.n - 1) + j];
+        let (ix, iy) = (1.0 / self.gx.dx, 1.0 / self.gy.dx);
+        let pa = [1.0, a, a * a, a * a * a];
+        let da = [0.0, ix, 2.0 * a * ix, 3.0 * a * a * ix];
+        let pb = [1.0, b, b * b, b * b * b];
+        let db = [0.0, iy, 2.0 * b * iy, 3.0 * b * b * iy];
+        let mut r = [0.0; 4];
+        let mut dr = [0.0; 4];
+        for k in 0..4 {
+            for l in 0..4 {
+                r[l] += c[k * 4 + l] * pa[k];
+                dr[l] += c[k * 4 + l] * da[k];
             }
+        }
+        let mut out = [0.0; 4];
+        for l in 0..4 {
+            out[0] += r[l] * pb[l];
+            out[1] += dr[l] * pb[l];
+            out[2] += r[l] * db[l];
+            out[3] += dr[l] * db[l];
         }
         out
     }
@@ -152,5 +196,53 @@ impl Hermite2 {
         let dx = if ex != 0.0 { fx } else { fx + fxy * ey };
         let dy = if ey != 0.0 { fy } else { fy + fxy * ex };
         (val, dx, dy)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    // A bicubic polynomial is reproduced exactly from exact node data.
+    fn poly(x: f64, y: f64) -> Node2 {
+        let f = 1.0 + 2.0 * x - x * y + 0.5 * x * x * x * y * y - 0.3 * y * y * y;
+        let fx = 2.0 - y + 1.5 * x * x * y * y;
+        let fy = -x + x * x * x * y - 0.9 * y * y;
+        let fxy = -1.0 + 3.0 * x * x * y;
+        [f, fx, fy, fxy]
+    }
+
+    #[test]
+    fn bicubic_reproduces_bicubic_polynomials() {
+        let (gx, gy) = (Grid::new(-1.0, 2.0, 7), Grid::new(0.5, 3.0, 5));
+        let t = Hermite2::build(gx.clone(), gy.clone(), |i, j| poly(gx.x(i), gy.x(j)));
+        for k in 0..50 {
+            let x = -1.0 + 3.0 * (k as f64 * 0.61803).fract();
+            let y = 0.5 + 2.5 * (k as f64 * 0.41421).fract();
+            let (f, fx, fy) = t.eval(x, y);
+            let e = poly(x, y);
+            assert!((f - e[0]).abs() < 1e-12 && (fx - e[1]).abs() < 1e-11 && (fy - e[2]).abs() < 1e-11);
+        }
+        // Outside: first-order continuation from the boundary point.
+        let (f, fx, fy) = t.eval(2.5, 1.0);
+        let e = poly(2.0, 1.0);
+        assert!((f - (e[0] + 0.5 * e[1])).abs() < 1e-12 && (fx - e[1]).abs() < 1e-11);
+        assert!((fy - (e[2] + 0.5 * e[3])).abs() < 1e-11);
+    }
+
+    #[test]
+    fn hermite1_reproduces_cubics() {
+        let g = Grid::new(0.0, 4.0, 5);
+        let f = |x: f64| [x * x * x - 2.0 * x + 1.0, 3.0 * x * x - 2.0];
+        let h = Hermite1 {
+            grid: g.clone(),
+            nodes: (0..5).map(|i| f(g.x(i))).collect(),
+        };
+        for x in [0.1, 1.5, 2.999, 3.7] {
+            let (v, d) = h.eval(x);
+            assert!((v - f(x)[0]).abs() < 1e-12 && (d - f(x)[1]).abs() < 1e-12);
+        }
+        let (v, d) = h.eval(5.0);
+        assert!((d - f(4.0)[1]).abs() < 1e-12 && (v - (f(4.0)[0] + d)).abs() < 1e-12);
     }
 }

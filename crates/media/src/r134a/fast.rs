@@ -232,11 +232,7 @@ fn build() -> Tables {
             }
         }
         data.into_iter()
-            .map(|nodes| Hermite2 {
-                gx: gu.clone(),
-                gy: gy.clone(),
-                nodes,
-            })
+            .map(|nodes| Hermite2::new(gu.clone(), gy.clone(), nodes))
             .collect()
     };
 

@@ -114,7 +114,7 @@ impl SatState {
 /// Saturation state at temperature `t` (K), between the triple point and
 /// 0.05 K below the critical point.
 pub fn saturation_t(t: f64) -> Result<SatState, MediaError> {
-    if !(t >= T_TRIPLE && t <= T_CRIT - 0.05) {
+    if !(T_TRIPLE..=T_CRIT - 0.05).contains(&t) {
         return Err(MediaError::OutOfRange(format!(
             "saturation temperature {t} K outside {T_TRIPLE}..{} K",
             T_CRIT - 0.05
