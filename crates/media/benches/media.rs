@@ -1,4 +1,5 @@
-//! Nanoseconds per call of the media functions: 10⁶ calls each, inputs
+//! Nanoseconds per call of the media functions: 10⁶ calls each (ten
+//! batches; the fastest and the median batch are printed), inputs
 //! varied so that branch prediction and caches see a realistic pattern,
 //! results fed through `black_box`. Run with
 //! `cargo bench -p kirchhoff-media --bench media`.
@@ -15,13 +16,21 @@ fn bench(name: &str, n: usize, mut f: impl FnMut(usize) -> f64) {
     for i in 0..1000 {
         acc += f(i);
     }
-    let t0 = Instant::now();
-    for i in 0..n {
-        acc += f(black_box(i));
-    }
-    let ns = t0.elapsed().as_secs_f64() * 1e9 / n as f64;
+    // Ten batches; the fastest is the least disturbed by other processes on
+    // a shared machine, the median shows the spread.
+    let batch = n / 10;
+    let mut per_call: Vec<f64> = (0..10)
+        .map(|b| {
+            let t0 = Instant::now();
+            for i in b * batch..(b + 1) * batch {
+                acc += f(black_box(i));
+            }
+            t0.elapsed().as_secs_f64() * 1e9 / batch as f64
+        })
+        .collect();
     black_box(acc);
-    println!("{name:<40} {ns:>10.1} ns/call");
+    per_call.sort_by(f64::total_cmp);
+    println!("{name:<42} {:>9.1} ns/call (median {:.1})", per_call[0], per_call[5]);
 }
 
 fn main() {
@@ -41,6 +50,8 @@ fn main() {
     let ps: Vec<f64> = (0..4096).map(|i| 1.5e5 + ((i * 7919) % 4096) as f64 * 488.0).collect();
     let t = |i: usize| ts[i & 4095];
     let p = |i: usize| ps[i & 4095];
+    // Calibration: the cost of one libm logarithm on this machine right now.
+    bench("calibration: f64::ln", N, |i| p(i).ln());
     bench("fast::p_sat(T)", N, |i| fast::p_sat(t(i)).0);
     bench("fast::h_vap(T) + derivative", N, |i| {
         let (h, d) = fast::h_vap(t(i));

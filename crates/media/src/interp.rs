@@ -29,18 +29,35 @@ fn basis(s: f64) -> ([f64; 4], [f64; 4]) {
 /// Uniform grid x_i = x0 + i·dx, i = 0..n.
 #[derive(Clone, Debug)]
 pub struct Grid {
-    pub x0: f64,
-    pub dx: f64,
-    pub n: usize,
+    x0: f64,
+    dx: f64,
+    n: usize,
+    inv_dx: f64,
 }
 
 impl Grid {
+    /// `n` ≥ 2 points from `x0` to `x1`.
     pub fn new(x0: f64, x1: f64, n: usize) -> Grid {
+        assert!(n >= 2 && x1 > x0, "a grid needs two increasing points");
+        let dx = (x1 - x0) / (n - 1) as f64;
         Grid {
             x0,
-            dx: (x1 - x0) / (n - 1) as f64,
+            dx,
             n,
+            inv_dx: 1.0 / dx,
         }
+    }
+
+    pub fn x0(&self) -> f64 {
+        self.x0
+    }
+
+    pub fn dx(&self) -> f64 {
+        self.dx
+    }
+
+    pub fn n(&self) -> usize {
+        self.n
     }
 
     pub fn x(&self, i: usize) -> f64 {
@@ -56,7 +73,7 @@ impl Grid {
     #[inline(always)]
     fn locate(&self, x: f64) -> (usize, f64, f64) {
         let xc = x.clamp(self.x0, self.x_max());
-        let t = (xc - self.x0) / self.dx;
+        let t = (xc - self.x0) * self.inv_dx;
         let i = (t as usize).min(self.n - 2);
         (i, t - i as f64, if x.is_nan() { x } else { xc })
     }

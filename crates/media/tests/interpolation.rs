@@ -84,7 +84,7 @@ fn interpolants_are_c1_across_cells_and_table_edges() {
     // differences of the value with the analytic derivative on both sides.
     let tb = fast::tables();
     let g = &tb.sat_t.p.grid;
-    for i in [1usize, 100, 399, g.n - 1] {
+    for i in [1usize, 100, 399, g.n() - 1] {
         let x = g.x(i);
         let e = 1e-7;
         let (_, dl) = fast::p_sat(x - e);
@@ -92,8 +92,8 @@ fn interpolants_are_c1_across_cells_and_table_edges() {
         assert!((dl - dr).abs() < 1e-6 * dl.abs(), "node {i}: {dl} vs {dr}");
     }
     // Continuation beyond the table is linear with the boundary slope.
-    let (p0, d0) = fast::p_sat(g.x0);
-    let (p1, d1) = fast::p_sat(g.x0 - 2.0);
+    let (p0, d0) = fast::p_sat(g.x0());
+    let (p1, d1) = fast::p_sat(g.x0() - 2.0);
     assert!((d1 - d0).abs() < 1e-9 * d0 && (p1 - (p0 - 2.0 * d0)).abs() < 1e-9 * p0);
     // Below the saturated-vapour line h(p, s) continues with slope T_sat,
     // which is the exact two-phase enthalpy to first order.

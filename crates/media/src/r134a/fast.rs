@@ -1,7 +1,8 @@
 //! Fast R134a properties: C¹ piecewise-cubic interpolants of the equation
-//! of state, built once per process at first use (a few tens of
-//! milliseconds) and then evaluated in tens of nanoseconds, with analytic
-//! derivatives of the interpolant itself.
+//! of state, built once per process at first use (about 0.2 s in a release
+//! build; call [`tables`] at start-up to take that cost early) and then
+//! evaluated in tens (saturation) to about a hundred (two-dimensional)
+//! nanoseconds, with analytic derivatives of the interpolant itself.
 //!
 //! Tables:
 //! - saturation properties against T on −50..100 °C (0.25 K steps);
@@ -27,7 +28,9 @@ pub const T_MIN: f64 = 223.15;
 pub const T_MAX_SAT: f64 = 373.15;
 /// Upper saturation temperature of the superheated-vapour tables, K.
 pub const T_MAX_SUPERHEAT: f64 = 363.15;
-/// Span of the superheated tables above the saturated-vapour line.
+/// Spans of the superheated tables above the saturated-vapour line: in
+/// entropy (J/(kg·K)), enthalpy (J/kg) and temperature (K). They reach at
+/// least 160 °C over the whole pressure range.
 pub const DS_MAX: f64 = 600.0;
 pub const DH_MAX: f64 = 200e3;
 pub const DT_MAX: f64 = 220.0;
@@ -87,7 +90,7 @@ fn sat_exact(t: f64) -> SatState {
 
 fn build_sat_t() -> SatT {
     let g = Grid::new(T_MIN, T_MAX_SAT, N_SAT);
-    let sats: Vec<SatState> = (0..g.n).map(|i| sat_exact(g.x(i))).collect();
+    let sats: Vec<SatState> = (0..g.n()).map(|i| sat_exact(g.x(i))).collect();
     let mk = |f: &dyn Fn(&SatState) -> [f64; 2]| Hermite1 {
         grid: g.clone(),
         nodes: sats.iter().map(f).collect(),
@@ -107,9 +110,9 @@ fn build_sat_p(sat_t: &SatT) -> SatP {
     let u0 = sat_t.p.eval(T_MIN).0.ln();
     let u1 = sat_t.p.eval(T_MAX_SAT).0.ln();
     let g = Grid::new(u0, u1, 801);
-    let mut sats = Vec::with_capacity(g.n);
+    let mut sats = Vec::with_capacity(g.n());
     let mut prev: Option<SatState> = None;
-    for i in 0..g.n {
+    for i in 0..g.n() {
         let p = g.x(i).exp();
         let s = match prev {
             Some(s) => warm_saturation_p(p, &s),
@@ -215,11 +218,11 @@ fn build() -> Tables {
                     state: &dyn Fn(f64, f64, &State) -> State,
                     nodes: &[NodeFn]|
      -> Vec<Hermite2> {
-        let mut data = vec![Vec::with_capacity(gu.n * gy.n); nodes.len()];
-        for i in 0..gu.n {
+        let mut data = vec![Vec::with_capacity(gu.n() * gy.n()); nodes.len()];
+        for i in 0..gu.n() {
             let u = gu.x(i);
             let mut guess = init(u);
-            for j in 0..gy.n {
+            for j in 0..gy.n() {
                 let y = gy.x(j);
                 let st = state(u, y, &guess);
                 guess = st;
