@@ -95,8 +95,15 @@ pub fn forward<F: StageFn + ?Sized>(
     mode: ForwardMode,
 ) -> Result<Trajectory, DpError> {
     problem.check_state(x0)?;
+    let np = problem.grid().n_points();
     if solution.policy.len() != problem.n_stages()
-        || solution.cost_to_go.iter().any(|j| j.len() != problem.grid().n_points())
+        || solution.cost_to_go.len() != problem.n_stages() + 1
+        || solution.cost_to_go.iter().any(|j| j.len() != np)
+        || solution
+            .policy
+            .iter()
+            .any(|p| p.len() != np || p.iter().any(|&c| c >= problem.n_controls()))
+        || solution.weighting.check(problem).is_err()
     {
         return Err(DpError::IncompleteMatrix {
             reason: "the backward solution does not belong to this problem".into(),

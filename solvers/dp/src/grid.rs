@@ -7,6 +7,7 @@ use crate::error::DpError;
 
 /// Breakpoints of one state dimension (uniform or user-given, strictly increasing).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "Vec<f64>", into = "Vec<f64>")]
 pub struct Grid {
     points: Vec<f64>,
 }
@@ -131,6 +132,7 @@ impl Grid {
 /// Product of one [`Grid`] per state dimension. Points are numbered in row-major order: the last
 /// dimension varies fastest.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "Vec<Grid>", into = "Vec<Grid>")]
 pub struct StateGrid {
     grids: Vec<Grid>,
     strides: Vec<usize>,
@@ -241,5 +243,33 @@ impl StateGrid {
             }
         }
         Some(sum)
+    }
+}
+
+// Deserialisation goes through the validating constructors, so a hand-edited file can never
+// produce an inconsistent grid.
+impl TryFrom<Vec<f64>> for Grid {
+    type Error = DpError;
+    fn try_from(points: Vec<f64>) -> Result<Grid, DpError> {
+        Grid::from_points(points)
+    }
+}
+
+impl From<Grid> for Vec<f64> {
+    fn from(g: Grid) -> Vec<f64> {
+        g.points
+    }
+}
+
+impl TryFrom<Vec<Grid>> for StateGrid {
+    type Error = DpError;
+    fn try_from(grids: Vec<Grid>) -> Result<StateGrid, DpError> {
+        StateGrid::new(grids)
+    }
+}
+
+impl From<StateGrid> for Vec<Grid> {
+    fn from(g: StateGrid) -> Vec<Grid> {
+        g.grids
     }
 }

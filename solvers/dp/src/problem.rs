@@ -12,6 +12,7 @@ use crate::grid::{Grid, StateGrid};
 /// (model, parameters, ambient temperature, ...). It is stored in checkpoints so that a
 /// checkpoint of another scenario is rejected instead of silently reused.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "ProblemData", into = "ProblemData")]
 pub struct Problem {
     grid: StateGrid,
     controls: Vec<Vec<f64>>,
@@ -144,6 +145,35 @@ impl Problem {
             });
         }
         Ok(())
+    }
+}
+
+/// Serialised form of a [`Problem`]; deserialisation re-runs the validation of [`Problem::new`].
+#[derive(Serialize, Deserialize)]
+struct ProblemData {
+    grids: Vec<Grid>,
+    controls: Vec<Vec<f64>>,
+    n_stages: usize,
+    n_terms: usize,
+    tag: String,
+}
+
+impl TryFrom<ProblemData> for Problem {
+    type Error = DpError;
+    fn try_from(d: ProblemData) -> Result<Problem, DpError> {
+        Ok(Problem::new(d.grids, d.controls, d.n_stages, d.n_terms)?.with_tag(d.tag))
+    }
+}
+
+impl From<Problem> for ProblemData {
+    fn from(p: Problem) -> ProblemData {
+        ProblemData {
+            grids: p.grid.grids().to_vec(),
+            controls: p.controls,
+            n_stages: p.n_stages,
+            n_terms: p.n_terms,
+            tag: p.tag,
+        }
     }
 }
 

@@ -154,3 +154,25 @@ fn interpolation_is_exact_for_multilinear_functions() {
     assert!(grid.contains(&[4.5 + 1e-12, 3.0, 7.0]));
     assert_eq!(grid.point(grid.nearest(&[1.3, 2.6, 7.0])), vec![2.0, 3.0, 7.0]);
 }
+
+#[test]
+fn deserialising_an_invalid_problem_fails_cleanly() {
+    let good = serde_json::to_string(&tiny()).unwrap();
+    let back: Problem = serde_json::from_str(&good).unwrap();
+    assert_eq!(back, tiny());
+    let bad = good.replace("[0.0,0.5,1.0]", "[0.0,1.0,0.5]");
+    assert_ne!(bad, good);
+    let err = serde_json::from_str::<Problem>(&bad).unwrap_err();
+    assert!(err.to_string().contains("dp::E001"), "{err}");
+}
+
+#[test]
+fn forward_rejects_a_solution_of_another_problem() {
+    let problem = tiny();
+    let matrix = compute_cost_matrix(&problem, &ok_stage, &ComputeOptions::default()).unwrap();
+    let w = Weighting::unscaled(vec![1.0]).unwrap();
+    let mut sol = backward(&matrix, &w, &BackwardOptions::default()).unwrap();
+    sol.policy[0][1] = 7;
+    let e = forward(&problem, &sol, &[0.5], &ok_stage, ForwardMode::NearestPolicy).unwrap_err();
+    assert_eq!(e.code(), "dp::E009");
+}
