@@ -56,6 +56,8 @@ pub struct ConnVarAst {
 pub struct ConnectorAst {
     pub name: Ident,
     pub doc: String,
+    /// `"input"` or `"output"` for signal connectors.
+    pub causality: Option<Sp<String>>,
     pub vars: Vec<ConnVarAst>,
     pub span: Span,
 }
@@ -549,6 +551,7 @@ impl<'a> Reader<'a> {
         let mut c = ConnectorAst {
             name,
             doc: String::new(),
+            causality: None,
             vars: Vec::new(),
             span: self.span(v.span()),
         };
@@ -559,12 +562,20 @@ impl<'a> Reader<'a> {
                     c.doc = self.string(x).map(|s| s.value).unwrap_or_default();
                     continue;
                 }
+                "causality" => {
+                    c.causality = self.string(x);
+                    continue;
+                }
                 "potential" => ConnVarKind::Potential,
                 "flow" => ConnVarKind::Flow,
                 "stream" => ConnVarKind::Stream,
                 "signal" => ConnVarKind::Signal,
                 _ => {
-                    self.unknown_key(k, &["doc", "potential", "flow", "stream", "signal"], "a connector");
+                    self.unknown_key(
+                        k,
+                        &["doc", "causality", "potential", "flow", "stream", "signal"],
+                        "a connector",
+                    );
                     continue;
                 }
             };

@@ -308,18 +308,40 @@ impl UnitParser<'_> {
     }
 }
 
-/// Canonical SI text for a dimension, preferring common derived names.
+/// Canonical SI text for a dimension, preferring common derived names
+/// (`W/K`, `J/(kg*K)`) over base-unit products.
 pub fn si_text(dim: Dimension) -> String {
     if dim.is_none() {
         return String::new();
     }
-    for (name, d, scale) in SYMBOLS {
-        if *scale == 1.0 && *d == dim && !matches!(*name, "rad" | "S" | "C" | "H" | "F" | "Hz") {
-            return name.to_string();
+    const NAMED: &[&str] = &[
+        "m", "kg", "s", "A", "K", "mol", "cd", "N", "J", "W", "Pa", "V", "Ohm", "S", "C", "F", "H",
+    ];
+    const DIVISORS: &[&str] = &[
+        "s", "K", "m", "kg", "m^2", "m^3", "mol", "A", "V", "s^2", "(kg*K)", "(m^2*K)", "(m*K)", "(mol*K)", "(m^3*K)",
+        "(m^2*s)", "(kg*m)", "(m*s)",
+    ];
+    let dim_of = |s: &str| parse_unit(s).ok().filter(|u| u.scale == 1.0).map(|u| u.dimension);
+    for n in NAMED {
+        if dim_of(n) == Some(dim) {
+            return (*n).to_string();
         }
     }
-    if dim == Dimension::TEMPERATURE {
-        return "K".into();
+    for n in NAMED.iter().chain(["1"].iter()) {
+        for d in DIVISORS {
+            let s = format!("{n}/{d}");
+            if dim_of(&s) == Some(dim) {
+                return s;
+            }
+        }
+    }
+    for a in NAMED {
+        for b in NAMED {
+            let s = format!("{a}*{b}");
+            if dim_of(&s) == Some(dim) {
+                return s;
+            }
+        }
     }
     dim.to_string()
 }
@@ -375,5 +397,8 @@ mod tests {
     fn si_names() {
         assert_eq!(si_text(parse_unit("kW").unwrap().dimension), "W");
         assert_eq!(si_text(Dimension::NONE), "");
+        assert_eq!(si_text(parse_unit("kJ/(kg*K)").unwrap().dimension), "J/(kg*K)");
+        assert_eq!(si_text(parse_unit("uF").unwrap().dimension), "F");
+        assert_eq!(si_text(parse_unit("km/h").unwrap().dimension), "m/s");
     }
 }
