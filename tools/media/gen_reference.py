@@ -31,8 +31,9 @@ def header(f, what):
 
 def r134a():
     rows = []
-    # Saturation every 5 K from -30 to 90 degC.
-    for tc in range(-30, 95, 5):
+    # Saturation every 5 K from -30 to 90 degC, and between those points
+    # (off the interpolation nodes of the Rust tables).
+    for tc in [float(x) for x in range(-30, 95, 5)] + [x + 2.63 for x in range(-30, 90, 5)]:
         t = tc + K0
         for kind, q in (("sat_liq", 0), ("sat_vap", 1)):
             rows.append([kind, t] + [CP.PropsSI(k, "T", t, "Q", q, R) for k in ("P", "H", "S", "D")])

@@ -46,9 +46,18 @@ impl ExternalFunction for Func {
     }
     fn eval(&self, args: &[f64]) -> f64 {
         let mut g = [0.0; 8];
+        if args.len() != self.args.len() {
+            return f64::NAN;
+        }
         (self.kernel)(args, &mut g[..args.len()])
     }
+    /// A call with the wrong number of arguments or partial slots (which
+    /// the model checker rules out) yields NaN rather than a panic.
     fn eval_grad(&self, args: &[f64], grad: &mut [f64]) -> f64 {
+        if args.len() != self.args.len() || grad.len() != args.len() {
+            grad.fill(f64::NAN);
+            return f64::NAN;
+        }
         (self.kernel)(args, grad)
     }
 }

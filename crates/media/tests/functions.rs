@@ -147,6 +147,10 @@ fn registry_metadata() {
     assert_eq!(psat.result_dim(), Dimension([-1, 1, -2, 0, 0, 0, 0]));
     assert_eq!(reg.get("r134a_cop_heating").unwrap().arg_dims().len(), 5);
     assert!(reg.get("r134a_cop_heating").unwrap().result_dim().is_none());
+    // A wrong arity is NaN, not a panic.
+    assert!(psat.eval(&[]).is_nan());
+    let mut g = [0.0; 2];
+    assert!(psat.eval_grad(&[300.0, 1.0], &mut g).is_nan() && g[0].is_nan());
 }
 
 #[test]

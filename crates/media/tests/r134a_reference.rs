@@ -74,7 +74,7 @@ fn saturation_matches_coolprop() {
         // The inverse solve returns the same temperature.
         assert!((saturation_p(p).unwrap().t - t).abs() < 1e-6);
     }
-    assert_eq!(n, 50);
+    assert_eq!(n, 98);
     ep.check(P_REL);
     eh.check(H_ABS);
     es.check(S_ABS);
