@@ -646,8 +646,9 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
     })
 }
 
-/// Converts without alias substitution or events (starts, bindings).
-fn plain(e: &Expr) -> CExpr {
+/// Converts a flat-DAE expression without alias substitution or events
+/// (for parameter values, starts and bindings).
+pub fn plain(e: &Expr) -> CExpr {
     let f = |x: &Expr| plain(x);
     match e {
         Expr::Const(c) => CExpr::Const(*c),

@@ -1,0 +1,593 @@
+//! The compiled model: plain serde data implementing [`System`].
+
+use crate::jac::JacProgram;
+use crate::system::{CscPattern, EvalError, EventMode, System};
+use crate::tape::{self, Ctx, TableMeta, Tape};
+use kirchhoff_dae::{Diagnostic, ExternalFunction, FunctionRegistry, Span};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::sync::Arc;
+
+/// Relative width of the hysteresis band of event relations.
+///
+/// A relation `g > 0` (with `g = lhs - rhs`, or `rhs - lhs` for `<`/`<=`)
+/// switches to true when `g` crosses 0 and back to false only when `g`
+/// falls below `-h`, with `h = HYSTERESIS * (1 + |lhs| + |rhs|)`. Its root
+/// function is `g` while false and `g + h` while true, so the solver locates
+/// exactly the crossings that switch it, and right after a switch the root
+/// function is `h` away from zero (no chattering from round-off). At an
+/// event, `update_discrete` uses the threshold `-h/2`, in the middle of the
+/// band, so a located root (on either side by round-off) always switches.
+pub const HYSTERESIS: f64 = 1e-8;
+
+/// An event relation, compiled.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub(crate) struct RelInfo {
+    pub lhs: u32,
+    pub rhs: u32,
+    /// `g = lhs - rhs` (for `>`, `>=`), else `rhs - lhs`.
+    pub flip: bool,
+    /// `>=`/`<=`: true at `g == 0` during initialisation.
+    pub inclusive: bool,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub(crate) enum ActionTarget {
+    D(u32),
+    Y(u32),
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub(crate) struct WhenInfo {
+    pub cond: u32,
+    /// Where the condition value is kept in `d`.
+    pub d_index: u32,
+    pub uses_initial: bool,
+    pub actions: Vec<(ActionTarget, u32)>,
+}
+
+/// Parameter expressions compiled to a small tape in dependency order.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub(crate) struct ParamProgram {
+    pub names: Vec<String>,
+    pub tape: Tape,
+    /// `(parameter, from, to, slot)`: run ops `from..to`, then `p[parameter] = v[slot]`.
+    pub segments: Vec<(u32, u32, u32, u32)>,
+    /// Values of the constant parameters; the rest are computed.
+    pub defaults: Vec<f64>,
+    pub tables: Vec<TableMeta>,
+    pub n_slots: usize,
+}
+
+/// The start-value program: a tape over `p`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub(crate) struct StartProgram {
+    pub tape: Tape,
+    pub y: Vec<u32>,
+    pub d: Vec<u32>,
+}
+
+/// Figures for `kirchhoff check`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Stats {
+    pub n_states: usize,
+    pub n_algebraic: usize,
+    pub n_discrete: usize,
+    pub n_roots: usize,
+    pub n_eliminated: usize,
+    pub tape_len: usize,
+    pub jac_nnz: usize,
+}
+
+/// A compiled model. Plain data: serialise it with serde, load it back and
+/// re-bind the external functions by name with [`CompiledModel::bind`].
+#[derive(Clone, Serialize, Deserialize)]
+pub struct CompiledModel {
+    pub name: String,
+    pub(crate) tape: Tape,
+    /// Ends of the tape segments: main (`f`), roots, outputs, events.
+    pub(crate) main_end: u32,
+    pub(crate) roots_end: u32,
+    pub(crate) outputs_end: u32,
+    pub(crate) events_end: u32,
+    /// Slot of each `f` row.
+    pub(crate) rows: Vec<u32>,
+    pub(crate) differential: Vec<bool>,
+    pub(crate) y_names: Vec<String>,
+    pub(crate) nominal: Vec<f64>,
+    pub(crate) n_dvars: u32,
+    pub(crate) n_d: u32,
+    pub(crate) relations: Vec<RelInfo>,
+    pub(crate) whens: Vec<WhenInfo>,
+    pub(crate) output_names: Vec<String>,
+    pub(crate) output_slots: Vec<u32>,
+    /// `(slot, name)` of computed variables in evaluation order, to name
+    /// the first non-finite value.
+    pub(crate) named_slots: Vec<(u32, String)>,
+    pub(crate) jac: JacProgram,
+    pub(crate) pattern: CscPattern,
+    pub(crate) params: Arc<ParamProgram>,
+    pub(crate) start: StartProgram,
+    /// Constant-interpolation tables whose argument is `time`.
+    pub(crate) time_tables: Vec<u32>,
+    pub(crate) ext_names: Vec<String>,
+    /// `(external, number of arguments)` of every call, for binding checks.
+    pub(crate) ext_calls: Vec<(u32, u32)>,
+    pub(crate) max_args: usize,
+    #[serde(skip)]
+    pub(crate) ext: Vec<Option<Arc<dyn ExternalFunction>>>,
+    pub(crate) stats: Stats,
+}
+
+impl fmt::Debug for CompiledModel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("CompiledModel")
+            .field("name", &self.name)
+            .field("stats", &self.stats)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Scratch memory for one evaluating thread.
+pub struct Workspace {
+    v: Vec<f64>,
+    dv: Vec<f64>,
+    args: Vec<f64>,
+    grad: Vec<f64>,
+    pending: Vec<(bool, u32, f64)>,
+}
+
+/// Why a parameter or table could not be changed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    #[error("no parameter named `{0}`")]
+    UnknownParameter(String),
+    #[error("no table named `{0}`")]
+    UnknownTable(String),
+    #[error("table `{name}` has {expected} points; got {got} (changing the size needs recompiling)")]
+    TableShape { name: String, expected: usize, got: usize },
+    #[error("table `{0}`: breakpoints must be strictly increasing and finite")]
+    TableBreakpoints(String),
+}
+
+/// A full parameter vector with its names, able to re-evaluate dependent
+/// parameters. Setting a parameter that has an expression overrides the
+/// expression (it no longer follows its inputs).
+#[derive(Clone, Debug)]
+pub struct ParamSet {
+    program: Arc<ParamProgram>,
+    values: Vec<f64>,
+    overridden: Vec<bool>,
+}
+
+impl ParamSet {
+    pub(crate) fn new(program: Arc<ParamProgram>) -> Self {
+        let mut values = program.defaults.clone();
+        let n = program.names.len();
+        let mut s = ParamSet {
+            program,
+            values: Vec::new(),
+            overridden: vec![false; n],
+        };
+        s.recompute(&mut values);
+        s.values = values;
+        s
+    }
+
+    fn recompute(&self, p: &mut [f64]) {
+        let pr = &self.program;
+        let mut v = vec![0.0; pr.n_slots];
+        let cx_tables = &pr.tables;
+        for &(param, from, to, slot) in &pr.segments {
+            let cx = Ctx {
+                t: 0.0,
+                y: &[],
+                d: &[],
+                pre: &[],
+                p,
+                initial: false,
+                tables: cx_tables,
+                ext: &[],
+                ext_names: &[],
+            };
+            // Parameter tapes hold no externals, so evaluation cannot fail.
+            let _ = tape::eval(&pr.tape, from as usize, to as usize, &cx, &mut v, &mut []);
+            if !self.overridden[param as usize] {
+                p[param as usize] = v[slot as usize];
+            }
+        }
+    }
+
+    /// The parameter vector `p` for the solver.
+    pub fn as_slice(&self) -> &[f64] {
+        &self.values
+    }
+
+    pub fn names(&self) -> &[String] {
+        &self.program.names
+    }
+
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.program
+            .names
+            .iter()
+            .position(|n| n == name)
+            .map(|i| self.values[i])
+    }
+
+    /// Sets a parameter and re-evaluates every parameter that depends on it.
+    pub fn set(&mut self, name: &str, value: f64) -> Result<(), ParamError> {
+        let i = self
+            .program
+            .names
+            .iter()
+            .position(|n| n == name)
+            .ok_or_else(|| ParamError::UnknownParameter(name.to_string()))?;
+        self.values[i] = value;
+        self.overridden[i] = true;
+        let mut values = std::mem::take(&mut self.values);
+        self.recompute(&mut values);
+        self.values = values;
+        Ok(())
+    }
+
+    /// Replaces a table's data (breakpoints and values, same sizes). For a
+    /// 2-D table `x` is the concatenation of both breakpoint vectors.
+    pub fn set_table(&mut self, name: &str, x: &[f64], values: &[f64]) -> Result<(), ParamError> {
+        let m = self
+            .program
+            .tables
+            .iter()
+            .find(|t| t.name == name)
+            .ok_or_else(|| ParamError::UnknownTable(name.to_string()))?
+            .clone();
+        let nbp = (m.nx + if m.two_d { m.ny } else { 0 }) as usize;
+        let nv = if m.two_d { (m.nx * m.ny) as usize } else { m.nx as usize };
+        if x.len() != nbp {
+            return Err(ParamError::TableShape {
+                name: name.to_string(),
+                expected: nbp,
+                got: x.len(),
+            });
+        }
+        if values.len() != nv {
+            return Err(ParamError::TableShape {
+                name: name.to_string(),
+                expected: nv,
+                got: values.len(),
+            });
+        }
+        let (xs, ys) = x.split_at(m.nx as usize);
+        let increasing = |s: &[f64]| s.iter().all(|v| v.is_finite()) && s.windows(2).all(|w| w[0] < w[1]);
+        if !increasing(xs) || !increasing(ys) {
+            return Err(ParamError::TableBreakpoints(name.to_string()));
+        }
+        self.values[m.x_off as usize..(m.x_off + m.nx) as usize].copy_from_slice(xs);
+        if m.two_d {
+            self.values[m.y_off as usize..(m.y_off + m.ny) as usize].copy_from_slice(ys);
+        }
+        self.values[m.v_off as usize..m.v_off as usize + nv].copy_from_slice(values);
+        Ok(())
+    }
+}
+
+impl CompiledModel {
+    pub fn stats(&self) -> Stats {
+        self.stats
+    }
+
+    /// Default parameters with names, for changing values at runtime.
+    pub fn params(&self) -> ParamSet {
+        ParamSet::new(self.params.clone())
+    }
+
+    /// Binds the external functions by name (after loading a saved model,
+    /// or to swap implementations).
+    pub fn bind(&mut self, registry: &FunctionRegistry) -> Result<(), Vec<Diagnostic>> {
+        let mut errs = Vec::new();
+        let mut ext = Vec::with_capacity(self.ext_names.len());
+        for name in &self.ext_names {
+            match registry.get(name) {
+                Some(f) => ext.push(Some(f.clone())),
+                None => {
+                    let known: Vec<&str> = registry.names().collect();
+                    errs.push(
+                        Diagnostic::error(
+                            "codegen::E002",
+                            format!("external function `{name}` is not registered"),
+                            Span::DUMMY,
+                        )
+                        .with_help(format!("registered functions: {}", known.join(", "))),
+                    );
+                    ext.push(None);
+                }
+            }
+        }
+        for &(e, n) in &self.ext_calls {
+            if let Some(Some(f)) = ext.get(e as usize) {
+                if f.arg_dims().len() != n as usize {
+                    errs.push(Diagnostic::error(
+                        "codegen::E003",
+                        format!(
+                            "external function `{}` takes {} arguments, called with {n}",
+                            self.ext_names[e as usize],
+                            f.arg_dims().len()
+                        ),
+                        Span::DUMMY,
+                    ));
+                }
+            }
+        }
+        errs.dedup();
+        self.ext = ext;
+        if errs.is_empty() {
+            Ok(())
+        } else {
+            Err(errs)
+        }
+    }
+
+    fn ctx<'a>(&'a self, t: f64, y: &'a [f64], d: &'a [f64], pre: &'a [f64], p: &'a [f64], initial: bool) -> Ctx<'a> {
+        Ctx {
+            t,
+            y,
+            d,
+            pre,
+            p,
+            initial,
+            tables: &self.params.tables,
+            ext: &self.ext,
+            ext_names: &self.ext_names,
+        }
+    }
+
+    fn run(&self, to: u32, cx: &Ctx, ws: &mut Workspace) -> Result<(), EvalError> {
+        tape::eval(&self.tape, 0, to as usize, cx, &mut ws.v, &mut ws.args)
+    }
+
+    fn rel_g(&self, k: usize, v: &[f64]) -> (f64, f64) {
+        let r = &self.relations[k];
+        let (l, rh) = (v[r.lhs as usize], v[r.rhs as usize]);
+        let g = if r.flip { rh - l } else { l - rh };
+        (g, HYSTERESIS * (1.0 + l.abs() + rh.abs()))
+    }
+
+    fn non_finite(&self, t: f64, ws: &Workspace, row: usize) -> EvalError {
+        let variable = self
+            .named_slots
+            .iter()
+            .find(|(s, _)| !ws.v[*s as usize].is_finite())
+            .map(|(_, n)| n.clone())
+            .unwrap_or_else(|| {
+                if self.differential[row] {
+                    format!("der({})", self.y_names[row])
+                } else {
+                    format!("residual for {}", self.y_names[row])
+                }
+            });
+        EvalError::NonFinite { variable, time: t }
+    }
+}
+
+impl System for CompiledModel {
+    type Workspace = Workspace;
+
+    fn workspace(&self) -> Workspace {
+        Workspace {
+            v: vec![0.0; self.tape.ops.len()],
+            dv: vec![0.0; *self.jac.dptr.last().unwrap_or(&0) as usize],
+            args: vec![0.0; self.max_args],
+            grad: vec![0.0; self.max_args],
+            pending: Vec::with_capacity(self.whens.iter().map(|w| w.actions.len()).sum()),
+        }
+    }
+
+    fn n(&self) -> usize {
+        self.rows.len()
+    }
+    fn n_discrete(&self) -> usize {
+        self.n_d as usize
+    }
+    fn n_params(&self) -> usize {
+        self.params.defaults.len()
+    }
+    fn n_roots(&self) -> usize {
+        self.relations.len()
+    }
+    fn differential(&self) -> &[bool] {
+        &self.differential
+    }
+    fn y_names(&self) -> &[String] {
+        &self.y_names
+    }
+    fn nominal(&self) -> &[f64] {
+        &self.nominal
+    }
+
+    fn default_params(&self) -> Vec<f64> {
+        self.params().values
+    }
+
+    fn start(&self, p: &[f64], y: &mut [f64], d: &mut [f64]) {
+        let sp = &self.start;
+        let mut v = vec![0.0; sp.tape.ops.len()];
+        let cx = self.ctx(0.0, &[], &[], &[], p, true);
+        // Start tapes hold no externals, so evaluation cannot fail.
+        let _ = tape::eval(&sp.tape, 0, sp.tape.ops.len(), &cx, &mut v, &mut []);
+        for (yi, &s) in y.iter_mut().zip(&sp.y) {
+            *yi = v[s as usize];
+        }
+        d.fill(0.0);
+        for (di, &s) in d.iter_mut().zip(&sp.d) {
+            *di = v[s as usize];
+        }
+    }
+
+    fn rhs(
+        &self,
+        t: f64,
+        y: &[f64],
+        d: &[f64],
+        p: &[f64],
+        ws: &mut Workspace,
+        out: &mut [f64],
+    ) -> Result<(), EvalError> {
+        let cx = self.ctx(t, y, d, d, p, false);
+        self.run(self.main_end, &cx, ws)?;
+        let mut bad = None;
+        for (i, (o, &s)) in out.iter_mut().zip(&self.rows).enumerate() {
+            *o = ws.v[s as usize];
+            if !o.is_finite() && bad.is_none() {
+                bad = Some(i);
+            }
+        }
+        match bad {
+            Some(i) => Err(self.non_finite(t, ws, i)),
+            None => Ok(()),
+        }
+    }
+
+    fn jacobian_pattern(&self) -> &CscPattern {
+        &self.pattern
+    }
+
+    fn jacobian(
+        &self,
+        t: f64,
+        y: &[f64],
+        d: &[f64],
+        p: &[f64],
+        ws: &mut Workspace,
+        values: &mut [f64],
+    ) -> Result<(), EvalError> {
+        let cx = self.ctx(t, y, d, d, p, false);
+        self.run(self.main_end, &cx, ws)?;
+        let Workspace { v, dv, args, grad, .. } = ws;
+        crate::jac::eval(&self.jac, &self.tape, &self.rows, &cx, v, dv, args, grad, values)
+    }
+
+    fn roots(
+        &self,
+        t: f64,
+        y: &[f64],
+        d: &[f64],
+        p: &[f64],
+        ws: &mut Workspace,
+        out: &mut [f64],
+    ) -> Result<(), EvalError> {
+        let cx = self.ctx(t, y, d, d, p, false);
+        self.run(self.roots_end, &cx, ws)?;
+        for (k, o) in out.iter_mut().enumerate().take(self.relations.len()) {
+            let (g, h) = self.rel_g(k, &ws.v);
+            let on = d[(self.n_dvars as usize) + k] != 0.0;
+            *o = if on { g + h } else { g };
+        }
+        Ok(())
+    }
+
+    fn next_time_event(&self, t: f64, _d: &[f64], p: &[f64]) -> Option<f64> {
+        let mut best: Option<f64> = None;
+        for &k in &self.time_tables {
+            let m = &self.params.tables[k as usize];
+            let xs = &p[m.x_off as usize..(m.x_off + m.nx) as usize];
+            let i = xs.partition_point(|&x| x <= t);
+            if let Some(&x) = xs.get(i) {
+                best = Some(best.map_or(x, |b: f64| b.min(x)));
+            }
+        }
+        best
+    }
+
+    fn update_discrete(
+        &self,
+        mode: EventMode,
+        t: f64,
+        y: &mut [f64],
+        d_pre: &[f64],
+        d: &mut [f64],
+        p: &[f64],
+        ws: &mut Workspace,
+    ) -> Result<bool, EvalError> {
+        let initial = mode == EventMode::Initial;
+        let mut changed = false;
+        {
+            let cx = self.ctx(t, y, d, d_pre, p, initial);
+            self.run(self.roots_end, &cx, ws)?;
+        }
+        let nd = self.n_dvars as usize;
+        for k in 0..self.relations.len() {
+            let (g, h) = self.rel_g(k, &ws.v);
+            let new = if initial {
+                if self.relations[k].inclusive {
+                    g >= 0.0
+                } else {
+                    g > 0.0
+                }
+            } else {
+                g > -0.5 * h
+            };
+            let new = if new { 1.0 } else { 0.0 };
+            if d[nd + k] != new {
+                d[nd + k] = new;
+                changed = true;
+            }
+        }
+        // Re-run everything with the new relation values: `when`
+        // conditions read them, and action values read algebraics that may
+        // depend on them.
+        {
+            let cx = self.ctx(t, y, d, d_pre, p, initial);
+            self.run(self.events_end, &cx, ws)?;
+        }
+        ws.pending.clear();
+        for w in &self.whens {
+            let c = ws.v[w.cond as usize] != 0.0;
+            let prev = d[w.d_index as usize] != 0.0;
+            let fire = c && !prev && (!initial || w.uses_initial);
+            let cv = if c { 1.0 } else { 0.0 };
+            if d[w.d_index as usize] != cv {
+                d[w.d_index as usize] = cv;
+                changed = true;
+            }
+            if fire {
+                for (target, slot) in &w.actions {
+                    let val = ws.v[*slot as usize];
+                    match target {
+                        ActionTarget::D(i) => ws.pending.push((false, *i, val)),
+                        ActionTarget::Y(i) => ws.pending.push((true, *i, val)),
+                    }
+                }
+            }
+        }
+        // Assignments take effect together, after all conditions are read.
+        for &(is_y, i, val) in &ws.pending {
+            let slot = if is_y { &mut y[i as usize] } else { &mut d[i as usize] };
+            if *slot != val {
+                *slot = val;
+                changed = true;
+            }
+        }
+        Ok(changed)
+    }
+
+    fn output_names(&self) -> &[String] {
+        &self.output_names
+    }
+
+    fn outputs(
+        &self,
+        t: f64,
+        y: &[f64],
+        d: &[f64],
+        p: &[f64],
+        ws: &mut Workspace,
+        out: &mut [f64],
+    ) -> Result<(), EvalError> {
+        let cx = self.ctx(t, y, d, d, p, false);
+        self.run(self.outputs_end, &cx, ws)?;
+        for (o, &s) in out.iter_mut().zip(&self.output_slots) {
+            *o = ws.v[s as usize];
+        }
+        Ok(())
+    }
+}

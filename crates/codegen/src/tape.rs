@@ -1,0 +1,424 @@
+//! The SSA tape: a flat list of operations, op `i` writing value slot `i`.
+//! Operands are slot indices of earlier ops; inputs (`y`, `d`, `pre(d)`,
+//! `p`, time) are read by load ops, constants by `Const` ops. The builder
+//! shares common subexpressions (hash-consing) and folds constants.
+
+use crate::system::EvalError;
+use kirchhoff_dae::{Builtin, ExternalFunction, Extrapolation, Interpolation};
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::sync::Arc;
+
+/// Comparison without events (0.0/1.0).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Cmp {
+    Lt,
+    Le,
+    Gt,
+    Ge,
+    Eq,
+    Ne,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Op {
+    /// `consts[k]`.
+    Const(u32),
+    Y(u32),
+    D(u32),
+    /// `d_pre[k]` (equal to `d[k]` outside event iteration).
+    Pre(u32),
+    P(u32),
+    Time,
+    Initial,
+    Neg(u32),
+    Not(u32),
+    Add(u32, u32),
+    Sub(u32, u32),
+    Mul(u32, u32),
+    Div(u32, u32),
+    Pow(u32, u32),
+    Cmp(Cmp, u32, u32),
+    And(u32, u32),
+    Or(u32, u32),
+    /// `if c != 0 then a else b`; both branches are evaluated.
+    Select(u32, u32, u32),
+    F1(Builtin, u32),
+    F2(Builtin, u32, u32),
+    /// Table `t` at `x` (and `y` for 2-D tables; `u32::MAX` for 1-D).
+    Table(u32, u32, u32),
+    /// External `e` with arguments `ext_args[start..start + n]`.
+    Ext(u32, u32, u32),
+}
+
+/// Where a table's data sits in `p`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TableMeta {
+    pub name: String,
+    pub two_d: bool,
+    pub x_off: u32,
+    pub nx: u32,
+    pub y_off: u32,
+    pub ny: u32,
+    pub v_off: u32,
+    pub interpolation: Interpolation,
+    pub extrapolation: Extrapolation,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Tape {
+    pub ops: Vec<Op>,
+    pub consts: Vec<f64>,
+    pub ext_args: Vec<u32>,
+}
+
+pub(crate) struct Builder {
+    pub tape: Tape,
+    map: HashMap<Op, u32>,
+    const_map: HashMap<u64, u32>,
+    ext_map: HashMap<(u32, Vec<u32>), u32>,
+}
+
+impl Builder {
+    pub fn new() -> Self {
+        Builder {
+            tape: Tape::default(),
+            map: HashMap::new(),
+            const_map: HashMap::new(),
+            ext_map: HashMap::new(),
+        }
+    }
+
+    pub fn len(&self) -> u32 {
+        self.tape.ops.len() as u32
+    }
+
+    pub fn constant(&mut self, v: f64) -> u32 {
+        // -0.0 and 0.0 share a slot; NaN constants keep their own bits.
+        let key = if v == 0.0 { 0 } else { v.to_bits() };
+        if let Some(&s) = self.const_map.get(&key) {
+            return s;
+        }
+        let k = self.tape.consts.len() as u32;
+        self.tape.consts.push(v);
+        let s = self.raw(Op::Const(k));
+        self.const_map.insert(key, s);
+        s
+    }
+
+    fn raw(&mut self, op: Op) -> u32 {
+        if let Some(&s) = self.map.get(&op) {
+            return s;
+        }
+        let s = self.tape.ops.len() as u32;
+        self.tape.ops.push(op);
+        self.map.insert(op, s);
+        s
+    }
+
+    fn const_of(&self, s: u32) -> Option<f64> {
+        match self.tape.ops[s as usize] {
+            Op::Const(k) => Some(self.tape.consts[k as usize]),
+            _ => None,
+        }
+    }
+
+    /// Pushes a pure op, folding it if all operands are constants and
+    /// applying a few identities (`x*1`, `x+0`, `x*0` is *not* folded: it
+    /// would hide a NaN of `x`).
+    pub fn push(&mut self, op: Op) -> u32 {
+        let operands: &[u32] = &match op {
+            Op::Neg(a) | Op::Not(a) | Op::F1(_, a) => vec![a],
+            Op::Add(a, b)
+            | Op::Sub(a, b)
+            | Op::Mul(a, b)
+            | Op::Div(a, b)
+            | Op::Pow(a, b)
+            | Op::Cmp(_, a, b)
+            | Op::And(a, b)
+            | Op::Or(a, b)
+            | Op::F2(_, a, b) => vec![a, b],
+            Op::Select(c, a, b) => vec![c, a, b],
+            _ => vec![],
+        };
+        if !operands.is_empty() && operands.iter().all(|&s| self.const_of(s).is_some()) {
+            let v = scalar(op, &|s| self.const_of(s).unwrap_or(f64::NAN));
+            return self.constant(v);
+        }
+        match op {
+            Op::Add(a, b) if self.const_of(b) == Some(0.0) => return a,
+            Op::Add(a, b) if self.const_of(a) == Some(0.0) => return b,
+            Op::Sub(a, b) if self.const_of(b) == Some(0.0) => return a,
+            Op::Mul(a, b) if self.const_of(b) == Some(1.0) => return a,
+            Op::Mul(a, b) if self.const_of(a) == Some(1.0) => return b,
+            Op::Div(a, b) if self.const_of(b) == Some(1.0) => return a,
+            Op::Select(c, a, b) => {
+                if a == b {
+                    return a;
+                }
+                if let Some(cv) = self.const_of(c) {
+                    return if cv != 0.0 { a } else { b };
+                }
+            }
+            _ => {}
+        }
+        self.raw(op)
+    }
+
+    pub fn ext(&mut self, e: u32, args: Vec<u32>) -> u32 {
+        if let Some(&s) = self.ext_map.get(&(e, args.clone())) {
+            return s;
+        }
+        let start = self.tape.ext_args.len() as u32;
+        self.tape.ext_args.extend_from_slice(&args);
+        let s = self.tape.ops.len() as u32;
+        self.tape.ops.push(Op::Ext(e, start, args.len() as u32));
+        self.ext_map.insert((e, args), s);
+        s
+    }
+
+    pub fn table(&mut self, t: u32, x: u32, y: u32) -> u32 {
+        self.raw(Op::Table(t, x, y))
+    }
+
+    pub fn load(&mut self, op: Op) -> u32 {
+        self.raw(op)
+    }
+}
+
+fn b2f(b: bool) -> f64 {
+    if b {
+        1.0
+    } else {
+        0.0
+    }
+}
+
+pub(crate) fn f1(f: Builtin, a: f64) -> f64 {
+    match f {
+        Builtin::Exp => a.exp(),
+        Builtin::Log => a.ln(),
+        Builtin::Log10 => a.log10(),
+        Builtin::Sqrt => a.sqrt(),
+        Builtin::Abs => a.abs(),
+        Builtin::Sign => {
+            if a > 0.0 {
+                1.0
+            } else if a < 0.0 {
+                -1.0
+            } else {
+                0.0
+            }
+        }
+        Builtin::Sin => a.sin(),
+        Builtin::Cos => a.cos(),
+        Builtin::Tan => a.tan(),
+        Builtin::Tanh => a.tanh(),
+        Builtin::Sinh => a.sinh(),
+        Builtin::Cosh => a.cosh(),
+        Builtin::Atan => a.atan(),
+        Builtin::Asin => a.asin(),
+        Builtin::Acos => a.acos(),
+        Builtin::Floor => a.floor(),
+        Builtin::Ceil => a.ceil(),
+        Builtin::Min | Builtin::Max | Builtin::Atan2 | Builtin::Pow => f64::NAN,
+    }
+}
+
+/// Derivative of a one-argument builtin.
+pub(crate) fn df1(f: Builtin, a: f64) -> f64 {
+    match f {
+        Builtin::Exp => a.exp(),
+        Builtin::Log => 1.0 / a,
+        Builtin::Log10 => 1.0 / (a * std::f64::consts::LN_10),
+        Builtin::Sqrt => 0.5 / a.sqrt(),
+        Builtin::Abs => {
+            if a >= 0.0 {
+                1.0
+            } else {
+                -1.0
+            }
+        }
+        Builtin::Sin => a.cos(),
+        Builtin::Cos => -a.sin(),
+        Builtin::Tan => 1.0 + a.tan().powi(2),
+        Builtin::Tanh => 1.0 - a.tanh().powi(2),
+        Builtin::Sinh => a.cosh(),
+        Builtin::Cosh => a.sinh(),
+        Builtin::Atan => 1.0 / (1.0 + a * a),
+        Builtin::Asin => 1.0 / (1.0 - a * a).sqrt(),
+        Builtin::Acos => -1.0 / (1.0 - a * a).sqrt(),
+        _ => 0.0,
+    }
+}
+
+pub(crate) fn f2(f: Builtin, a: f64, b: f64) -> f64 {
+    match f {
+        Builtin::Min => a.min(b),
+        Builtin::Max => a.max(b),
+        Builtin::Atan2 => a.atan2(b),
+        Builtin::Pow => pow(a, b),
+        _ => f64::NAN,
+    }
+}
+
+pub(crate) fn pow(a: f64, b: f64) -> f64 {
+    if b == 2.0 {
+        a * a
+    } else if b == b.trunc() && b.abs() < 64.0 {
+        a.powi(b as i32)
+    } else {
+        a.powf(b)
+    }
+}
+
+/// Partial derivatives of `a^b`.
+pub(crate) fn dpow(a: f64, b: f64) -> (f64, f64) {
+    let da = if b == 0.0 { 0.0 } else { b * pow(a, b - 1.0) };
+    let db = if a > 0.0 { pow(a, b) * a.ln() } else { 0.0 };
+    (da, db)
+}
+
+/// Partial derivatives of a two-argument builtin.
+pub(crate) fn df2(f: Builtin, a: f64, b: f64) -> (f64, f64) {
+    match f {
+        Builtin::Min => {
+            if a <= b {
+                (1.0, 0.0)
+            } else {
+                (0.0, 1.0)
+            }
+        }
+        Builtin::Max => {
+            if a >= b {
+                (1.0, 0.0)
+            } else {
+                (0.0, 1.0)
+            }
+        }
+        Builtin::Atan2 => {
+            let r = a * a + b * b;
+            (b / r, -a / r)
+        }
+        Builtin::Pow => dpow(a, b),
+        _ => (0.0, 0.0),
+    }
+}
+
+/// Evaluates a pure op on values (constant folding).
+fn scalar(op: Op, v: &dyn Fn(u32) -> f64) -> f64 {
+    match op {
+        Op::Neg(a) => -v(a),
+        Op::Not(a) => b2f(v(a) == 0.0),
+        Op::Add(a, b) => v(a) + v(b),
+        Op::Sub(a, b) => v(a) - v(b),
+        Op::Mul(a, b) => v(a) * v(b),
+        Op::Div(a, b) => v(a) / v(b),
+        Op::Pow(a, b) => pow(v(a), v(b)),
+        Op::Cmp(c, a, b) => cmp(c, v(a), v(b)),
+        Op::And(a, b) => b2f(v(a) != 0.0 && v(b) != 0.0),
+        Op::Or(a, b) => b2f(v(a) != 0.0 || v(b) != 0.0),
+        Op::Select(c, a, b) => {
+            if v(c) != 0.0 {
+                v(a)
+            } else {
+                v(b)
+            }
+        }
+        Op::F1(f, a) => f1(f, v(a)),
+        Op::F2(f, a, b) => f2(f, v(a), v(b)),
+        _ => f64::NAN,
+    }
+}
+
+fn cmp(c: Cmp, a: f64, b: f64) -> f64 {
+    b2f(match c {
+        Cmp::Lt => a < b,
+        Cmp::Le => a <= b,
+        Cmp::Gt => a > b,
+        Cmp::Ge => a >= b,
+        Cmp::Eq => a == b,
+        Cmp::Ne => a != b,
+    })
+}
+
+/// Inputs of one evaluation.
+pub(crate) struct Ctx<'a> {
+    pub t: f64,
+    pub y: &'a [f64],
+    pub d: &'a [f64],
+    pub pre: &'a [f64],
+    pub p: &'a [f64],
+    pub initial: bool,
+    pub tables: &'a [TableMeta],
+    pub ext: &'a [Option<Arc<dyn ExternalFunction>>],
+    pub ext_names: &'a [String],
+}
+
+/// Runs ops `from..to`, writing `v[from..to]`. `args` is scratch for
+/// external arguments.
+pub(crate) fn eval(
+    tape: &Tape,
+    from: usize,
+    to: usize,
+    cx: &Ctx,
+    v: &mut [f64],
+    args: &mut [f64],
+) -> Result<(), EvalError> {
+    for i in from..to {
+        let x = match tape.ops[i] {
+            Op::Const(k) => tape.consts[k as usize],
+            Op::Y(k) => cx.y[k as usize],
+            Op::D(k) => cx.d[k as usize],
+            Op::Pre(k) => cx.pre[k as usize],
+            Op::P(k) => cx.p[k as usize],
+            Op::Time => cx.t,
+            Op::Initial => b2f(cx.initial),
+            Op::Neg(a) => -v[a as usize],
+            Op::Not(a) => b2f(v[a as usize] == 0.0),
+            Op::Add(a, b) => v[a as usize] + v[b as usize],
+            Op::Sub(a, b) => v[a as usize] - v[b as usize],
+            Op::Mul(a, b) => v[a as usize] * v[b as usize],
+            Op::Div(a, b) => v[a as usize] / v[b as usize],
+            Op::Pow(a, b) => pow(v[a as usize], v[b as usize]),
+            Op::Cmp(c, a, b) => cmp(c, v[a as usize], v[b as usize]),
+            Op::And(a, b) => b2f(v[a as usize] != 0.0 && v[b as usize] != 0.0),
+            Op::Or(a, b) => b2f(v[a as usize] != 0.0 || v[b as usize] != 0.0),
+            Op::Select(c, a, b) => {
+                if v[c as usize] != 0.0 {
+                    v[a as usize]
+                } else {
+                    v[b as usize]
+                }
+            }
+            Op::F1(f, a) => f1(f, v[a as usize]),
+            Op::F2(f, a, b) => f2(f, v[a as usize], v[b as usize]),
+            Op::Table(t, x, y) => {
+                let m = &cx.tables[t as usize];
+                let yv = if m.two_d { v[y as usize] } else { 0.0 };
+                crate::tables::eval(m, cx.p, v[x as usize], yv).0
+            }
+            Op::Ext(e, start, n) => {
+                let f = match cx.ext.get(e as usize).and_then(|f| f.as_ref()) {
+                    Some(f) => f,
+                    None => return Err(unbound(cx, e)),
+                };
+                let n = n as usize;
+                for k in 0..n {
+                    args[k] = v[tape.ext_args[start as usize + k] as usize];
+                }
+                f.eval(&args[..n])
+            }
+        };
+        v[i] = x;
+    }
+    Ok(())
+}
+
+pub(crate) fn unbound(cx: &Ctx, e: u32) -> EvalError {
+    EvalError::External {
+        function: cx.ext_names.get(e as usize).cloned().unwrap_or_default(),
+        message: "not bound to an implementation (call CompiledModel::bind with a registry)".into(),
+        time: cx.t,
+    }
+}
