@@ -531,14 +531,20 @@ impl<'a> Env<'a> {
         first_spans: &mut HashMap<String, Span>,
         diags: &mut Vec<Diagnostic>,
     ) -> bool {
-        if let Some(prev) = first_spans.get(name) {
+        if let Some(&prev) = first_spans.get(name) {
+            // Report at whichever of the two comes later in the file.
+            let (later, earlier) = if (prev.source, prev.start) > (span.source, span.start) {
+                (prev, span)
+            } else {
+                (span, prev)
+            };
             diags.push(
                 Diagnostic::error(
                     codes::DUPLICATE,
                     format!("`{name}` is declared twice in `{}`", t.name),
-                    span,
+                    later,
                 )
-                .with_label(*prev, "first declared here"),
+                .with_label(earlier, "first declared here"),
             );
             return false;
         }
