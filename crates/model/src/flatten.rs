@@ -12,7 +12,7 @@ use kirchhoff_syntax::SourceMap;
 use std::collections::HashMap;
 
 /// Upper bound on instances, so that a typo in a count cannot exhaust memory.
-const MAX_INSTANCES: usize = 2_000_000;
+const MAX_INSTANCES: usize = 1_000_000;
 
 #[derive(Clone, Copy, Debug)]
 enum PVal {
@@ -660,7 +660,7 @@ impl<'a> Flattener<'a> {
                     continue;
                 }
             };
-            if from.fract() != 0.0 || to.fract() != 0.0 || (to - from) > 1e7 {
+            if from.fract() != 0.0 || to.fract() != 0.0 || from.abs() > 1e9 || to.abs() > 1e9 || (to - from) > 1e7 {
                 let d = Diagnostic::error(
                     codes::STRUCT_EVAL,
                     format!("a `for` range needs whole-number bounds, found {from}:{to}"),

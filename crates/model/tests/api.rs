@@ -1,0 +1,156 @@
+//! The public API: load_str with relative `uses`, source map positions,
+//! rendering, external functions, tables, inputs, and performance on a big chain.
+
+use kirchhoff_dae::{Dimension, EquationKind, Expr, ExternalFunction, FunctionRegistry, TableData};
+use kirchhoff_model::Frontend;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn load(text: &str) -> Result<kirchhoff_dae::FlatDae, (Vec<kirchhoff_dae::Diagnostic>, String)> {
+    let mut fe = Frontend::new(FunctionRegistry::new());
+    let path = root().join("systems/examples/virtual.toml");
+    fe.load_str(&path, text).map_err(|d| {
+        let r = kirchhoff_syntax::render_plain(&d, fe.sources());
+        (d, r)
+    })
+}
+
+const HEAD: &str = "[kirchhoff]\nversion = 1\nuses = [\"../../components/examples/thermal.toml\"]\n";
+
+#[test]
+fn features_example_tables_inputs_and_units() {
+    let mut fe = Frontend::new(FunctionRegistry::new());
+    let dae = fe.load_file(&root().join("systems/examples/features.toml")).unwrap();
+    assert_eq!(dae.balance().0, dae.balance().1);
+    let speed = dae.tables.iter().find(|t| t.name == "speed").unwrap();
+    let TableData::OneD { x, values } = &speed.data else {
+        panic!("1-D")
+    };
+    assert_eq!(x, &vec![0.0, 10.0, 20.0, 30.0]);
+    // 36 km/h is 10 m/s.
+    assert!((values[1] - 10.0).abs() < 1e-12);
+    let power = dae.tables.iter().find(|t| t.name == "power").unwrap();
+    let TableData::OneD { x, values } = &power.data else {
+        panic!("1-D")
+    };
+    assert!((x[1] - 3600.0).abs() < 1e-9 && (values[1] - 1200.0).abs() < 1e-9);
+    // An input is a variable bound to a parameter of the same name.
+    let t_amb = dae.param_by_name("T_amb").unwrap();
+    assert_eq!(dae.param(t_amb).value, Expr::Const(263.15));
+    let v = dae.var_by_name("T_amb").unwrap();
+    assert!(dae.var(v).input);
+    assert!(dae
+        .equations
+        .iter()
+        .any(|e| e.kind == EquationKind::Binding && e.lhs == Expr::Var(v) && e.rhs == Expr::Param(t_amb)));
+    // Parameters stay runtime expressions.
+    let c = dae.param_by_name("body.C").unwrap();
+    assert!(matches!(dae.param(c).value, Expr::Binary(..)));
+    insta::assert_snapshot!(dae.to_string());
+}
+
+#[test]
+fn source_map_and_render() {
+    let text = format!("{HEAD}[system]\nname = \"s\"\ninstances.a = {{ type = \"HeatCapacitor\", C = 'x' }}\n");
+    let mut fe = Frontend::new(FunctionRegistry::new());
+    let path = root().join("systems/examples/virtual.toml");
+    let d = fe.load_str(&path, &text).unwrap_err();
+    assert_eq!(d[0].code, "model::E011");
+    assert_eq!(fe.sources().line_col(d[0].span), (6, 46));
+    assert!(fe.sources().path(d[0].span.source).ends_with("virtual.toml"));
+    let r = kirchhoff_syntax::render_plain(&d, fe.sources());
+    assert!(r.contains("virtual.toml:6:46"), "{r}");
+    assert!(r.contains("error[model::E011]"), "{r}");
+    assert!(!r.contains('\u{1b}'), "plain rendering has no colour codes");
+    assert!(kirchhoff_syntax::render(&d, fe.sources(), true).contains('\u{1b}'));
+}
+
+struct Psat;
+
+impl ExternalFunction for Psat {
+    fn name(&self) -> &str {
+        "psat"
+    }
+    fn arg_dims(&self) -> &[Dimension] {
+        &[Dimension::TEMPERATURE]
+    }
+    fn result_dim(&self) -> Dimension {
+        Dimension([-1, 1, -2, 0, 0, 0, 0])
+    }
+    fn eval(&self, args: &[f64]) -> f64 {
+        args[0] * 1000.0
+    }
+    fn eval_grad(&self, args: &[f64], grad: &mut [f64]) -> f64 {
+        grad[0] = 1000.0;
+        self.eval(args)
+    }
+}
+
+#[test]
+fn external_functions_are_checked_and_named() {
+    let mut reg = FunctionRegistry::new();
+    reg.register(Arc::new(Psat));
+    let comp = "[components.P]\nports.port = \"HeatPort\"\nvariables.p = { unit = \"bar\" }\nequations = ['p = psat(port.T)', 'port.Q_flow = 0']\n";
+    let text = format!("{HEAD}{comp}[system]\nname = \"s\"\ninstances.a = \"P\"\n");
+    let path = root().join("systems/examples/virtual.toml");
+    let mut fe = Frontend::new(reg.clone());
+    let dae = fe.load_str(&path, &text).unwrap();
+    assert_eq!(dae.externals, vec!["psat".to_string()]);
+    // Wrong argument dimension and wrong arity.
+    let bad = text.replace("psat(port.T)", "psat(port.Q_flow)");
+    let d = Frontend::new(reg.clone()).load_str(&path, &bad).unwrap_err();
+    assert_eq!(d[0].code, "model::E007");
+    let bad = text.replace("psat(port.T)", "psat(port.T, 1)");
+    let d = Frontend::new(reg).load_str(&path, &bad).unwrap_err();
+    assert_eq!(d[0].code, "model::E013");
+    // Without the registry the name is unknown.
+    assert_eq!(load(&text).unwrap_err().0[0].code, "model::E012");
+}
+
+#[test]
+fn many_errors_at_once() {
+    let comp =
+        "[components.X]\nports.p = \"HeatPort\"\nequations = ['p.Q_flow = p.T', 'p.Q_flow = foo(1)', 'p.T = q']\n";
+    let text = format!(
+        "{HEAD}{comp}[system]\nname = \"s\"\ninstances.a = {{ type = \"X\", Z = 1 }}\ninstances.b = \"Nope\"\n"
+    );
+    let (d, r) = load(&text).unwrap_err();
+    let codes: Vec<&str> = d.iter().map(|d| d.code.as_str()).collect();
+    for c in [
+        "model::E007",
+        "model::E012",
+        "model::E011",
+        "model::E004",
+        "model::E001",
+    ] {
+        assert!(codes.contains(&c), "missing {c} in\n{r}");
+    }
+}
+
+#[test]
+fn uses_resolve_relative_to_the_virtual_path() {
+    let text = format!("{HEAD}[system]\nname = \"s\"\ninstances.a = \"HeatCapacitor\"\n");
+    let mut fe = Frontend::new(FunctionRegistry::new());
+    let d = fe.load_str(Path::new("/nonexistent/dir/sys.toml"), &text).unwrap_err();
+    assert_eq!(d[0].code, "model::E025");
+    assert!(load(&text).is_ok());
+}
+
+#[test]
+fn ten_thousand_capacitors_flatten_quickly() {
+    let text = format!(
+        "{HEAD}[system]\nname = \"big\"\ninstances.rod = {{ type = \"Rod\", N = 10000 }}\ninstances.src = {{ type = \"FixedTemperature\", T = 350.0 }}\nconnect = [[\"src.port\", \"rod.a\"]]\n"
+    );
+    let t = std::time::Instant::now();
+    let dae = load(&text).unwrap();
+    let el = t.elapsed();
+    assert_eq!(dae.variables.iter().filter(|v| v.name.ends_with("].T")).count(), 10000);
+    assert_eq!(dae.balance().0, dae.balance().1);
+    // Quadratic name lookups would take minutes here; linear work takes well
+    // under a second even in a debug build on a loaded machine.
+    assert!(el.as_secs_f64() < 5.0, "flattening took {el:?}");
+}
