@@ -495,6 +495,17 @@ impl Schedule {
     }
 }
 
+/// The selected outputs at `t` from `w.y`.
+fn row_values<S: System>(a: &Adapter<'_, S>, w: &mut Work, out: &OutputSpec, t: f64) -> Result<Vec<f64>, SimError> {
+    let d = a.d.borrow();
+    a.model
+        .outputs(t, &w.y, &d, &a.p, &mut a.ws.borrow_mut(), &mut w.outs)?;
+    Ok(match &out.vars {
+        None => w.outs.clone(),
+        Some(v) => v.iter().map(|&i| w.outs[i]).collect(),
+    })
+}
+
 /// Records the outputs at `t` from `w.y` (or from `y` if given).
 fn push_row<S: System>(
     a: &Adapter<'_, S>,
@@ -561,7 +572,6 @@ fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
     rec: &mut Recorded,
 ) -> Result<(), SimError> {
     let a = problem.eqn();
-    let model = a.model;
     *solver.config_mut().as_base_mut().maximum_number_timesteps = opts.max_steps;
     let mut stop = next_stop(a, *t, t_end);
     set_stop(&mut solver, stop, a, w)?;
@@ -598,46 +608,30 @@ fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
                     break;
                 }
                 // A time event.
-                if sched.steps {
-                    push_row(a, w, out, tn, None, rec)?;
-                }
-                rec.events += 1;
-                let changed = event_iteration(a, w, opts, EventMode::Event, tn)?;
-                sched.emit_at(a, w, out, tn, rec)?;
-                if sched.steps {
-                    push_row(a, w, out, tn, None, rec)?;
-                }
-                restart(&mut solver, problem, w, tn, h_before, opts, changed)?;
+                handle_event(&mut solver, problem, w, opts, out, sched, rec, tn, h_before, true)?;
                 stop = next_stop(a, tn, t_end);
                 set_stop(&mut solver, stop, a, w)?;
             }
             OdeSolverStopReason::RootFound(tr, _idx) => {
                 emit_interpolated(&solver, a, w, out, sched, tr, false, rec)?;
-                solver.state_mut_back(tr).map_err(|e| map_err(e, a, w, tr, h_before))?;
-                w.y.copy_from_slice(solver.state().y.inner().col_as_slice(0));
+                let mut v = std::mem::replace(&mut w.interp, V::zeros(0, Default::default()));
+                let r = solver.interpolate_inplace(tr, &mut v);
+                w.y.copy_from_slice(v.inner().col_as_slice(0));
+                w.interp = v;
+                r.map_err(|e| map_err(e, a, w, tr, h_before))?;
                 *t = tr;
-                if sched.steps {
-                    push_row(a, w, out, tr, None, rec)?;
-                }
-                rec.events += 1;
-                let changed = event_iteration(a, w, opts, EventMode::Event, tr)?;
-                sched.emit_at(a, w, out, tr, rec)?;
-                if sched.steps {
-                    push_row(a, w, out, tr, None, rec)?;
-                }
+                let changed = handle_event(&mut solver, problem, w, opts, out, sched, rec, tr, h_before, false)?;
                 if tr >= t_end {
                     break;
                 }
-                restart(&mut solver, problem, w, tr, h_before, opts, changed)?;
                 // Discrete changes can move the next time event.
-                let new_stop = next_stop(a, tr, t_end);
-                if new_stop != stop || changed {
+                if changed {
+                    let new_stop = next_stop(a, tr, t_end);
                     stop = new_stop;
                     set_stop(&mut solver, stop, a, w)?;
                 }
             }
         }
-        let _ = model;
     }
     fill_stats(&solver, rec);
     Ok(())
@@ -672,6 +666,47 @@ fn set_stop<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>
     solver.set_stop_time(stop).map_err(|e| map_err(e, a, w, t, 0.0))
 }
 
+/// Event iteration at `te` with the pre-event state in `w.y`. Only if
+/// something changed is the integrator restarted (order 1, new step size)
+/// and the event counted; a root crossing that changes nothing (e.g. a
+/// relation crossing back right after it switched) leaves the solver's
+/// history intact.
+#[allow(clippy::too_many_arguments)]
+fn handle_event<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
+    solver: &mut Sol,
+    problem: &'a OdeSolverProblem<Adapter<'m, S>>,
+    w: &mut Work,
+    opts: &SimOptions,
+    out: &OutputSpec,
+    sched: &mut Schedule,
+    rec: &mut Recorded,
+    te: f64,
+    h_before: f64,
+    at_stop: bool,
+) -> Result<bool, SimError> {
+    let a = problem.eqn();
+    let pre = if sched.steps {
+        Some(row_values(a, w, out, te)?)
+    } else {
+        None
+    };
+    let changed = event_iteration(a, w, opts, EventMode::Event, te)?;
+    if changed {
+        rec.events += 1;
+        if let Some(row) = pre {
+            rec.t.push(te);
+            rec.values.push(row);
+            push_row(a, w, out, te, None, rec)?;
+        }
+        if !at_stop {
+            solver.state_mut_back(te).map_err(|e| map_err(e, a, w, te, h_before))?;
+        }
+        restart(solver, problem, w, te, h_before, opts)?;
+    }
+    sched.emit_at(a, w, out, te, rec)?;
+    Ok(changed)
+}
+
 /// Restarts the integrator at `t` from `w.y` after an event.
 #[allow(clippy::too_many_arguments)]
 fn restart<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
@@ -681,14 +716,8 @@ fn restart<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>
     t: f64,
     h_before: f64,
     opts: &SimOptions,
-    changed: bool,
 ) -> Result<(), SimError> {
     let a = problem.eqn();
-    if !changed {
-        // Nothing changed: keep the interpolated state; diffsol restarts at
-        // order 1 from it after `state_mut_back`, the step size stays.
-        return Ok(());
-    }
     w.cons.derivatives(a, t, &w.y, &mut w.dy)?;
     let mut s = solver.state_mut();
     s.y.inner_mut().col_as_slice_mut(0).copy_from_slice(&w.y);
