@@ -26,7 +26,6 @@ pub const NOT_STRUCTURAL: &str = "model::E023";
 pub const INDEX_RANGE: &str = "model::E024";
 pub const FILE_NOT_FOUND: &str = "model::E025";
 pub const GLOBAL_BALANCE: &str = "model::E026";
-pub const INSIDE_UNCONNECTED: &str = "model::E027";
 pub const NO_SYSTEM: &str = "model::E028";
 pub const SIGNAL_UNIT: &str = "model::E029";
 pub const NOT_A_PORT: &str = "model::E030";
