@@ -1220,4 +1220,36 @@ equations = ['T = port.T', 'C * der(T) = port.Q_flow']
         let (_, d) = parse_file(0, "[kirchhoff\nversion = 1\n");
         assert_eq!(d[0].code, "syntax::E001");
     }
+
+    #[test]
+    fn multiline_and_basic_string_spans() {
+        let text =
+            "[kirchhoff]\nversion = 1\n[components.X]\nequations = [\n'''\na = b\n''', \"c = d\", \"e = \\u0066\"]\n";
+        let (f, d) = parse_file(3, text);
+        assert!(d.is_empty(), "{d:?}");
+        let eqs = &f.components[0].equations;
+        let at = |s: Span| &text[s.start as usize..s.end as usize];
+        assert_eq!(at(eqs[0].rhs.span), "b");
+        assert_eq!(at(eqs[1].lhs.span), "c");
+        // Escapes break the 1:1 mapping: spans cover the whole string.
+        assert_eq!(at(eqs[2].rhs.span), "\"e = \\u0066\"");
+        assert_eq!(eqs[2].rhs.span.source, 3);
+    }
+
+    #[test]
+    fn source_map_lines_and_columns() {
+        let mut sm = crate::SourceMap::new();
+        sm.add("a.toml".into(), "x\n".into());
+        let id = sm.add("b.toml".into(), "ab\ncdé f\n".into());
+        assert_eq!(id, 1);
+        assert_eq!(sm.line_col(Span::new(1, 0, 1)), (1, 1));
+        assert_eq!(sm.line_col(Span::new(1, 3, 4)), (2, 1));
+        // Columns count characters, not bytes.
+        assert_eq!(sm.line_col(Span::new(1, 8, 9)), (2, 5));
+        assert_eq!(sm.line_col(Span::DUMMY), (0, 0));
+        assert_eq!(sm.path(1), std::path::Path::new("b.toml"));
+        let d = kirchhoff_dae::Diagnostic::error("syntax::E101", "boom", Span::new(1, 3, 5)).with_help("fix it");
+        let r = crate::render_plain(&[d], &sm);
+        assert!(r.contains("b.toml:2:1") && r.contains("help: fix it"), "{r}");
+    }
 }
