@@ -137,6 +137,7 @@ impl<'a> Flattener<'a> {
             self.fill(id);
         }
         self.connections();
+        self.parameter_cycles();
         if !skip_balance && !self.diags.iter().any(|d| d.is_error()) {
             self.balance();
         }
@@ -859,6 +860,65 @@ impl<'a> Flattener<'a> {
                         owner,
                         pt.span,
                     );
+                }
+            }
+        }
+    }
+
+    /// Parameters are evaluated from each other at run time, so their
+    /// dependencies must not form a cycle.
+    fn parameter_cycles(&mut self) {
+        let n = self.dae.parameters.len();
+        let deps: Vec<Vec<u32>> = self
+            .dae
+            .parameters
+            .iter()
+            .map(|p| {
+                let mut v = Vec::new();
+                p.value.visit(&mut |e| {
+                    if let Expr::Param(q) = e {
+                        v.push(q.0);
+                    }
+                });
+                v
+            })
+            .collect();
+        // 0 = unvisited, 1 = on the stack, 2 = done.
+        let mut state = vec![0u8; n];
+        for s in 0..n {
+            if state[s] != 0 {
+                continue;
+            }
+            let mut stack: Vec<(u32, usize)> = vec![(s as u32, 0)];
+            state[s] = 1;
+            while let Some(&mut (u, ref mut k)) = stack.last_mut() {
+                if let Some(&w) = deps[u as usize].get(*k) {
+                    *k += 1;
+                    match state[w as usize] {
+                        0 => {
+                            state[w as usize] = 1;
+                            stack.push((w, 0));
+                        }
+                        1 => {
+                            let start = stack.iter().position(|&(x, _)| x == w).unwrap_or(0);
+                            let mut names: Vec<&str> = stack[start..]
+                                .iter()
+                                .map(|&(x, _)| self.dae.parameters[x as usize].name.as_str())
+                                .collect();
+                            names.push(&self.dae.parameters[w as usize].name);
+                            let d = Diagnostic::error(
+                                codes::PARAM_CYCLE,
+                                format!("parameters depend on each other in a cycle: {}", names.join(" -> ")),
+                                self.dae.parameters[w as usize].span,
+                            );
+                            self.diags.push(d);
+                            return;
+                        }
+                        _ => {}
+                    }
+                } else {
+                    state[u as usize] = 2;
+                    stack.pop();
                 }
             }
         }

@@ -732,6 +732,10 @@ impl<'a> Env<'a> {
                     in_when: false,
                 };
                 if let Some(e) = self.value(&sc, v, target, "a parameter value", diags) {
+                    if refers_to_vars(&e) {
+                        diags.push(not_constant(v.span(), "a parameter value"));
+                        continue;
+                    }
                     defaults.push((i, e));
                 }
             }
@@ -901,6 +905,10 @@ impl<'a> Env<'a> {
                 };
                 let Some((target, unit, dim)) = target else { continue };
                 if let Some(value) = self.value(&sc, &o.value, (unit, dim), "an override", diags) {
+                    if refers_to_vars(&value) {
+                        diags.push(not_constant(o.value.span(), "an instance's parameter or start value"));
+                        continue;
+                    }
                     overs.push(OverT { target, value });
                 }
             }
@@ -2070,11 +2078,22 @@ pub(crate) fn const_value(e: &TExpr) -> Option<f64> {
     }
 }
 
+fn not_constant(span: Span, what: &str) -> Diagnostic {
+    Diagnostic::error(
+        codes::BAD_START,
+        format!("{what} may depend only on parameters and constants"),
+        span,
+    )
+    .with_help("variables and `time` change during a run; compute such values with an equation")
+}
+
+/// True if the expression reads variables or time (so it is not a parameter value).
 fn refers_to_vars(e: &TExpr) -> bool {
     match e {
         TExpr::Ref(r) => !matches!(r.item, Item::Param(_)),
         TExpr::Der(_) | TExpr::Pre(_) => true,
-        TExpr::Const(_) | TExpr::Time | TExpr::Initial | TExpr::ForIndex => false,
+        TExpr::Time | TExpr::Initial => true,
+        TExpr::Const(_) | TExpr::ForIndex => false,
         TExpr::Unary(_, a) | TExpr::NoEvent(a) => refers_to_vars(a),
         TExpr::Binary(_, a, b) => refers_to_vars(a) || refers_to_vars(b),
         TExpr::If(c, a, b) => refers_to_vars(c) || refers_to_vars(a) || refers_to_vars(b),
