@@ -302,18 +302,16 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
         for side in [&eq.lhs, &eq.rhs] {
             side.visit(&mut |e| {
                 if let Expr::Der(v) = e {
-                    if dae.var(*v).kind == VarKind::Discrete {
-                        if !is_state[v.index()] {
-                            errors.push(
-                                Diagnostic::error(
-                                    "analysis::E004",
-                                    format!("`der({})` of a discrete variable", dae.var(*v).name),
-                                    eq.span,
-                                )
-                                .with_label(dae.var(*v).span, "declared discrete here")
-                                .with_help("discrete variables change only at events; their derivative is zero"),
-                            );
-                        }
+                    if dae.var(*v).kind == VarKind::Discrete && !is_state[v.index()] {
+                        errors.push(
+                            Diagnostic::error(
+                                "analysis::E004",
+                                format!("`der({})` of a discrete variable", dae.var(*v).name),
+                                eq.span,
+                            )
+                            .with_label(dae.var(*v).span, "declared discrete here")
+                            .with_help("discrete variables change only at events; their derivative is zero"),
+                        );
                     }
                     is_state[v.index()] = true;
                 }
@@ -524,10 +522,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
         if !over_rows.is_empty() {
             let (rows, _) = matching::over_determined(&g, &mc, &over_rows);
             let first = eqs[over_rows[0] as usize].index;
-            let names: Vec<String> = rows
-                .iter()
-                .map(|&r| format!("{}", eq_text(eqs[r as usize].index)))
-                .collect();
+            let names: Vec<String> = rows.iter().map(|&r| eq_text(eqs[r as usize].index)).collect();
             let mut d = Diagnostic::error(
                 "analysis::E002",
                 format!(

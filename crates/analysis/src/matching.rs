@@ -91,9 +91,7 @@ pub fn hopcroft_karp(g: &Bipartite) -> (Vec<u32>, Vec<u32>) {
             break;
         }
         // Layered DFS from each free row, iteratively.
-        for r in 0..nr {
-            it[r] = g.row_ptr[r];
-        }
+        it.copy_from_slice(&g.row_ptr[..nr]);
         for start in 0..nr {
             if mr[start] != NONE {
                 continue;

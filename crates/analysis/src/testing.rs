@@ -531,3 +531,132 @@ impl Parser<'_> {
 pub fn dims(n: usize) -> Vec<Dimension> {
     vec![Dimension::NONE; n]
 }
+
+/// A thermal chain of `n` capacitors and `n - 1` conductors, flattened the
+/// way the front end does it: per capacitor `T = port.T` and
+/// `C * der(T) = port.Q_flow`; per conductor `a.Q_flow = G * (a.T - b.T)`
+/// and `a.Q_flow + b.Q_flow = 0`; per connection set the potentials equal
+/// and the flows summing to zero. Capacitor `i` starts at `300 + i` K.
+pub fn thermal_chain(n: usize) -> FlatDae {
+    use kirchhoff_dae::Parameter;
+    let mut dae = FlatDae {
+        name: format!("chain{n}"),
+        ..FlatDae::default()
+    };
+    let mut span = 0u32;
+    let mut next_span = || {
+        span += 1;
+        Span::new(0, span * 4, span * 4 + 3)
+    };
+    let var = |dae: &mut FlatDae, name: String, start: Option<f64>, span: Span| -> Expr {
+        dae.variables.push(Variable {
+            name,
+            kind: VarKind::Continuous,
+            unit: Unit::dimensionless(),
+            start: start.map(Expr::Const),
+            fixed: start.is_some(),
+            nominal: None,
+            min: None,
+            max: None,
+            input: false,
+            doc: String::new(),
+            span,
+        });
+        Expr::Var(VarId(dae.variables.len() as u32 - 1))
+    };
+    let param = |dae: &mut FlatDae, name: String, value: f64, span: Span| -> Expr {
+        dae.parameters.push(Parameter {
+            name,
+            unit: Unit::dimensionless(),
+            value: Expr::Const(value),
+            doc: String::new(),
+            span,
+        });
+        Expr::Param(ParamId(dae.parameters.len() as u32 - 1))
+    };
+    let eq = |dae: &mut FlatDae, lhs: Expr, rhs: Expr, kind: EquationKind, span: Span| {
+        dae.equations.push(Equation {
+            lhs,
+            rhs,
+            kind,
+            origin: Origin::default(),
+            span,
+        });
+    };
+    let der = |e: &Expr| match e {
+        Expr::Var(v) => Expr::Der(*v),
+        _ => unreachable!("variables are Var"),
+    };
+    // (port T, port Q) of every capacitor, and of both ends of every conductor.
+    let mut caps = Vec::with_capacity(n);
+    for i in 0..n {
+        let c = param(&mut dae, format!("c{i}.C"), 1000.0 + i as f64, next_span());
+        let t = var(&mut dae, format!("c{i}.T"), Some(300.0 + i as f64), next_span());
+        let pt = var(&mut dae, format!("c{i}.port.T"), None, next_span());
+        let pq = var(&mut dae, format!("c{i}.port.Q_flow"), None, next_span());
+        let s = next_span();
+        eq(&mut dae, t.clone(), pt.clone(), EquationKind::User, s);
+        let s = next_span();
+        eq(
+            &mut dae,
+            Expr::binary(BinOp::Mul, c, der(&t)),
+            pq.clone(),
+            EquationKind::User,
+            s,
+        );
+        caps.push((pt, pq));
+    }
+    let mut conds = Vec::with_capacity(n.saturating_sub(1));
+    for i in 0..n.saturating_sub(1) {
+        let g = param(&mut dae, format!("g{i}.G"), 10.0, next_span());
+        let at = var(&mut dae, format!("g{i}.a.T"), None, next_span());
+        let aq = var(&mut dae, format!("g{i}.a.Q_flow"), None, next_span());
+        let bt = var(&mut dae, format!("g{i}.b.T"), None, next_span());
+        let bq = var(&mut dae, format!("g{i}.b.Q_flow"), None, next_span());
+        let s = next_span();
+        let dt = Expr::binary(BinOp::Sub, at.clone(), bt.clone());
+        eq(
+            &mut dae,
+            aq.clone(),
+            Expr::binary(BinOp::Mul, g, dt),
+            EquationKind::User,
+            s,
+        );
+        let s = next_span();
+        eq(
+            &mut dae,
+            Expr::binary(BinOp::Add, aq.clone(), bq.clone()),
+            Expr::Const(0.0),
+            EquationKind::User,
+            s,
+        );
+        conds.push(((at, aq), (bt, bq)));
+    }
+    // Connection set i: capacitor i, the b end of conductor i-1, the a end of conductor i.
+    for i in 0..n {
+        let mut members = vec![caps[i].clone()];
+        if i > 0 {
+            members.push(conds[i - 1].1.clone());
+        }
+        if i + 1 < n {
+            members.push(conds[i].0.clone());
+        }
+        for m in &members[1..] {
+            let s = next_span();
+            eq(
+                &mut dae,
+                members[0].0.clone(),
+                m.0.clone(),
+                EquationKind::ConnectPotential,
+                s,
+            );
+        }
+        let mut sum = members[0].1.clone();
+        for m in &members[1..] {
+            sum = Expr::binary(BinOp::Add, sum, m.1.clone());
+        }
+        let s = next_span();
+        eq(&mut dae, sum, Expr::Const(0.0), EquationKind::ConnectFlow, s);
+    }
+    dae
+}

@@ -17,7 +17,6 @@ use crate::model::{ActionTarget, CompiledModel, ParamProgram, RelInfo, StartProg
 use crate::tape::{Builder, Cmp, Op, TableMeta};
 use kirchhoff_analysis::{plain, AliasTarget, Block, CAction, CExpr, CausalModel, Unknown};
 use kirchhoff_dae::{BinOp, Diagnostic, FlatDae, FunctionRegistry, Interpolation, Span, TableData, VarId, VarKind};
-use std::collections::HashMap;
 use std::sync::Arc;
 
 const NONE: u32 = u32::MAX;
@@ -347,6 +346,10 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
     let mut segments = Vec::new();
     for &i in &order {
         let par = &dae.parameters[i];
+        if let kirchhoff_dae::Expr::Const(c) = par.value {
+            defaults[i] = c;
+            continue;
+        }
         let from = pg.b.len();
         match pg.expr(&plain(&par.value)) {
             Ok(s) => {
@@ -439,12 +442,24 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
     };
     let mut named_slots = Vec::new();
     let mut residual_slots = Vec::new();
-    let assign = |g: &mut Cg, u: Unknown, s: u32, named: &mut Vec<(u32, String)>| {
+    // Computed values are named by their index among the outputs (the
+    // variables in FlatDae order, then der() of the states).
+    let mut state_pos = vec![NONE; nv];
+    for (k, x) in cm.states.iter().enumerate() {
+        state_pos[x.index()] = k as u32;
+    }
+    let out_index = |u: Unknown| -> u32 {
+        match u {
+            Unknown::Var(v) => v.0,
+            Unknown::Der(v) => nv as u32 + state_pos[v.index()],
+        }
+    };
+    let assign = |g: &mut Cg, u: Unknown, s: u32, named: &mut Vec<(u32, u32)>| {
         match u {
             Unknown::Var(v) => g.var_slot[v.index()] = s,
             Unknown::Der(v) => g.der_slot[v.index()] = s,
         }
-        named.push((s, u.name(dae)));
+        named.push((s, out_index(u)));
     };
     for block in &cm.blocks {
         match block {
@@ -463,7 +478,7 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
                         Unknown::Der(v) => g.expr(&CExpr::Der(*v)),
                     }
                     .map_err(internal)?;
-                    named_slots.push((s, u.name(dae)));
+                    named_slots.push((s, out_index(*u)));
                 }
                 for a in assigns {
                     let s = g.expr(&a.value).map_err(internal)?;
@@ -500,12 +515,15 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
     let roots_end = g.b.len();
 
     // Outputs: every variable in FlatDae order, then der() of the states.
-    let alias_of: HashMap<VarId, &AliasTarget> = cm.aliases.iter().map(|a| (a.var, &a.target)).collect();
+    let mut alias_of: Vec<Option<&AliasTarget>> = vec![None; nv];
+    for a in &cm.aliases {
+        alias_of[a.var.index()] = Some(&a.target);
+    }
     let mut output_names = Vec::with_capacity(nv + cm.states.len());
     let mut output_slots = Vec::with_capacity(nv + cm.states.len());
     for (i, var) in dae.variables.iter().enumerate() {
         let v = VarId(i as u32);
-        let s = match alias_of.get(&v) {
+        let s = match alias_of[i] {
             Some(AliasTarget::Var { var: r, negated }) => {
                 let s = g.var(*r).map_err(internal)?;
                 if *negated {

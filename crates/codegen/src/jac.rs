@@ -186,7 +186,21 @@ pub(crate) fn eval(
         let (c0, c1) = (dptr[s as usize] as usize, dptr[s as usize + 1] as usize);
         let (head, tail) = dv.split_at_mut(c0);
         let dc = &mut tail[..c1 - c0];
-        dc.fill(0.0);
+        // Most patterns are tiny: zero them inline rather than through a
+        // `memset` call per op.
+        match dc.len() {
+            1 => dc[0] = 0.0,
+            2 => {
+                dc[0] = 0.0;
+                dc[1] = 0.0;
+            }
+            3 => {
+                dc[0] = 0.0;
+                dc[1] = 0.0;
+                dc[2] = 0.0;
+            }
+            _ => dc.fill(0.0),
+        }
         let mut g = jp.gptr[j] as usize;
         let gather = &jp.gather;
         let val = |k: u32| v[k as usize];

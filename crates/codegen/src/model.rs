@@ -101,9 +101,9 @@ pub struct CompiledModel {
     pub(crate) whens: Vec<WhenInfo>,
     pub(crate) output_names: Vec<String>,
     pub(crate) output_slots: Vec<u32>,
-    /// `(slot, name)` of computed variables in evaluation order, to name
-    /// the first non-finite value.
-    pub(crate) named_slots: Vec<(u32, String)>,
+    /// `(slot, index into output_names)` of computed values in evaluation
+    /// order, to name the first non-finite value.
+    pub(crate) named_slots: Vec<(u32, u32)>,
     pub(crate) jac: JacProgram,
     pub(crate) pattern: CscPattern,
     pub(crate) params: Arc<ParamProgram>,
@@ -357,7 +357,7 @@ impl CompiledModel {
             .named_slots
             .iter()
             .find(|(s, _)| !ws.v[*s as usize].is_finite())
-            .map(|(_, n)| n.clone())
+            .map(|(_, n)| self.output_names[*n as usize].clone())
             .unwrap_or_else(|| {
                 if self.differential[row] {
                     format!("der({})", self.y_names[row])

@@ -72,20 +72,51 @@ pub struct Tape {
     pub ext_args: Vec<u32>,
 }
 
+/// A small multiplicative hasher (FxHash style): the keys are small
+/// integer tuples built by the compiler itself, so SipHash's protection is
+/// not needed and its cost dominated compilation.
+#[derive(Default, Clone, Copy)]
+pub(crate) struct FxHasher(u64);
+
+impl std::hash::Hasher for FxHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_u8(&mut self, i: u8) {
+        self.write_u64(i as u64)
+    }
+    fn write_u32(&mut self, i: u32) {
+        self.write_u64(i as u64)
+    }
+    fn write_usize(&mut self, i: usize) {
+        self.write_u64(i as u64)
+    }
+    fn write_u64(&mut self, i: u64) {
+        self.0 = (self.0.rotate_left(5) ^ i).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+}
+
+pub(crate) type FxBuild = std::hash::BuildHasherDefault<FxHasher>;
+
 pub(crate) struct Builder {
     pub tape: Tape,
-    map: HashMap<Op, u32>,
-    const_map: HashMap<u64, u32>,
-    ext_map: HashMap<(u32, Vec<u32>), u32>,
+    map: HashMap<Op, u32, FxBuild>,
+    const_map: HashMap<u64, u32, FxBuild>,
+    ext_map: HashMap<(u32, Vec<u32>), u32, FxBuild>,
 }
 
 impl Builder {
     pub fn new() -> Self {
         Builder {
             tape: Tape::default(),
-            map: HashMap::new(),
-            const_map: HashMap::new(),
-            ext_map: HashMap::new(),
+            map: HashMap::default(),
+            const_map: HashMap::default(),
+            ext_map: HashMap::default(),
         }
     }
 
@@ -127,8 +158,8 @@ impl Builder {
     /// applying a few identities (`x*1`, `x+0`, `x*0` is *not* folded: it
     /// would hide a NaN of `x`).
     pub fn push(&mut self, op: Op) -> u32 {
-        let operands: &[u32] = &match op {
-            Op::Neg(a) | Op::Not(a) | Op::F1(_, a) => vec![a],
+        let (ops3, n) = match op {
+            Op::Neg(a) | Op::Not(a) | Op::F1(_, a) => ([a, 0, 0], 1),
             Op::Add(a, b)
             | Op::Sub(a, b)
             | Op::Mul(a, b)
@@ -137,10 +168,11 @@ impl Builder {
             | Op::Cmp(_, a, b)
             | Op::And(a, b)
             | Op::Or(a, b)
-            | Op::F2(_, a, b) => vec![a, b],
-            Op::Select(c, a, b) => vec![c, a, b],
-            _ => vec![],
+            | Op::F2(_, a, b) => ([a, b, 0], 2),
+            Op::Select(c, a, b) => ([c, a, b], 3),
+            _ => ([0, 0, 0], 0),
         };
+        let operands = &ops3[..n];
         if !operands.is_empty() && operands.iter().all(|&s| self.const_of(s).is_some()) {
             let v = scalar(op, &|s| self.const_of(s).unwrap_or(f64::NAN));
             return self.constant(v);

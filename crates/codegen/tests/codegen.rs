@@ -428,3 +428,33 @@ fn initial_when_fires_only_at_start() {
         .unwrap();
     assert_eq!(d[0], 0.0, "initial() is false at later events");
 }
+
+#[test]
+fn thermal_chain_compiles_to_the_expected_right_hand_side() {
+    let n = 60;
+    let dae = kirchhoff_analysis::testing::thermal_chain(n);
+    let m = compiled(&dae);
+    let s = m.stats();
+    assert_eq!((s.n_states, s.n_algebraic), (n, 0));
+    let p = m.default_params();
+    let (mut y, mut d) = (vec![0.0; n], vec![]);
+    m.start(&p, &mut y, &mut d);
+    // A linear temperature profile: interior capacitors are in balance,
+    // the ends lose or gain G * 1 K.
+    let mut f = vec![0.0; n];
+    m.rhs(0.0, &y, &d, &p, &mut m.workspace(), &mut f).unwrap();
+    for (i, fi) in f.iter().enumerate() {
+        let c = 1000.0 + i as f64;
+        let want = if i == 0 {
+            10.0 / c
+        } else if i == n - 1 {
+            -10.0 / c
+        } else {
+            0.0
+        };
+        assert!((fi - want).abs() < 1e-12, "der(c{i}.T) = {fi}, want {want}");
+    }
+    // Tridiagonal Jacobian.
+    assert_eq!(m.jacobian_pattern().nnz(), 3 * n - 2);
+    check_jacobian(&m, &y.iter().map(|t| t + (t * 0.37).sin()).collect::<Vec<_>>());
+}
