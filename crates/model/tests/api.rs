@@ -154,3 +154,32 @@ fn ten_thousand_capacitors_flatten_quickly() {
     // under a second even in a debug build on a loaded machine.
     assert!(el.as_secs_f64() < 5.0, "flattening took {el:?}");
 }
+
+#[test]
+fn flows_cross_two_composite_levels_with_inside_signs() {
+    let comp = "[components.Outer]\nports.p = \"HeatPort\"\ninstances.r = { type = \"Rod\", N = 2 }\nconnect = [[\"p\", \"r.a\"]]\n";
+    let text = format!(
+        "{HEAD}{comp}[system]\nname = \"s\"\ninstances.o = \"Outer\"\ninstances.src = \"FixedTemperature\"\nconnect = [[\"src.port\", \"o.p\"]]\n"
+    );
+    let dae = load(&text).unwrap();
+    assert_eq!(dae.balance().0, dae.balance().1);
+    let flows: Vec<String> = dae
+        .equations
+        .iter()
+        .filter(|e| e.kind == EquationKind::ConnectFlow)
+        .map(|e| kirchhoff_dae::print::ExprPrinter::new(&dae).to_string(&e.lhs))
+        .collect();
+    assert!(flows.contains(&"src.port.Q_flow + o.p.Q_flow".to_string()), "{flows:?}");
+    assert!(flows.contains(&"-o.p.Q_flow + o.r.a.Q_flow".to_string()), "{flows:?}");
+    assert!(
+        flows.contains(&"-o.r.a.Q_flow + o.r.cap[1].port.Q_flow + o.r.cond[1].a.Q_flow".to_string()),
+        "{flows:?}"
+    );
+    // The rod's far end is open: no heat passes.
+    let open = dae
+        .equations
+        .iter()
+        .filter(|e| e.kind == EquationKind::UnconnectedFlow)
+        .count();
+    assert_eq!(open, 1);
+}
