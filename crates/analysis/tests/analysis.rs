@@ -396,3 +396,55 @@ fn eval(e: &CExpr, env: &dyn Fn(&CExpr) -> Option<f64>) -> f64 {
         other => panic!("unsupported {other:?}"),
     }
 }
+
+#[test]
+fn text_dumps_of_a_model_with_loop_events_and_discrete() {
+    let mut b = DaeBuilder::new("mixed");
+    b.param("k", 2.0);
+    b.state("x", 1.0);
+    b.guess("a", 1.0);
+    b.guess("c", 0.5);
+    b.var("u");
+    b.var("alias_u");
+    b.discrete("n", 0.0);
+    b.eq("a = x + exp(-c)");
+    b.eq("c = sqrt(1 + a * a) - 0.5 * a");
+    b.eq("u = if x > 0.5 then k * c else noEvent(abs(c))");
+    b.eq("alias_u = -u");
+    b.eq("der(x) = alias_u + n");
+    b.when("x < 0.1", &[("n", "pre(n) + 1")], &[("x", "1")]);
+    let dae = b.build();
+    let cm = analyse(&dae).unwrap();
+    insta::assert_snapshot!("mixed_dae", dae_text(&cm, &dae));
+    insta::assert_snapshot!("mixed_blt", blt_text(&cm, &dae));
+}
+
+#[test]
+fn der_of_discrete_is_rejected() {
+    let mut b = DaeBuilder::new("m");
+    b.discrete("n", 0.0);
+    b.state("x", 0.0);
+    b.eq("der(x) = der(n)");
+    assert_eq!(codes(analyse(&b.build())), vec!["analysis::E004"]);
+}
+
+#[test]
+fn when_assigning_continuous_is_rejected() {
+    let mut b = DaeBuilder::new("m");
+    b.state("x", 1.0);
+    b.var("y");
+    b.eq("der(x) = -x");
+    b.eq("y = x");
+    b.when("x < 0.5", &[("y", "1")], &[]);
+    assert_eq!(codes(analyse(&b.build())), vec!["analysis::E005"]);
+}
+
+#[test]
+fn invalid_ids_are_diagnosed_not_panicking() {
+    let mut b = DaeBuilder::new("m");
+    b.state("x", 1.0);
+    b.eq("der(x) = -x");
+    let mut dae = b.build();
+    dae.equations[0].rhs = kirchhoff_dae::Expr::Var(VarId(99));
+    assert_eq!(codes(analyse(&dae)), vec!["analysis::E007"]);
+}

@@ -425,6 +425,19 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
     }
     let n_dvars = cm.discrete.len() as u32;
     let n_d = n_dvars + cm.relations.len() as u32 + cm.whens.len() as u32;
+    let printer = kirchhoff_analysis::Printer {
+        dae,
+        relations: &cm.relations,
+    };
+    let mut d_names: Vec<String> = cm.discrete.iter().map(|v| dae.var(*v).name.clone()).collect();
+    for k in 0..cm.relations.len() {
+        d_names.push(printer.print(&CExpr::Rel(k as u32)));
+    }
+    for w in &cm.whens {
+        d_names.push(format!("when {}", printer.print(&w.condition)));
+    }
+    let mut fixed: Vec<bool> = cm.states.iter().map(|x| cm.starts[x.index()].fixed).collect();
+    fixed.resize(y_names.len(), false);
 
     // Main tape: blocks in order, then the rows of f.
     let mut g = Cg {
@@ -692,6 +705,8 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
         max_args,
         ext: Vec::new(),
         stats,
+        d_names,
+        fixed,
     };
     model.bind(registry)?;
     Ok(model)

@@ -117,6 +117,11 @@ pub struct CompiledModel {
     #[serde(skip)]
     pub(crate) ext: Vec<Option<Arc<dyn ExternalFunction>>>,
     pub(crate) stats: Stats,
+    /// Names of the `d` entries: discrete variables, then the event
+    /// relations as text, then `when <condition>`.
+    pub(crate) d_names: Vec<String>,
+    /// Per `y` entry: the start value is a fixed initial condition.
+    pub(crate) fixed: Vec<bool>,
 }
 
 impl fmt::Debug for CompiledModel {
@@ -274,6 +279,17 @@ impl ParamSet {
 impl CompiledModel {
     pub fn stats(&self) -> Stats {
         self.stats
+    }
+
+    /// Names of the `d` entries (for chattering and event reports).
+    pub fn d_names(&self) -> &[String] {
+        &self.d_names
+    }
+
+    /// Per `y` entry: whether the start value must hold at initialisation
+    /// (fixed state starts); algebraic entries are always guesses.
+    pub fn fixed(&self) -> &[bool] {
+        &self.fixed
     }
 
     /// Default parameters with names, for changing values at runtime.

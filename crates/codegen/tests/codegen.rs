@@ -458,3 +458,17 @@ fn thermal_chain_compiles_to_the_expected_right_hand_side() {
     assert_eq!(m.jacobian_pattern().nnz(), 3 * n - 2);
     check_jacobian(&m, &y.iter().map(|t| t + (t * 0.37).sin()).collect::<Vec<_>>());
 }
+
+#[test]
+fn discrete_entries_are_named() {
+    let mut b = DaeBuilder::new("names");
+    b.state("x", 1.0);
+    b.guess("y", 0.0);
+    b.discrete("n", 0.0);
+    b.eq("der(x) = -x + n");
+    b.eq("y = max(x, 0.5)");
+    b.when("x < 0.2", &[("n", "pre(n) + 1")], &[]);
+    let m = compiled(&b.build());
+    assert_eq!(m.d_names(), ["n", "x >= 0.5", "x < 0.2", "when x < 0.2"]);
+    assert_eq!(m.fixed(), [true]);
+}
