@@ -378,7 +378,14 @@ impl<'a> Flattener<'a> {
                     }
                     cur = v[i as usize - 1];
                 }
-                None => return Err(None),
+                None => {
+                    // Only possible while counts are evaluated: the instance is built later.
+                    return Err(Some(Diagnostic::error(
+                        codes::NOT_STRUCTURAL,
+                        "this value reads an instance that is built later; declare that instance first",
+                        Span::DUMMY,
+                    )));
+                }
             }
         }
         Ok(cur)
@@ -391,7 +398,15 @@ impl<'a> Flattener<'a> {
             TExpr::Const(v) => *v,
             TExpr::ForIndex => ctx.1.ok_or(None)?,
             TExpr::Ref(r) => {
-                let t = self.walk(ctx.0, &r.hops, ctx.1)?;
+                let t = self.walk(ctx.0, &r.hops, ctx.1).map_err(|e| {
+                    e.map(|d| {
+                        if d.span.is_dummy() {
+                            Diagnostic { span: r.span, ..d }
+                        } else {
+                            d
+                        }
+                    })
+                })?;
                 match r.item {
                     Item::Param(p) => match self.insts[t].params.get(p) {
                         Some(PVal::Structural(v)) => *v,
