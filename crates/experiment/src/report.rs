@@ -1,0 +1,423 @@
+//! Human-readable outputs: `kpis.md`, `report.md` (Table 8 analogue beside the paper's values,
+//! the Table 11 recommendation, headline claims) and the SVG plots.
+
+use std::fmt::Write;
+
+use crate::error::ExperimentError;
+use crate::paper;
+use crate::plot::{line_chart, steps, Line};
+use crate::runner::{amb_tag, file_stem, DpRecord, Results, RunRecord};
+use crate::schema::{Experiment, Strategy};
+
+fn r1(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x:.1}")
+    } else {
+        "–".into()
+    }
+}
+
+fn pct(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x:+.1} %")
+    } else {
+        "–".into()
+    }
+}
+
+/// `kpis.md`: every run, rounded for reading.
+pub fn kpis_md(results: &Results) -> String {
+    let mut s = String::from(
+        "| case | strategy | weights | T_amb (°C) | energy (Wh/km) | range (km) | mean cabin (°C) | final battery (°C) | final SOC |\n\
+         |---|---|---|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for r in &results.runs {
+        let k = &r.kpis;
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.3} |",
+            r.case,
+            r.strategy,
+            r.weights,
+            r1(r.ambient_C),
+            r1(k.energy_Wh_per_km),
+            r1(k.range_km),
+            r1(k.mean_cabin_C),
+            r1(k.final_battery_C),
+            k.final_soc
+        );
+    }
+    s
+}
+
+/// Level names of four controls (paper Sec. 5.1: none, low, medium, high).
+const LEVELS: [&str; 4] = ["None", "Low", "Medium", "High"];
+
+/// The Table 11 recommendation of a schedule: for the start, middle and end third of the run,
+/// the control level nearest to the mean heat request of the third (ties go to the higher level).
+/// Levels are named None/Low/Medium/High for four controls, otherwise by their kW value.
+pub fn table11_levels(heat_kW: &[f64], stage_s: f64, controls_kW: &[f64]) -> [String; 3] {
+    let n = heat_kW.len();
+    let t_end = n as f64 * stage_s;
+    let mut sums = [0.0f64; 3];
+    let mut lens = [0.0f64; 3];
+    for (k, q) in heat_kW.iter().enumerate() {
+        // A stage may straddle a third boundary; split its duration exactly.
+        let (a, b) = (k as f64 * stage_s, (k + 1) as f64 * stage_s);
+        for third in 0..3 {
+            let (lo, hi) = (third as f64 * t_end / 3.0, (third + 1) as f64 * t_end / 3.0);
+            let overlap = (b.min(hi) - a.max(lo)).max(0.0);
+            sums[third] += q * overlap;
+            lens[third] += overlap;
+        }
+    }
+    let mut sorted: Vec<(usize, f64)> = controls_kW.iter().copied().enumerate().collect();
+    sorted.sort_by(|x, y| x.1.total_cmp(&y.1));
+    let name = |mean: f64| -> String {
+        let mut best = 0;
+        for (i, (_, u)) in sorted.iter().enumerate() {
+            if (mean - u).abs() <= (mean - sorted[best].1).abs() + 1e-9 {
+                best = i;
+            }
+        }
+        if sorted.len() == 4 {
+            LEVELS[best].to_string()
+        } else {
+            format!("{} kW", sorted[best].1)
+        }
+    };
+    [0, 1, 2].map(|i| name(if lens[i] > 0.0 { sums[i] / lens[i] } else { 0.0 }))
+}
+
+/// The Table 11 priority of a Table 7 weighting name (its first word; "Cabin" is the paper's
+/// "Comfort").
+fn priority(weights: &str) -> &str {
+    weights.split_whitespace().next().unwrap_or("")
+}
+
+fn find<'r>(results: &'r Results, a: f64, pred: impl Fn(&RunRecord) -> bool) -> Option<&'r RunRecord> {
+    results.runs.iter().find(|r| (r.ambient_C - a).abs() < 1e-9 && pred(r))
+}
+
+fn ambients(results: &Results) -> Vec<f64> {
+    let mut v: Vec<f64> = Vec::new();
+    for r in &results.runs {
+        if !v.iter().any(|a| (a - r.ambient_C).abs() < 1e-9) {
+            v.push(r.ambient_C);
+        }
+    }
+    v
+}
+
+/// Relative changes behind the paper's headline claims: range vs no heating, mean cabin
+/// temperature vs full heating, and the distance to the comfort target vs full heating.
+fn claims(row: (f64, f64), none: (f64, f64), full: (f64, f64), target: f64) -> [f64; 3] {
+    let (range, cabin) = row;
+    [
+        (range / none.0 - 1.0) * 100.0,
+        (cabin / full.1 - 1.0) * 100.0,
+        ((target - cabin) / (target - full.1) - 1.0) * 100.0,
+    ]
+}
+
+/// `report.md`.
+pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# {}\n", exp.name);
+    if let Some(doc) = &exp.doc {
+        let _ = writeln!(s, "{doc}\n");
+    }
+    let _ = writeln!(
+        s,
+        "Model `{model_id}`, kirchhoff-experiment {}. KPIs: energy = ∫I·V_OCV dt / D (Eq. 8), range = D·E_cap·C_eff(T_battery,end) / ∫I·V_OCV dt (Eq. 9, E_cap = {} kWh), mean cabin temperature (Eq. 10); D = {}. DP rows are continuous re-simulations of the DP schedules (paper step 5).\n",
+        env!("CARGO_PKG_VERSION"),
+        exp.kpi.capacity_kWh,
+        exp.kpi.distance_km.map_or("the simulated distance".to_string(), |d| format!("{d} km")),
+    );
+    let target = exp.kpi.comfort_target_C;
+    for a in ambients(results) {
+        let paper_rows = paper::table(a);
+        let _ = writeln!(s, "## Ambient {} °C\n", r1(a));
+        let _ = writeln!(
+            s,
+            "| row | energy (Wh/km) | paper | range (km) | paper | mean cabin (°C) | paper |\n|---|---:|---:|---:|---:|---:|---:|"
+        );
+        for r in results.runs.iter().filter(|r| (r.ambient_C - a).abs() < 1e-9) {
+            let key = if r.weights.is_empty() {
+                r.strategy.as_str()
+            } else {
+                r.weights.as_str()
+            };
+            let label = if r.weights.is_empty() {
+                format!("{} ({})", r.case, r.strategy)
+            } else {
+                r.weights.clone()
+            };
+            let p = paper_rows.and_then(|t| t.iter().find(|row| row.0 == key));
+            let pv = |f: fn(&paper::Row) -> f64| p.map_or("–".to_string(), |row| r1(f(row)));
+            let _ = writeln!(
+                s,
+                "| {label} | {} | {} | {} | {} | {} | {} |",
+                r1(r.kpis.energy_Wh_per_km),
+                pv(|r| r.1),
+                r1(r.kpis.range_km),
+                pv(|r| r.2),
+                r1(r.kpis.mean_cabin_C),
+                pv(|r| r.3)
+            );
+        }
+        s += "\n";
+
+        let dps: Vec<&DpRecord> = results.dp.iter().filter(|d| (d.ambient_C - a).abs() < 1e-9).collect();
+        if dps.is_empty() {
+            continue;
+        }
+        let _ = writeln!(
+            s,
+            "### Recommended battery heating (Table 11 analogue)\n\nLevel nearest to the mean request of each third of the cycle.\n\n| weights | start | middle | end | paper (priority row) |\n|---|---|---|---|---|"
+        );
+        for d in &dps {
+            let (stage_s, controls) = dp_settings(exp, &d.case);
+            let lv = table11_levels(&d.heat_kW, stage_s, &controls);
+            let p = paper::table11(priority(&d.weights), a).map_or("–".to_string(), |p| p.join(" / "));
+            let _ = writeln!(s, "| {} | {} | {} | {} | {p} |", d.weights, lv[0], lv[1], lv[2]);
+        }
+        s += "\n";
+
+        let none = find(results, a, |r| r.strategy == "none");
+        let full = find(results, a, |r| r.strategy == "full");
+        if let (Some(none), Some(full)) = (none, full) {
+            let _ = writeln!(
+                s,
+                "### Headline claims, computed the same way for this run and for the paper's table\n\nRange vs no heating; mean cabin temperature vs full heating; distance to {target} °C vs full heating (negative = closer).\n\n| weights | range | paper | mean cabin | paper | discomfort | paper |\n|---|---:|---:|---:|---:|---:|---:|"
+            );
+            let kp = |r: &RunRecord| (r.kpis.range_km, r.kpis.mean_cabin_C);
+            let prow = |k: &str| {
+                paper_rows
+                    .and_then(|t| t.iter().find(|row| row.0 == k))
+                    .map(|r| (r.2, r.3))
+            };
+            for d in &dps {
+                let Some(r) = find(results, a, |r| {
+                    r.strategy == "dp" && r.weights == d.weights && r.case == d.case
+                }) else {
+                    continue;
+                };
+                let ours = claims(kp(r), kp(none), kp(full), target);
+                let theirs = match (prow(&d.weights), prow("none"), prow("full")) {
+                    (Some(x), Some(n), Some(f)) => claims(x, n, f, target),
+                    _ => [f64::NAN; 3],
+                };
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {} | {} | {} | {} | {} |",
+                    d.weights,
+                    pct(ours[0]),
+                    pct(theirs[0]),
+                    pct(ours[1]),
+                    pct(theirs[1]),
+                    pct(ours[2]),
+                    pct(theirs[2])
+                );
+            }
+            if paper::table(a).is_some_and(|t| t.iter().any(|r| r.0 == "none")) {
+                s += "\nThe paper states: ";
+                s += &paper::CLAIMS.join("; ");
+                s += ".\n";
+            }
+            s += "\n";
+        }
+
+        let _ = writeln!(
+            s,
+            "### DP reconstruction vs continuous re-simulation (Figs. 19–20 analogue)\n\n| weights | schedule (kW) | J predicted | J forward | J re-simulated | max / mean gap per state (K) |\n|---|---|---:|---:|---:|---|"
+        );
+        for d in &dps {
+            let gaps: Vec<String> = d
+                .vars
+                .iter()
+                .enumerate()
+                .map(|(j, v)| format!("{v}: {:.2} / {:.2}", d.max_gap_K[j], d.mean_gap_K[j]))
+                .collect();
+            let sched: Vec<String> = d.heat_kW.iter().map(|q| format!("{q}")).collect();
+            let flag = d.infeasible_stage.map_or(String::new(), |k| {
+                format!(" (infeasible from stage {k}; padded with 0)")
+            });
+            let _ = writeln!(
+                s,
+                "| {} | {}{flag} | {:.4} | {:.4} | {:.4} | {} |",
+                d.weights,
+                sched.join(", "),
+                d.predicted_cost,
+                d.forward_cost,
+                d.resimulated_cost,
+                gaps.join("; ")
+            );
+        }
+        for (case, _, n) in results.matrix_entries.iter().filter(|m| (m.1 - a).abs() < 1e-9) {
+            let _ = writeln!(s, "\nCost matrix of `{case}`: {n} stage simulations.");
+        }
+        s += "\n";
+    }
+    let plots = plot_names(exp, results);
+    if !plots.is_empty() {
+        s += "## Plots\n\n";
+        for p in plots {
+            let _ = writeln!(s, "- [{p}](plots/{p})");
+        }
+    }
+    s
+}
+
+fn dp_settings(exp: &Experiment, case: &str) -> (f64, Vec<f64>) {
+    exp.cases
+        .iter()
+        .find_map(|c| match (&c.strategy, c.name == case) {
+            (Strategy::Dp(dp), true) => Some((dp.stage_s, dp.controls_kW.clone())),
+            _ => None,
+        })
+        .unwrap_or((300.0, vec![0.0, 3.33, 6.67, 10.0]))
+}
+
+/// Groups of DP records by (case, ambient).
+fn dp_groups(results: &Results) -> Vec<(String, f64, Vec<&DpRecord>)> {
+    let mut groups: Vec<(String, f64, Vec<&DpRecord>)> = Vec::new();
+    for d in &results.dp {
+        match groups
+            .iter_mut()
+            .find(|g| g.0 == d.case && (g.1 - d.ambient_C).abs() < 1e-9)
+        {
+            Some(g) => g.2.push(d),
+            None => groups.push((d.case.clone(), d.ambient_C, vec![d])),
+        }
+    }
+    groups
+}
+
+fn plot_names(exp: &Experiment, results: &Results) -> Vec<String> {
+    plots(exp, results)
+        .map(|p| p.into_iter().map(|(n, _)| n).collect())
+        .unwrap_or_default()
+}
+
+/// All plots as (file name, SVG): per DP case and ambient the schedules (Figs. 15–16), the
+/// state profiles of the baselines and DP re-simulations (Fig. 17), and per weighting the
+/// reconstructed vs re-simulated states (Figs. 19–20).
+pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)>, ExperimentError> {
+    let t_end = exp.scenario.t_end();
+    let err = |e: String| ExperimentError::Io {
+        path: "plots".into(),
+        reason: e,
+    };
+    let mut out = Vec::new();
+    for (case, a, recs) in dp_groups(results) {
+        let tag = format!("{}_{}", file_stem(&case), amb_tag(a));
+        let (stage_s, _) = dp_settings(exp, &case);
+        let lines: Vec<Line> = recs
+            .iter()
+            .map(|d| Line {
+                label: &d.weights,
+                points: steps(
+                    &d.heat_kW
+                        .iter()
+                        .enumerate()
+                        .map(|(k, q)| (k as f64 * stage_s, *q))
+                        .collect::<Vec<_>>(),
+                    t_end,
+                ),
+                dashed: false,
+                colour: None,
+            })
+            .collect();
+        let title = format!("Battery heat request, {case} at {} °C", r1(a));
+        out.push((
+            format!("schedules_{tag}.svg"),
+            line_chart(&title, "time (s)", "heat request (kW)", &lines).map_err(err)?,
+        ));
+
+        let vars = &recs[0].vars;
+        for (j, v) in vars.iter().enumerate() {
+            let mut lines: Vec<Line> = Vec::new();
+            for p in results.profiles.iter().filter(|p| (p.ambient_C - a).abs() < 1e-9) {
+                if lines.iter().any(|l| l.label == p.case) {
+                    continue;
+                }
+                lines.push(Line {
+                    label: &p.case,
+                    points: p.samples.t.iter().zip(&p.samples.x).map(|(t, x)| (*t, x[j])).collect(),
+                    dashed: true,
+                    colour: None,
+                });
+            }
+            for d in &recs {
+                lines.push(Line {
+                    label: &d.weights,
+                    points: d
+                        .resimulated
+                        .t
+                        .iter()
+                        .zip(&d.resimulated.x)
+                        .map(|(t, x)| (*t, x[j]))
+                        .collect(),
+                    dashed: false,
+                    colour: None,
+                });
+            }
+            let title = format!("{v}, {case} at {} °C", r1(a));
+            out.push((
+                format!("profiles_{}_{tag}.svg", file_stem(v)),
+                line_chart(&title, "time (s)", "temperature (°C)", &lines).map_err(err)?,
+            ));
+        }
+
+        for d in &recs {
+            let mut lines = Vec::new();
+            let names: Vec<(String, String)> = d
+                .vars
+                .iter()
+                .enumerate()
+                .map(|(j, v)| {
+                    (
+                        format!("{v} reconstructed"),
+                        format!(
+                            "{v} re-simulated (gap max {:.2} K, mean {:.2} K)",
+                            d.max_gap_K[j], d.mean_gap_K[j]
+                        ),
+                    )
+                })
+                .collect();
+            for (j, (rn, sn)) in names.iter().enumerate() {
+                lines.push(Line {
+                    label: rn,
+                    points: d
+                        .reconstructed
+                        .t
+                        .iter()
+                        .zip(&d.reconstructed.x)
+                        .map(|(t, x)| (*t, x[j]))
+                        .collect(),
+                    dashed: true,
+                    colour: Some(j),
+                });
+                lines.push(Line {
+                    label: sn,
+                    points: d
+                        .resimulated
+                        .t
+                        .iter()
+                        .zip(&d.resimulated.x)
+                        .map(|(t, x)| (*t, x[j]))
+                        .collect(),
+                    dashed: false,
+                    colour: Some(j),
+                });
+            }
+            let title = format!("{}: reconstructed vs re-simulated, {case} at {} °C", d.weights, r1(a));
+            out.push((
+                format!("reconstruction_{}_{tag}.svg", file_stem(&d.weights)),
+                line_chart(&title, "time (s)", "temperature (°C)", &lines).map_err(err)?,
+            ));
+        }
+    }
+    Ok(out)
+}

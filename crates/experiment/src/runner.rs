@@ -1,0 +1,743 @@
+//! Executes the cases of an experiment on a [`Backend`]: baselines and schedules as single runs,
+//! the DP as cost matrix → backward pass per weighting → forward (reconstructed) pass →
+//! continuous re-simulation (paper Sec. 5.3, steps 1–5).
+
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+use kirchhoff_dp::{
+    backward, compute_cost_matrix, forward, BackwardOptions, ComputeOptions, Grid, Problem, StageOutcome, StageQuery,
+    Weighting,
+};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use tracing::info;
+
+use crate::backend::{Backend, BackendError, Hvac, RunOutcome, RunRequest, Series, StateSnapshot, Test};
+use crate::error::ExperimentError;
+use crate::kpi::{cost_terms, kpis, Kpis, ZERO_C};
+use crate::schema::{Case, DpSpec, Experiment, Strategy};
+
+/// Progress reported to the caller (the CLI draws bars from it).
+#[derive(Debug, Clone, PartialEq)]
+pub enum ProgressEvent {
+    /// A step started (human-readable).
+    Step(String),
+    /// Cost-matrix progress of a DP case.
+    CostMatrix {
+        /// Case name.
+        case: String,
+        /// Ambient temperature in °C.
+        ambient_C: f64,
+        /// Entries available.
+        done: usize,
+        /// Total entries.
+        total: usize,
+    },
+}
+
+/// Options of [`run_experiment`].
+pub struct RunOptions<'a> {
+    /// Output directory (created if missing). Results appear there only when complete; see
+    /// [`crate::output`].
+    pub out_dir: PathBuf,
+    /// Worker threads; `None` uses rayon's default (the number of CPUs).
+    pub threads: Option<usize>,
+    /// Progress callback, called from worker threads.
+    pub progress: Option<&'a (dyn Fn(&ProgressEvent) + Sync)>,
+    /// Extra input files to record verbatim under `inputs/`: (file name, contents), for example
+    /// the experiment file and the system file as read.
+    pub inputs: Vec<(String, String)>,
+    /// Cost-matrix entries between two checkpoint writes.
+    pub checkpoint_every: usize,
+}
+
+impl<'a> RunOptions<'a> {
+    /// Defaults for an output directory: all CPUs, no progress, checkpoint every 256 entries.
+    pub fn new(out_dir: impl Into<PathBuf>) -> RunOptions<'a> {
+        RunOptions {
+            out_dir: out_dir.into(),
+            threads: None,
+            progress: None,
+            inputs: Vec::new(),
+            checkpoint_every: 256,
+        }
+    }
+}
+
+/// One completed run (a row of `kpis.csv`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunRecord {
+    /// Case name.
+    pub case: String,
+    /// Strategy keyword.
+    pub strategy: String,
+    /// Table 7 weighting name for DP rows, empty otherwise.
+    pub weights: String,
+    /// Ambient temperature in °C.
+    pub ambient_C: f64,
+    /// KPIs.
+    pub kpis: Kpis,
+    /// Heat schedule applied: `(start_s, kW)` per stage (empty for unstaged strategies).
+    pub schedule: Vec<(f64, f64)>,
+    /// Recorded series (`[outputs] series`).
+    pub series: Option<Series>,
+}
+
+/// A DP state trajectory sampled at fixed times: `x[i]` (°C, one entry per grid state) at `t[i]`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Samples {
+    /// Times in s.
+    pub t: Vec<f64>,
+    /// States in °C.
+    pub x: Vec<Vec<f64>>,
+}
+
+/// The result of one DP weighting at one ambient temperature.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DpRecord {
+    /// Case name.
+    pub case: String,
+    /// Weighting name.
+    pub weights: String,
+    /// Ambient temperature in °C.
+    pub ambient_C: f64,
+    /// Grid state variables.
+    pub vars: Vec<String>,
+    /// Grid points per state in °C.
+    pub grid_C: Vec<Vec<f64>>,
+    /// Control index per stage (padded with 0 after an infeasible stage).
+    pub controls: Vec<usize>,
+    /// Heat request per stage in kW.
+    pub heat_kW: Vec<f64>,
+    /// First infeasible stage of the forward pass, if any.
+    pub infeasible_stage: Option<usize>,
+    /// J_0(x_0) predicted by the backward pass.
+    pub predicted_cost: f64,
+    /// Cost of the forward (reconstructed) pass.
+    pub forward_cost: f64,
+    /// Cost of the continuous re-simulation, with the same normalisation.
+    pub resimulated_cost: f64,
+    /// Reconstructed trajectory (stage-wise re-initialised runs, paper step 4).
+    pub reconstructed: Samples,
+    /// Continuous re-simulation (paper step 5).
+    pub resimulated: Samples,
+    /// Max |reconstructed − re-simulated| per state in K.
+    pub max_gap_K: Vec<f64>,
+    /// Mean |reconstructed − re-simulated| per state in K.
+    pub mean_gap_K: Vec<f64>,
+}
+
+/// Sampled grid-state profiles of the bound cases, for plots (paper Fig. 17).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProfileRecord {
+    /// Case name.
+    pub case: String,
+    /// Ambient temperature in °C.
+    pub ambient_C: f64,
+    /// Variables.
+    pub vars: Vec<String>,
+    /// Samples.
+    pub samples: Samples,
+}
+
+/// Everything an experiment produced.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Results {
+    /// All runs, in case order, then ambient order, then weighting order.
+    pub runs: Vec<RunRecord>,
+    /// DP details, same order as the DP rows of `runs`.
+    pub dp: Vec<DpRecord>,
+    /// Baseline profiles used by DP cases.
+    pub profiles: Vec<ProfileRecord>,
+    /// Cost-matrix entries evaluated per DP case and ambient (including loaded ones).
+    pub matrix_entries: Vec<(String, f64, usize)>,
+}
+
+/// Runs an experiment and writes its outputs to `options.out_dir`.
+pub fn run_experiment<B: Backend>(
+    exp: &Experiment,
+    backend: &B,
+    options: &RunOptions<'_>,
+) -> Result<Results, ExperimentError> {
+    let pool =
+        match options.threads {
+            Some(n) => Some(rayon::ThreadPoolBuilder::new().num_threads(n).build().map_err(|e| {
+                ExperimentError::ThreadPool {
+                    threads: n,
+                    reason: e.to_string(),
+                }
+            })?),
+            None => None,
+        };
+    let mut out = crate::output::OutputDir::begin(&options.out_dir)?;
+    let work = || -> Result<Results, ExperimentError> {
+        let runner = Runner {
+            exp,
+            backend,
+            pool: SimPool {
+                backend,
+                idle: Mutex::new(Vec::new()),
+            },
+            options,
+            checkpoint_dir: out.checkpoint_dir().to_path_buf(),
+        };
+        runner.run_all()
+    };
+    let results = match &pool {
+        Some(p) => p.install(work)?,
+        None => work()?,
+    };
+    let model_id = backend.model_id();
+    crate::output::write_all(&mut out, exp, &model_id, &results, &options.inputs)?;
+    out.finish(&model_id)?;
+    Ok(results)
+}
+
+/// Per-thread simulators: a worker takes an idle one (creating it on demand) and returns it.
+struct SimPool<'b, B: Backend> {
+    backend: &'b B,
+    idle: Mutex<Vec<B::Sim>>,
+}
+
+impl<B: Backend> SimPool<'_, B> {
+    fn run(&self, req: &RunRequest) -> Result<RunOutcome, BackendError> {
+        let taken = self.idle.lock().unwrap_or_else(|e| e.into_inner()).pop();
+        let mut sim = match taken {
+            Some(s) => s,
+            None => self.backend.new_sim()?,
+        };
+        let r = self.backend.run(&mut sim, req);
+        self.idle.lock().unwrap_or_else(|e| e.into_inner()).push(sim);
+        r
+    }
+}
+
+struct Runner<'a, B: Backend> {
+    exp: &'a Experiment,
+    backend: &'a B,
+    pool: SimPool<'a, B>,
+    options: &'a RunOptions<'a>,
+    checkpoint_dir: PathBuf,
+}
+
+/// A single (non-DP) run with its snapshots kept for DP cases that depend on it.
+struct Single {
+    case: usize,
+    ambient_C: f64,
+    outcome: RunOutcome,
+    record: RunRecord,
+}
+
+impl<B: Backend> Runner<'_, B> {
+    fn progress(&self, e: ProgressEvent) {
+        if let Some(cb) = self.options.progress {
+            cb(&e);
+        }
+    }
+
+    fn ambients<'c>(&'c self, case: &'c Case) -> &'c [f64] {
+        case.ambient_C.as_deref().unwrap_or(&self.exp.scenario.ambient_C)
+    }
+
+    fn overrides(&self, case: &Case) -> Vec<(String, f64)> {
+        let mut o = self.exp.scenario.overrides.clone();
+        o.extend(case.overrides.iter().cloned());
+        o
+    }
+
+    /// Snapshot times every case needs: the sampling grid of the DP cases plus stage starts.
+    fn snapshot_times(&self) -> Vec<f64> {
+        let t_end = self.exp.scenario.t_end();
+        let mut times = Vec::new();
+        for c in &self.exp.cases {
+            if let Strategy::Dp(dp) = &c.strategy {
+                let n = (t_end / dp.sample_s).floor() as usize;
+                times.extend((0..=n).map(|i| i as f64 * dp.sample_s));
+                times.extend((0..dp.n_stages(t_end)).map(|k| k as f64 * dp.stage_s));
+                times.push(t_end);
+            }
+        }
+        times.sort_by(f64::total_cmp);
+        times.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+        times.retain(|t| *t <= t_end + 1e-9);
+        times
+    }
+
+    fn request(&self, case: &Case, ambient_C: f64) -> RunRequest {
+        let s = &self.exp.scenario;
+        let (test, schedule, cutoff) = match &case.strategy {
+            Strategy::None | Strategy::Dp(_) => (Test::Drive { hvac: Hvac::HeatPump }, vec![], None),
+            Strategy::Full { power_kW, target_C } => (
+                Test::Drive { hvac: Hvac::HeatPump },
+                vec![(0.0, *power_kW)],
+                target_C.map(|t| t + ZERO_C),
+            ),
+            Strategy::PtcOnly => (Test::Drive { hvac: Hvac::PtcOnly }, vec![], None),
+            Strategy::NoHvac => (Test::Drive { hvac: Hvac::Off }, vec![], None),
+            Strategy::Schedule { stage_s, heat_kW } => (
+                Test::Drive { hvac: Hvac::HeatPump },
+                heat_kW
+                    .iter()
+                    .enumerate()
+                    .map(|(k, q)| (k as f64 * stage_s, *q))
+                    .collect(),
+                None,
+            ),
+            Strategy::Capacity { c_rate } => (Test::Discharge { c_rate: *c_rate }, vec![], None),
+        };
+        let t_end = match case.strategy {
+            // A 0.1 C discharge lasts up to 10 h; the back end stops at its cut-off voltage.
+            Strategy::Capacity { c_rate } => 3600.0 / c_rate * 1.2,
+            _ => s.t_end(),
+        };
+        RunRequest {
+            cycle: s.cycle.clone(),
+            repeat: s.repeat,
+            ambient_K: ambient_C + ZERO_C,
+            t0: 0.0,
+            t_end,
+            test,
+            schedule,
+            heat_cutoff_K: cutoff,
+            start: None,
+            overrides: self.overrides(case),
+            series: self.series_request(),
+            snapshot_times: Vec::new(),
+        }
+    }
+
+    fn series_request(&self) -> Option<(Vec<String>, f64)> {
+        let o = &self.exp.outputs;
+        (!o.series.is_empty()).then(|| (o.series.clone(), o.interval))
+    }
+
+    fn backend_err(case: &str, ambient_C: f64) -> impl Fn(BackendError) -> ExperimentError + '_ {
+        move |source| ExperimentError::Backend {
+            case: case.to_string(),
+            ambient_C,
+            source,
+        }
+    }
+
+    fn run_all(&self) -> Result<Results, ExperimentError> {
+        let exp = self.exp;
+        let times = self.snapshot_times();
+        // Non-DP cases at their own ambients, plus those DP cases depend on at the DP ambients.
+        let mut jobs: Vec<(usize, f64)> = Vec::new();
+        for (i, c) in exp.cases.iter().enumerate() {
+            if matches!(c.strategy, Strategy::Dp(_)) {
+                continue;
+            }
+            for &a in self.ambients(c) {
+                jobs.push((i, a));
+            }
+        }
+        for c in &exp.cases {
+            if let Strategy::Dp(dp) = &c.strategy {
+                for &a in self.ambients(c) {
+                    for r in std::iter::once(&dp.baseline).chain(&dp.bounds_from) {
+                        if let Some(i) = exp.cases.iter().position(|o| &o.name == r) {
+                            if !jobs.iter().any(|(j, b)| *j == i && same(*b, a)) {
+                                jobs.push((i, a));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        self.progress(ProgressEvent::Step(format!("{} single runs", jobs.len())));
+        info!(runs = jobs.len(), "single runs");
+        let singles: Vec<Result<Single, ExperimentError>> = jobs
+            .par_iter()
+            .map(|&(i, a)| {
+                let case = &exp.cases[i];
+                let mut req = self.request(case, a);
+                if matches!(case.strategy, Strategy::Capacity { .. }) {
+                    req.series = None;
+                } else {
+                    req.snapshot_times = times.clone();
+                }
+                let outcome = self.pool.run(&req).map_err(Self::backend_err(&case.name, a))?;
+                let dur = outcome.final_state.t - req.t0;
+                info!(case = %case.name, ambient_C = a, "run finished");
+                let record = RunRecord {
+                    case: case.name.clone(),
+                    strategy: case.strategy.keyword().to_string(),
+                    weights: String::new(),
+                    ambient_C: a,
+                    kpis: kpis(&outcome.integrals, dur, &exp.kpi),
+                    schedule: req.schedule.clone(),
+                    series: outcome.series.clone(),
+                };
+                Ok(Single {
+                    case: i,
+                    ambient_C: a,
+                    outcome,
+                    record,
+                })
+            })
+            .collect();
+        let singles: Vec<Single> = singles.into_iter().collect::<Result<_, _>>()?;
+
+        let mut results = Results::default();
+        for (i, c) in exp.cases.iter().enumerate() {
+            match &c.strategy {
+                Strategy::Dp(dp) => {
+                    for &a in self.ambients(c) {
+                        self.run_dp(c, dp, a, &singles, &mut results)?;
+                    }
+                }
+                _ => {
+                    for &a in self.ambients(c) {
+                        if let Some(s) = singles.iter().find(|s| s.case == i && same(s.ambient_C, a)) {
+                            results.runs.push(s.record.clone());
+                        }
+                    }
+                }
+            }
+        }
+        Ok(results)
+    }
+
+    fn single<'s>(&self, singles: &'s [Single], name: &str, a: f64) -> Option<&'s Single> {
+        let i = self.exp.cases.iter().position(|c| c.name == name)?;
+        singles.iter().find(|s| s.case == i && same(s.ambient_C, a))
+    }
+
+    fn samples(&self, snaps: &[StateSnapshot], vars: &[String], sample_s: f64) -> Result<Samples, BackendError> {
+        let mut s = Samples::default();
+        for snap in snaps {
+            let k = snap.t / sample_s;
+            if (k - k.round()).abs() > 1e-6 {
+                continue;
+            }
+            let x = self.backend.grid_x(snap, vars)?;
+            s.t.push(snap.t);
+            s.x.push(x.iter().map(|v| v - ZERO_C).collect());
+        }
+        Ok(s)
+    }
+
+    fn run_dp(
+        &self,
+        case: &Case,
+        dp: &DpSpec,
+        a: f64,
+        singles: &[Single],
+        results: &mut Results,
+    ) -> Result<(), ExperimentError> {
+        let exp = self.exp;
+        let name = case.name.as_str();
+        let inconsistent = |reason: String| ExperimentError::Inconsistent {
+            case: name.to_string(),
+            ambient_C: a,
+            reason,
+        };
+        let berr = Self::backend_err(name, a);
+        let vars: Vec<String> = dp.states.iter().map(|s| s.var.clone()).collect();
+        let t_end = exp.scenario.t_end();
+        let n_stages = dp.n_stages(t_end);
+        let base = self
+            .single(singles, &dp.baseline, a)
+            .ok_or_else(|| inconsistent(format!("baseline `{}` did not run", dp.baseline)))?;
+        let snap_at = |t: f64| base.outcome.snapshots.iter().find(|s| (s.t - t).abs() < 1e-6);
+        let profiles: Vec<StateSnapshot> = (0..n_stages)
+            .map(|k| {
+                snap_at(k as f64 * dp.stage_s)
+                    .cloned()
+                    .ok_or_else(|| inconsistent(format!("baseline has no snapshot at {} s", k as f64 * dp.stage_s)))
+            })
+            .collect::<Result<_, _>>()?;
+
+        // Step 1: grid bounds from the bound cases' sampled states.
+        let mut lo = vec![f64::INFINITY; vars.len()];
+        let mut hi = vec![f64::NEG_INFINITY; vars.len()];
+        for b in &dp.bounds_from {
+            let s = self
+                .single(singles, b, a)
+                .ok_or_else(|| inconsistent(format!("bound case `{b}` did not run")))?;
+            let samples = self.samples(&s.outcome.snapshots, &vars, dp.sample_s).map_err(&berr)?;
+            for x in &samples.x {
+                for (j, v) in x.iter().enumerate() {
+                    lo[j] = lo[j].min(*v);
+                    hi[j] = hi[j].max(*v);
+                }
+            }
+            results.profiles.push(ProfileRecord {
+                case: b.clone(),
+                ambient_C: a,
+                vars: vars.clone(),
+                samples,
+            });
+        }
+        let mut grids = Vec::new();
+        let mut grid_C = Vec::new();
+        for (j, g) in dp.states.iter().enumerate() {
+            let m = dp.margin_steps as f64 * g.step_K;
+            let l = g.lo_C.unwrap_or(((lo[j] - m) / g.step_K).floor() * g.step_K);
+            let h = g.hi_C.unwrap_or(((hi[j] + m) / g.step_K).ceil() * g.step_K);
+            if !(l.is_finite() && h.is_finite() && h > l) {
+                return Err(inconsistent(format!(
+                    "cannot bound the grid of `{}` ({l} .. {h} °C)",
+                    g.var
+                )));
+            }
+            let n = ((h - l) / g.step_K).round() as usize + 1;
+            let grid =
+                Grid::uniform(l, l + (n - 1) as f64 * g.step_K, n.max(2)).map_err(|e| inconsistent(e.to_string()))?;
+            grid_C.push(grid.points().to_vec());
+            grids.push(grid);
+        }
+        let controls: Vec<Vec<f64>> = dp.controls_kW.iter().map(|u| vec![*u]).collect();
+        let tag = serde_json::json!({
+            "model": self.backend.model_id(),
+            "case": name,
+            "ambient_C": a,
+            "vars": vars,
+            "stage_s": dp.stage_s,
+            "cycle": exp.scenario.cycle,
+            "overrides": self.overrides(case),
+            "kpi": exp.kpi,
+        })
+        .to_string();
+        let problem = Problem::new(grids, controls, n_stages, 3)
+            .map_err(|source| ExperimentError::Dp {
+                case: name.to_string(),
+                ambient_C: a,
+                source,
+            })?
+            .with_tag(tag);
+        let dp_err = |source| ExperimentError::Dp {
+            case: name.to_string(),
+            ambient_C: a,
+            source,
+        };
+
+        // Step 2: cost matrix, one simulation per (stage, grid point, control).
+        let mut template = self.request(case, a);
+        template.series = None;
+        let stage_fn = |q: &StageQuery<'_>| -> Result<StageOutcome, String> {
+            self.stage(&template, &profiles[q.stage], &vars, dp, q, |r| self.pool.run(r))
+                .map(|(o, _)| o)
+        };
+        let ckpt = self
+            .checkpoint_dir
+            .join(format!("{}_{}.json", file_stem(name), amb_tag(a)));
+        let total = problem.n_entries();
+        let step = (total / 100).max(1);
+        let progress_cb = |p: kirchhoff_dp::Progress| {
+            if p.done == p.total || p.done % step == 0 {
+                self.progress(ProgressEvent::CostMatrix {
+                    case: name.to_string(),
+                    ambient_C: a,
+                    done: p.done,
+                    total: p.total,
+                });
+            }
+        };
+        info!(case = name, ambient_C = a, entries = total, checkpoint = %ckpt.display(), "cost matrix");
+        self.progress(ProgressEvent::Step(format!(
+            "cost matrix `{name}` at {a} °C: {total} stage runs"
+        )));
+        let matrix = compute_cost_matrix(
+            &problem,
+            &stage_fn,
+            &ComputeOptions {
+                checkpoint: Some(&ckpt),
+                checkpoint_every: self.options.checkpoint_every,
+                progress: Some(&progress_cb),
+            },
+        )
+        .map_err(dp_err)?;
+        results.matrix_entries.push((name.to_string(), a, total));
+
+        let base_terms = cost_terms(&base.outcome.integrals, t_end, &exp.kpi);
+        let x0: Vec<f64> = self
+            .backend
+            .grid_x(&profiles[0], &vars)
+            .map_err(&berr)?
+            .iter()
+            .map(|v| v - ZERO_C)
+            .collect();
+        for ws in &dp.weights {
+            // Step 3: backward pass with the Eq. 16 normalisation.
+            let weighting = Weighting::normalised(ws.w.to_vec(), &base_terms).map_err(dp_err)?;
+            let sol = backward(&matrix, &weighting, &BackwardOptions::default()).map_err(dp_err)?;
+            // Step 4: forward pass at the actual states.
+            let traj = forward(&problem, &sol, &x0, &stage_fn, dp.forward).map_err(dp_err)?;
+            let mut ctrl = traj.controls.clone();
+            ctrl.resize(n_stages, 0);
+            let heat_kW: Vec<f64> = ctrl.iter().map(|c| dp.controls_kW[*c]).collect();
+            info!(case = name, ambient_C = a, weights = %ws.name, ?heat_kW, "dp solution");
+            // Reconstructed profile: each stage re-initialised from its forward-pass start state.
+            let mut reconstructed = Samples::default();
+            for (k, x) in traj.states.iter().take(traj.controls.len()).enumerate() {
+                let q = StageQuery {
+                    stage: k,
+                    x,
+                    u_index: ctrl[k],
+                    u: &[heat_kW[k]],
+                };
+                let (_, o) = self
+                    .stage(&template, &profiles[k], &vars, dp, &q, |r| {
+                        let mut r = r.clone();
+                        r.snapshot_times = sample_times(r.t0, r.t_end, dp.sample_s);
+                        self.pool.run(&r)
+                    })
+                    .map_err(|e| inconsistent(format!("reconstruction of stage {k}: {e}")))?;
+                let s = self.samples(&o.snapshots, &vars, dp.sample_s).map_err(&berr)?;
+                // The last sample of a stage is the next stage's first; keep the later stage's.
+                for (t, x) in s.t.into_iter().zip(s.x) {
+                    if reconstructed.t.last().is_some_and(|l| (l - t).abs() < 1e-9) {
+                        reconstructed.t.pop();
+                        reconstructed.x.pop();
+                    }
+                    reconstructed.t.push(t);
+                    reconstructed.x.push(x);
+                }
+            }
+            // Step 5: continuous re-simulation of the schedule; the reported KPIs.
+            let mut req = self.request(case, a);
+            req.schedule = heat_kW
+                .iter()
+                .enumerate()
+                .map(|(k, q)| (k as f64 * dp.stage_s, *q))
+                .collect();
+            req.snapshot_times = sample_times(0.0, t_end, dp.sample_s);
+            let o = self.pool.run(&req).map_err(&berr)?;
+            let resimulated = self.samples(&o.snapshots, &vars, dp.sample_s).map_err(&berr)?;
+            let (max_gap_K, mean_gap_K) = gaps(&reconstructed, &resimulated, vars.len());
+            let re_terms = cost_terms(&o.integrals, t_end, &exp.kpi);
+            let resimulated_cost = weighting.stage_cost(0, &re_terms);
+            results.runs.push(RunRecord {
+                case: name.to_string(),
+                strategy: "dp".into(),
+                weights: ws.name.clone(),
+                ambient_C: a,
+                kpis: kpis(&o.integrals, o.final_state.t, &exp.kpi),
+                schedule: req.schedule.clone(),
+                series: o.series.clone(),
+            });
+            results.dp.push(DpRecord {
+                case: name.to_string(),
+                weights: ws.name.clone(),
+                ambient_C: a,
+                vars: vars.clone(),
+                grid_C: grid_C.clone(),
+                controls: ctrl,
+                heat_kW,
+                infeasible_stage: traj.infeasible_stage,
+                predicted_cost: traj.predicted_cost,
+                forward_cost: traj.total_cost,
+                resimulated_cost,
+                reconstructed,
+                resimulated,
+                max_gap_K,
+                mean_gap_K,
+            });
+        }
+        Ok(())
+    }
+
+    /// One DP stage from grid or actual state `q.x` (°C): re-initialise the baseline profile,
+    /// simulate the stage with control `q.u`, return next state (°C) and the three cost terms.
+    fn stage(
+        &self,
+        template: &RunRequest,
+        profile: &StateSnapshot,
+        vars: &[String],
+        dp: &DpSpec,
+        q: &StageQuery<'_>,
+        run: impl Fn(&RunRequest) -> Result<RunOutcome, BackendError>,
+    ) -> Result<(StageOutcome, RunOutcome), String> {
+        let x_K: Vec<f64> = q.x.iter().map(|v| v + ZERO_C).collect();
+        let start = self.backend.reinit(profile, vars, &x_K).map_err(|e| e.to_string())?;
+        let t0 = q.stage as f64 * dp.stage_s;
+        let mut req = template.clone();
+        req.t0 = t0;
+        req.t_end = t0 + dp.stage_s;
+        req.schedule = vec![(t0, q.u[0])];
+        req.start = Some(start);
+        req.snapshot_times.clear();
+        match run(&req) {
+            Ok(o) => {
+                let next: Vec<f64> = self
+                    .backend
+                    .grid_x(&o.final_state, vars)
+                    .map_err(|e| e.to_string())?
+                    .iter()
+                    .map(|v| v - ZERO_C)
+                    .collect();
+                let terms = cost_terms(&o.integrals, dp.stage_s, &self.exp.kpi).to_vec();
+                Ok((StageOutcome::feasible(next, terms), o))
+            }
+            Err(BackendError::Infeasible(_)) => {
+                // An infeasible stage has no meaningful outcome; the DP only reads the flag.
+                let o = RunOutcome {
+                    integrals: Default::default(),
+                    final_state: profile.clone(),
+                    series: None,
+                    snapshots: vec![],
+                };
+                Ok((StageOutcome::infeasible(vars.len(), 3), o))
+            }
+            Err(BackendError::Failed(m)) => Err(m),
+        }
+    }
+}
+
+fn sample_times(t0: f64, t1: f64, dt: f64) -> Vec<f64> {
+    let first = (t0 / dt - 1e-9).ceil() as i64;
+    let last = (t1 / dt + 1e-9).floor() as i64;
+    (first..=last).map(|i| i as f64 * dt).collect()
+}
+
+/// Max and mean absolute difference per state over the common sample times.
+fn gaps(a: &Samples, b: &Samples, dims: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut max = vec![0.0f64; dims];
+    let mut sum = vec![0.0f64; dims];
+    let mut n = 0usize;
+    for (t, xa) in a.t.iter().zip(&a.x) {
+        if let Some(i) = b.t.iter().position(|s| (s - t).abs() < 1e-6) {
+            n += 1;
+            for j in 0..dims {
+                let d = (xa[j] - b.x[i][j]).abs();
+                max[j] = max[j].max(d);
+                sum[j] += d;
+            }
+        }
+    }
+    let mean = sum
+        .iter()
+        .map(|s| if n > 0 { s / n as f64 } else { f64::NAN })
+        .collect();
+    (max, mean)
+}
+
+fn same(a: f64, b: f64) -> bool {
+    (a - b).abs() < 1e-9
+}
+
+/// A file-name-safe form of a name: ASCII alphanumerics kept, everything else `_`.
+pub fn file_stem(name: &str) -> String {
+    name.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// A file-name-safe ambient tag: −7 °C → `m7C`, 0.5 °C → `0p5C`.
+pub fn amb_tag(a: f64) -> String {
+    let s = format!("{}", a.abs()).replace('.', "p");
+    if a < 0.0 {
+        format!("m{s}C")
+    } else {
+        format!("{s}C")
+    }
+}

@@ -1,0 +1,381 @@
+//! End-to-end runs of the experiments layer on the toy back end.
+
+mod common;
+
+use std::fs;
+use std::path::Path;
+
+use common::{Toy, TOY_DP};
+use kirchhoff_experiment::*;
+
+fn parse(text: &str) -> Experiment {
+    parse_experiment(0, text).unwrap_or_else(|d| panic!("{d:#?}"))
+}
+
+fn run(exp: &Experiment, toy: &Toy, dir: &Path, threads: usize) -> Result<Results, ExperimentError> {
+    let mut o = RunOptions::new(dir);
+    o.threads = Some(threads);
+    o.checkpoint_every = 50;
+    o.inputs = vec![("experiment.toml".into(), TOY_DP.into())];
+    run_experiment(exp, toy, &o)
+}
+
+/// All files under `dir` (relative path → bytes), except checkpoints.
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            let rel = p.strip_prefix(dir).unwrap().to_string_lossy().to_string();
+            if rel.starts_with("checkpoints") {
+                continue;
+            }
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push((rel, fs::read(&p).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Total normalised cost of a continuous run of `schedule` (the same J as the DP's).
+fn cost(toy: &Toy, exp: &Experiment, schedule: &[f64], w: [f64; 3], base: &[f64; 3]) -> f64 {
+    let req = RunRequest {
+        cycle: "toy".into(),
+        repeat: 1,
+        ambient_K: -7.0 + ZERO_C,
+        t0: 0.0,
+        t_end: 1800.0,
+        test: Test::Drive { hvac: Hvac::HeatPump },
+        schedule: schedule
+            .iter()
+            .enumerate()
+            .map(|(k, q)| (k as f64 * 600.0, *q))
+            .collect(),
+        heat_cutoff_K: None,
+        start: None,
+        overrides: vec![],
+        series: None,
+        snapshot_times: vec![],
+    };
+    let o = toy.run(&mut (), &req).unwrap();
+    let t = cost_terms(&o.integrals, 1800.0, &exp.kpi);
+    (0..3).map(|i| w[i] * t[i] / base[i]).sum()
+}
+
+#[test]
+fn dp_end_to_end_matches_exhaustive_optimum_and_writes_outputs() {
+    let exp = parse(TOY_DP);
+    let toy = Toy::new(false);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let res = run(&exp, &toy, &out, 2).unwrap();
+
+    // Rows: none, full, then one per weighting.
+    let rows: Vec<(&str, &str)> = res
+        .runs
+        .iter()
+        .map(|r| (r.strategy.as_str(), r.weights.as_str()))
+        .collect();
+    assert_eq!(
+        rows,
+        vec![
+            ("none", ""),
+            ("full", ""),
+            ("dp", "Neutral N"),
+            ("dp", "Battery E"),
+            ("dp", "Cabin N")
+        ]
+    );
+    // Full heating warms the battery, none does not.
+    let none = &res.runs[0].kpis;
+    let full = &res.runs[1].kpis;
+    assert!(
+        none.final_battery_C < -3.0 && full.final_battery_C > 15.0,
+        "{none:?} {full:?}"
+    );
+
+    // Exhaustive search over all 4^3 schedules with continuous runs gives the true optimum.
+    let base_req = cost_terms(
+        &toy.run(
+            &mut (),
+            &RunRequest {
+                cycle: "toy".into(),
+                repeat: 1,
+                ambient_K: -7.0 + ZERO_C,
+                t0: 0.0,
+                t_end: 1800.0,
+                test: Test::Drive { hvac: Hvac::HeatPump },
+                schedule: vec![],
+                heat_cutoff_K: None,
+                start: None,
+                overrides: vec![],
+                series: None,
+                snapshot_times: vec![],
+            },
+        )
+        .unwrap()
+        .integrals,
+        1800.0,
+        &exp.kpi,
+    );
+    let Strategy::Dp(dp) = &exp.cases[2].strategy else {
+        panic!()
+    };
+    for (ws, rec) in dp.weights.iter().zip(&res.dp) {
+        let mut best = (f64::INFINITY, vec![]);
+        for i in 0..64 {
+            let s: Vec<f64> = (0..3).map(|k| dp.controls_kW[(i >> (2 * k)) & 3]).collect();
+            let c = cost(&toy, &exp, &s, ws.w, &base_req);
+            if c < best.0 {
+                best = (c, s);
+            }
+        }
+        assert!(rec.infeasible_stage.is_none());
+        // The DP's schedule, re-simulated, is optimal up to the grid interpolation error.
+        assert!(
+            rec.resimulated_cost <= best.0 + 2e-3,
+            "{}: dp {:?} cost {} vs optimum {:?} {}",
+            ws.name,
+            rec.heat_kW,
+            rec.resimulated_cost,
+            best.1,
+            best.0
+        );
+        // Decoupled toy: stage-wise reconstruction equals the continuous run.
+        assert!(rec.max_gap_K.iter().all(|g| *g < 1e-9), "{:?}", rec.max_gap_K);
+        assert!((rec.forward_cost - rec.resimulated_cost).abs() < 1e-9);
+        assert_eq!(rec.reconstructed.t.len(), 31);
+    }
+    // The weightings disagree, so the test exercises the weighting.
+    assert_ne!(res.dp[1].heat_kW, res.dp[2].heat_kW);
+
+    for f in [
+        "manifest.json",
+        "kpis.csv",
+        "kpis.md",
+        "schedules.csv",
+        "reconstruction.csv",
+        "report.md",
+        "inputs/experiment.json",
+        "inputs/experiment.toml",
+        "inputs/build.json",
+        "series/none_m7C.csv",
+        "series/dp_neutral_n_m7C.csv",
+        "series/dp_neutral_n_m7C_reconstructed.csv",
+        "plots/schedules_dp_m7C.svg",
+        "plots/profiles_cabin_t_dp_m7C.svg",
+        "plots/reconstruction_cabin_n_dp_m7C.svg",
+        "checkpoints/dp_m7C.json",
+    ] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    assert!(!fs::read_dir(&out)
+        .unwrap()
+        .any(|e| e.unwrap().file_name().to_string_lossy().starts_with(".tmp")));
+    let csv = fs::read_to_string(out.join("kpis.csv")).unwrap();
+    assert!(csv.starts_with(
+        "case,strategy,weights,ambient_C,energy_Wh_per_km,range_km,mean_cabin_C,final_battery_C,final_soc,"
+    ));
+    assert!(csv.contains("\ndp,dp,Neutral N,-7,"));
+    let sched = fs::read_to_string(out.join("schedules.csv")).unwrap();
+    assert_eq!(sched.lines().count(), 1 + 3 * 3);
+    let svg = fs::read_to_string(out.join("plots/schedules_dp_m7C.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("Neutral N") && svg.contains("<polyline"));
+    let report = fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("| Neutral N |") && report.contains("Table 11"));
+}
+
+#[test]
+fn coupled_static_state_shows_a_reconstruction_gap() {
+    let exp = parse(TOY_DP);
+    let toy = Toy::new(true);
+    let dir = tempfile::tempdir().unwrap();
+    let res = run(&exp, &toy, dir.path(), 2).unwrap();
+    // Heating changes the heater core, which the stage runs take from the no-heating profile,
+    // so the reconstruction over-predicts the cabin temperature where the DP heats (Fig. 19b).
+    let heated = res
+        .dp
+        .iter()
+        .find(|d| d.heat_kW.iter().any(|q| *q > 0.0))
+        .expect("some weighting heats");
+    assert!(heated.max_gap_K[0] > 0.05, "{:?}", heated.max_gap_K);
+}
+
+#[test]
+fn outputs_do_not_depend_on_the_thread_count() {
+    let exp = parse(TOY_DP);
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("t1");
+    let b = dir.path().join("t2");
+    run(&exp, &Toy::new(true), &a, 1).unwrap();
+    run(&exp, &Toy::new(true), &b, 2).unwrap();
+    let (fa, fb) = (files(&a), files(&b));
+    assert_eq!(fa.len(), fb.len());
+    for ((na, ba), (nb, bb)) in fa.iter().zip(&fb) {
+        assert_eq!(na, nb);
+        assert!(ba == bb, "{na} differs");
+    }
+    assert_eq!(
+        fs::read(a.join("checkpoints/dp_m7C.json")).unwrap(),
+        fs::read(b.join("checkpoints/dp_m7C.json")).unwrap()
+    );
+}
+
+#[test]
+fn interrupted_run_leaves_no_results_and_resumes_bit_identically() {
+    let exp = parse(TOY_DP);
+    let dir = tempfile::tempdir().unwrap();
+    let fresh = dir.path().join("fresh");
+    let clean = Toy::new(true);
+    run(&exp, &clean, &fresh, 2).unwrap();
+    let fresh_runs = clean.runs();
+
+    // A complete earlier result in the same directory must disappear when a new run starts.
+    let resumed = dir.path().join("resumed");
+    run(&exp, &Toy::new(true), &resumed, 1).unwrap();
+    assert!(resumed.join("manifest.json").is_file());
+    fs::remove_file(resumed.join("checkpoints/dp_m7C.json")).unwrap();
+
+    // Fail in the middle of the cost matrix (3 baseline runs, then stage runs).
+    let mut failing = Toy::new(true);
+    failing.fail_after = Some(400);
+    let err = run(&exp, &failing, &resumed, 1).unwrap_err();
+    assert_eq!(err.code(), "experiment::E102", "{err}");
+    for f in ["manifest.json", "kpis.csv", "kpis.md", "report.md", "schedules.csv"] {
+        assert!(!resumed.join(f).exists(), "{f} survived an interrupted run");
+    }
+    assert!(!fs::read_dir(&resumed)
+        .unwrap()
+        .any(|e| e.unwrap().file_name().to_string_lossy().starts_with(".tmp")));
+    let ckpt = resumed.join("checkpoints/dp_m7C.json");
+    assert!(ckpt.is_file(), "checkpoint kept for the resume");
+
+    let again = Toy::new(true);
+    run(&exp, &again, &resumed, 2).unwrap();
+    assert!(
+        again.runs() < fresh_runs - 300,
+        "resume recomputed everything: {} vs {}",
+        again.runs(),
+        fresh_runs
+    );
+    assert_eq!(files(&fresh), files(&resumed));
+    assert_eq!(
+        fs::read(fresh.join("checkpoints/dp_m7C.json")).unwrap(),
+        fs::read(&ckpt).unwrap()
+    );
+}
+
+#[test]
+fn failure_before_the_dp_has_code_e101() {
+    let exp = parse(TOY_DP);
+    let dir = tempfile::tempdir().unwrap();
+    let mut failing = Toy::new(false);
+    failing.fail_after = Some(0);
+    let err = run(&exp, &failing, dir.path(), 1).unwrap_err();
+    assert_eq!(err.code(), "experiment::E101");
+    assert!(!dir.path().join("kpis.csv").exists());
+}
+
+#[test]
+fn staged_output_is_invisible_until_finished() {
+    let dir = tempfile::tempdir().unwrap();
+    {
+        let mut out = output::OutputDir::begin(dir.path()).unwrap();
+        out.write("kpis.csv", b"case\n".to_vec()).unwrap();
+        // Dropped without `finish`, as when a later step fails.
+    }
+    assert!(!dir.path().join("kpis.csv").exists());
+    assert!(!dir.path().join(output::MANIFEST).exists());
+    let mut out = output::OutputDir::begin(dir.path()).unwrap();
+    out.write("sub/a.csv", b"x\n".to_vec()).unwrap();
+    out.finish("m").unwrap();
+    assert_eq!(fs::read(dir.path().join("sub/a.csv")).unwrap(), b"x\n");
+    let m: output::Manifest = serde_json::from_slice(&fs::read(dir.path().join(output::MANIFEST)).unwrap()).unwrap();
+    assert_eq!(
+        m.files,
+        vec![("sub/a.csv".to_string(), 2, format!("{:016x}", output::fnv1a(b"x\n")))]
+    );
+}
+
+const BASELINES: &str = r#"
+[kirchhoff]
+version = 1
+[experiment]
+name = "toy_baselines"
+system = "../toy.toml"
+[scenario]
+ambient_C = [-7.0, 0.0]
+cycle = "toy"
+[strategy.none]
+[strategy.full]
+target_C = 20.0
+[[case]]
+name = "late"
+strategy = "schedule"
+stage_s = 600.0
+heat_kW = [0.0, 0.0, 10.0]
+ambient_C = [-7.0]
+"#;
+
+#[test]
+fn kpis_md_snapshot() {
+    let exp = parse(BASELINES);
+    let dir = tempfile::tempdir().unwrap();
+    let res = run(&exp, &Toy::new(false), dir.path(), 2).unwrap();
+    insta::assert_snapshot!(report::kpis_md(&res));
+    let sched = fs::read_to_string(dir.path().join("schedules.csv")).unwrap();
+    assert_eq!(
+        sched,
+        "case,weights,ambient_C,stage,start_s,heat_kW\nlate,,-7,0,0,0\nlate,,-7,1,600,0\nlate,,-7,2,1200,10\n"
+    );
+}
+
+#[test]
+fn kpi_formulas_follow_equations_8_to_10() {
+    let i = Integrals {
+        ocv_energy_J: 9_435_240.0 * 3600.0 / 1000.0, // 9435.24 Wh
+        soc_start: 0.9,
+        soc_end: 0.7,
+        cabin_T_integral_Ks: (11.2 + ZERO_C) * 1800.0,
+        final_battery_K: ZERO_C,
+        final_c_eff: 0.918,
+        distance_m: 23_266.0,
+        ..Default::default()
+    };
+    let s = KpiSettings {
+        capacity_kWh: 48.0,
+        distance_km: Some(23.25),
+        comfort_target_C: 22.0,
+    };
+    let k = kpis(&i, 1800.0, &s);
+    assert!((k.energy_Wh_per_km - 405.816).abs() < 1e-3);
+    assert!((k.range_km - 48_000.0 * 0.918 / 405.816).abs() < 1e-3);
+    assert!((k.mean_cabin_C - 11.2).abs() < 1e-9);
+    assert!((k.j2_soc_drop - 0.2).abs() < 1e-12);
+    assert!((k.j3_discomfort_Ks - 10.8 * 1800.0).abs() < 1e-6);
+    let simulated = KpiSettings { distance_km: None, ..s };
+    assert!((kpis(&i, 1800.0, &simulated).energy_Wh_per_km - 9435.24 / 23.266).abs() < 1e-9);
+}
+
+#[test]
+fn table11_generator_snapshot() {
+    let u = [0.0, 3.33, 6.67, 10.0];
+    let cases: [(&str, Vec<f64>); 5] = [
+        ("late heating", vec![0.0, 0.0, 0.0, 0.0, 6.67, 6.67]),
+        ("early full", vec![10.0, 10.0, 6.67, 3.33, 0.0, 0.0]),
+        ("half of a third", vec![0.0, 3.33, 0.0, 0.0, 0.0, 10.0]),
+        ("none", vec![0.0; 6]),
+        ("three stages", vec![3.33, 0.0, 10.0]),
+    ];
+    let mut s = String::new();
+    for (name, h) in &cases {
+        let stage_s = 1800.0 / h.len() as f64;
+        s += &format!("{name}: {}\n", report::table11_levels(h, stage_s, &u).join(" / "));
+    }
+    insta::assert_snapshot!(s);
+}
