@@ -15,6 +15,10 @@
 //! }
 //! ```
 
+// Diagnostics are large, but they are the error path and carry spans,
+// notes and help that callers want; boxing them would only add noise.
+#![allow(clippy::result_large_err)]
+
 pub mod codes;
 mod flatten;
 mod library;

@@ -1110,7 +1110,10 @@ impl<'a> Env<'a> {
                     "a table axis needs at least one point",
                     s,
                 ));
-            } else if let Some(i) = x.windows(2).position(|w| !(w[1] > w[0])) {
+            } else if let Some(i) = x
+                .windows(2)
+                .position(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+            {
                 diags.push(Diagnostic::error(
                     codes::BAD_TABLE,
                     format!("breakpoints must be strictly increasing: {} then {}", x[i], x[i + 1]),
@@ -1260,8 +1263,8 @@ impl<'a> Env<'a> {
                         ),
                         span,
                     )
-                    .with_label(lhs.span, format!("{}", fmt_dim(a)))
-                    .with_label(rhs.span, format!("{}", fmt_dim(b))),
+                    .with_label(lhs.span, fmt_dim(a))
+                    .with_label(rhs.span, fmt_dim(b)),
                 );
                 return None;
             }
@@ -1660,7 +1663,7 @@ impl<'a> Env<'a> {
     }
 
     fn pow_dim(&self, base: Dim, exp: &TExpr, ba: &Ast, ea: &Ast, diags: &mut Vec<Diagnostic>) -> Dim {
-        let Some(bd) = base else { return None };
+        let bd = base?;
         if bd.is_none() {
             return Some(bd);
         }

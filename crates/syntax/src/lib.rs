@@ -10,6 +10,10 @@
 //! of expression, `E104` bad character, `E105` bad number, `E106` equation
 //! without `=`, `E107` bad `when` statement.
 
+// Diagnostics are large, but they are the error path and carry spans,
+// notes and help that callers want; boxing them would only add noise.
+#![allow(clippy::result_large_err)]
+
 pub mod doc;
 pub mod expr;
 mod render;
