@@ -614,35 +614,45 @@ impl HandModel for BouncingBall {
 /// adapter is measured against.
 pub mod baseline {
     use diffsol::{FaerSparseLU, FaerSparseMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason, VectorCommon};
+    // `faer::Mat` is the inner type of `FaerVec`.
 
     type M = FaerSparseMat<f64>;
     type LS = FaerSparseLU<f64>;
 
-    /// Final state and step count, or the diffsol error text.
-    pub type Outcome = Result<(Vec<f64>, usize), String>;
+    /// Final state, step count and mean wall time of one solve (problem
+    /// construction, including diffsol's sparsity detection, excluded), or
+    /// the diffsol error text.
+    pub type Outcome = Result<(Vec<f64>, usize, std::time::Duration), String>;
 
-    fn run<'a, S: OdeSolverMethod<'a, E>, E: diffsol::OdeEquationsImplicit<T = f64> + 'a>(
-        mut s: S,
-        t_end: f64,
-    ) -> Outcome
+    /// Solves `reps` times from the problem's initial state (state creation
+    /// and consistent initialisation included in the timing).
+    fn solve_reps<E>(problem: &diffsol::OdeSolverProblem<E>, t_end: f64, reps: usize) -> Outcome
     where
-        E::V: VectorCommon<Inner = faer::Mat<f64>>,
+        E: diffsol::OdeEquationsImplicit<T = f64, V = diffsol::FaerVec<f64>, M = M, C = diffsol::FaerContext>,
     {
-        s.set_stop_time(t_end).map_err(|e| e.to_string())?;
-        loop {
-            match s.step().map_err(|e| e.to_string())? {
-                OdeSolverStopReason::TstopReached => break,
-                _ => continue,
+        let reps = reps.max(1);
+        let t0 = std::time::Instant::now();
+        let mut last = None;
+        for _ in 0..reps {
+            let mut s = problem.bdf::<LS>().map_err(|e| e.to_string())?;
+            s.set_stop_time(t_end).map_err(|e| e.to_string())?;
+            loop {
+                match s.step().map_err(|e| e.to_string())? {
+                    OdeSolverStopReason::TstopReached => break,
+                    _ => continue,
+                }
             }
+            let st = s.state();
+            last = Some((
+                st.y.inner().col_as_slice(0).to_vec(),
+                s.get_statistics().number_of_steps,
+            ));
         }
-        let st = s.state();
-        Ok((
-            st.y.inner().col_as_slice(0).to_vec(),
-            s.get_statistics().number_of_steps,
-        ))
+        let (y, steps) = last.expect("reps >= 1");
+        Ok((y, steps, t0.elapsed() / reps as u32))
     }
 
-    pub fn robertson(rtol: f64, atol: &[f64], t_end: f64) -> Outcome {
+    pub fn robertson(rtol: f64, atol: &[f64], t_end: f64, reps: usize) -> Outcome {
         let problem = OdeBuilder::<M>::new()
             .rtol(rtol)
             .atol(atol.to_vec())
@@ -669,11 +679,10 @@ pub mod baseline {
             .map_err(|e| e.to_string())?;
         let mut problem = problem;
         problem.ode_options.max_number_timesteps = usize::MAX;
-        let s = problem.bdf::<LS>().map_err(|e| e.to_string())?;
-        run(s, t_end)
+        solve_reps(&problem, t_end, reps)
     }
 
-    pub fn van_der_pol(rtol: f64, atol: f64, t_end: f64) -> Outcome {
+    pub fn van_der_pol(rtol: f64, atol: f64, t_end: f64, reps: usize) -> Outcome {
         let problem = OdeBuilder::<M>::new()
             .rtol(rtol)
             .atol([atol])
@@ -693,12 +702,11 @@ pub mod baseline {
             .map_err(|e| e.to_string())?;
         let mut problem = problem;
         problem.ode_options.max_number_timesteps = usize::MAX;
-        let s = problem.bdf::<LS>().map_err(|e| e.to_string())?;
-        run(s, t_end)
+        solve_reps(&problem, t_end, reps)
     }
 
     /// CHEMAKZO with the parameters of [`super::ChemAkzo`].
-    pub fn chemakzo(rtol: f64, atol: f64, t_end: f64) -> Outcome {
+    pub fn chemakzo(rtol: f64, atol: f64, t_end: f64, reps: usize) -> Outcome {
         use super::HandModel;
         let p = super::ChemAkzo.params();
         let mut y0 = vec![0.0; 6];
@@ -739,7 +747,26 @@ pub mod baseline {
             .map_err(|e| e.to_string())?;
         let mut problem = problem;
         problem.ode_options.max_number_timesteps = usize::MAX;
-        let s = problem.bdf::<LS>().map_err(|e| e.to_string())?;
-        run(s, t_end)
+        solve_reps(&problem, t_end, reps)
     }
+}
+
+/// Mixed error significant correct digits (Bari test set):
+/// `-log10 max_i |y_i - ref_i| / (atol/rtol + |ref_i|)`.
+pub fn mescd(y: &[f64], reference: &[f64], atol: f64, rtol: f64) -> f64 {
+    let m = y
+        .iter()
+        .zip(reference)
+        .map(|(a, r)| (a - r).abs() / (atol / rtol + r.abs()))
+        .fold(0.0, f64::max);
+    -m.log10()
+}
+
+/// The 100-unknown thermal chain of the restart benchmark: 50 capacitors
+/// (5 kJ/K) joined by 20 W/K, the last one losing heat to 273.15 K
+/// ambient through 5 W/K, heated at node 1 by `P` (parameter 4).
+pub fn bench_chain() -> HeatChain {
+    let nodes = 50;
+    let t_start = (0..nodes).map(|i| 293.15 + 0.2 * i as f64).collect();
+    HeatChain::new(nodes, t_start, [5.0e3, 20.0, 5.0, 273.15, 500.0])
 }

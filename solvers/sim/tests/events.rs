@@ -158,3 +158,91 @@ fn heat_chain_matches_eigen_solution() {
     eprintln!("heat chain: worst abs error {worst:e}, stats {:?}", r.stats);
     assert!(worst < 1e-5, "worst {worst}");
 }
+
+/// `x' = u` with `u` toggled at sample instants every 0.7 s (time events).
+struct Pulse;
+
+impl kirchhoff_sim::testing::HandModel for Pulse {
+    fn names(&self) -> Vec<String> {
+        vec!["x".into()]
+    }
+    fn differential(&self) -> Vec<bool> {
+        vec![true]
+    }
+    fn params(&self) -> Vec<f64> {
+        vec![0.7]
+    }
+    fn n_discrete(&self) -> usize {
+        1
+    }
+    fn start(&self, _p: &[f64], y: &mut [f64], d: &mut [f64]) {
+        y[0] = 0.0;
+        d[0] = 1.0;
+    }
+    fn rhs(&self, _t: f64, _y: &[f64], d: &[f64], _p: &[f64], out: &mut [f64]) -> Result<(), kirchhoff_sim::EvalError> {
+        out[0] = d[0];
+        Ok(())
+    }
+    fn jac(&self, _t: f64, _y: &[f64], _d: &[f64], _p: &[f64], w: &mut kirchhoff_sim::testing::JacWriter) {
+        w.set(0, 0, 0.0);
+    }
+    fn next_time_event(&self, t: f64, _d: &[f64], p: &[f64]) -> Option<f64> {
+        Some(((t / p[0] + 1e-9).floor() + 1.0) * p[0])
+    }
+    fn update_discrete(
+        &self,
+        mode: kirchhoff_sim::EventMode,
+        t: f64,
+        _y: &mut [f64],
+        d_pre: &[f64],
+        d: &mut [f64],
+        p: &[f64],
+    ) -> bool {
+        let k = t / p[0];
+        let at_sample = t > 0.0 && (k - k.round()).abs() < 1e-9;
+        if mode == kirchhoff_sim::EventMode::Event && at_sample && d[0] == d_pre[0] {
+            d[0] = 1.0 - d_pre[0];
+            return true;
+        }
+        false
+    }
+    fn extra_output_names(&self) -> Vec<String> {
+        vec!["u".into()]
+    }
+    fn extra_outputs(&self, _t: f64, _y: &[f64], d: &[f64], _p: &[f64], out: &mut [f64]) {
+        out[0] = d[0];
+    }
+}
+
+#[test]
+fn time_events_toggle_at_sample_instants() {
+    let m = Hand::new(Pulse);
+    let out = OutputSpec {
+        times: OutputTimes::At(vec![1.0, 2.0, 2.8, 3.5]),
+        vars: None,
+    };
+    let r = simulate(&m, &m.default_params(), 0.0, 3.5, &SimOptions::default(), &out).unwrap();
+    assert_eq!(r.t, vec![1.0, 2.0, 2.8, 3.5]);
+    let x = r.column("x").unwrap();
+    // On during [0, 0.7), [1.4, 2.1), [2.8, 3.5).
+    for (got, want) in x.iter().zip([0.7, 1.3, 1.4, 2.1]) {
+        assert!((got - want).abs() < 1e-9, "x = {got}, want {want}");
+    }
+    // The row at the event instant 2.8 shows the post-event value.
+    assert_eq!(r.column("u").unwrap(), vec![0.0, 1.0, 1.0, 1.0]);
+    assert_eq!(r.stats.events, 4);
+    let steps = simulate(
+        &m,
+        &m.default_params(),
+        0.0,
+        3.5,
+        &SimOptions::default(),
+        &OutputSpec::steps(),
+    )
+    .unwrap();
+    let sw = jumps(&steps, "u");
+    assert_eq!(sw.len(), 4);
+    for (k, t) in sw.iter().enumerate() {
+        assert!((t - 0.7 * (k + 1) as f64).abs() < 1e-12, "{sw:?}");
+    }
+}

@@ -1,8 +1,6 @@
 //! Bari test-set problems against their published reference solutions.
 
-mod common;
-use common::mescd;
-use kirchhoff_sim::testing::{ChemAkzo, Hand, Robertson, VanDerPol, CHEMAKZO_REF, ROBERTSON_REF};
+use kirchhoff_sim::testing::{mescd, ChemAkzo, Hand, Robertson, VanDerPol, CHEMAKZO_REF, ROBERTSON_REF};
 use kirchhoff_sim::{simulate, Method, OutputSpec, SimOptions, System};
 
 #[test]
