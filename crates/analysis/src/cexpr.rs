@@ -252,6 +252,60 @@ fn linear(e: &CExpr, u: Unknown) -> Option<Lin> {
     }
 }
 
+/// The time derivative of an expression of states, parameters, discrete
+/// variables and time (for index reduction). `None` where it would need
+/// derivatives of algebraic variables, second derivatives, tables or
+/// external functions.
+pub fn time_derivative(e: &CExpr, is_state: &[bool], is_discrete: &[bool]) -> Option<CExpr> {
+    let d = |x: &CExpr| time_derivative(x, is_state, is_discrete);
+    let b = |x: &CExpr| Box::new(x.clone());
+    let call = |f: Builtin, x: &CExpr| CExpr::Call(f, vec![x.clone()]);
+    Some(match e {
+        CExpr::Const(_) | CExpr::Param(_) | CExpr::Initial | CExpr::Rel(_) | CExpr::Not(_) => CExpr::Const(0.0),
+        CExpr::Time => CExpr::Const(1.0),
+        CExpr::Var(v) if is_state.get(v.index()) == Some(&true) => CExpr::Der(*v),
+        CExpr::Var(v) if is_discrete.get(v.index()) == Some(&true) => CExpr::Const(0.0),
+        CExpr::Var(_) | CExpr::Der(_) | CExpr::Pre(_) => return None,
+        CExpr::Neg(a) => neg(d(a)?),
+        CExpr::Bin(op, x, y) => match op {
+            BinOp::Add => add(d(x)?, d(y)?),
+            BinOp::Sub => sub(d(x)?, d(y)?),
+            BinOp::Mul => add(mul(d(x)?, (**y).clone()), mul((**x).clone(), d(y)?)),
+            BinOp::Div => {
+                let num = sub(mul(d(x)?, (**y).clone()), mul((**x).clone(), d(y)?));
+                div(num, CExpr::Bin(BinOp::Pow, b(y), Box::new(CExpr::Const(2.0))))
+            }
+            BinOp::Pow => {
+                if !d(y)?.is_const(0.0) {
+                    return None;
+                }
+                let e1 = CExpr::Bin(BinOp::Pow, b(x), Box::new(sub((**y).clone(), CExpr::Const(1.0))));
+                mul(mul((**y).clone(), e1), d(x)?)
+            }
+            _ => CExpr::Const(0.0),
+        },
+        CExpr::If(c, x, y) => if_((**c).clone(), d(x)?, d(y)?),
+        CExpr::Call(f, args) if args.len() == 1 => {
+            let a = &args[0];
+            let da = d(a)?;
+            let outer = match f {
+                Builtin::Exp => call(Builtin::Exp, a),
+                Builtin::Log => div(CExpr::Const(1.0), a.clone()),
+                Builtin::Sqrt => div(CExpr::Const(0.5), call(Builtin::Sqrt, a)),
+                Builtin::Sin => call(Builtin::Cos, a),
+                Builtin::Cos => neg(call(Builtin::Sin, a)),
+                Builtin::Sinh => call(Builtin::Cosh, a),
+                Builtin::Cosh => call(Builtin::Sinh, a),
+                Builtin::Abs => call(Builtin::Sign, a),
+                Builtin::Sign | Builtin::Floor | Builtin::Ceil => CExpr::Const(0.0),
+                _ => return None,
+            };
+            mul(outer, da)
+        }
+        CExpr::Call(..) | CExpr::Table(..) | CExpr::External(..) => return None,
+    })
+}
+
 /// Solves `lhs = rhs` for `u` if `u` occurs linearly with a coefficient that
 /// is not structurally zero. The coefficient may still vanish numerically
 /// (it is the user's model); it is kept as written.

@@ -14,7 +14,16 @@
 //! - `analysis::E005` `when` assigns a continuous variable,
 //! - `analysis::E006` `reinit` of a variable that is not a state,
 //! - `analysis::E007` invalid id or arity in an expression,
-//! - `analysis::W001` conflicting start values of aliased variables (warning).
+//! - `analysis::W001` conflicting start values of aliased variables (warning),
+//! - `analysis::W002` start value of a dummy state is ignored (warning).
+//!
+//! Index reduction is the first step of Pantelides' algorithm with dummy
+//! derivatives, for the common case of a constraint between states only
+//! (for example two heat capacitors connected directly, `a.T = b.T`): the
+//! constraint is differentiated once and one of its states becomes a dummy
+//! (algebraic) variable. Constraints that read algebraic variables, tables
+//! or external functions, or that need a second differentiation, are
+//! reported as `analysis::E003`.
 
 pub mod alias;
 pub mod cexpr;
@@ -31,7 +40,9 @@ use matching::{Bipartite, NONE};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
-/// `unknown := value`, solved from `equation` (index into `FlatDae::equations`).
+/// `unknown := value`, solved from `equation`: an index into
+/// `FlatDae::equations`, or `FlatDae::equations.len() + k` for the time
+/// derivative of equation `CausalModel::differentiated[k]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Assign {
     pub unknown: Unknown,
@@ -39,7 +50,7 @@ pub struct Assign {
     pub equation: usize,
 }
 
-/// `0 = expr`, the residual of `equation`.
+/// `0 = expr`, the residual of `equation` (numbered as in [`Assign`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Residual {
     pub expr: CExpr,
@@ -87,6 +98,13 @@ pub struct CausalModel {
     pub algebraics: Vec<Unknown>,
     /// Discrete variables in `FlatDae` order; `d[0..discrete.len()]`.
     pub discrete: Vec<VarId>,
+    /// States that index reduction turned into algebraic variables (dummy
+    /// states); their derivatives are algebraic unknowns.
+    pub dummy_states: Vec<VarId>,
+    /// Equations (indices into `FlatDae::equations`) that index reduction
+    /// differentiated once; derivative `k` is equation number
+    /// `FlatDae::equations.len() + k` in the blocks.
+    pub differentiated: Vec<usize>,
     /// Eliminated variables and what they equal.
     pub aliases: Vec<Alias>,
     /// Effective start of every variable (indexed by `VarId`).
@@ -279,6 +297,10 @@ fn validate(dae: &FlatDae) -> Vec<Diagnostic> {
     diags
 }
 
+fn discrete_flags(dae: &FlatDae) -> Vec<bool> {
+    dae.variables.iter().map(|v| v.kind == VarKind::Discrete).collect()
+}
+
 fn list(names: &[String], max: usize) -> String {
     let mut s: Vec<String> = names.iter().take(max).map(|n| format!("`{n}`")).collect();
     if names.len() > max {
@@ -323,7 +345,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
     }
     // Bindings and starts hold no variables: convert them plainly.
     let to_c = |e: &Expr| plain(e);
-    let ar = alias::eliminate(dae, &is_state, &to_c);
+    let mut ar = alias::eliminate(dae, &is_state, &to_c);
     let mut conv = Conv {
         map: &ar.map,
         relations: Vec::new(),
@@ -408,63 +430,178 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
         return Err(errors);
     }
 
-    // Unknowns: der(x) for states, x for other kept continuous variables.
-    let mut unknowns: Vec<Unknown> = Vec::new();
-    let mut unk_of = vec![NONE; nv];
-    let mut states = Vec::new();
+    // Unknowns: der(x) for states, x for other kept continuous variables;
+    // a dummy state (from index reduction) contributes both x and der(x).
+    // The loop repeats after each index-reduction step.
+    let mut eqs = eqs;
+    let disc = discrete_flags(dae);
+    let mut is_dummy = vec![false; nv];
+    let mut dummies: Vec<VarId> = Vec::new();
+    // For each dummy, the other states of the constraint that made it one.
+    let mut dummy_peers: Vec<Vec<VarId>> = Vec::new();
+    let mut differentiated: Vec<usize> = Vec::new();
     let mut discrete = Vec::new();
     for (i, v) in dae.variables.iter().enumerate() {
-        let id = VarId(i as u32);
-        match v.kind {
-            VarKind::Discrete => discrete.push(id),
-            VarKind::Continuous if ar.map[i].is_none() => {
-                unk_of[i] = unknowns.len() as u32;
-                if is_state[i] {
-                    states.push(id);
-                    unknowns.push(Unknown::Der(id));
-                } else {
-                    unknowns.push(Unknown::Var(id));
-                }
-            }
-            VarKind::Continuous => {}
+        if v.kind == VarKind::Discrete {
+            discrete.push(VarId(i as u32));
         }
     }
-    // Incidence; also which states each equation reads.
-    let mut row_ptr = vec![0u32];
-    let mut cols = Vec::new();
-    let mut eq_states: Vec<Vec<VarId>> = Vec::with_capacity(eqs.len());
-    let mut row = Vec::new();
-    for e in &eqs {
-        row.clear();
-        let mut st = Vec::new();
-        for side in [&e.lhs, &e.rhs] {
-            side.visit(&mut |x| match x {
-                CExpr::Var(v) if unk_of[v.index()] != NONE => {
-                    if is_state[v.index()] {
-                        st.push(*v);
-                    } else {
-                        row.push(unk_of[v.index()]);
+    let (unknowns, states, g, eq_states, mr, mc) = loop {
+        let mut unknowns: Vec<Unknown> = Vec::new();
+        let mut unk_var = vec![NONE; nv];
+        let mut unk_der = vec![NONE; nv];
+        let mut states = Vec::new();
+        for (i, v) in dae.variables.iter().enumerate() {
+            let id = VarId(i as u32);
+            if v.kind != VarKind::Continuous || ar.map[i].is_some() {
+                continue;
+            }
+            if is_state[i] {
+                states.push(id);
+            } else {
+                unk_var[i] = unknowns.len() as u32;
+                unknowns.push(Unknown::Var(id));
+            }
+            if is_state[i] || is_dummy[i] {
+                unk_der[i] = unknowns.len() as u32;
+                unknowns.push(Unknown::Der(id));
+            }
+        }
+        // Incidence; also which states each equation reads.
+        let mut row_ptr = vec![0u32];
+        let mut cols = Vec::new();
+        let mut eq_states: Vec<Vec<VarId>> = Vec::with_capacity(eqs.len());
+        let mut row = Vec::new();
+        for e in &eqs {
+            row.clear();
+            let mut st = Vec::new();
+            for side in [&e.lhs, &e.rhs] {
+                side.visit(&mut |x| match x {
+                    CExpr::Var(v) if is_state[v.index()] && ar.map[v.index()].is_none() => st.push(*v),
+                    CExpr::Var(v) if unk_var[v.index()] != NONE => row.push(unk_var[v.index()]),
+                    CExpr::Der(v) if unk_der[v.index()] != NONE => row.push(unk_der[v.index()]),
+                    _ => {}
+                });
+            }
+            row.sort_unstable();
+            row.dedup();
+            st.sort_unstable();
+            st.dedup();
+            cols.extend_from_slice(&row);
+            row_ptr.push(cols.len() as u32);
+            eq_states.push(st);
+        }
+        let g = Bipartite {
+            n_rows: eqs.len(),
+            n_cols: unknowns.len(),
+            row_ptr,
+            cols,
+        };
+        let (mr, mc) = matching::hopcroft_karp(&g);
+        // Index reduction (Pantelides restricted to its first step, with
+        // dummy derivatives): every unmatched equation that reads states
+        // only is differentiated once, and one of its states becomes an
+        // algebraic dummy whose derivative is an algebraic unknown.
+        let free: Vec<usize> = (0..g.n_rows).filter(|&r| mr[r] == NONE).collect();
+        let reducible = !free.is_empty()
+            && differentiated.len() < 1000
+            && free.iter().all(|&r| g.row(r).is_empty() && !eq_states[r].is_empty());
+        let mut plan = Vec::new();
+        if reducible {
+            let mut taken = is_dummy.clone();
+            for &r in &free {
+                let dl = cexpr::time_derivative(&eqs[r].lhs, &is_state, &disc);
+                let dr = cexpr::time_derivative(&eqs[r].rhs, &is_state, &disc);
+                // The dummy: a state of the constraint, preferring one
+                // without a fixed start, then the one declared last.
+                let pick = eq_states[r]
+                    .iter()
+                    .filter(|v| !taken[v.index()])
+                    .max_by_key(|v| (!ar.starts[v.index()].fixed, v.index()))
+                    .copied();
+                match (dl, dr, pick) {
+                    (Some(dl), Some(dr), Some(d)) => {
+                        taken[d.index()] = true;
+                        let others: Vec<VarId> = eq_states[r].iter().copied().filter(|&v| v != d).collect();
+                        plan.push((r, dl, dr, d, others));
+                    }
+                    _ => {
+                        plan.clear();
+                        break;
                     }
                 }
-                CExpr::Der(v) if unk_of[v.index()] != NONE => row.push(unk_of[v.index()]),
-                _ => {}
+            }
+        }
+        if plan.is_empty() {
+            break (unknowns, states, g, eq_states, mr, mc);
+        }
+        for (r, dl, dr, d, others) in plan {
+            dummy_peers.push(others);
+            is_state[d.index()] = false;
+            is_dummy[d.index()] = true;
+            dummies.push(d);
+            // Differentiated equations are numbered after the DAE's own.
+            let index = dae.equations.len() + differentiated.len();
+            differentiated.push(eqs[r].index);
+            eqs.push(CEq {
+                lhs: dl,
+                rhs: dr,
+                index,
             });
         }
-        row.sort_unstable();
-        row.dedup();
-        st.sort_unstable();
-        st.dedup();
-        cols.extend_from_slice(&row);
-        row_ptr.push(cols.len() as u32);
-        eq_states.push(st);
-    }
-    let g = Bipartite {
-        n_rows: eqs.len(),
-        n_cols: unknowns.len(),
-        row_ptr,
-        cols,
     };
-    let (mr, mc) = matching::hopcroft_karp(&g);
+    // A dummy state is no longer a state: its start value is not used and
+    // it cannot be re-initialised.
+    for (&d, peers) in dummies.iter().zip(&dummy_peers) {
+        let v = dae.var(d);
+        let st = &ar.starts[d.index()];
+        // Only a fixed start that disagrees with a coupled state's start is lost.
+        let conflicting = st.fixed
+            && match &st.value {
+                Some(CExpr::Const(c)) => peers.iter().any(|p| {
+                    let ps = &ar.starts[p.index()];
+                    ps.fixed && !matches!(ps.value, Some(CExpr::Const(q)) if q == *c)
+                }),
+                Some(_) => true,
+                None => false,
+            };
+        if conflicting {
+            ar.warnings.push(
+                Diagnostic::warning(
+                    "analysis::W002",
+                    format!(
+                        "the start value of `{}` is not used: index reduction made it an algebraic variable, \
+                         determined by the states it is constrained to, whose start differs",
+                        v.name
+                    ),
+                    v.span,
+                )
+                .with_help("give the start value on one state of the rigidly coupled group only"),
+            );
+        }
+    }
+    for w in &whens {
+        for a in &w.actions {
+            if let CAction::Reinit { var, .. } = a {
+                if is_dummy[var.index()] {
+                    errors.push(
+                        Diagnostic::error(
+                            "analysis::E006",
+                            format!(
+                                "`reinit` of `{}`, which index reduction made an algebraic variable",
+                                dae.var(*var).name
+                            ),
+                            w.span,
+                        )
+                        .with_help("re-initialise another state of the rigidly coupled group"),
+                    );
+                }
+            }
+        }
+    }
+    if !errors.is_empty() {
+        return Err(errors);
+    }
 
     let free_rows: Vec<u32> = (0..g.n_rows as u32).filter(|&r| mr[r as usize] == NONE).collect();
     let free_cols = mc.iter().filter(|&&r| r == NONE).count();
@@ -631,6 +768,8 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
         states,
         algebraics,
         discrete,
+        dummy_states: dummies,
+        differentiated,
         aliases: ar.aliases,
         starts: ar.starts,
         blocks,

@@ -5,11 +5,19 @@ use kirchhoff_dae::print::ExprPrinter;
 use kirchhoff_dae::FlatDae;
 use std::fmt::Write;
 
-fn origin(dae: &FlatDae, eq: usize) -> String {
+fn origin(cm: &CausalModel, dae: &FlatDae, eq: usize) -> String {
     let p = ExprPrinter::new(dae);
-    match dae.equations.get(eq) {
+    let text = |i: usize| match dae.equations.get(i) {
         Some(e) => format!("{} = {}", p.to_string(&e.lhs), p.to_string(&e.rhs)),
         None => String::from("?"),
+    };
+    if eq < dae.equations.len() {
+        text(eq)
+    } else {
+        match cm.differentiated.get(eq - dae.equations.len()) {
+            Some(&i) => format!("d/dt of {}", text(i)),
+            None => String::from("?"),
+        }
     }
 }
 
@@ -43,6 +51,12 @@ pub fn dae_text(cm: &CausalModel, dae: &FlatDae) -> String {
             None => String::new(),
         };
         let _ = writeln!(s, "  {}{start}", dae.var(*v).name);
+    }
+    if !cm.dummy_states.is_empty() {
+        let _ = writeln!(s, "dummy states (index reduction)");
+        for v in &cm.dummy_states {
+            let _ = writeln!(s, "  {}", dae.var(*v).name);
+        }
     }
     if !cm.algebraics.is_empty() {
         let _ = writeln!(s, "algebraic");
@@ -115,7 +129,7 @@ pub fn blt_text(cm: &CausalModel, dae: &FlatDae) -> String {
                     i + 1,
                     a.unknown.name(dae),
                     pr.print(&a.value),
-                    origin(dae, a.equation)
+                    origin(cm, dae, a.equation)
                 );
             }
             Block::Torn {
@@ -137,11 +151,16 @@ pub fn blt_text(cm: &CausalModel, dae: &FlatDae) -> String {
                         "       {} := {}    <- {}",
                         a.unknown.name(dae),
                         pr.print(&a.value),
-                        origin(dae, a.equation)
+                        origin(cm, dae, a.equation)
                     );
                 }
                 for r in residuals {
-                    let _ = writeln!(s, "       0 = {}    <- {}", pr.print(&r.expr), origin(dae, r.equation));
+                    let _ = writeln!(
+                        s,
+                        "       0 = {}    <- {}",
+                        pr.print(&r.expr),
+                        origin(cm, dae, r.equation)
+                    );
                 }
             }
         }

@@ -169,11 +169,17 @@ fn constant_equation_is_over_determined() {
     assert_eq!(err[0].span, dae.equations[1].span);
 }
 
-#[test]
-fn two_capacitors_directly_connected_is_high_index() {
+fn two_capacitors(constraint: &str) -> (FlatDae, usize) {
     let mut b = DaeBuilder::new("m");
     b.param("C1", 1.0);
     b.param("C2", 1.0);
+    b.table1(
+        "f",
+        &[0.0, 1000.0],
+        &[0.0, 1000.0],
+        kirchhoff_dae::Interpolation::Linear,
+        kirchhoff_dae::Extrapolation::Linear,
+    );
     b.state("a.T", 300.0);
     b.var("a.port.T");
     b.var("a.port.Q_flow");
@@ -184,9 +190,26 @@ fn two_capacitors_directly_connected_is_high_index() {
     b.eq("C1 * der(a.T) = a.port.Q_flow");
     b.eq("b.T = b.port.T");
     b.eq("C2 * der(b.T) = b.port.Q_flow");
-    let c = b.eq_kind("a.port.T = b.port.T", EquationKind::ConnectPotential);
+    let c = b.eq_kind(constraint, EquationKind::ConnectPotential);
     b.eq_kind("a.port.Q_flow + b.port.Q_flow = 0", EquationKind::ConnectFlow);
-    let dae = b.build();
+    (b.build(), c)
+}
+
+#[test]
+fn two_capacitors_directly_connected_are_index_reduced() {
+    let (dae, _) = two_capacitors("a.port.T = b.port.T");
+    let cm = analyse(&dae).expect("index reduction succeeds");
+    assert_eq!(cm.states, vec![dae.var_by_name("a.T").unwrap()]);
+    assert_eq!(cm.dummy_states, vec![dae.var_by_name("b.T").unwrap()]);
+    assert_eq!(cm.differentiated.len(), 1);
+    // Both starts are fixed and differ: the dummy's start is reported unused.
+    assert!(cm.warnings.iter().any(|w| w.code == "analysis::W002"));
+    insta::assert_snapshot!("two_capacitors_blt", blt_text(&cm, &dae));
+}
+
+#[test]
+fn constraint_through_a_table_is_high_index() {
+    let (dae, c) = two_capacitors("a.port.T = f(b.port.T)");
     let err = analyse(&dae).unwrap_err();
     assert_eq!(codes(Err(err.clone())), vec!["analysis::E003"]);
     assert_eq!(err[0].span, dae.equations[c].span);
@@ -447,4 +470,43 @@ fn invalid_ids_are_diagnosed_not_panicking() {
     let mut dae = b.build();
     dae.equations[0].rhs = kirchhoff_dae::Expr::Var(VarId(99));
     assert_eq!(codes(analyse(&dae)), vec!["analysis::E007"]);
+}
+
+#[test]
+fn three_rigidly_coupled_capacitors_leave_one_state() {
+    let mut b2 = DaeBuilder::new("m3");
+    for n in ["a", "b", "c"] {
+        b2.param(&format!("{n}.C"), 1.0);
+        b2.state(&format!("{n}.T"), 300.0);
+        b2.var(&format!("{n}.Q"));
+    }
+    for n in ["a", "b", "c"] {
+        b2.eq(&format!("{n}.C * der({n}.T) = {n}.Q"));
+    }
+    b2.eq("a.T = b.T");
+    b2.eq("b.T = c.T");
+    b2.eq("a.Q + b.Q + c.Q = 0");
+    let dae = b2.build();
+    let cm = analyse(&dae).expect("index reduction succeeds");
+    assert_eq!(cm.states.len(), 1);
+    assert_eq!(cm.dummy_states.len(), 2);
+    // Equal starts: no warning about unused starts.
+    assert!(
+        !cm.warnings.iter().any(|w| w.code == "analysis::W002"),
+        "{:?}",
+        cm.warnings
+    );
+}
+
+#[test]
+fn rigid_coupling_with_different_fixed_starts_warns() {
+    let mut b = DaeBuilder::new("m");
+    b.state("a.T", 300.0);
+    b.state("b.T", 320.0);
+    b.var("Q");
+    b.eq("der(a.T) = Q");
+    b.eq("der(b.T) = -Q + 1");
+    b.eq("a.T = b.T");
+    let cm = analyse(&b.build()).unwrap();
+    assert!(cm.warnings.iter().any(|w| w.code == "analysis::W002"));
 }

@@ -458,7 +458,9 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
     // Computed values are named by their index among the outputs (the
     // variables in FlatDae order, then der() of the states).
     let mut state_pos = vec![NONE; nv];
-    for (k, x) in cm.states.iter().enumerate() {
+    // der() outputs: the states, then the dummy states of index reduction.
+    let der_outputs: Vec<VarId> = cm.states.iter().chain(&cm.dummy_states).copied().collect();
+    for (k, x) in der_outputs.iter().enumerate() {
         state_pos[x.index()] = k as u32;
     }
     let out_index = |u: Unknown| -> u32 {
@@ -532,8 +534,8 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
     for a in &cm.aliases {
         alias_of[a.var.index()] = Some(&a.target);
     }
-    let mut output_names = Vec::with_capacity(nv + cm.states.len());
-    let mut output_slots = Vec::with_capacity(nv + cm.states.len());
+    let mut output_names = Vec::with_capacity(nv + der_outputs.len());
+    let mut output_slots = Vec::with_capacity(nv + der_outputs.len());
     for (i, var) in dae.variables.iter().enumerate() {
         let v = VarId(i as u32);
         let s = match alias_of[i] {
@@ -551,7 +553,7 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
         output_names.push(var.name.clone());
         output_slots.push(s);
     }
-    for &x in &cm.states {
+    for &x in &der_outputs {
         output_names.push(format!("der({})", dae.var(x).name));
         output_slots.push(g.expr(&CExpr::Der(x)).map_err(internal)?);
     }

@@ -472,3 +472,55 @@ fn discrete_entries_are_named() {
     assert_eq!(m.d_names(), ["n", "x >= 0.5", "x < 0.2", "when x < 0.2"]);
     assert_eq!(m.fixed(), [true]);
 }
+
+#[test]
+fn rigidly_coupled_capacitors_after_index_reduction() {
+    let mut b = DaeBuilder::new("rigid");
+    b.param("C1", 1000.0);
+    b.param("C2", 3000.0);
+    b.param("G", 10.0);
+    b.param("Tamb", 300.0);
+    for (n, s) in [("a", Some(350.0)), ("b", None)] {
+        match s {
+            Some(t) => b.state(&format!("{n}.T"), t),
+            None => b.var(&format!("{n}.T")),
+        };
+        b.var(&format!("{n}.port.T"));
+        b.var(&format!("{n}.port.Q_flow"));
+    }
+    b.var("w.a.T");
+    b.var("w.a.Q_flow");
+    b.eq("a.T = a.port.T");
+    b.eq("C1 * der(a.T) = a.port.Q_flow");
+    b.eq("b.T = b.port.T");
+    b.eq("C2 * der(b.T) = b.port.Q_flow");
+    b.eq("w.a.Q_flow = G * (w.a.T - Tamb)");
+    b.eq("a.port.T = b.port.T");
+    b.eq("a.port.T = w.a.T");
+    b.eq("a.port.Q_flow + b.port.Q_flow + w.a.Q_flow = 0");
+    let m = compiled(&b.build());
+    assert_eq!(m.y_names()[0], "a.T");
+    assert_eq!(m.differential(), [true, false]);
+    let p = m.default_params();
+    let mut f = [0.0; 2];
+    let mut ws = m.workspace();
+    // Make the (linear) algebraic row consistent with one Newton step.
+    let mut y = [350.0, 0.0];
+    m.rhs(0.0, &y, &[], &p, &mut ws, &mut f).unwrap();
+    let pat = m.jacobian_pattern().clone();
+    let mut jv = vec![0.0; pat.nnz()];
+    m.jacobian(0.0, &y, &[], &p, &mut ws, &mut jv).unwrap();
+    let k = (pat.col_ptr[1]..pat.col_ptr[2]).find(|&k| pat.row_idx[k] == 1).unwrap();
+    y[1] -= f[1] / jv[k];
+    m.rhs(0.0, &y, &[], &p, &mut ws, &mut f).unwrap();
+    assert!(f[1].abs() < 1e-9, "residual {}", f[1]);
+    // (C1 + C2) der(T) = -G (T - Tamb): der(T) = -500 / 4000.
+    assert!((f[0] + 0.125).abs() < 1e-12, "der(a.T) = {}", f[0]);
+    check_jacobian(&m, &[350.0, 0.3]);
+    // The dummy state is an output, equal to the state.
+    let mut out = vec![0.0; m.output_names().len()];
+    m.outputs(0.0, &y, &[], &p, &mut ws, &mut out).unwrap();
+    let at = |name: &str| out[m.output_names().iter().position(|n| n == name).unwrap()];
+    assert_eq!(at("b.T"), 350.0);
+    assert!((at("der(b.T)") + 0.125).abs() < 1e-12);
+}
