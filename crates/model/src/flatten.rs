@@ -119,6 +119,15 @@ impl<'a> Flattener<'a> {
     }
 
     fn push_at(&mut self, mut d: Diagnostic, id: usize) {
+        // A structural evaluation that failed deep inside has no span of its
+        // own: point at the instance declaration instead.
+        if d.span.is_dummy() {
+            let inst = &self.insts[id];
+            d.span = match (inst.parent, inst.decl) {
+                (Some(p), Some(dc)) => self.types[self.insts[p].ty].insts[dc].span,
+                _ => self.types[inst.ty].span,
+            };
+        }
         if let Some(n) = self.note(id) {
             d = d.with_note(n);
         }
