@@ -78,3 +78,21 @@ pub const CLAIMS: &[&str] = &[
     "Cabin N: range +6 %, comfort +6 % (Sec. 6.3)",
     "Abstract: +6.2 % range, +5.5 % comfort at −7 °C",
 ];
+
+/// Table 6: range in km with the heat pump off and a 6.5 kW PTC, by ambient temperature.
+pub fn table6_range_km(ambient_C: f64) -> Option<f64> {
+    const ROWS: &[(f64, f64)] = &[
+        (-15.0, 119.0),
+        (-5.0, 126.0),
+        (5.0, 133.0),
+        (15.0, 170.0),
+        (23.0, 201.0),
+    ];
+    ROWS.iter().find(|r| (r.0 - ambient_C).abs() < 1e-6).map(|r| r.1)
+}
+
+/// Sec. 4.2: consumption at 23 °C without HVAC, Wh/km.
+pub const NO_HVAC_23C_WH_PER_KM: f64 = 243.0;
+
+/// Table 3: capacity factor C_eff at 0.1 C by battery temperature (°C).
+pub const TABLE3_C_EFF: &[(f64, f64)] = &[(-20.0, 0.780), (-10.0, 0.842), (0.0, 0.918), (25.0, 1.000)];

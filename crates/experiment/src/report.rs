@@ -95,7 +95,7 @@ fn priority(weights: &str) -> &str {
     weights.split_whitespace().next().unwrap_or("")
 }
 
-fn find<'r>(results: &'r Results, a: f64, pred: impl Fn(&RunRecord) -> bool) -> Option<&'r RunRecord> {
+fn find(results: &Results, a: f64, pred: impl Fn(&RunRecord) -> bool) -> Option<&RunRecord> {
     results.runs.iter().find(|r| (r.ambient_C - a).abs() < 1e-9 && pred(r))
 }
 
@@ -134,6 +134,7 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
         exp.kpi.capacity_kWh,
         exp.kpi.distance_km.map_or("the simulated distance".to_string(), |d| format!("{d} km")),
     );
+    validation_md(&mut s, results);
     let target = exp.kpi.comfort_target_C;
     for a in ambients(results) {
         let paper_rows = paper::table(a);
@@ -267,6 +268,66 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
         }
     }
     s
+}
+
+/// The Section 4 comparisons: no-HVAC consumption at 23 °C, PTC-only ranges (Table 6) and
+/// discharge capacities.
+fn validation_md(s: &mut String, results: &Results) {
+    let no_hvac: Vec<&RunRecord> = results.runs.iter().filter(|r| r.strategy == "no_hvac").collect();
+    let ptc: Vec<&RunRecord> = results.runs.iter().filter(|r| r.strategy == "ptc_only").collect();
+    let cap: Vec<&RunRecord> = results.runs.iter().filter(|r| r.strategy == "capacity").collect();
+    if no_hvac.is_empty() && ptc.is_empty() && cap.is_empty() {
+        return;
+    }
+    s.push_str("## Validation (paper Section 4)\n\n");
+    if !no_hvac.is_empty() || !ptc.is_empty() {
+        s.push_str(
+            "| case | T_amb (°C) | energy (Wh/km) | paper | range (km) | paper |\n|---|---:|---:|---:|---:|---:|\n",
+        );
+        for r in no_hvac.iter().chain(&ptc) {
+            let pe = if r.strategy == "no_hvac" && (r.ambient_C - 23.0).abs() < 1e-6 {
+                r1(paper::NO_HVAC_23C_WH_PER_KM)
+            } else {
+                "–".into()
+            };
+            let pr = if r.strategy == "ptc_only" {
+                paper::table6_range_km(r.ambient_C).map_or("–".into(), r1)
+            } else {
+                "–".into()
+            };
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {pe} | {} | {pr} |",
+                r.case,
+                r1(r.ambient_C),
+                r1(r.kpis.energy_Wh_per_km),
+                r1(r.kpis.range_km)
+            );
+        }
+        s.push('\n');
+    }
+    if !cap.is_empty() {
+        let table3: Vec<String> = paper::TABLE3_C_EFF
+            .iter()
+            .map(|(t, c)| format!("{c} at {t} °C"))
+            .collect();
+        let _ = writeln!(
+            s,
+            "Discharge capacity (compare the ratios with Table 3: {}).\n\n| case | T_amb (°C) | charge (A·h) | final battery (°C) |\n|---|---:|---:|---:|",
+            table3.join(", ")
+        );
+        for r in &cap {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {:.2} | {} |",
+                r.case,
+                r1(r.ambient_C),
+                r.kpis.charge_Ah,
+                r1(r.kpis.final_battery_C)
+            );
+        }
+        s.push('\n');
+    }
 }
 
 fn dp_settings(exp: &Experiment, case: &str) -> (f64, Vec<f64>) {

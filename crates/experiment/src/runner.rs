@@ -527,7 +527,7 @@ impl<B: Backend> Runner<'_, B> {
         let total = problem.n_entries();
         let step = (total / 100).max(1);
         let progress_cb = |p: kirchhoff_dp::Progress| {
-            if p.done == p.total || p.done % step == 0 {
+            if p.done == p.total || p.done.is_multiple_of(step) {
                 self.progress(ProgressEvent::CostMatrix {
                     case: name.to_string(),
                     ambient_C: a,

@@ -115,6 +115,8 @@ pub struct Case {
     pub ambient_C: Option<Vec<f64>>,
     /// Parameter overrides of this case (applied after the scenario's).
     pub overrides: Vec<(String, f64)>,
+    /// Free-text description.
+    pub doc: Option<String>,
     /// Where the case is defined.
     #[serde(skip, default = "dummy_span")]
     pub span: Span,
@@ -765,6 +767,10 @@ impl Reader {
             None => None,
         };
         let overrides = f.get("overrides").map(|(_, v)| self.overrides(v)).unwrap_or_default();
+        let doc = match f.get("doc") {
+            Some((_, v)) => Some(self.string(v)?),
+            None => None,
+        };
         let strategy = match keyword.as_str() {
             "none" => Strategy::None,
             "ptc_only" => Strategy::PtcOnly,
@@ -813,6 +819,7 @@ impl Reader {
             strategy,
             ambient_C,
             overrides,
+            doc,
             span,
         })
     }
@@ -977,20 +984,18 @@ impl Reader {
         let t_end = scenario.t_end();
         for c in cases {
             match &c.strategy {
-                Strategy::Schedule { stage_s, heat_kW } => {
-                    if heat_kW.len() as f64 * stage_s < t_end - 1e-9 {
-                        self.err(
-                            "experiment::E011",
-                            format!(
-                                "schedule `{}` covers {} s of the {} s run",
-                                c.name,
-                                heat_kW.len() as f64 * stage_s,
-                                t_end
-                            ),
-                            c.span,
-                            Some(format!("give {} stage values", (t_end / stage_s).ceil())),
-                        );
-                    }
+                Strategy::Schedule { stage_s, heat_kW } if heat_kW.len() as f64 * stage_s < t_end - 1e-9 => {
+                    self.err(
+                        "experiment::E011",
+                        format!(
+                            "schedule `{}` covers {} s of the {} s run",
+                            c.name,
+                            heat_kW.len() as f64 * stage_s,
+                            t_end
+                        ),
+                        c.span,
+                        Some(format!("give {} stage values", (t_end / stage_s).ceil())),
+                    );
                 }
                 Strategy::Dp(dp) => {
                     let n = t_end / dp.stage_s;

@@ -165,8 +165,8 @@ impl Backend for Toy {
             let k4 = self.rates(t + dt, &add(&y, &k3.dy, dt), u, amb);
             let avg = |f: fn(&Rates) -> f64| (f(&k1) + 2.0 * f(&k2) + 2.0 * f(&k3) + f(&k4)) / 6.0 * dt;
             let tc_int = (y[0] + 4.0 * add(&y, &k2.dy, dt / 2.0)[0] + add(&y, &k3.dy, dt)[0]) / 6.0 * dt;
-            for i in 0..3 {
-                y[i] += (k1.dy[i] + 2.0 * k2.dy[i] + 2.0 * k3.dy[i] + k4.dy[i]) / 6.0 * dt;
+            for (i, yi) in y.iter_mut().enumerate() {
+                *yi += (k1.dy[i] + 2.0 * k2.dy[i] + 2.0 * k3.dy[i] + k4.dy[i]) / 6.0 * dt;
             }
             let e = avg(|r| r.p_elec);
             integ.ocv_energy_J += e;
