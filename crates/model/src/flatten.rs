@@ -147,6 +147,7 @@ impl<'a> Flattener<'a> {
         }
         self.connections();
         self.parameter_cycles();
+        self.fixed_without_start();
         if !skip_balance && !self.diags.iter().any(|d| d.is_error()) {
             self.balance();
         }
@@ -885,6 +886,24 @@ impl<'a> Flattener<'a> {
                         pt.span,
                     );
                 }
+            }
+        }
+    }
+
+    /// A fixed start value that was never given is almost always an
+    /// oversight (it silently means 0); warn once per declaration.
+    fn fixed_without_start(&mut self) {
+        let mut seen = std::collections::HashSet::new();
+        for v in &self.dae.variables {
+            if v.fixed && v.start.is_none() && seen.insert(v.span) {
+                self.diags.push(
+                    Diagnostic::warning(
+                        codes::FIXED_WITHOUT_START,
+                        format!("`{}` is fixed but has no start value, so it starts at 0", v.name),
+                        v.span,
+                    )
+                    .with_help("give a `start`, or drop `fixed = true`"),
+                );
             }
         }
     }

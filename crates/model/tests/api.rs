@@ -183,3 +183,16 @@ fn flows_cross_two_composite_levels_with_inside_signs() {
         .count();
     assert_eq!(open, 1);
 }
+
+#[test]
+fn warnings_are_kept_apart_from_errors() {
+    let comp = "[components.W]\nports.port = \"HeatPort\"\nvariables.T = { unit = \"K\", fixed = true }\nequations = ['T = port.T', 'port.Q_flow = 0']\n";
+    let text = format!("{HEAD}{comp}[system]\nname = \"s\"\ninstances.a = \"W\"\ninstances.b = \"W\"\n");
+    let mut fe = Frontend::new(FunctionRegistry::new());
+    let path = root().join("systems/examples/virtual.toml");
+    assert!(fe.load_str(&path, &text).is_ok());
+    // One warning per declaration, not per instance.
+    assert_eq!(fe.warnings().len(), 1);
+    assert_eq!(fe.warnings()[0].code, "model::W001");
+    assert!(!fe.warnings()[0].is_error());
+}
