@@ -25,6 +25,9 @@ use kirchhoff_dae::{
 pub struct DaeBuilder {
     pub dae: FlatDae,
     next_span: u32,
+    // Name lookups, so that building large test models stays linear.
+    var_names: std::collections::HashMap<String, VarId>,
+    param_names: std::collections::HashMap<String, ParamId>,
 }
 
 impl DaeBuilder {
@@ -35,6 +38,8 @@ impl DaeBuilder {
                 ..FlatDae::default()
             },
             next_span: 0,
+            var_names: Default::default(),
+            param_names: Default::default(),
         }
     }
 
@@ -58,7 +63,20 @@ impl DaeBuilder {
             doc: String::new(),
             span,
         });
-        VarId(self.dae.variables.len() as u32 - 1)
+        let id = VarId(self.dae.variables.len() as u32 - 1);
+        self.var_names.insert(name.to_string(), id);
+        id
+    }
+
+    fn find_var(&self, name: &str) -> Option<VarId> {
+        self.var_names.get(name).copied().or_else(|| self.dae.var_by_name(name))
+    }
+
+    fn find_param(&self, name: &str) -> Option<ParamId> {
+        self.param_names
+            .get(name)
+            .copied()
+            .or_else(|| self.dae.param_by_name(name))
     }
 
     /// A continuous variable without start value.
@@ -100,7 +118,9 @@ impl DaeBuilder {
             doc: String::new(),
             span,
         });
-        ParamId(self.dae.parameters.len() as u32 - 1)
+        let id = ParamId(self.dae.parameters.len() as u32 - 1);
+        self.param_names.insert(name.to_string(), id);
+        id
     }
 
     pub fn table1(
@@ -189,19 +209,13 @@ impl DaeBuilder {
         let condition = self.parse(cond);
         let mut actions = Vec::new();
         for (v, e) in assigns {
-            let var = self
-                .dae
-                .var_by_name(v)
-                .unwrap_or_else(|| panic!("unknown variable `{v}`"));
+            let var = self.find_var(v).unwrap_or_else(|| panic!("unknown variable `{v}`"));
             let value = self.parse(e);
             let span = self.span();
             actions.push(WhenAction::Assign { var, value, span });
         }
         for (v, e) in reinits {
-            let var = self
-                .dae
-                .var_by_name(v)
-                .unwrap_or_else(|| panic!("unknown variable `{v}`"));
+            let var = self.find_var(v).unwrap_or_else(|| panic!("unknown variable `{v}`"));
             let value = self.parse(e);
             let span = self.span();
             actions.push(WhenAction::Reinit { var, value, span });
@@ -456,8 +470,7 @@ impl Parser<'_> {
     }
     fn var(&self, name: &str) -> VarId {
         self.b
-            .dae
-            .var_by_name(name)
+            .find_var(name)
             .unwrap_or_else(|| panic!("unknown variable `{name}`"))
     }
     fn primary(&mut self) -> Expr {
@@ -479,10 +492,10 @@ impl Parser<'_> {
                     if name == "time" {
                         return Expr::Time;
                     }
-                    if let Some(v) = self.b.dae.var_by_name(&name) {
+                    if let Some(v) = self.b.find_var(&name) {
                         return Expr::Var(v);
                     }
-                    if let Some(p) = self.b.dae.param_by_name(&name) {
+                    if let Some(p) = self.b.find_param(&name) {
                         return Expr::Param(p);
                     }
                     panic!("unknown name `{name}`");

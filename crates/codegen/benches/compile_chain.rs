@@ -1,6 +1,7 @@
 //! Analysis + code generation time on a flattened thermal chain of N
 //! capacitors and N-1 conductors (see `kirchhoff_analysis::testing::thermal_chain`).
-//! Run with `cargo bench -p kirchhoff-codegen --bench compile_chain`.
+//! Run with `cargo bench -p kirchhoff-codegen --bench compile_chain`
+//! (`CHAIN_SIZES=100,30000` to choose the sizes).
 
 use kirchhoff_analysis::testing::thermal_chain;
 use kirchhoff_codegen::{compile, System};
@@ -52,7 +53,12 @@ fn main() {
         "rhs_us",
         "jac_us"
     );
-    for n in [100, 1000, 10000] {
+    // `CHAIN_SIZES=100,30000` overrides the sizes.
+    let sizes: Vec<usize> = std::env::var("CHAIN_SIZES")
+        .ok()
+        .map(|s| s.split(',').filter_map(|x| x.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![100, 1000, 10000]);
+    for n in sizes {
         let dae = thermal_chain(n);
         let reps = if n >= 10000 { 3 } else { 5 };
         let (ta, ca, cm) = best_of(reps, || kirchhoff_analysis::analyse(&dae).expect("chain analyses"));
