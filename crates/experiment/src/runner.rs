@@ -450,6 +450,17 @@ impl<B: Backend> Runner<'_, B> {
             })
             .collect::<Result<_, _>>()?;
 
+        let base_terms = cost_terms(&base.outcome.integrals, t_end, &exp.kpi);
+        // Eq. 16 divides by the baseline totals; a non-positive total would flip the sign of that
+        // term (for example a baseline cabin above the comfort target on average).
+        if let Some(i) = base_terms.iter().position(|t| !(t.is_finite() && *t > 0.0)) {
+            return Err(inconsistent(format!(
+                "baseline `{}` has cost term j{} = {}; the normalisation of Eq. 16 needs positive totals",
+                dp.baseline,
+                i + 1,
+                base_terms[i]
+            )));
+        }
         // Step 1: grid bounds from the bound cases' sampled states.
         let mut lo = vec![f64::INFINITY; vars.len()];
         let mut hi = vec![f64::NEG_INFINITY; vars.len()];
@@ -552,7 +563,6 @@ impl<B: Backend> Runner<'_, B> {
         .map_err(dp_err)?;
         results.matrix_entries.push((name.to_string(), a, total));
 
-        let base_terms = cost_terms(&base.outcome.integrals, t_end, &exp.kpi);
         let x0: Vec<f64> = self
             .backend
             .grid_x(&profiles[0], &vars)

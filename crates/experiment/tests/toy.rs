@@ -379,3 +379,127 @@ fn table11_generator_snapshot() {
     }
     insta::assert_snapshot!(s);
 }
+
+const SWEEP: &str = r#"
+[kirchhoff]
+version = 1
+[experiment]
+name = "toy_sweep"
+system = "../toy.toml"
+[scenario]
+ambient_C = [-7.0, 0.0]
+cycle = "toy"
+[strategy.none]
+[strategy.full]
+target_C = 20.0
+[strategy.dp]
+controls_kW = [0.0, 5.0, 10.0]
+stage_s = 600.0
+sample_s = 60.0
+states = [{ var = "cabin.T", step_K = 4.0 }, { var = "battery.T", step_K = 4.0 }]
+forward = "nearest"
+weights = { "Neutral N" = [0.25, 0.25, 0.5], "Battery E" = [0.5, 0.16666666666666666, 0.3333333333333333] }
+[[case]]
+name = "no_hvac_23C"
+strategy = "no_hvac"
+ambient_C = [23.0]
+[[case]]
+name = "ptc"
+strategy = "ptc_only"
+ambient_C = [-15.0, 23.0]
+[[case]]
+name = "cap"
+strategy = "capacity"
+c_rate = 0.1
+ambient_C = [-10.0, 25.0]
+"#;
+
+#[test]
+fn sweep_with_validation_cases() {
+    let exp = parse(SWEEP);
+    let toy = Toy::new(false);
+    let dir = tempfile::tempdir().unwrap();
+    let events = std::sync::Mutex::new(Vec::new());
+    let progress = |e: &ProgressEvent| {
+        if let ProgressEvent::CostMatrix {
+            ambient_C, done, total, ..
+        } = e
+        {
+            events.lock().unwrap().push((*ambient_C, *done, *total));
+        }
+    };
+    let mut o = RunOptions::new(dir.path());
+    o.threads = Some(2);
+    o.progress = Some(&progress);
+    let res = run_experiment(&exp, &toy, &o).unwrap();
+    let rows: Vec<String> = res
+        .runs
+        .iter()
+        .map(|r| format!("{} {} {}", r.case, r.weights, r.ambient_C))
+        .collect();
+    assert_eq!(
+        rows,
+        [
+            "none  -7",
+            "none  0",
+            "full  -7",
+            "full  0",
+            "dp Neutral N -7",
+            "dp Battery E -7",
+            "dp Neutral N 0",
+            "dp Battery E 0",
+            "no_hvac_23C  23",
+            "ptc  -15",
+            "ptc  23",
+            "cap  -10",
+            "cap  25"
+        ]
+    );
+    // Both cost matrices reported completion.
+    let ev = events.into_inner().unwrap();
+    for a in [-7.0, 0.0] {
+        assert!(ev.iter().any(|(b, d, t)| *b == a && d == t && *t > 0), "{ev:?}");
+    }
+    assert!(
+        dir.path().join("checkpoints/dp_m7C.json").is_file() && dir.path().join("checkpoints/dp_0C.json").is_file()
+    );
+    // Capacity: the toy delivers C_eff(T) × 120 A·h.
+    let cap: Vec<f64> = res
+        .runs
+        .iter()
+        .filter(|r| r.strategy == "capacity")
+        .map(|r| r.kpis.charge_Ah)
+        .collect();
+    assert!((cap[0] - 0.842 * 120.0).abs() < 1e-9 && (cap[1] - 120.0).abs() < 1e-9);
+    // No HVAC uses less energy than PTC-only heating at the same temperature.
+    let e = |case: &str, a: f64| {
+        res.runs
+            .iter()
+            .find(|r| r.case == case && r.ambient_C == a)
+            .unwrap()
+            .kpis
+            .energy_Wh_per_km
+    };
+    assert!(e("no_hvac_23C", 23.0) < e("ptc", 23.0));
+    let report = fs::read_to_string(dir.path().join("report.md")).unwrap();
+    assert!(report.contains("## Validation (paper Section 4)"));
+    assert!(
+        report.contains("| ptc | -15.0 |") && report.contains("| 119.0 |"),
+        "{report}"
+    );
+    assert!(report.contains("| cap | -10.0 | 101.04 |"), "{report}");
+    assert!(report.contains("## Ambient 0.0 °C") && report.contains("## Ambient -7.0 °C"));
+    assert!(dir.path().join("plots/schedules_dp_0C.svg").is_file());
+}
+
+#[test]
+fn non_positive_baseline_term_is_rejected() {
+    // With a comfort target far below the cabin temperatures the baseline discomfort is
+    // negative and Eq. 16 would flip the sign of the comfort term.
+    let text = TOY_DP.replace("[strategy.none]", "[kpi]\ncomfort_target_C = -20.0\n\n[strategy.none]");
+    let exp = parse(&text);
+    let dir = tempfile::tempdir().unwrap();
+    let err = run(&exp, &Toy::new(false), dir.path(), 2).unwrap_err();
+    assert_eq!(err.code(), "experiment::E105");
+    assert!(err.to_string().contains("j3"), "{err}");
+}

@@ -56,15 +56,17 @@ struct Rates {
 }
 
 impl Toy {
-    fn rates(&self, t: f64, y: &[f64; 3], u_w: f64, amb: f64) -> Rates {
+    fn rates(&self, t: f64, y: &[f64; 3], u_w: f64, amb: f64, hvac_mode: Hvac) -> Rates {
         let [tc, tb, h] = *y;
         let p_drive = 8000.0 + 4000.0 * (2.0 * std::f64::consts::PI * t / 600.0).sin();
-        let q_cab = if self.coupled {
-            40.0 * (h - tc)
-        } else {
-            2500.0 - 0.02 * u_w
+        let q_cab = match hvac_mode {
+            Hvac::Off => 0.0,
+            _ if self.coupled => 40.0 * (h - tc),
+            _ => 2500.0 - 0.02 * u_w,
         };
-        let hvac = u_w / 2.0 + q_cab.max(0.0) / 2.5;
+        // Heat pump COP 2.5 for the cabin and 2 for the battery; the PTC has COP 1.
+        let cop = if hvac_mode == Hvac::PtcOnly { 1.0 } else { 2.5 };
+        let hvac = u_w / 2.0 + q_cab.max(0.0) / cop;
         let p_elec = p_drive * (1.0 + 0.01 * (293.15 - tb)) + hvac;
         Rates {
             dy: [
@@ -102,6 +104,32 @@ impl Backend for Toy {
             return Err(BackendError::Failed(format!("injected failure at run {n}")));
         }
         let amb = req.ambient_K;
+        let mode = match req.test {
+            Test::Drive { hvac } => hvac,
+            Test::Discharge { c_rate } => {
+                // A soaked pack discharged at c_rate: the charge is C_eff(T_amb) × 120 A·h.
+                let q = 120.0 * c_eff(amb);
+                let t = q / (120.0 * c_rate) * 3600.0;
+                let integrals = Integrals {
+                    charge_Ah: q,
+                    final_battery_K: amb,
+                    final_c_eff: c_eff(amb),
+                    soc_start: 1.0,
+                    ..Default::default()
+                };
+                let state = StateSnapshot {
+                    t,
+                    y: vec![amb, amb, amb, 0.0],
+                    d: vec![],
+                };
+                return Ok(RunOutcome {
+                    integrals,
+                    final_state: state,
+                    series: None,
+                    snapshots: vec![],
+                });
+            }
+        };
         let cutoff = req.heat_cutoff_K.unwrap_or(293.15);
         let (mut y, mut soc) = match &req.start {
             Some(s) => ([s.y[0], s.y[1], s.y[2]], s.y[3]),
@@ -159,10 +187,10 @@ impl Backend for Toy {
                 0.0
             };
             let add = |y: &[f64; 3], k: &[f64; 3], f: f64| [y[0] + f * k[0], y[1] + f * k[1], y[2] + f * k[2]];
-            let k1 = self.rates(t, &y, u, amb);
-            let k2 = self.rates(t + dt / 2.0, &add(&y, &k1.dy, dt / 2.0), u, amb);
-            let k3 = self.rates(t + dt / 2.0, &add(&y, &k2.dy, dt / 2.0), u, amb);
-            let k4 = self.rates(t + dt, &add(&y, &k3.dy, dt), u, amb);
+            let k1 = self.rates(t, &y, u, amb, mode);
+            let k2 = self.rates(t + dt / 2.0, &add(&y, &k1.dy, dt / 2.0), u, amb, mode);
+            let k3 = self.rates(t + dt / 2.0, &add(&y, &k2.dy, dt / 2.0), u, amb, mode);
+            let k4 = self.rates(t + dt, &add(&y, &k3.dy, dt), u, amb, mode);
             let avg = |f: fn(&Rates) -> f64| (f(&k1) + 2.0 * f(&k2) + 2.0 * f(&k3) + f(&k4)) / 6.0 * dt;
             let tc_int = (y[0] + 4.0 * add(&y, &k2.dy, dt / 2.0)[0] + add(&y, &k3.dy, dt)[0]) / 6.0 * dt;
             for (i, yi) in y.iter_mut().enumerate() {
