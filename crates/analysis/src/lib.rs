@@ -127,6 +127,7 @@ impl CausalModel {
 
 struct Conv<'a> {
     map: &'a [Option<AliasTarget>],
+    discrete: &'a [bool],
     relations: Vec<Relation>,
     keys: HashMap<String, u32>,
 }
@@ -166,11 +167,11 @@ impl Conv<'_> {
                 Some(AliasTarget::Var { var, negated }) => signed(*negated, CExpr::Der(*var)),
                 Some(AliasTarget::Value(_)) => CExpr::Const(0.0),
             },
-            Expr::Pre(v) => match &self.map[v.index()] {
-                None => CExpr::Pre(*v),
-                Some(AliasTarget::Var { var, negated }) => signed(*negated, CExpr::Pre(*var)),
-                Some(AliasTarget::Value(x)) => x.clone(),
-            },
+            // `pre()` of a continuous variable is its value: outside events
+            // they agree, and at events the actions read values from before
+            // any re-initialisation anyway.
+            Expr::Pre(v) if !self.discrete[v.index()] => self.expr(&Expr::Var(*v), events),
+            Expr::Pre(v) => CExpr::Pre(*v),
             Expr::Unary(UnOp::Neg, a) => cexpr::neg(self.expr(a, events)),
             Expr::Unary(UnOp::Not, a) => CExpr::Not(Box::new(self.expr(a, events))),
             Expr::Binary(op, a, b) => {
@@ -346,8 +347,10 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
     // Bindings and starts hold no variables: convert them plainly.
     let to_c = |e: &Expr| plain(e);
     let mut ar = alias::eliminate(dae, &is_state, &to_c);
+    let disc = discrete_flags(dae);
     let mut conv = Conv {
         map: &ar.map,
+        discrete: &disc,
         relations: Vec::new(),
         keys: HashMap::new(),
     };
@@ -434,7 +437,6 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
     // a dummy state (from index reduction) contributes both x and der(x).
     // The loop repeats after each index-reduction step.
     let mut eqs = eqs;
-    let disc = discrete_flags(dae);
     let mut is_dummy = vec![false; nv];
     let mut dummies: Vec<VarId> = Vec::new();
     // For each dummy, the other states of the constraint that made it one.

@@ -388,16 +388,7 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
     let mut nominal = Vec::new();
     let mut y_of_var = vec![NONE; nv];
     let mut y_of_der = vec![NONE; nv];
-    let nominal_of = |v: VarId| -> f64 {
-        let var = dae.var(v);
-        if let Some(n) = var.nominal.filter(|n| n.is_finite() && *n > 0.0) {
-            return n;
-        }
-        match &cm.starts[v.index()].value {
-            Some(CExpr::Const(c)) if c.is_finite() && *c != 0.0 => c.abs(),
-            _ => 1.0,
-        }
-    };
+    let nominal_of = |v: VarId| -> f64 { dae.var(v).nominal.filter(|n| n.is_finite() && *n > 0.0).unwrap_or(1.0) };
     for &x in &cm.states {
         y_of_var[x.index()] = y_names.len() as u32;
         y_names.push(dae.var(x).name.clone());
@@ -419,6 +410,16 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
         y_names.push(u.name(dae));
         differential.push(false);
     }
+    let has_nominal: Vec<bool> = cm
+        .states
+        .iter()
+        .map(|&x| Some(x))
+        .chain(cm.algebraics.iter().map(|u| match u {
+            Unknown::Var(v) => Some(*v),
+            Unknown::Der(_) => None,
+        }))
+        .map(|v| v.is_some_and(|v| dae.var(v).nominal.is_some_and(|n| n.is_finite() && n > 0.0)))
+        .collect();
     let mut d_of_var = vec![NONE; nv];
     for (k, &v) in cm.discrete.iter().enumerate() {
         d_of_var[v.index()] = k as u32;
@@ -654,6 +655,31 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
         y: start_y,
         d: start_d,
     };
+    // Entries without an explicit nominal take the magnitude of their
+    // default start value (parameter starts included).
+    {
+        let p = crate::model::ParamSet::new(params.clone());
+        let mut v = vec![0.0; start.tape.ops.len()];
+        let cx = crate::tape::Ctx {
+            t: 0.0,
+            y: &[],
+            d: &[],
+            pre: &[],
+            p: p.as_slice(),
+            initial: true,
+            tables: &tables,
+            ext: &[],
+            ext_names: &[],
+        };
+        if crate::tape::eval(&start.tape, 0, start.tape.ops.len(), &cx, &mut v, &mut []).is_ok() {
+            for (k, &s) in start.y.iter().enumerate() {
+                let x = v[s as usize];
+                if nominal[k] == 1.0 && !has_nominal[k] && x.is_finite() && x != 0.0 {
+                    nominal[k] = x.abs();
+                }
+            }
+        }
+    }
 
     let mut ext_calls: Vec<(u32, u32)> = tape
         .ops

@@ -524,3 +524,40 @@ fn rigidly_coupled_capacitors_after_index_reduction() {
     assert_eq!(at("b.T"), 350.0);
     assert!((at("der(b.T)") + 0.125).abs() < 1e-12);
 }
+
+#[test]
+fn empty_and_purely_algebraic_models_compile() {
+    let m = compiled(&DaeBuilder::new("empty").build());
+    assert_eq!((m.n(), m.n_discrete(), m.n_roots()), (0, 0, 0));
+    let mut b = DaeBuilder::new("alg");
+    b.param("k", 3.0);
+    b.var("u");
+    b.var("w");
+    b.eq("u = k * time");
+    b.eq("w = pre(u) + 1");
+    let m = compiled(&b.build());
+    assert_eq!(m.n(), 0);
+    let mut out = [0.0; 2];
+    m.outputs(2.0, &[], &[], &m.default_params(), &mut m.workspace(), &mut out)
+        .unwrap();
+    assert_eq!(out, [6.0, 7.0]);
+}
+
+#[test]
+fn start_values_follow_parameters() {
+    let mut b = DaeBuilder::new("start");
+    b.param("T0", 280.0);
+    let x = b.var("x");
+    b.eq("der(x) = -x");
+    let mut dae = b.build();
+    dae.variables[x.index()].start = Some(kirchhoff_dae::Expr::Param(kirchhoff_dae::ParamId(0)));
+    dae.variables[x.index()].fixed = true;
+    let m = compiled(&dae);
+    let mut ps = m.params();
+    ps.set("T0", 300.0).unwrap();
+    let mut y = [0.0];
+    m.start(ps.as_slice(), &mut y, &mut []);
+    assert_eq!(y, [300.0]);
+    // The nominal comes from the default start value.
+    assert_eq!(m.nominal(), [280.0]);
+}
