@@ -33,6 +33,8 @@ pub mod schema;
 
 pub use backend::{Backend, BackendError, Hvac, Integrals, RunOutcome, RunRequest, Series, StateSnapshot, Test};
 pub use error::ExperimentError;
+/// DP settings that appear in [`DpSpec`].
+pub use kirchhoff_dp::{ForwardMode, OutOfGrid};
 pub use kpi::{cost_terms, kpis, Kpis, ZERO_C};
 pub use runner::{
     amb_tag, file_stem, run_experiment, DpRecord, ProfileRecord, ProgressEvent, Results, RunOptions, RunRecord, Samples,

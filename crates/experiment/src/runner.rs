@@ -573,7 +573,11 @@ impl<B: Backend> Runner<'_, B> {
         for ws in &dp.weights {
             // Step 3: backward pass with the Eq. 16 normalisation.
             let weighting = Weighting::normalised(ws.w.to_vec(), &base_terms).map_err(dp_err)?;
-            let sol = backward(&matrix, &weighting, &BackwardOptions::default()).map_err(dp_err)?;
+            let options = BackwardOptions {
+                out_of_grid: dp.out_of_grid,
+                ..BackwardOptions::default()
+            };
+            let sol = backward(&matrix, &weighting, &options).map_err(dp_err)?;
             // Step 4: forward pass at the actual states.
             let traj = forward(&problem, &sol, &x0, &stage_fn, dp.forward).map_err(dp_err)?;
             let mut ctrl = traj.controls.clone();

@@ -44,7 +44,7 @@ use std::borrow::Cow;
 use std::ops::Range;
 
 use kirchhoff_dae::{Diagnostic, Span};
-use kirchhoff_dp::ForwardMode;
+use kirchhoff_dp::{ForwardMode, OutOfGrid};
 use serde::{Deserialize, Serialize};
 use toml::de::{DeTable, DeValue};
 use toml::Spanned;
@@ -213,6 +213,8 @@ pub struct DpSpec {
     pub bounds_from: Vec<String>,
     /// Forward pass mode.
     pub forward: ForwardMode,
+    /// Treatment of next states outside the grid: infeasible (DPM's rule) or clamped.
+    pub out_of_grid: OutOfGrid,
     /// Weightings, in file order.
     pub weights: Vec<WeightSet>,
     /// Interval in s of the state samples used for bounds, plots and the reconstruction gap.
@@ -750,6 +752,7 @@ impl Reader {
                 "baseline",
                 "bounds_from",
                 "forward",
+                "out_of_grid",
                 "weights",
                 "sample_s",
             ],
@@ -874,6 +877,20 @@ impl Reader {
                 }
             },
         };
+        let out_of_grid = match f.get("out_of_grid") {
+            None => Some(OutOfGrid::Infeasible),
+            Some((_, v)) => match self.string(v)?.as_str() {
+                "infeasible" => Some(OutOfGrid::Infeasible),
+                "clamp" => Some(OutOfGrid::Clamp),
+                other => {
+                    let span = self.span(v.span());
+                    let help = suggest(other, &["infeasible", "clamp"])
+                        .unwrap_or_else(|| "use \"infeasible\" or \"clamp\"".into());
+                    self.invalid(format!("unknown out-of-grid rule `{other}`"), span, help);
+                    None
+                }
+            },
+        };
         let states = self.required(f, "states", ctx, |r, v| r.grid_specs(v));
         let weights = self.required(f, "weights", ctx, |r, v| r.weight_sets(v));
         Some(DpSpec {
@@ -884,6 +901,7 @@ impl Reader {
             baseline: baseline?,
             bounds_from: bounds_from?,
             forward: forward?,
+            out_of_grid: out_of_grid?,
             weights: weights?,
             sample_s: sample_s?,
         })

@@ -398,6 +398,7 @@ stage_s = 600.0
 sample_s = 60.0
 states = [{ var = "cabin.T", step_K = 4.0 }, { var = "battery.T", step_K = 4.0 }]
 forward = "nearest"
+out_of_grid = "clamp"
 weights = { "Neutral N" = [0.25, 0.25, 0.5], "Battery E" = [0.5, 0.16666666666666666, 0.3333333333333333] }
 [[case]]
 name = "no_hvac_23C"
@@ -490,6 +491,11 @@ fn sweep_with_validation_cases() {
     assert!(report.contains("| cap | -10.0 | 101.04 |"), "{report}");
     assert!(report.contains("## Ambient 0.0 °C") && report.contains("## Ambient -7.0 °C"));
     assert!(dir.path().join("plots/schedules_dp_0C.svg").is_file());
+    let Strategy::Dp(dp) = &exp.cases[2].strategy else {
+        panic!()
+    };
+    assert_eq!(dp.out_of_grid, OutOfGrid::Clamp);
+    assert!(res.dp.iter().all(|d| d.infeasible_stage.is_none()));
 }
 
 #[test]
