@@ -1,5 +1,6 @@
 //! Runs the toy DP experiment of the tests and writes its outputs:
-//! `cargo run -p kirchhoff-experiment --example toy_report -- OUT_DIR [THREADS] [coupled]`.
+//! `cargo run -p kirchhoff-experiment --example toy_report -- OUT_DIR [THREADS] [coupled] [EXPERIMENT.toml]`
+//! (the toy knows the variables `cabin.T`, `battery.T`, `heater.T`, `battery.SOC`).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -11,7 +12,14 @@ fn main() {
     let out = args.get(1).cloned().unwrap_or_else(|| "toy_out".into());
     let threads = args.get(2).and_then(|s| s.parse().ok());
     let coupled = args.get(3).is_some_and(|s| s == "coupled");
-    let exp = match parse_experiment(0, common::TOY_DP) {
+    let text = match args.get(4) {
+        Some(path) => std::fs::read_to_string(path).unwrap_or_else(|e| {
+            eprintln!("{path}: {e}");
+            std::process::exit(1);
+        }),
+        None => common::TOY_DP.to_string(),
+    };
+    let exp = match parse_experiment(0, &text) {
         Ok(e) => e,
         Err(d) => {
             eprintln!("{d:#?}");

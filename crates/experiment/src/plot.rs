@@ -15,7 +15,8 @@ pub struct Line<'a> {
     pub colour: Option<usize>,
 }
 
-const COLOURS: [RGBColor; 8] = [
+/// Palette; the last two (black, grey) are meant for reference lines such as baselines.
+pub const COLOURS: [RGBColor; 12] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -24,6 +25,10 @@ const COLOURS: [RGBColor; 8] = [
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
     RGBColor(127, 127, 127),
+    RGBColor(23, 190, 207),
+    RGBColor(188, 189, 34),
+    RGBColor(0, 0, 0),
+    RGBColor(90, 90, 90),
 ];
 
 /// Renders a chart to an SVG string. Lines with no points are skipped; an empty chart still
@@ -69,7 +74,7 @@ pub fn line_chart(title: &str, x_label: &str, y_label: &str, lines: &[Line<'_>])
             if l.points.is_empty() {
                 continue;
             }
-            let c = COLOURS[l.colour.unwrap_or(i) % COLOURS.len()];
+            let c = COLOURS[l.colour.unwrap_or(i % 10) % COLOURS.len()];
             let style = c.stroke_width(2);
             let series = if l.dashed {
                 chart.draw_series(DashedLineSeries::new(l.points.iter().copied(), 6, 4, style))

@@ -407,10 +407,11 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
                     label: &p.case,
                     points: p.samples.t.iter().zip(&p.samples.x).map(|(t, x)| (*t, x[j])).collect(),
                     dashed: true,
-                    colour: None,
+                    // Baselines in black and grey, the DP lines in the palette.
+                    colour: Some(10 + lines.len() % 2),
                 });
             }
-            for d in &recs {
+            for (i, d) in recs.iter().enumerate() {
                 lines.push(Line {
                     label: &d.weights,
                     points: d
@@ -421,7 +422,7 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
                         .map(|(t, x)| (*t, x[j]))
                         .collect(),
                     dashed: false,
-                    colour: None,
+                    colour: Some(i % 10),
                 });
             }
             let title = format!("{v}, {case} at {} °C", r1(a));
