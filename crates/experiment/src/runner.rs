@@ -16,7 +16,7 @@ use tracing::info;
 use crate::backend::{Backend, BackendError, Hvac, RunOutcome, RunRequest, Series, StateSnapshot, Test};
 use crate::error::ExperimentError;
 use crate::kpi::{cost_terms, kpis, Kpis, ZERO_C};
-use crate::schema::{Case, DpSpec, Experiment, Strategy};
+use crate::schema::{Case, DpSpec, Experiment, KpiSettings, Strategy};
 
 /// Progress reported to the caller (the CLI draws bars from it).
 #[derive(Debug, Clone, PartialEq)]
@@ -307,6 +307,17 @@ impl<B: Backend> Runner<'_, B> {
         }
     }
 
+    /// KPI constants of a run: the per-cycle distance scaled by the repetitions (drive runs).
+    fn kpi_settings(&self, strategy: &Strategy) -> KpiSettings {
+        let mut k = self.exp.kpi;
+        let repeat = match strategy {
+            Strategy::Capacity { .. } => 1.0,
+            _ => self.exp.scenario.repeat as f64,
+        };
+        k.distance_km = k.distance_km.map(|d| d * repeat);
+        k
+    }
+
     fn series_request(&self) -> Option<(Vec<String>, f64)> {
         let o = &self.exp.outputs;
         (!o.series.is_empty()).then(|| (o.series.clone(), o.interval))
@@ -366,7 +377,7 @@ impl<B: Backend> Runner<'_, B> {
                     strategy: case.strategy.keyword().to_string(),
                     weights: String::new(),
                     ambient_C: a,
-                    kpis: kpis(&outcome.integrals, dur, &exp.kpi),
+                    kpis: kpis(&outcome.integrals, dur, &self.kpi_settings(&case.strategy)),
                     schedule: req.schedule.clone(),
                     series: outcome.series.clone(),
                 };
@@ -629,7 +640,7 @@ impl<B: Backend> Runner<'_, B> {
                 strategy: "dp".into(),
                 weights: ws.name.clone(),
                 ambient_C: a,
-                kpis: kpis(&o.integrals, o.final_state.t, &exp.kpi),
+                kpis: kpis(&o.integrals, o.final_state.t, &self.kpi_settings(&case.strategy)),
                 schedule: req.schedule.clone(),
                 series: o.series.clone(),
             });

@@ -71,6 +71,16 @@ pub struct Experiment {
     pub outputs: Outputs,
 }
 
+impl Experiment {
+    /// The system file, resolved against the directory of the experiment file.
+    pub fn system_path(&self, experiment_file: &std::path::Path) -> std::path::PathBuf {
+        experiment_file
+            .parent()
+            .unwrap_or(std::path::Path::new(""))
+            .join(&self.system)
+    }
+}
+
 /// Driving scenario shared by all cases.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Scenario {
@@ -98,7 +108,8 @@ impl Scenario {
 pub struct KpiSettings {
     /// Usable battery energy E_cap in kWh (Eq. 9).
     pub capacity_kWh: f64,
-    /// Distance D in km used by Eqs. 8–9; `None` uses the distance the back end reports.
+    /// Distance D of one cycle in km used by Eqs. 8–9 (multiplied by `repeat`); `None` uses the
+    /// distance the back end reports.
     pub distance_km: Option<f64>,
     /// Cabin target temperature in °C (Eq. 14).
     pub comfort_target_C: f64,

@@ -263,3 +263,13 @@ fn several_errors_are_reported_at_once() {
     let codes: Vec<String> = errors(&text).into_iter().map(|d| d.code).collect();
     assert_eq!(codes, ["experiment::E003", "experiment::E006", "experiment::E003"]);
 }
+
+#[test]
+fn system_path_is_relative_to_the_experiment_file() {
+    let e = parse_experiment(0, &format!("{BASE}[strategy.none]\n")).unwrap();
+    let p = e.system_path(std::path::Path::new("systems/ev_heat_pump/experiments/paper_m7.toml"));
+    assert_eq!(
+        p,
+        std::path::Path::new("systems/ev_heat_pump/experiments/../model.toml")
+    );
+}
