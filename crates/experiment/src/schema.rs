@@ -903,6 +903,16 @@ impl Reader {
             },
         };
         let states = self.required(f, "states", ctx, |r, v| r.grid_specs(v));
+        if let (Some(b), Some(st)) = (&bounds_from, &states) {
+            if b.is_empty() && st.iter().any(|g| g.lo_C.is_none() || g.hi_C.is_none()) {
+                let span = f.get("bounds_from").map_or(f.span, |(_, v)| self.span(v.span()));
+                self.invalid(
+                    "no cases bound the grid and some states have no `lo_C`/`hi_C`",
+                    span,
+                    "list bound cases (e.g. [\"none\", \"full\"]) or give every state `lo_C` and `hi_C`",
+                );
+            }
+        }
         let weights = self.required(f, "weights", ctx, |r, v| r.weight_sets(v));
         Some(DpSpec {
             controls_kW: controls_kW?,

@@ -273,3 +273,19 @@ fn system_path_is_relative_to_the_experiment_file() {
         std::path::Path::new("systems/ev_heat_pump/experiments/../model.toml")
     );
 }
+
+#[test]
+fn unbounded_grid_is_e006() {
+    let text = format!(
+        "{BASE}[strategy.none]\n{}",
+        DP.replace("[strategy.dp]\n", "[strategy.dp]\nbounds_from = []\n")
+    );
+    let (d, covered) = one(&text);
+    assert_eq!((d.code.as_str(), covered.as_str()), ("experiment::E006", "[]"));
+    let fixed = text.replace("step_K = 2.0", "step_K = 2.0, lo_C = -10.0, hi_C = 30.0");
+    let e = parse_experiment(0, &fixed).unwrap();
+    let Strategy::Dp(dp) = &e.cases[1].strategy else {
+        panic!()
+    };
+    assert_eq!((dp.states[0].lo_C, dp.states[0].hi_C), (Some(-10.0), Some(30.0)));
+}
