@@ -347,7 +347,7 @@ impl<B: Backend> Runner<'_, B> {
         for c in &exp.cases {
             if let Strategy::Dp(dp) = &c.strategy {
                 for &a in self.ambients(c) {
-                    for r in std::iter::once(&dp.baseline).chain(&dp.bounds_from) {
+                    for r in [&dp.baseline, &dp.profile].into_iter().chain(&dp.bounds_from) {
                         if let Some(i) = exp.cases.iter().position(|o| &o.name == r) {
                             if !jobs.iter().any(|(j, b)| *j == i && same(*b, a)) {
                                 jobs.push((i, a));
@@ -452,12 +452,15 @@ impl<B: Backend> Runner<'_, B> {
         let base = self
             .single(singles, &dp.baseline, a)
             .ok_or_else(|| inconsistent(format!("baseline `{}` did not run", dp.baseline)))?;
-        let snap_at = |t: f64| base.outcome.snapshots.iter().find(|s| (s.t - t).abs() < 1e-6);
+        let prof = self
+            .single(singles, &dp.profile, a)
+            .ok_or_else(|| inconsistent(format!("profile case `{}` did not run", dp.profile)))?;
+        let snap_at = |t: f64| prof.outcome.snapshots.iter().find(|s| (s.t - t).abs() < 1e-6);
         let profiles: Vec<StateSnapshot> = (0..n_stages)
             .map(|k| {
                 snap_at(k as f64 * dp.stage_s)
                     .cloned()
-                    .ok_or_else(|| inconsistent(format!("baseline has no snapshot at {} s", k as f64 * dp.stage_s)))
+                    .ok_or_else(|| inconsistent(format!("profile has no snapshot at {} s", k as f64 * dp.stage_s)))
             })
             .collect::<Result<_, _>>()?;
 

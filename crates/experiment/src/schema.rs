@@ -218,8 +218,11 @@ pub struct DpSpec {
     pub states: Vec<GridSpec>,
     /// Grid steps added beyond the bounds taken from the bound cases.
     pub margin_steps: u32,
-    /// Case (strategy `none`) supplying the normalisation (Eq. 16) and the stage-start profiles.
+    /// Case (strategy `none`) supplying the normalisation (Eq. 16).
     pub baseline: String,
+    /// Drive case whose snapshots at the stage starts supply the "static parameters" of Sec. 5.1
+    /// (default: `baseline`; the paper does not say which Step-1 run it used).
+    pub profile: String,
     /// Cases whose state ranges bound the grid (default `["none", "full"]`).
     pub bounds_from: Vec<String>,
     /// Forward pass mode.
@@ -761,6 +764,7 @@ impl Reader {
                 "states",
                 "margin_steps",
                 "baseline",
+                "profile",
                 "bounds_from",
                 "forward",
                 "out_of_grid",
@@ -870,6 +874,10 @@ impl Reader {
             Some((_, v)) => self.string(v),
             None => Some("none".to_string()),
         };
+        let profile = match f.get("profile") {
+            Some((_, v)) => self.string(v),
+            None => baseline.clone(),
+        };
         let bounds_from = match f.get("bounds_from") {
             Some((_, v)) => self.strings(v),
             None => Some(vec!["none".to_string(), "full".to_string()]),
@@ -920,6 +928,7 @@ impl Reader {
             states: states?,
             margin_steps: margin_steps?,
             baseline: baseline?,
+            profile: profile?,
             bounds_from: bounds_from?,
             forward: forward?,
             out_of_grid: out_of_grid?,
@@ -1046,7 +1055,7 @@ impl Reader {
                             Some("choose a stage length that divides duration_s × repeat".into()),
                         );
                     }
-                    let mut refs = vec![(dp.baseline.as_str(), "none")];
+                    let mut refs = vec![(dp.baseline.as_str(), "none"), (dp.profile.as_str(), "")];
                     refs.extend(dp.bounds_from.iter().map(|b| (b.as_str(), "")));
                     for (r, want) in refs {
                         match cases.iter().find(|o| o.name == r) {
@@ -1076,7 +1085,7 @@ impl Reader {
                                 self.err(
                                     "experiment::E009",
                                     format!(
-                                        "case `{r}` cannot bound the DP grid (strategy `{}`)",
+                                        "case `{r}` cannot serve as a DP baseline, profile or bound (strategy `{}`)",
                                         o.strategy.keyword()
                                     ),
                                     o.span,

@@ -509,3 +509,27 @@ fn non_positive_baseline_term_is_rejected() {
     assert_eq!(err.code(), "experiment::E105");
     assert!(err.to_string().contains("j3"), "{err}");
 }
+
+#[test]
+fn profile_case_supplies_the_static_parameters() {
+    // With the heater core taken from the full-heating run, the stage runs start from a
+    // cooler heater core, so the reconstruction differs from the default (no-heating) profile.
+    let dir = tempfile::tempdir().unwrap();
+    let base = run(&parse(TOY_DP), &Toy::new(true), &dir.path().join("a"), 2).unwrap();
+    let text = TOY_DP.replace(
+        "forward = \"reevaluate\"",
+        "forward = \"reevaluate\"\nprofile = \"full\"",
+    );
+    let other = run(&parse(&text), &Toy::new(true), &dir.path().join("b"), 2).unwrap();
+    let Strategy::Dp(dp) = &parse(&text).cases[2].strategy else {
+        panic!()
+    };
+    assert_eq!((dp.baseline.as_str(), dp.profile.as_str()), ("none", "full"));
+    assert_ne!(base.dp[0].reconstructed, other.dp[0].reconstructed);
+    // The normalisation still comes from `none`, so equal schedules have equal re-simulated costs.
+    for (a, b) in base.dp.iter().zip(&other.dp) {
+        if a.heat_kW == b.heat_kW {
+            assert_eq!(a.resimulated_cost, b.resimulated_cost);
+        }
+    }
+}
