@@ -590,6 +590,10 @@ impl System for CompiledModel {
         &self.output_names
     }
 
+    fn d_names(&self) -> &[String] {
+        &self.d_names
+    }
+
     fn outputs(
         &self,
         t: f64,

@@ -117,4 +117,10 @@ pub trait System: Send + Sync {
     fn output_names(&self) -> &[String];
     /// Evaluates all outputs at `(t, y, d)`.
     fn outputs(&self, t: f64, y: &[f64], d: &[f64], p: &[f64], ws: &mut Self::Workspace, out: &mut [f64]) -> Result<(), EvalError>;
+
+    /// Names of the `d` entries, for event and chattering reports; empty if
+    /// the model does not name them.
+    fn d_names(&self) -> &[String] {
+        &[]
+    }
 }
