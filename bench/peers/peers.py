@@ -107,15 +107,26 @@ def casadi_rows(tols):
     rates = akzo_rates(*[xa[i] for i in range(5)], za[0], ca.sqrt)
     akzo = {"x": xa, "z": za, "ode": ca.vertcat(*rates), "alg": KS * xa[0] * xa[3] - za[0]}
     for tol in tols:
-        opts = {"reltol": tol, "abstol": 1e-4 * tol, "max_num_steps": 1000000}
+        # The start values are consistent, so IDACalcIC (which fails here) is
+        # skipped; IDAS's own first-step guess from tout = 1e11 fails, so
+        # step0 is given (as diffsol estimates its own).
+        opts = {"reltol": tol, "abstol": 1e-4 * tol, "max_num_steps": 1000000, "calc_ic": False, "step0": 1e-6}
         f = ca.integrator("rob", "idas", rob, 0.0, [1e11], opts)
-        r, ms = timed(lambda: f(x0=[1.0, 0.0], z0=[0.0]))
+        try:
+            r, ms = timed(lambda: f(x0=[1.0, 0.0], z0=[0.0]))
+        except RuntimeError as e:
+            row("casadi-IDAS", "robertson", tol, None, float("nan"), None)
+            continue
         y = [float(r["xf"][0]), float(r["xf"][1]), float(r["zf"][0])]
         row("casadi-IDAS", "robertson", tol, mescd(y, ROB_REF), ms, None)
     for tol in tols:
-        opts = {"reltol": tol, "abstol": tol, "max_num_steps": 1000000}
+        opts = {"reltol": tol, "abstol": tol, "max_num_steps": 1000000, "calc_ic": False, "step0": 1e-6}
         f = ca.integrator("akzo", "idas", akzo, 0.0, [180.0], opts)
-        r, ms = timed(lambda: f(x0=[0.444, 0.00123, 0.0, 0.007, 0.0], z0=[KS * 0.444 * 0.007]))
+        try:
+            r, ms = timed(lambda: f(x0=[0.444, 0.00123, 0.0, 0.007, 0.0], z0=[KS * 0.444 * 0.007]))
+        except RuntimeError as e:
+            row("casadi-IDAS", "chemakzo", tol, None, float("nan"), None)
+            continue
         y = [float(r["xf"][i]) for i in range(5)] + [float(r["zf"][0])]
         row("casadi-IDAS", "chemakzo", tol, mescd(y, AKZO_REF), ms, None)
 
@@ -130,4 +141,6 @@ if __name__ == "__main__":
     tols = [10.0 ** -k for k in range(4, 11)]
     print(f"{'tool':<22} {'problem':<10} {'tol':>7} {'mescd':>7} {'time_ms':>10} {'nfev':>7}")
     casadi_rows(tols)
-    scipy_rows([10.0 ** -k for k in range(4, 9)])
+    # scipy takes seconds per ROBER solve at tight tolerances: stop at 1e-8.
+    if "--no-scipy" not in sys.argv:
+        scipy_rows([10.0 ** -k for k in range(4, 9)])

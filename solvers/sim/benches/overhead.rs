@@ -4,6 +4,9 @@
 
 use std::time::{Duration, Instant};
 
+#[path = "util/cpu.rs"]
+mod cpu;
+
 use kirchhoff_sim::testing::{baseline, mescd, ChemAkzo, Hand, Robertson, CHEMAKZO_REF, ROBERTSON_REF};
 use kirchhoff_sim::{simulate, OutputSpec, SimOptions, Simulator, System};
 
@@ -28,6 +31,8 @@ fn time_runs<S: System>(m: &S, opts: &SimOptions, t_end: f64, reps: usize) -> (V
 
 fn main() {
     let reps = 300;
+    let c0 = cpu::thread_cpu_seconds();
+    let w0 = Instant::now();
     println!("adapter overhead: BDF, faer sparse LU, mean of {reps} solves each (one process, one run)");
     println!(
         "{:<10} {:>7} {:>7} {:>7} {:>7} {:>12} {:>12} {:>12} {:>8}",
@@ -72,6 +77,11 @@ fn main() {
         tc,
     );
     println!("ratio = adapter (reused Simulator) / closure; oneshot = simulate() incl. setup");
+    let (cpu, wall) = (cpu::thread_cpu_seconds() - c0, w0.elapsed().as_secs_f64());
+    println!(
+        "whole bench: wall {wall:.2} s, thread CPU {cpu:.2} s (wall/CPU = {:.2}: machine load)",
+        wall / cpu
+    );
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -5,6 +5,9 @@
 
 use std::time::Instant;
 
+#[path = "util/cpu.rs"]
+mod cpu;
+
 use kirchhoff_sim::testing::{bench_chain, Hand};
 use kirchhoff_sim::{Method, OutputSpec, SimOptions, Simulator, StartState, System};
 
@@ -13,14 +16,14 @@ fn main() {
     let nodes = m.n() / 2;
     let runs = 10_000;
     println!(
-        "restarts: {} unknowns ({} states), {} runs of 300 s, FinalOnly output",
+        "restarts: {} unknowns ({} states), {} runs of 300 s, FinalOnly output, one thread",
         m.n(),
         nodes,
         runs
     );
     println!(
-        "{:<9} {:>7} {:>10} {:>10} {:>10} {:>12} {:>10}",
-        "method", "rtol", "setup_us", "run_us", "steps/run", "lu/run", "events"
+        "{:<9} {:>7} {:>10} {:>12} {:>12} {:>10} {:>8}",
+        "method", "rtol", "setup_us", "run_wall_us", "run_cpu_us", "steps/run", "lu/run"
     );
     for (method, rtol) in [(Method::Bdf, 1e-4), (Method::Bdf, 1e-6), (Method::Esdirk34, 1e-4)] {
         let opts = SimOptions {
@@ -35,7 +38,7 @@ fn main() {
         let base = m.default_params();
         let powers = [0.0, 250.0, 500.0, 1000.0];
         let (mut steps, mut lus) = (0usize, 0usize);
-        let t0 = Instant::now();
+        let (t0, c0) = (Instant::now(), cpu::thread_cpu_seconds());
         for k in 0..runs {
             let mut p = base.clone();
             p[4] = powers[k % 4];
@@ -55,15 +58,16 @@ fn main() {
             lus += r.stats.lu_factorisations;
         }
         let per = t0.elapsed() / runs as u32;
+        let cpu_per = (cpu::thread_cpu_seconds() - c0) / runs as f64;
         println!(
-            "{:<9} {:>7.0e} {:>10.1} {:>10.1} {:>10.1} {:>12.1} {:>10}",
+            "{:<9} {:>7.0e} {:>10.1} {:>12.1} {:>12.1} {:>10.1} {:>8.1}",
             format!("{method:?}"),
             rtol,
             setup.as_secs_f64() * 1e6,
             per.as_secs_f64() * 1e6,
+            cpu_per * 1e6,
             steps as f64 / runs as f64,
             lus as f64 / runs as f64,
-            0
         );
     }
 }

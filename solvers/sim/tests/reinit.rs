@@ -114,3 +114,27 @@ fn set_params_changes_the_solution() {
     let heated = sim.run(&start, 100.0, &OutputSpec::final_only()).unwrap();
     assert!(heated.final_state.y[0] > cold.final_state.y[0] + 1.0);
 }
+
+/// One simulator per worker thread: it must be `Send`.
+#[test]
+fn simulators_run_on_worker_threads() {
+    fn assert_send<T: Send>(_: &T) {}
+    let m = Hand::new(Thermostat);
+    let sim = Simulator::new(&m, &SimOptions::default()).unwrap();
+    assert_send(&sim);
+    let finals: Vec<f64> = std::thread::scope(|s| {
+        let hs: Vec<_> = (0..2)
+            .map(|k| {
+                let m = &m;
+                s.spawn(move || {
+                    let mut sim = Simulator::new(m, &SimOptions::default()).unwrap();
+                    let mut st = sim.initial_state(0.0);
+                    st.y[0] = 15.0 + k as f64;
+                    sim.run(&st, 100.0, &OutputSpec::final_only()).unwrap().final_state.y[0]
+                })
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    assert!(finals.iter().all(|t| (18.9..21.1).contains(t)), "{finals:?}");
+}
