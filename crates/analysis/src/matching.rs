@@ -43,6 +43,7 @@ impl Bipartite {
 }
 
 /// Returns `(row_match, col_match)`, `NONE` where unmatched.
+#[allow(clippy::needless_range_loop)] // rows index both match arrays
 pub fn hopcroft_karp(g: &Bipartite) -> (Vec<u32>, Vec<u32>) {
     let (nr, nc) = (g.n_rows, g.n_cols);
     let mut mr = vec![NONE; nr];
