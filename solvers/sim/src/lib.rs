@@ -2,9 +2,35 @@
 //! [`kirchhoff_codegen::System`], with consistent initialisation, root and
 //! time events, event iteration and cheap restarts.
 //!
+//! ```text
+//! let mut sim = Simulator::new(&model, &SimOptions::default())?;   // once per thread
+//! sim.set_params(&p);
+//! let start = sim.initial_state(0.0);                               // model start values, initial = true
+//! let r = sim.run(&start, 300.0, &OutputSpec::interval(10.0))?;     // r.t, r.names, r.values, r.stats
+//! let next = sim.run(&r.final_state, 600.0, &OutputSpec::final_only())?;  // continuation
+//! ```
+//!
+//! Semantics:
+//! - A run starts with event iteration at `t0` (`EventMode::Initial` if
+//!   `StartState::initial`, else `EventMode::Event`), each pass preceded by
+//!   a damped Newton solve of the algebraic rows with the states fixed.
+//! - Roots are located by diffsol (sign change bracketed to ~100 eps); the
+//!   state is interpolated back to the root, event iteration runs, and only
+//!   if `d` or `y` changed is the integrator restarted (order 1, estimated
+//!   step capped by the previous one) and the event counted.
+//! - Time events (`System::next_time_event`) and `t_end` are solver stop
+//!   times; output times are interpolated, never stopped at.
+//! - Outputs at an event instant show the post-event values; with
+//!   `OutputTimes::Steps` both sides are recorded (two rows, same `t`).
+//! - Each `run` builds a fresh diffsol solver on the stored problem, so the
+//!   step limit (`SimOptions::max_steps`) is per run, not per simulator.
+//!
 //! Architecture Invariant: this crate knows nothing about the modelling
 //! language; it sees only the `System` trait. Hand-written systems in
 //! [`testing`] exercise it without the compiler.
+//!
+//! Architecture Invariant: no panic escapes `run`: model errors, diffsol
+//! errors and (as a last resort) panics inside diffsol become [`SimError`]s.
 
 mod adapter;
 mod consistent;

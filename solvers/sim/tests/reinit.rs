@@ -39,6 +39,13 @@ fn six_restarts_equal_one_continuous_run() {
         assert_eq!(piece.values[0][1], whole.values[k][1], "u at {tb}");
     }
     assert_eq!(events, whole.stats.events);
+    // The same run sampled on a regular grid: rows at 0, 300, ..., 1800.
+    let grid = sim.run(&start, 1800.0, &OutputSpec::interval(300.0)).unwrap();
+    assert_eq!(grid.t, vec![0.0, 300.0, 600.0, 900.0, 1200.0, 1500.0, 1800.0]);
+    assert_eq!(grid.names, vec!["T".to_string(), "u".to_string()]);
+    for k in 0..6 {
+        assert!((grid.values[k + 1][0] - whole.values[k][0]).abs() < 1e-6);
+    }
     assert_eq!(state.d, whole.final_state.d);
     eprintln!(
         "restart: {} events; final T {} vs {}",
