@@ -102,7 +102,7 @@ fn init_tracing(verbose: bool, quiet: bool) {
         "warn"
     };
     let filter = tracing_subscriber::EnvFilter::try_from_env("KIRCHHOFF_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(format!("{level},diffsol=warn")));
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).without_time().try_init();
 }
 
