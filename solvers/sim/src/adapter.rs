@@ -7,6 +7,8 @@
 //! the output is poisoned with NaN so that the step fails), and the event
 //! loop in [`crate::sim`] reads them back.
 
+#![allow(clippy::needless_range_loop)]
+
 use std::cell::{Cell, RefCell};
 
 use diffsol::{
@@ -119,7 +121,7 @@ impl<'m, S: System> Adapter<'m, S> {
     }
 
     pub fn has_mass(&self) -> bool {
-        self.mass_diag.iter().any(|&m| m == 0.0)
+        self.mass_diag.contains(&0.0)
     }
 
     pub fn take_error(&self) -> Option<EvalError> {

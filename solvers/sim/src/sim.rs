@@ -68,7 +68,7 @@ impl<'m, S: System> Simulator<'m, S> {
         if model.jacobian_pattern().n != n {
             return Err(invalid("Jacobian pattern size differs from n".into()));
         }
-        if !(opts.rtol > 0.0) {
+        if opts.rtol.is_nan() || opts.rtol <= 0.0 {
             return Err(invalid(format!("rtol must be positive, got {}", opts.rtol)));
         }
         let atol: Vec<f64> = match &opts.atol {
@@ -82,7 +82,7 @@ impl<'m, S: System> Simulator<'m, S> {
                 .map(|&x| opts.atol_scale * if x.is_finite() && x > 0.0 { x } else { 1.0 })
                 .collect(),
         };
-        if atol.iter().any(|&a| !(a > 0.0) || !a.is_finite()) {
+        if atol.iter().any(|&a| a.is_nan() || a <= 0.0 || !a.is_finite()) {
             return Err(invalid("absolute tolerances must be positive and finite".into()));
         }
         let p = model.default_params();
@@ -419,7 +419,7 @@ impl Schedule {
         let mut steps = false;
         match spec {
             OutputTimes::Interval(dt) => {
-                if !(*dt > 0.0) || !dt.is_finite() {
+                if dt.is_nan() || *dt <= 0.0 || !dt.is_finite() {
                     return Err(SimError::InvalidInput {
                         message: format!("output interval must be positive, got {dt}"),
                     });
@@ -527,6 +527,7 @@ fn push_row<S: System>(
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
 /// Writes interpolated rows for pending times `< t_hi` (or `<= t_hi` if `inclusive`).
 fn emit_interpolated<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
     solver: &Sol,
@@ -702,6 +703,9 @@ fn handle_event<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m,
             solver.state_mut_back(te).map_err(|e| map_err(e, a, w, te, h_before))?;
         }
         restart(solver, problem, w, te, h_before, opts)?;
+    } else if at_stop && sched.steps {
+        // A time event that changed nothing still ended a step.
+        push_row(a, w, out, te, None, rec)?;
     }
     sched.emit_at(a, w, out, te, rec)?;
     Ok(changed)

@@ -7,6 +7,9 @@
 //! on every call: the first call (at the start values) records the pattern,
 //! later calls store values by that order in O(1).
 
+// Index loops mirror the equations as written in the test set.
+#![allow(clippy::needless_range_loop)]
+
 use kirchhoff_codegen::{CscPattern, EvalError, EventMode, System};
 
 /// Receives Jacobian entries `(row, col, value)`.
@@ -267,6 +270,7 @@ impl HandModel for Robertson {
 }
 
 /// Reference solution of ROBER at t = 1e11 (Bari test set).
+#[allow(clippy::excessive_precision)]
 pub const ROBERTSON_REF: [f64; 3] = [0.2083340149701255e-7, 0.8333360770334713e-13, 0.9999999791665050];
 
 /// Chemical Akzo Nobel problem (Bari test set, CHEMAKZO), index-1 DAE of 6
@@ -594,7 +598,7 @@ impl HandModel for BouncingBall {
         p: &[f64],
     ) -> bool {
         if y[0] <= 0.0 && y[1] < 0.0 {
-            y[1] = -p[1] * y[1];
+            y[1] *= -p[1];
             d[0] += 1.0;
             true
         } else {

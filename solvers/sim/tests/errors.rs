@@ -230,3 +230,47 @@ fn bad_inputs_are_rejected() {
     // Still usable after rejected inputs.
     assert!(sim.run(&ok, 1.0, &OutputSpec::final_only()).is_ok());
 }
+
+/// `0 = z^3 - x` driven through a turning point by a Jacobian that lies
+/// (its sign is flipped): Newton cannot converge at any step size.
+struct WrongJac;
+impl HandModel for WrongJac {
+    fn names(&self) -> Vec<String> {
+        vec!["x".into(), "z".into()]
+    }
+    fn differential(&self) -> Vec<bool> {
+        vec![true, false]
+    }
+    fn params(&self) -> Vec<f64> {
+        vec![]
+    }
+    fn start(&self, _p: &[f64], y: &mut [f64], _d: &mut [f64]) {
+        y[0] = 1.0;
+        y[1] = 1.0;
+    }
+    fn rhs(&self, _t: f64, y: &[f64], _d: &[f64], _p: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
+        out[0] = 1.0;
+        out[1] = y[1] * y[1] * y[1] - y[0];
+        Ok(())
+    }
+    fn jac(&self, _t: f64, y: &[f64], _d: &[f64], _p: &[f64], w: &mut JacWriter) {
+        w.set(0, 0, 0.0);
+        w.set(1, 0, 1.0);
+        w.set(1, 1, -3.0 * y[1] * y[1]);
+    }
+}
+
+#[test]
+fn newton_failure_names_the_worst_variable() {
+    let m = Hand::new(WrongJac);
+    let e = simulate(&m, &[], 0.0, 10.0, &SimOptions::default(), &OutputSpec::final_only()).unwrap_err();
+    eprintln!("{e}");
+    assert_eq!(e.code(), "sim::E002", "{e}");
+    match e {
+        SimError::NewtonFailure { worst, time, .. } => {
+            assert!(time < 10.0);
+            assert!(!worst.is_empty());
+        }
+        other => panic!("unexpected {other:?}"),
+    }
+}

@@ -57,7 +57,7 @@ fn thermostat_switching_times_match_analytic() {
         // Hysteresis: u alternates starting from off (it starts on).
         let u = r.column("u").unwrap();
         assert_eq!(u[0], 1.0);
-        assert_eq!(*u.last().unwrap(), if want.len() % 2 == 0 { 1.0 } else { 0.0 });
+        assert_eq!(*u.last().unwrap(), if want.len() & 1 == 0 { 1.0 } else { 0.0 });
     }
 }
 
