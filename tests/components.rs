@@ -73,7 +73,7 @@ fn run_with(path: &str, sets: &[(&str, f64)], t_end: f64, interval: f64, rtol: f
         t0: 0.0,
         t_end,
         interval: Some(interval),
-        rtol: 1e-6,
+        rtol,
         ..SimSpec::default()
     };
     let r = model
@@ -172,7 +172,7 @@ fn pcm_plateau_lasts_latent_heat_over_heat_flow() {
 
 #[test]
 fn pid_step_response_matches_the_closed_form() {
-    let (k, ti, td, nd) = (2.0, 4.0, 0.5, 5.0);
+    let (k, ti, td, nd): (f64, f64, f64, f64) = (2.0, 4.0, 0.5, 5.0);
     let r = run("tests/components/pid_step.toml", &[], 5.0, 0.01, &["pid.y.u"]);
     for t in [0.05, 0.1, 0.3, 1.0, 2.0, 5.0] {
         let exact = k * (1.0 + t / ti) + k * nd * (-nd * t / td).exp();
@@ -305,7 +305,7 @@ fn crossflow_unmixed_eff(ntu: f64, cr: f64) -> f64 {
 
 #[test]
 fn heat_exchangers_match_epsilon_ntu_closed_forms() {
-    let cp = 3312.0;
+    let cp: f64 = 3312.0;
     let r = run(
         "tests/components/hx_closed_form.toml",
         &[],
@@ -407,8 +407,8 @@ fn road_load_and_underbody_convection_at_constant_speed() {
     // MODELLING.md (k, Pr interpolated between 0 and 25 degC), Sutherland's
     // viscosity and the ideal-gas density.
     let tf = 283.15;
-    let k = 0.02436 + (0.02625 - 0.02436) * 10.0 / 25.0;
-    let pr = 0.7108 + (0.7073 - 0.7108) * 10.0 / 25.0;
+    let k: f64 = 0.02436 + (0.02625 - 0.02436) * 10.0 / 25.0;
+    let pr: f64 = 0.7108 + (0.7073 - 0.7108) * 10.0 / 25.0;
     let mu = 1.716e-5 * (tf / 273.15f64).powf(1.5) * (273.15 + 110.4) / (tf + 110.4);
     let re = 101325.0 / (287.05 * tf) * v * 4.0 / mu;
     let h = (0.037 * re.powf(0.8) - 871.0) * pr.powf(1.0 / 3.0) * k / 4.0;
@@ -511,7 +511,7 @@ fn heat_pump_between_loops_conserves_energy() {
 
 #[test]
 fn cabin_reaches_its_heat_balance() {
-    let (cp, cp_air, t_amb, t_c) = (3312.0, 1006.0, 266.15, 333.15);
+    let (cp, cp_air, t_amb, t_c): (f64, f64, f64, f64) = (3312.0, 1006.0, 266.15, 333.15);
     let r = run(
         "tests/components/cabin_steady.toml",
         &[],
