@@ -32,7 +32,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     eprintln!("compile {:.3} s, {} unknowns", t.elapsed().as_secs_f64(), model.compiled().output_names().len());
     let mut p = model.params();
     for (k, v) in &sets {
-        p.set(k, *v)?;
+        if k == "batt_heat_kW" {
+            // The same battery heat request in every 300 s stage.
+            let x = [0.0, 300.0, 600.0, 900.0, 1200.0, 1500.0];
+            p.set_table("batt_heat", &x, &[*v * 1000.0; 6])?;
+        } else {
+            p.set(k, *v)?;
+        }
     }
     let env = |k: &str, d: f64| std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d);
     let method = if std::env::var("METHOD").as_deref() == Ok("esdirk") { kirchhoff::Method::Esdirk34 } else { kirchhoff::Method::Bdf };

@@ -1,0 +1,141 @@
+//! Runs the Section 4 validation cases of the heat-pump EV model
+//! (`systems/ev_heat_pump/model.toml`) and prints them as the markdown tables
+//! of `systems/ev_heat_pump/VALIDATION.md`, with solver statistics and the
+//! timing of a full cycle and of a 300 s stage restarted from a saved state.
+//!
+//! `cargo run --release --example ev_validation`
+
+use kirchhoff::codegen::System;
+use kirchhoff::sim::OutputSpec;
+use kirchhoff::{Model, ParamSet, Session, SimSpec};
+use std::time::Instant;
+
+const MODEL: &str = "systems/ev_heat_pump/model.toml";
+const STAGE_X: [f64; 6] = [0.0, 300.0, 600.0, 900.0, 1200.0, 1500.0];
+
+/// KPIs of one run, in the paper's units.
+struct Kpis {
+    energy: f64,
+    range: f64,
+    cabin: f64,
+    batt_c: f64,
+    soc: f64,
+    hvac_kwh: f64,
+    comp_kwh: f64,
+    q_batt_kwh: f64,
+    q_cab_kwh: f64,
+    balance: f64,
+    steps: usize,
+    events: usize,
+    lu: usize,
+    wall: f64,
+}
+
+fn c2k(c: f64) -> f64 {
+    c + 273.15
+}
+
+/// Parameters of a case: ambient in degC, variant and battery heating schedule in kW.
+fn params(model: &Model, t_amb_c: f64, variant: &str, heat_kw: [f64; 6]) -> ParamSet {
+    let mut p = model.params();
+    p.set("T_amb", c2k(t_amb_c)).unwrap();
+    match variant {
+        "no_hvac" => p.set("hvac_on", 0.0).unwrap(),
+        "ptc_only" => {
+            p.set("hp_on", 0.0).unwrap();
+            p.set("pcm_on", 0.0).unwrap();
+            p.set("P_ptc", 6500.0).unwrap();
+        }
+        _ => {}
+    }
+    let w: Vec<f64> = heat_kw.iter().map(|k| k * 1000.0).collect();
+    p.set_table("batt_heat", &STAGE_X, &w).unwrap();
+    p
+}
+
+fn run(model: &Model, p: &ParamSet) -> Kpis {
+    let spec = SimSpec { t_end: 1800.0, interval: Some(1800.0), rtol: 1e-5, ..SimSpec::default() };
+    let t = Instant::now();
+    let out = model.simulate(p, &spec).expect("simulation");
+    let wall = t.elapsed().as_secs_f64();
+    let f = |n: &str| out.final_value(n).unwrap();
+    let e_ocv = f("E_ocv");
+    let parts = f("E_drive") + f("E_aux") + f("E_hvac") + f("E_loss");
+    Kpis {
+        energy: f("energy_Wh_per_km"),
+        range: f("range_km"),
+        cabin: f("mean_cabin_C"),
+        batt_c: f("batt.T") - 273.15,
+        soc: f("batt.SOC"),
+        hvac_kwh: f("E_hvac") / 3.6e6,
+        comp_kwh: f("E_comp") / 3.6e6,
+        q_batt_kwh: f("Q_batt_in") / 3.6e6,
+        q_cab_kwh: f("Q_cab_in") / 3.6e6,
+        balance: (e_ocv - parts) / e_ocv,
+        steps: out.stats.steps,
+        events: out.stats.events,
+        lu: out.stats.lu_factorisations,
+        wall,
+    }
+}
+
+fn row(case: &str, amb: f64, k: &Kpis, paper: &str) {
+    println!(
+        "| {case} | {amb:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} | {paper} |",
+        k.energy, k.range, k.cabin, k.batt_c, k.soc, k.hvac_kwh, k.comp_kwh, k.q_batt_kwh, k.q_cab_kwh
+    );
+}
+
+fn main() {
+    let t = Instant::now();
+    let mut s = Session::new();
+    let model = s.compile_file(MODEL).unwrap_or_else(|e| panic!("{e}"));
+    println!("Compiled in {:.2} s ({} outputs).\n", t.elapsed().as_secs_f64(), model.compiled().output_names().len());
+    println!("| case | T_amb °C | Wh/km | range km | mean cabin °C | final battery °C | final SOC | HVAC kWh | compressor kWh | heat to battery kWh | heat to cabin kWh | paper (Wh/km; km; °C) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let mut stats = Vec::new();
+    let k = run(&model, &params(&model, 23.0, "no_hvac", [0.0; 6]));
+    row("no_hvac", 23.0, &k, "243 (band 216–269)");
+    stats.push(("no_hvac 23 °C", k.steps, k.events, k.lu, k.wall, k.balance));
+    let paper6 = [(-15.0, "119 km"), (-5.0, "126 km"), (5.0, "133 km"), (15.0, "170 km"), (23.0, "201 km")];
+    let mut ranges = Vec::new();
+    for (amb, paper) in paper6 {
+        let k = run(&model, &params(&model, amb, "ptc_only", [0.0; 6]));
+        row("ptc_only", amb, &k, paper);
+        ranges.push(k.range);
+        stats.push(("ptc_only", k.steps, k.events, k.lu, k.wall, k.balance));
+    }
+    for (name, heat, paper) in
+        [("none", [0.0; 6], "405.8; 111.1; 11.2"), ("full", [10.0; 6], "373.8; 127.1; 9.0")]
+    {
+        for amb in [-15.0, -7.0, 0.0] {
+            let k = run(&model, &params(&model, amb, "full_system", heat));
+            row(name, amb, &k, if amb == -7.0 { paper } else { "—" });
+            stats.push((if name == "none" { "none" } else { "full" }, k.steps, k.events, k.lu, k.wall, k.balance));
+        }
+    }
+    println!(
+        "\nPTC-only range loss 23 → −15 °C: {:.1} % (paper 41 %, band 40–70 %); 15 → −15 °C: {:.1} % (paper 30 %).",
+        100.0 * (1.0 - ranges[0] / ranges[4]),
+        100.0 * (1.0 - ranges[0] / ranges[3])
+    );
+    println!("\n| run | steps | events | LU factorisations | wall s | energy balance error |");
+    println!("|---|---|---|---|---|---|");
+    for (n, st, ev, lu, w, b) in &stats {
+        println!("| {n} | {st} | {ev} | {lu} | {w:.3} | {:.2e} |", b);
+    }
+    // A 300 s stage restarted from a saved state (the DP's unit of work).
+    let p = params(&model, -7.0, "full_system", [0.0, 0.0, 0.0, 0.0, 10.0, 10.0]);
+    let spec = SimSpec { t_end: 1200.0, interval: Some(1200.0), rtol: 1e-5, ..SimSpec::default() };
+    let first = model.simulate(&p, &spec).unwrap();
+    let mut sim = model.simulator(&p, &spec).unwrap();
+    let n = 20;
+    let t = Instant::now();
+    for _ in 0..n {
+        sim.run(&first.final_state, 1500.0, &OutputSpec::final_only()).unwrap();
+    }
+    println!(
+        "\n300 s stage (1200–1500 s, 10 kW battery heating) restarted from a saved state: {:.2} ms per run (mean of {n}).",
+        t.elapsed().as_secs_f64() * 1e3 / n as f64
+    );
+}
