@@ -40,7 +40,9 @@ struct Inst {
     table_base: u32,
     /// Equations this instance contributes itself (own, `for`, bindings,
     /// connection sets it owns).
-    own_eqs: usize,
+    /// Equations counted for this instance's balance; may be negative
+    /// transiently where deep connection sets are accounted (see `connections`).
+    own_eqs: isize,
 }
 
 struct PortInst {
@@ -58,12 +60,26 @@ pub(crate) struct Flattener<'a> {
     externals: HashMap<String, ExternalId>,
     pub diags: Vec<Diagnostic>,
     uf: Vec<u32>,
+    /// Like `uf`, but joined only by each component's connections among its
+    /// own elements (not through deep ends): the sets a component would own
+    /// if nothing reached into it, for its balance count.
+    uf_local: Vec<u32>,
     /// Connected elements in the order they were first seen.
     seen: Vec<u32>,
     seen_flag: Vec<bool>,
     elem_owner: Vec<u32>,
     /// The connect statement that first named each element.
     elem_span: Vec<Span>,
+}
+
+/// Union-find root with path halving.
+fn find_in(uf: &mut [u32], mut x: u32) -> u32 {
+    while uf[x as usize] != x {
+        let p = uf[x as usize];
+        uf[x as usize] = uf[p as usize];
+        x = p;
+    }
+    x
 }
 
 fn join(prefix: &str, name: &str) -> String {
@@ -94,6 +110,7 @@ impl<'a> Flattener<'a> {
             externals: HashMap::new(),
             diags: Vec::new(),
             uf: Vec::new(),
+            uf_local: Vec::new(),
             seen: Vec::new(),
             seen_flag: Vec::new(),
             elem_owner: Vec::new(),
@@ -139,6 +156,7 @@ impl<'a> Flattener<'a> {
         self.instantiate(root, None, None, String::new(), Vec::new());
         let n = self.ports.len() * 2;
         self.uf = (0..n as u32).collect();
+        self.uf_local = self.uf.clone();
         self.seen_flag = vec![false; n];
         self.elem_owner = vec![u32::MAX; n];
         self.elem_span = vec![Span::DUMMY; n];
@@ -752,34 +770,38 @@ impl<'a> Flattener<'a> {
         }
     }
 
-    fn find(&mut self, mut x: u32) -> u32 {
-        while self.uf[x as usize] != x {
-            let p = self.uf[x as usize];
-            self.uf[x as usize] = self.uf[p as usize];
-            x = p;
-        }
-        x
+    fn find(&mut self, x: u32) -> u32 {
+        find_in(&mut self.uf, x)
     }
 
     fn connect(&mut self, id: usize, c: &crate::types::ConnectT, fv: Option<f64>) {
         let mut elems = Vec::with_capacity(c.ends.len());
+        let mut local = Vec::with_capacity(c.ends.len());
         for end in &c.ends {
-            let (inst, inside) = match &end.hop {
-                None => (id, true),
-                Some(h) => match self.walk(id, std::slice::from_ref(h), fv) {
-                    Ok(t) => (t, false),
-                    Err(e) => {
-                        if let Some(d) = e {
-                            self.push_at(d, id);
-                        }
-                        return;
+            let inst = match self.walk(id, &end.hops, fv) {
+                Ok(t) => t,
+                Err(e) => {
+                    if let Some(d) = e {
+                        self.push_at(d, id);
                     }
-                },
+                    return;
+                }
             };
+            let inside = end.hops.is_empty();
             let Some(&p) = self.insts[inst].ports.get(end.port) else {
                 return;
             };
             elems.push((p * 2 + usize::from(inside)) as u32);
+            local.push(end.hops.len() <= 1);
+        }
+        // Ends of this component's own ports and of its children's ports are
+        // its own elements; deeper ones belong to the set of an inner component.
+        let own: Vec<u32> = elems.iter().zip(&local).filter(|(_, &l)| l).map(|(&e, _)| e).collect();
+        for w in own.windows(2) {
+            let (a, b) = (find_in(&mut self.uf_local, w[0]), find_in(&mut self.uf_local, w[1]));
+            if a != b {
+                self.uf_local[a as usize] = b;
+            }
         }
         for &e in &elems {
             if !self.seen_flag[e as usize] {
@@ -787,7 +809,7 @@ impl<'a> Flattener<'a> {
                 self.seen.push(e);
                 self.elem_span[e as usize] = c.span;
             }
-            self.elem_owner[e as usize] = id as u32;
+            self.elem_owner[e as usize] = self.elem_owner[e as usize].min(id as u32);
         }
         for w in elems.windows(2) {
             let (a, b) = (self.find(w[0]), self.find(w[1]));
@@ -814,9 +836,46 @@ impl<'a> Flattener<'a> {
             if g.len() < 2 {
                 continue;
             }
-            let owner = self.elem_owner[g[0] as usize] as usize;
+            // Sets joined through a deep end (`a.b.port`) are owned by the
+            // highest component involved (parents have smaller ids).
+            let owner = g.iter().map(|&e| self.elem_owner[e as usize]).min().unwrap_or(0) as usize;
             let p0 = &self.ports[(g[0] / 2) as usize];
             let pt = &types[self.insts[p0.inst].ty].ports[p0.local];
+            // A set joined through a deep end (`a.b.port`) is owned higher up
+            // than the components whose elements it holds. Each such
+            // component is counted as if it held the equations of its own
+            // part of the set (as it does when nothing reaches into it), and
+            // the owner that many fewer, so that connecting a port from
+            // outside leaves inner balances unchanged.
+            let flows = pt.vars.iter().filter(|v| v.kind == ConnVarKind::Flow).count();
+            let others = pt.vars.len() - flows;
+            let mut natural: Vec<(usize, u32)> = Vec::new();
+            for &e in g {
+                let inst = self.ports[(e / 2) as usize].inst;
+                let n = if e % 2 == 1 {
+                    inst
+                } else {
+                    self.insts[inst].parent.unwrap_or(inst)
+                };
+                if n != owner {
+                    natural.push((n, find_in(&mut self.uf_local, e)));
+                }
+            }
+            natural.sort_unstable();
+            let mut credits: Vec<(usize, isize)> = Vec::new();
+            let mut i = 0;
+            while i < natural.len() {
+                let n = natural[i].0;
+                let (mut members, mut sets) = (0, 0);
+                while i < natural.len() && natural[i].0 == n {
+                    members += 1;
+                    if i == 0 || natural[i - 1] != natural[i] {
+                        sets += 1;
+                    }
+                    i += 1;
+                }
+                credits.push((n, (flows * sets + others * (members - sets)) as isize));
+            }
             let span = self.elem_span[g[0] as usize];
             for (k, pv) in pt.vars.iter().enumerate() {
                 let var = |f: &Self, e: u32| f.ports[(e / 2) as usize].vars[k];
@@ -865,6 +924,10 @@ impl<'a> Flattener<'a> {
                         }
                     }
                 }
+            }
+            for (n, c) in credits {
+                self.insts[n].own_eqs += c;
+                self.insts[owner].own_eqs -= c;
             }
         }
         // Unconnected outside flows are zero (the parent owns the equation).
@@ -972,7 +1035,7 @@ impl<'a> Flattener<'a> {
     fn balance(&mut self) {
         let types = self.types;
         let n = self.insts.len();
-        let mut e_sub = vec![0usize; n];
+        let mut e_sub = vec![0isize; n];
         let mut u_sub = vec![0usize; n];
         let mut ok = vec![true; n];
         let mut reported = vec![false; types.len()];
@@ -996,7 +1059,7 @@ impl<'a> Flattener<'a> {
             e_sub[id] += inst.own_eqs;
             u_sub[id] += own_vars + port_vars;
             let required = u_sub[id] - (port_vars - required_ports);
-            let balanced = e_sub[id] == required;
+            let balanced = e_sub[id] == required as isize;
             if let Some(p) = inst.parent {
                 e_sub[p] += e_sub[id];
                 u_sub[p] += u_sub[id];
@@ -1034,7 +1097,7 @@ impl<'a> Flattener<'a> {
                     } else {
                         d = d.with_note("counted over its own equations, its instances and its connections, against its variables, its instances' unknowns and the flows of its ports");
                     }
-                    d = d.with_help(if e_sub[id] > required {
+                    d = d.with_help(if e_sub[id] > required as isize {
                         "remove an equation or declare the missing unknown"
                     } else {
                         "add the missing equation(s)"

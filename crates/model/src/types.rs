@@ -148,7 +148,10 @@ pub(crate) struct EqT {
 /// One end of a connection: an own port (`hop == None`) or a child's port.
 #[derive(Clone, Debug)]
 pub(crate) struct EndT {
-    pub hop: Option<Hop>,
+    /// The instances walked from the connecting component to the port's
+    /// owner: empty for its own port, one hop for a child's port, more for a
+    /// port deeper down (`a.b.port`).
+    pub hops: Vec<Hop>,
     pub port: usize,
 }
 
@@ -1326,93 +1329,78 @@ impl<'a> Env<'a> {
         Some(ConnectT { ends, span: c.span })
     }
 
-    /// Resolves `port`, `child.port` or `child[i].port`.
+    /// Resolves `port`, `child.port`, `child[i].port` or a port deeper down
+    /// (`a.b[i].port`).
     fn port_ref<'t>(&'t self, sc: &Scope<'t>, n: &Name, diags: &mut Vec<Diagnostic>) -> Option<(EndT, &'t PortT)> {
         let segs = &n.segments;
         let first = &segs[0];
-        match sc.t.syms.get(&first.ident.name) {
-            Some(&Sym::Port(p)) if segs.len() == 1 && first.index.is_none() => {
-                Some((EndT { hop: None, port: p }, &sc.t.ports[p]))
-            }
-            Some(&Sym::Inst(c)) if segs.len() == 2 && segs[1].index.is_none() => {
-                let inst = &sc.t.insts[c];
-                let hop = self.hop(sc, c, first, diags)?;
-                let child = &self.types[inst.ty];
-                let pname = &segs[1].ident;
-                match child.syms.get(&pname.name) {
-                    Some(&Sym::Port(p)) => Some((
-                        EndT {
-                            hop: Some(hop),
-                            port: p,
-                        },
-                        &child.ports[p],
-                    )),
-                    _ => {
-                        let ports: Vec<&str> = child.ports.iter().map(|p| p.name.as_str()).collect();
-                        let mut d = Diagnostic::error(
-                            codes::UNKNOWN_PORT,
-                            format!(
-                                "`{}` (a `{}`) has no port `{}`",
-                                first.ident.name, child.name, pname.name
-                            ),
-                            pname.span,
-                        );
-                        d = if ports.is_empty() {
-                            d.with_help(format!("`{}` has no ports", child.name))
-                        } else {
-                            d.with_help(format!("available ports: {}", ports.join(", ")))
-                        };
-                        diags.push(d);
-                        None
+        let mut t = sc.t;
+        let mut hops = Vec::new();
+        for (i, seg) in segs.iter().enumerate() {
+            let last = i + 1 == segs.len();
+            match t.syms.get(&seg.ident.name) {
+                Some(&Sym::Port(p)) if last && seg.index.is_none() => {
+                    return Some((EndT { hops, port: p }, &t.ports[p]));
+                }
+                Some(&Sym::Inst(c)) if !last => {
+                    hops.push(self.hop_in(sc, t, c, seg, diags)?);
+                    t = &self.types[t.insts[c].ty];
+                }
+                Some(&Sym::Inst(c)) => {
+                    let child = &self.types[t.insts[c].ty];
+                    let ports: Vec<&str> = child.ports.iter().map(|p| p.name.as_str()).collect();
+                    diags.push(
+                        Diagnostic::error(codes::NOT_A_PORT, format!("`{}` is not a port", n.text()), n.span)
+                            .with_help(format!("connect a port of `{}`: {}", seg.ident.name, ports.join(", "))),
+                    );
+                    return None;
+                }
+                Some(_) => {
+                    diags.push(Diagnostic::error(
+                        codes::NOT_A_PORT,
+                        format!("`{}` is not a port", n.text()),
+                        n.span,
+                    ));
+                    return None;
+                }
+                None if i > 0 => {
+                    // A name inside a child: the child's ports (and, on the
+                    // way to a deeper port, its instances) are what fits.
+                    let prev = &segs[i - 1].ident.name;
+                    let ports: Vec<&str> = t.ports.iter().map(|p| p.name.as_str()).collect();
+                    let mut d = Diagnostic::error(
+                        codes::UNKNOWN_PORT,
+                        format!("`{}` (a `{}`) has no port `{}`", prev, t.name, seg.ident.name),
+                        seg.ident.span,
+                    );
+                    d = if ports.is_empty() {
+                        d.with_help(format!("`{}` has no ports", t.name))
+                    } else {
+                        d.with_help(format!("available ports: {}", ports.join(", ")))
+                    };
+                    diags.push(d);
+                    return None;
+                }
+                None => {
+                    let mut d = Diagnostic::error(
+                        codes::UNKNOWN_PORT,
+                        format!("no port or instance `{}` in `{}`", first.ident.name, sc.t.name),
+                        first.ident.span,
+                    );
+                    let names =
+                        sc.t.ports
+                            .iter()
+                            .map(|p| p.name.as_str())
+                            .chain(sc.t.insts.iter().map(|i| i.name.as_str()));
+                    if let Some(h) = suggest(&first.ident.name, names) {
+                        d = d.with_help(h);
                     }
+                    diags.push(d);
+                    return None;
                 }
-            }
-            Some(&Sym::Inst(c)) => {
-                let child = &self.types[sc.t.insts[c].ty];
-                let ports: Vec<&str> = child.ports.iter().map(|p| p.name.as_str()).collect();
-                diags.push(
-                    Diagnostic::error(codes::NOT_A_PORT, format!("`{}` is not a port", n.text()), n.span).with_help(
-                        format!("connect a port of `{}`: {}", first.ident.name, ports.join(", ")),
-                    ),
-                );
-                None
-            }
-            Some(_) => {
-                diags.push(Diagnostic::error(
-                    codes::NOT_A_PORT,
-                    format!("`{}` is not a port", n.text()),
-                    n.span,
-                ));
-                None
-            }
-            None => {
-                let mut d = Diagnostic::error(
-                    codes::UNKNOWN_PORT,
-                    format!("no port or instance `{}` in `{}`", first.ident.name, sc.t.name),
-                    first.ident.span,
-                );
-                let names =
-                    sc.t.ports
-                        .iter()
-                        .map(|p| p.name.as_str())
-                        .chain(sc.t.insts.iter().map(|i| i.name.as_str()));
-                if let Some(h) = suggest(&first.ident.name, names) {
-                    d = d.with_help(h);
-                }
-                diags.push(d);
-                None
             }
         }
-    }
-
-    fn hop(
-        &self,
-        sc: &Scope,
-        c: usize,
-        seg: &kirchhoff_syntax::expr::Segment,
-        diags: &mut Vec<Diagnostic>,
-    ) -> Option<Hop> {
-        self.hop_in(sc, sc.t, c, seg, diags)
+        None
     }
 
     /// A hop into child `c` of type `t`; index expressions are compiled in `sc`

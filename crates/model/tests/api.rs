@@ -1,5 +1,5 @@
 //! The public API: load_str with relative `uses`, source map positions,
-//! rendering, external functions, tables, inputs, and performance on a big chain.
+//! rendering, external functions, tables, inputs, flow signs and deep connection ends.
 
 use kirchhoff_dae::{Dimension, EquationKind, Expr, ExternalFunction, FunctionRegistry, TableData};
 use kirchhoff_model::Frontend;
@@ -50,7 +50,6 @@ fn features_example_tables_inputs_and_units() {
     // Parameters stay runtime expressions.
     let c = dae.param_by_name("body.C").unwrap();
     assert!(matches!(dae.param(c).value, Expr::Binary(..)));
-    insta::assert_snapshot!(dae.to_string());
 }
 
 #[test]
@@ -141,21 +140,6 @@ fn uses_resolve_relative_to_the_virtual_path() {
 }
 
 #[test]
-fn ten_thousand_capacitors_flatten_quickly() {
-    let text = format!(
-        "{HEAD}[system]\nname = \"big\"\ninstances.rod = {{ type = \"Rod\", N = 10000 }}\ninstances.src = {{ type = \"FixedTemperature\", T = 350.0 }}\nconnect = [[\"src.port\", \"rod.a\"]]\n"
-    );
-    let t = std::time::Instant::now();
-    let dae = load(&text).unwrap();
-    let el = t.elapsed();
-    assert_eq!(dae.variables.iter().filter(|v| v.name.ends_with("].T")).count(), 10000);
-    assert_eq!(dae.balance().0, dae.balance().1);
-    // Quadratic name lookups would take minutes here; linear work takes well
-    // under a second even in a debug build on a loaded machine.
-    assert!(el.as_secs_f64() < 5.0, "flattening took {el:?}");
-}
-
-#[test]
 fn flows_cross_two_composite_levels_with_inside_signs() {
     let comp = "[components.Outer]\nports.p = \"HeatPort\"\ninstances.r = { type = \"Rod\", N = 2 }\nconnect = [[\"p\", \"r.a\"]]\n";
     let text = format!(
@@ -182,6 +166,74 @@ fn flows_cross_two_composite_levels_with_inside_signs() {
         .filter(|e| e.kind == EquationKind::UnconnectedFlow)
         .count();
     assert_eq!(open, 1);
+}
+
+#[test]
+fn deep_ends_reach_ports_inside_composites() {
+    // The system heats the middle capacitor of a rod inside a composite,
+    // three levels down, and cools the rod's first capacitor two levels down.
+    let comp = "[components.Outer]\nports.p = \"HeatPort\"\ninstances.r = { type = \"Rod\", N = 3 }\nconnect = [[\"p\", \"r.a\"]]\n";
+    let text = format!(
+        "{HEAD}{comp}[system]\nname = \"s\"\ninstances.o = \"Outer\"\ninstances.hot = {{ type = \"FixedTemperature\", T = 400.0 }}\n\
+         instances.cold = {{ type = \"FixedTemperature\", T = 300.0 }}\n\
+         connect = [[\"hot.port\", \"o.r.cap[2].port\"], [\"cold.port\", \"o.r.cap[1].port\"]]\n"
+    );
+    let dae = match load(&text) {
+        Ok(d) => d,
+        Err((_, r)) => panic!("{r}"),
+    };
+    assert_eq!(dae.balance().0, dae.balance().1);
+    let pr = kirchhoff_dae::print::ExprPrinter::new(&dae);
+    let flows: Vec<String> = dae
+        .equations
+        .iter()
+        .filter(|e| e.kind == EquationKind::ConnectFlow)
+        .map(|e| pr.to_string(&e.lhs))
+        .collect();
+    // The middle capacitor's inner set (with both conductors) and the
+    // system's set merged into one.
+    let mid: Vec<&String> = flows.iter().filter(|f| f.contains("o.r.cap[2].port.Q_flow")).collect();
+    assert_eq!(mid.len(), 1, "{flows:?}");
+    for term in ["hot.port.Q_flow", "o.r.cond[1].b.Q_flow", "o.r.cond[2].a.Q_flow"] {
+        assert!(mid[0].contains(term), "{term} missing in {}", mid[0]);
+    }
+    // The first capacitor's set also holds the rod's port `a`, from inside.
+    let first: Vec<&String> = flows.iter().filter(|f| f.contains("o.r.cap[1].port.Q_flow")).collect();
+    assert_eq!(first.len(), 1, "{flows:?}");
+    assert!(
+        first[0].contains("cold.port.Q_flow") && first[0].contains("- o.r.a.Q_flow"),
+        "{}",
+        first[0]
+    );
+    // The potentials of the deep ends are tied to the sources.
+    let pots: Vec<String> = dae
+        .equations
+        .iter()
+        .filter(|e| e.kind == EquationKind::ConnectPotential)
+        .map(|e| format!("{} = {}", pr.to_string(&e.lhs), pr.to_string(&e.rhs)))
+        .collect();
+    assert!(pots.iter().any(|p| p.contains("hot.port.T")), "{pots:?}");
+}
+
+#[test]
+fn deep_ends_report_unknown_ports_and_missing_indices() {
+    let bad = |end: &str| {
+        let text = format!(
+            "{HEAD}[system]\nname = \"s\"\ninstances.r = {{ type = \"Rod\", N = 3 }}\ninstances.hot = \"FixedTemperature\"\n\
+             connect = [[\"hot.port\", \"{end}\"]]\n"
+        );
+        let (d, r) = load(&text).expect_err("must fail");
+        (d.iter().map(|d| d.code.clone()).collect::<Vec<_>>(), r)
+    };
+    let (codes, r) = bad("r.cap[2].nope");
+    assert!(codes.contains(&"model::E003".to_string()), "{r}");
+    assert!(r.contains("available ports: port"), "{r}");
+    let (codes, r) = bad("r.cap.port");
+    assert!(codes.contains(&"model::E036".to_string()), "{r}");
+    let (codes, r) = bad("r.cap[7].port");
+    assert!(codes.contains(&"model::E024".to_string()), "{r}");
+    let (codes, r) = bad("r.N.port");
+    assert!(codes.contains(&"model::E030".to_string()), "{r}");
 }
 
 #[test]

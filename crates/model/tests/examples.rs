@@ -1,4 +1,5 @@
-//! The example systems flatten, and their flat text is reviewed in snapshots.
+//! The example systems flatten with the structure they are meant to have; their
+//! flat text is reviewed in the root package's `tests/examples.rs` snapshots.
 
 use kirchhoff_dae::{EquationKind, FunctionRegistry, VarKind};
 use kirchhoff_model::Frontend;
@@ -25,14 +26,12 @@ fn two_masses() {
     // 100 degC given explicitly is converted at the boundary.
     let hot = dae.var_by_name("hot.T").unwrap();
     assert_eq!(dae.var(hot).start, Some(kirchhoff_dae::Expr::Const(373.15)));
-    insta::assert_snapshot!(dae.to_string());
 }
 
 #[test]
 fn rc_circuit() {
     let dae = flat("rc_circuit");
     assert_eq!(dae.balance().0, dae.balance().1);
-    insta::assert_snapshot!(dae.to_string());
 }
 
 #[test]
@@ -54,7 +53,6 @@ fn chain() {
         .origin;
     assert_eq!(origin.instance_path, vec!["rod".to_string(), "cap[1]".to_string()]);
     assert_eq!(origin.component.as_deref(), Some("HeatCapacitor"));
-    insta::assert_snapshot!(dae.to_string());
 }
 
 #[test]
@@ -62,7 +60,6 @@ fn algebraic_loop() {
     let dae = flat("algebraic_loop");
     assert_eq!(dae.balance().0, dae.balance().1);
     assert!(!dae.equations.iter().any(|e| e.lhs.has_der() || e.rhs.has_der()));
-    insta::assert_snapshot!(dae.to_string());
 }
 
 #[test]
@@ -71,5 +68,4 @@ fn thermostat() {
     assert_eq!(dae.balance().0, dae.balance().1);
     assert_eq!(dae.whens.len(), 2);
     assert_eq!(dae.variables.iter().filter(|v| v.kind == VarKind::Discrete).count(), 1);
-    insta::assert_snapshot!(dae.to_string());
 }
