@@ -30,6 +30,7 @@ pub use kirchhoff_analysis as analysis;
 pub use kirchhoff_codegen as codegen;
 pub use kirchhoff_dae as dae;
 pub use kirchhoff_dp as dp;
+pub use kirchhoff_experiment as experiment;
 pub use kirchhoff_media as media;
 pub use kirchhoff_model as model;
 pub use kirchhoff_sim as sim;
@@ -53,7 +54,10 @@ use std::time::{Duration, Instant};
 pub enum Error {
     /// The model has errors; `rendered` shows them with file, line and column.
     #[error("{rendered}")]
-    Diagnostics { diagnostics: Vec<Diagnostic>, rendered: String },
+    Diagnostics {
+        diagnostics: Vec<Diagnostic>,
+        rendered: String,
+    },
     #[error(transparent)]
     Sim(#[from] SimError),
     #[error(transparent)]
@@ -147,7 +151,10 @@ impl Session {
     pub fn flatten_file(&mut self, path: impl AsRef<Path>) -> Result<FlatDae, Error> {
         let t = Instant::now();
         let r = self.frontend.load_file(path.as_ref());
-        self.last_times = PhaseTimes { frontend: t.elapsed(), ..PhaseTimes::default() };
+        self.last_times = PhaseTimes {
+            frontend: t.elapsed(),
+            ..PhaseTimes::default()
+        };
         r.map_err(|d| self.diag_error(d))
     }
 
@@ -156,7 +163,10 @@ impl Session {
     pub fn flatten_str(&mut self, virtual_path: impl AsRef<Path>, text: &str) -> Result<FlatDae, Error> {
         let t = Instant::now();
         let r = self.frontend.load_str(virtual_path.as_ref(), text);
-        self.last_times = PhaseTimes { frontend: t.elapsed(), ..PhaseTimes::default() };
+        self.last_times = PhaseTimes {
+            frontend: t.elapsed(),
+            ..PhaseTimes::default()
+        };
         r.map_err(|d| self.diag_error(d))
     }
 
@@ -180,7 +190,11 @@ impl Session {
         let r = kirchhoff_codegen::compile(&dae, &causal, &self.registry);
         self.last_times.codegen = t.elapsed();
         let compiled = r.map_err(|d| self.diag_error(d))?;
-        Ok(Model { dae: Arc::new(dae), causal: Arc::new(causal), compiled: Arc::new(compiled) })
+        Ok(Model {
+            dae: Arc::new(dae),
+            causal: Arc::new(causal),
+            compiled: Arc::new(compiled),
+        })
     }
 
     /// Loads, flattens, analyses and compiles a system file.
@@ -227,13 +241,26 @@ pub struct SimSpec {
 
 impl Default for SimSpec {
     fn default() -> Self {
-        SimSpec { t0: 0.0, t_end: 1.0, interval: None, rtol: 1e-6, atol_scale: 1e-6, vars: None, method: Method::Bdf }
+        SimSpec {
+            t0: 0.0,
+            t_end: 1.0,
+            interval: None,
+            rtol: 1e-6,
+            atol_scale: 1e-6,
+            vars: None,
+            method: Method::Bdf,
+        }
     }
 }
 
 impl SimSpec {
     fn options(&self) -> SimOptions {
-        SimOptions { method: self.method, rtol: self.rtol, atol_scale: self.atol_scale, ..SimOptions::default() }
+        SimOptions {
+            method: self.method,
+            rtol: self.rtol,
+            atol_scale: self.atol_scale,
+            ..SimOptions::default()
+        }
     }
 }
 
@@ -275,7 +302,10 @@ impl Model {
 
     /// The unit text of a flat variable (empty if dimensionless or unknown).
     pub fn unit_of(&self, name: &str) -> &str {
-        self.dae.var_by_name(name).map(|v| self.dae.var(v).unit.text.as_str()).unwrap_or("")
+        self.dae
+            .var_by_name(name)
+            .map(|v| self.dae.var(v).unit.text.as_str())
+            .unwrap_or("")
     }
 
     fn output_spec(&self, spec: &SimSpec) -> Result<OutputSpec, Error> {
@@ -293,7 +323,14 @@ impl Model {
     /// One simulation from the model's start values at `spec.t0`.
     pub fn simulate(&self, p: &ParamSet, spec: &SimSpec) -> Result<SimOutput, Error> {
         let out = self.output_spec(spec)?;
-        let r = kirchhoff_sim::simulate(&*self.compiled, p.as_slice(), spec.t0, spec.t_end, &spec.options(), &out)?;
+        let r = kirchhoff_sim::simulate(
+            &*self.compiled,
+            p.as_slice(),
+            spec.t0,
+            spec.t_end,
+            &spec.options(),
+            &out,
+        )?;
         Ok(SimOutput::from_result(r))
     }
 
@@ -330,7 +367,13 @@ impl SimOutput {
                 c.push(*v);
             }
         }
-        SimOutput { time: r.t, names: r.names, columns, final_state: r.final_state, stats: r.stats }
+        SimOutput {
+            time: r.t,
+            names: r.names,
+            columns,
+            final_state: r.final_state,
+            stats: r.stats,
+        }
     }
 
     pub fn time(&self) -> &[f64] {
@@ -358,7 +401,9 @@ impl SimOutput {
     /// The last recorded value of `name`.
     pub fn final_value(&self, name: &str) -> Result<f64, Error> {
         let s = self.series(name)?;
-        s.last().copied().ok_or_else(|| Error::Io("the run recorded no output".into()))
+        s.last()
+            .copied()
+            .ok_or_else(|| Error::Io("the run recorded no output".into()))
     }
 
     /// The results as CSV: a header of names (with units from `model`), one row per time.

@@ -9,7 +9,11 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 #[derive(Parser)]
-#[command(name = "kirchhoff", version, about = "Equation-based acausal modelling: TOML systems to stiff DAEs")]
+#[command(
+    name = "kirchhoff",
+    version,
+    about = "Equation-based acausal modelling: TOML systems to stiff DAEs"
+)]
 struct Cli {
     /// More output: phase timings and solver statistics on stderr.
     #[arg(short, long, global = true)]
@@ -77,6 +81,19 @@ enum Command {
         #[arg(short, long)]
         output: Option<PathBuf>,
     },
+    /// Run an experiment (baselines, schedules, dynamic programming) and write its report.
+    Run {
+        file: PathBuf,
+        /// Output directory; results appear there only when complete.
+        #[arg(long)]
+        out: PathBuf,
+        /// Worker threads (default: all CPUs).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Relative tolerance of every simulation.
+        #[arg(long, default_value_t = 1e-6)]
+        rtol: f64,
+    },
 }
 
 fn main() -> ExitCode {
@@ -103,7 +120,11 @@ fn init_tracing(verbose: bool, quiet: bool) {
     };
     let filter = tracing_subscriber::EnvFilter::try_from_env("KIRCHHOFF_LOG")
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(format!("{level},diffsol=warn")));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).without_time().try_init();
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .without_time()
+        .try_init();
 }
 
 fn print_warnings(session: &Session) {
@@ -136,9 +157,18 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             if cli.verbose {
                 let ph = session.last_times();
                 eprintln!("phase timings:");
-                eprintln!("  front end (parse, flatten)  {:>9.3} ms", ph.frontend.as_secs_f64() * 1e3);
-                eprintln!("  analysis                    {:>9.3} ms", ph.analysis.as_secs_f64() * 1e3);
-                eprintln!("  code generation             {:>9.3} ms", ph.codegen.as_secs_f64() * 1e3);
+                eprintln!(
+                    "  front end (parse, flatten)  {:>9.3} ms",
+                    ph.frontend.as_secs_f64() * 1e3
+                );
+                eprintln!(
+                    "  analysis                    {:>9.3} ms",
+                    ph.analysis.as_secs_f64() * 1e3
+                );
+                eprintln!(
+                    "  code generation             {:>9.3} ms",
+                    ph.codegen.as_secs_f64() * 1e3
+                );
                 eprintln!("  total                       {:>9.3} ms", total.as_secs_f64() * 1e3);
             }
             Ok(())
@@ -159,7 +189,18 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             print!("{text}");
             Ok(())
         }
-        Command::Simulate { file, stop, start, set, vars, interval, rtol, atol, method, output } => {
+        Command::Simulate {
+            file,
+            stop,
+            start,
+            set,
+            vars,
+            interval,
+            rtol,
+            atol,
+            method,
+            output,
+        } => {
             let model = session.compile_file(file)?;
             print_warnings(session);
             let mut p = model.params();
@@ -205,5 +246,97 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             }
             Ok(())
         }
+        Command::Run {
+            file,
+            out,
+            threads,
+            rtol,
+        } => run_experiment(cli, session, file, out, *threads, *rtol),
     }
+}
+
+fn run_experiment(
+    cli: &Cli,
+    session: &mut Session,
+    file: &std::path::Path,
+    out: &std::path::Path,
+    threads: Option<usize>,
+    rtol: f64,
+) -> Result<(), Error> {
+    use kirchhoff::experiment::{parse_experiment, run_experiment, ModelBackend, ProgressEvent, RunOptions};
+    let text =
+        std::fs::read_to_string(file).map_err(|e| Error::Io(format!("cannot read `{}`: {e}", file.display())))?;
+    let mut sources = kirchhoff::syntax::SourceMap::new();
+    let id = sources.add(file.to_path_buf(), text.clone());
+    let exp = parse_experiment(id, &text).map_err(|diagnostics| {
+        let rendered = kirchhoff::syntax::render(&diagnostics, &sources, std::io::stderr().is_terminal());
+        Error::Diagnostics { diagnostics, rendered }
+    })?;
+    let system = exp.system_path(file);
+    let t = Instant::now();
+    let model = session.compile_file(&system)?;
+    print_warnings(session);
+    tracing::info!(
+        "compiled {} in {:.1} ms",
+        system.display(),
+        t.elapsed().as_secs_f64() * 1e3
+    );
+    let opts = kirchhoff::sim::SimOptions {
+        rtol,
+        ..Default::default()
+    };
+    let backend = ModelBackend::new(model.compiled(), &exp.model, opts).map_err(|e| Error::Io(e.to_string()))?;
+    let bar = indicatif::ProgressBar::hidden();
+    if !cli.quiet && std::io::stderr().is_terminal() {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({eta})")
+                .expect("the template is valid")
+                .progress_chars("=> "),
+        );
+    }
+    let progress = |ev: &ProgressEvent| match ev {
+        ProgressEvent::Step(s) => {
+            if bar.is_hidden() {
+                tracing::info!("{s}");
+            } else {
+                bar.set_message(s.clone());
+            }
+        }
+        ProgressEvent::CostMatrix {
+            case,
+            ambient_C,
+            done,
+            total,
+        } => {
+            bar.set_length(*total as u64);
+            bar.set_position(*done as u64);
+            bar.set_message(format!("cost matrix {case} at {ambient_C} °C"));
+        }
+    };
+    let mut options = RunOptions::new(out);
+    options.threads = threads;
+    options.progress = Some(&progress);
+    let system_text = std::fs::read_to_string(&system).unwrap_or_default();
+    options.inputs = vec![
+        (
+            file.file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "experiment.toml".into()),
+            text,
+        ),
+        ("system.toml".into(), system_text),
+    ];
+    let t = Instant::now();
+    let results = run_experiment(&exp, &backend, &options).map_err(|e| Error::Io(e.to_string()))?;
+    bar.finish_and_clear();
+    eprintln!(
+        "{}: {} runs, {} DP solutions in {:.1} s; results in {}",
+        exp.name,
+        results.runs.len(),
+        results.dp.len(),
+        t.elapsed().as_secs_f64(),
+        out.display()
+    );
+    Ok(())
 }

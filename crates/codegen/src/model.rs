@@ -236,6 +236,12 @@ impl ParamSet {
         Ok(())
     }
 
+    /// The first breakpoint vector of a table (its `x`), if the table exists.
+    pub fn table_x(&self, name: &str) -> Option<&[f64]> {
+        let m = self.program.tables.iter().find(|t| t.name == name)?;
+        Some(&self.values[m.x_off as usize..(m.x_off + m.nx) as usize])
+    }
+
     /// Replaces a table's data (breakpoints and values, same sizes). For a
     /// 2-D table `x` is the concatenation of both breakpoint vectors.
     pub fn set_table(&mut self, name: &str, x: &[f64], values: &[f64]) -> Result<(), ParamError> {

@@ -24,6 +24,7 @@
 pub mod backend;
 mod error;
 mod kpi;
+pub mod model_backend;
 pub mod output;
 pub mod paper;
 pub mod plot;
@@ -33,6 +34,7 @@ pub mod schema;
 
 pub use backend::{Backend, BackendError, Hvac, Integrals, RunOutcome, RunRequest, Series, StateSnapshot, Test};
 pub use error::ExperimentError;
+pub use model_backend::ModelBackend;
 /// DP settings that appear in [`DpSpec`].
 pub use kirchhoff_dp::{ForwardMode, OutOfGrid};
 pub use kpi::{cost_terms, kpis, Kpis, ZERO_C};

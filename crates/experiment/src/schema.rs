@@ -69,7 +69,29 @@ pub struct Experiment {
     pub cases: Vec<Case>,
     /// `[outputs]`.
     pub outputs: Outputs,
+    /// `[model]`: which parameters, tables and variables of the system play
+    /// the roles the back end needs, as `(role, name)` pairs.
+    pub model: Vec<(String, String)>,
 }
+
+/// Roles a `[model]` table may bind (see `model_backend`).
+pub const MODEL_ROLES: &[&str] = &[
+    "ambient",
+    "heat_request",
+    "heat_cutoff",
+    "hvac_mode",
+    "discharge_current",
+    "ocv_energy",
+    "soc",
+    "cabin_T_integral",
+    "battery_T",
+    "c_eff",
+    "distance",
+    "hvac_energy",
+    "heat_to_battery",
+    "heat_to_cabin",
+    "charge",
+];
 
 impl Experiment {
     /// The system file, resolved against the directory of the experiment file.
@@ -518,6 +540,7 @@ impl Reader {
                 "strategy",
                 "case",
                 "outputs",
+                "model",
             ],
         )?;
         let file_start = Span::new(self.source, 0, 0);
@@ -576,6 +599,16 @@ impl Reader {
         let scenario = self.scenario(top.get("scenario").map(|(_, v)| v), file_start);
         let kpi = self.kpi(top.get("kpi").map(|(_, v)| v));
         let outputs = self.outputs(top.get("outputs").map(|(_, v)| v));
+        let mut model = Vec::new();
+        if let Some((_, v)) = top.get("model") {
+            if let Some(f) = self.fields(v, "[model]", MODEL_ROLES) {
+                for (k, v) in f.table.iter() {
+                    if let Some(name) = self.string(v) {
+                        model.push((k.get_ref().to_string(), name));
+                    }
+                }
+            }
+        }
 
         let mut cases = Vec::new();
         if let Some((_, v)) = top.get("strategy") {
@@ -626,6 +659,7 @@ impl Reader {
             kpi,
             cases,
             outputs,
+            model,
         })
     }
 

@@ -1,0 +1,374 @@
+//! The [`Backend`] over a compiled Kirchhoff model.
+//!
+//! An experiment's `[model]` table binds the roles this back end needs to
+//! names in the system: parameters it sets per request (`ambient`,
+//! `heat_cutoff`, `hvac_mode`, `discharge_current`), the time table it
+//! rewrites with the heat schedule (`heat_request`, in W), and the variables
+//! whose start and end values give the raw integrals (`ocv_energy`, `soc`,
+//! `cabin_T_integral`, `battery_T`, `c_eff`, `distance`, `hvac_energy`,
+//! `heat_to_battery`, `heat_to_cabin`, `charge`). Integrals are read from
+//! quadrature states of the model (`der(E) = ...`), so they are as accurate
+//! as the integration itself.
+
+use crate::backend::{Backend, BackendError, Hvac, Integrals, RunOutcome, RunRequest, Series, StateSnapshot, Test};
+use kirchhoff_codegen::{CompiledModel, ParamSet, System};
+use kirchhoff_sim::{OutputSpec, OutputTimes, SimOptions, Simulator, StartState};
+use std::collections::HashMap;
+
+/// Role names whose binding is a model variable (read from outputs).
+const VAR_ROLES: &[&str] = &[
+    "ocv_energy",
+    "soc",
+    "cabin_T_integral",
+    "battery_T",
+    "c_eff",
+    "distance",
+    "hvac_energy",
+    "heat_to_battery",
+    "heat_to_cabin",
+    "charge",
+];
+
+/// A compiled model plus its default parameters and role bindings.
+pub struct ModelBackend<'m> {
+    model: &'m CompiledModel,
+    base: ParamSet,
+    roles: HashMap<String, String>,
+    /// Output index of each bound variable role (same order as `VAR_ROLES`).
+    role_outputs: Vec<Option<usize>>,
+    opts: SimOptions,
+    id: String,
+    /// Number of breakpoints of the heat-request table.
+    schedule_len: usize,
+}
+
+fn failed(msg: impl Into<String>) -> BackendError {
+    BackendError::Failed(msg.into())
+}
+
+impl<'m> ModelBackend<'m> {
+    /// Binds `roles` (from the experiment's `[model]` table) to `model`.
+    /// Every name is checked here, so a typo fails before any simulation.
+    pub fn new(model: &'m CompiledModel, roles: &[(String, String)], opts: SimOptions) -> Result<Self, BackendError> {
+        let roles: HashMap<String, String> = roles.iter().cloned().collect();
+        let base = model.params();
+        for r in ["ambient", "heat_cutoff", "hvac_mode", "discharge_current"] {
+            if let Some(name) = roles.get(r) {
+                if base.get(name).is_none() {
+                    return Err(failed(format!(
+                        "[model] {r} = \"{name}\": the system has no parameter of that name"
+                    )));
+                }
+            }
+        }
+        if !roles.contains_key("ambient") {
+            return Err(failed(
+                "[model] must bind `ambient` to the ambient-temperature parameter (K)",
+            ));
+        }
+        let names = model.output_names();
+        let mut role_outputs = Vec::new();
+        for r in VAR_ROLES {
+            match roles.get(*r) {
+                Some(name) => match names.iter().position(|n| n == name) {
+                    Some(i) => role_outputs.push(Some(i)),
+                    None => {
+                        return Err(failed(format!(
+                            "[model] {r} = \"{name}\": the system has no variable of that name"
+                        )))
+                    }
+                },
+                None => role_outputs.push(None),
+            }
+        }
+        let schedule_len = match roles.get("heat_request") {
+            Some(t) => {
+                let x = base.table_x(t).ok_or_else(|| {
+                    failed(format!(
+                        "[model] heat_request = \"{t}\": the system has no table of that name"
+                    ))
+                })?;
+                x.len()
+            }
+            None => 0,
+        };
+        let json = serde_json::to_vec(model).map_err(|e| failed(e.to_string()))?;
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in json.iter().chain(
+            base.as_slice()
+                .iter()
+                .flat_map(|v| v.to_bits().to_le_bytes())
+                .collect::<Vec<_>>()
+                .iter(),
+        ) {
+            h ^= *b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+        let id = format!("{}-{h:016x}", model.name);
+        Ok(ModelBackend {
+            model,
+            base,
+            roles,
+            role_outputs,
+            opts,
+            id,
+            schedule_len,
+        })
+    }
+
+    fn role(&self, r: &str) -> Option<&str> {
+        self.roles.get(r).map(|s| s.as_str())
+    }
+
+    fn y_index(&self, name: &str) -> Result<usize, BackendError> {
+        self.model.y_names().iter().position(|n| n == name).ok_or_else(|| {
+            failed(format!(
+                "`{name}` is not a state of the model, so it cannot be a DP grid state"
+            ))
+        })
+    }
+
+    /// The parameter vector for a request.
+    fn params_for(&self, req: &RunRequest) -> Result<ParamSet, BackendError> {
+        let mut p = self.base.clone();
+        let set = |p: &mut ParamSet, name: &str, v: f64| p.set(name, v).map_err(|e| failed(e.to_string()));
+        set(&mut p, self.role("ambient").expect("checked in new"), req.ambient_K)?;
+        if let (Some(name), Some(v)) = (self.role("heat_cutoff"), req.heat_cutoff_K) {
+            set(&mut p, name, v)?;
+        }
+        match req.test {
+            Test::Drive { hvac } => {
+                if let Some(name) = self.role("hvac_mode") {
+                    let mode = match hvac {
+                        Hvac::Off => 0.0,
+                        Hvac::PtcOnly => 1.0,
+                        Hvac::HeatPump => 2.0,
+                    };
+                    set(&mut p, name, mode)?;
+                } else if hvac != Hvac::HeatPump {
+                    return Err(failed(
+                        "this experiment needs [model] hvac_mode to switch the HVAC equipment",
+                    ));
+                }
+            }
+            Test::Discharge { c_rate } => {
+                let name = self
+                    .role("discharge_current")
+                    .ok_or_else(|| failed("a capacity test needs [model] discharge_current"))?;
+                // The C-rate is relative to the nominal capacity, which the
+                // model exposes as the parameter `<discharge_current>_1C` if
+                // it has one; otherwise the request is the current itself.
+                let one_c = p.get(&format!("{name}_1C")).unwrap_or(1.0);
+                set(&mut p, name, c_rate * one_c)?;
+            }
+        }
+        for (k, v) in &req.overrides {
+            set(&mut p, k, *v)?;
+        }
+        if let Some(table) = self.role("heat_request") {
+            let (x, values) = schedule_table(&req.schedule, self.schedule_len, req.t_end)?;
+            p.set_table(table, &x, &values).map_err(|e| failed(e.to_string()))?;
+        } else if req.schedule.iter().any(|(_, kw)| *kw != 0.0) {
+            return Err(failed(
+                "a heat schedule needs [model] heat_request bound to a time table",
+            ));
+        }
+        Ok(p)
+    }
+}
+
+/// Lays a `(start_s, kW)` schedule onto a table of fixed length `n`
+/// (breakpoints in s, values in W): the request is 0 before the first start;
+/// unused breakpoints are placed after `t_end`, holding the last value.
+fn schedule_table(schedule: &[(f64, f64)], n: usize, t_end: f64) -> Result<(Vec<f64>, Vec<f64>), BackendError> {
+    if schedule.len() + 1 > n {
+        return Err(failed(format!(
+            "the heat schedule has {} steps but the model's heat_request table has room for {}",
+            schedule.len(),
+            n.saturating_sub(1)
+        )));
+    }
+    let mut x = Vec::with_capacity(n);
+    let mut v = Vec::with_capacity(n);
+    let first = schedule.first().map(|s| s.0).unwrap_or(0.0);
+    x.push(first.min(0.0) - 1.0);
+    v.push(0.0);
+    for (t, kw) in schedule {
+        x.push(*t);
+        v.push(kw * 1e3);
+    }
+    let last = *v.last().expect("non-empty");
+    let mut t = x.last().copied().expect("non-empty").max(t_end) + 1.0;
+    while x.len() < n {
+        x.push(t);
+        v.push(last);
+        t += 1.0;
+    }
+    Ok((x, v))
+}
+
+impl<'m> Backend for ModelBackend<'m> {
+    type Sim = Simulator<'m, CompiledModel>;
+
+    fn new_sim(&self) -> Result<Self::Sim, BackendError> {
+        Simulator::new(self.model, &self.opts).map_err(|e| failed(e.to_string()))
+    }
+
+    fn run(&self, sim: &mut Self::Sim, req: &RunRequest) -> Result<RunOutcome, BackendError> {
+        let p = self.params_for(req)?;
+        sim.set_params(p.as_slice());
+        let mut start = match &req.start {
+            Some(s) => StartState {
+                t: req.t0,
+                y: s.y.clone(),
+                d: s.d.clone(),
+                initial: false,
+            },
+            None => sim.initial_state(req.t0),
+        };
+        // Output columns: the bound roles, then the requested series.
+        let mut cols: Vec<usize> = self.role_outputs.iter().flatten().copied().collect();
+        let n_roles = cols.len();
+        let (series_names, dt) = match &req.series {
+            Some((names, dt)) => (names.clone(), Some(*dt)),
+            None => (Vec::new(), None),
+        };
+        for n in &series_names {
+            let i = self
+                .model
+                .output_names()
+                .iter()
+                .position(|o| o == n)
+                .ok_or_else(|| failed(format!("no variable `{n}` to record")))?;
+            cols.push(i);
+        }
+        // Segment boundaries: snapshot times, then the end.
+        let mut bounds: Vec<f64> = req
+            .snapshot_times
+            .iter()
+            .copied()
+            .filter(|t| *t > req.t0 && *t < req.t_end)
+            .collect();
+        bounds.push(req.t_end);
+        let mut rows_t: Vec<f64> = Vec::new();
+        let mut rows: Vec<Vec<f64>> = Vec::new();
+        let mut snapshots = Vec::new();
+        let mut seg_start = req.t0;
+        for &b in &bounds {
+            let mut times = vec![seg_start];
+            if let Some(dt) = dt {
+                let mut k = (seg_start / dt).floor() + 1.0;
+                while k * dt < b - 1e-9 {
+                    times.push(k * dt);
+                    k += 1.0;
+                }
+            }
+            times.push(b);
+            let out = OutputSpec {
+                times: OutputTimes::At(times),
+                vars: Some(cols.clone()),
+            };
+            let r = sim
+                .run(&start, b, &out)
+                .map_err(|e| failed(format!("simulation failed: {e}")))?;
+            for (t, row) in r.t.iter().zip(r.values) {
+                if rows_t.last().is_some_and(|l| (l - t).abs() < 1e-12) {
+                    continue;
+                }
+                rows_t.push(*t);
+                rows.push(row);
+            }
+            start = r.final_state;
+            if b < req.t_end {
+                snapshots.push(StateSnapshot {
+                    t: b,
+                    y: start.y.clone(),
+                    d: start.d.clone(),
+                });
+            }
+            seg_start = b;
+        }
+        let first = rows.first().ok_or_else(|| failed("the run produced no output"))?;
+        let last = rows.last().expect("non-empty");
+        let mut k = 0;
+        let mut val = |role_i: usize| -> Option<(f64, f64)> {
+            self.role_outputs[role_i].map(|_| {
+                let r = (first[k], last[k]);
+                k += 1;
+                r
+            })
+        };
+        let diff = |v: Option<(f64, f64)>| v.map(|(a, b)| b - a).unwrap_or(0.0);
+        let ocv = val(0);
+        let soc = val(1);
+        let cabin = val(2);
+        let batt = val(3);
+        let ceff = val(4);
+        let dist = val(5);
+        let hvac = val(6);
+        let qb = val(7);
+        let qc = val(8);
+        let charge = val(9);
+        debug_assert_eq!(k, n_roles);
+        let integrals = Integrals {
+            ocv_energy_J: diff(ocv),
+            soc_start: soc.map(|v| v.0).unwrap_or(f64::NAN),
+            soc_end: soc.map(|v| v.1).unwrap_or(f64::NAN),
+            cabin_T_integral_Ks: diff(cabin),
+            final_battery_K: batt.map(|v| v.1).unwrap_or(f64::NAN),
+            final_c_eff: ceff.map(|v| v.1).unwrap_or(f64::NAN),
+            distance_m: diff(dist),
+            hvac_energy_J: diff(hvac),
+            heat_to_battery_J: diff(qb),
+            heat_to_cabin_J: diff(qc),
+            charge_Ah: diff(charge) / 3600.0,
+        };
+        let series = req.series.as_ref().map(|_| Series {
+            names: series_names.clone(),
+            t: rows_t.clone(),
+            values: (0..series_names.len())
+                .map(|j| rows.iter().map(|r| r[n_roles + j]).collect())
+                .collect(),
+        });
+        Ok(RunOutcome {
+            integrals,
+            final_state: StateSnapshot {
+                t: start.t,
+                y: start.y,
+                d: start.d,
+            },
+            series,
+            snapshots,
+        })
+    }
+
+    fn grid_x(&self, state: &StateSnapshot, names: &[String]) -> Result<Vec<f64>, BackendError> {
+        names.iter().map(|n| Ok(state.y[self.y_index(n)?])).collect()
+    }
+
+    fn reinit(&self, profile: &StateSnapshot, names: &[String], x: &[f64]) -> Result<StateSnapshot, BackendError> {
+        let mut s = profile.clone();
+        for (n, v) in names.iter().zip(x) {
+            let i = self.y_index(n)?;
+            s.y[i] = *v;
+        }
+        Ok(s)
+    }
+
+    fn model_id(&self) -> String {
+        self.id.clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::schedule_table;
+
+    #[test]
+    fn schedule_is_laid_onto_a_fixed_table() {
+        let (x, v) = schedule_table(&[(0.0, 10.0), (300.0, 3.33)], 5, 1800.0).unwrap();
+        assert_eq!(x, vec![-1.0, 0.0, 300.0, 1801.0, 1802.0]);
+        assert_eq!(v, vec![0.0, 10000.0, 3330.0, 3330.0, 3330.0]);
+        assert!(schedule_table(&[(0.0, 1.0); 5], 5, 1800.0).is_err());
+    }
+}
