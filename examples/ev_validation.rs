@@ -7,7 +7,7 @@
 
 use kirchhoff::codegen::System;
 use kirchhoff::sim::OutputSpec;
-use kirchhoff::{Model, ParamSet, Session, SimSpec};
+use kirchhoff::{Method, Model, ParamSet, Session, SimSpec};
 use std::time::Instant;
 
 const MODEL: &str = "systems/ev_heat_pump/model.toml";
@@ -25,6 +25,7 @@ struct Kpis {
     q_batt_kwh: f64,
     q_cab_kwh: f64,
     balance: f64,
+    htc_balance: f64,
     steps: usize,
     events: usize,
     lu: usize,
@@ -53,14 +54,22 @@ fn params(model: &Model, t_amb_c: f64, variant: &str, heat_kw: [f64; 6]) -> Para
     p
 }
 
+/// The solver settings of the tests and of VALIDATION.md.
+fn spec(t_end: f64) -> SimSpec {
+    SimSpec { t_end, interval: Some(t_end), rtol: 1e-4, atol_scale: 1e-5, method: Method::Esdirk34, ..SimSpec::default() }
+}
+
 fn run(model: &Model, p: &ParamSet) -> Kpis {
-    let spec = SimSpec { t_end: 1800.0, interval: Some(1800.0), rtol: 1e-5, ..SimSpec::default() };
+    let spec = spec(1800.0);
     let t = Instant::now();
     let out = model.simulate(p, &spec).expect("simulation");
     let wall = t.elapsed().as_secs_f64();
     let f = |n: &str| out.final_value(n).unwrap();
     let e_ocv = f("E_ocv");
-    let parts = f("E_drive") + f("E_aux") + f("E_hvac") + f("E_loss");
+    let parts = f("E_drive") + f("E_aux") + f("E_hvac") + f("E_joule");
+    let htc_in = f("E_cond") + f("E_ptc") + f("E_pcm");
+    let htc_stored = p.get("C_htc").unwrap() * (f("htc.T") - p.get("T_amb").unwrap());
+    let htc_out = f("Q_cab_in") + f("Q_batt_in") + htc_stored;
     Kpis {
         energy: f("energy_Wh_per_km"),
         range: f("range_km"),
@@ -72,6 +81,7 @@ fn run(model: &Model, p: &ParamSet) -> Kpis {
         q_batt_kwh: f("Q_batt_in") / 3.6e6,
         q_cab_kwh: f("Q_cab_in") / 3.6e6,
         balance: (e_ocv - parts) / e_ocv,
+        htc_balance: if htc_in > 0.0 { (htc_in - htc_out) / htc_in } else { 0.0 },
         steps: out.stats.steps,
         events: out.stats.events,
         lu: out.stats.lu_factorisations,
@@ -96,14 +106,14 @@ fn main() {
     let mut stats = Vec::new();
     let k = run(&model, &params(&model, 23.0, "no_hvac", [0.0; 6]));
     row("no_hvac", 23.0, &k, "243 (band 216–269)");
-    stats.push(("no_hvac 23 °C", k.steps, k.events, k.lu, k.wall, k.balance));
+    stats.push(("no_hvac 23 °C", k.steps, k.events, k.lu, k.wall, k.balance, k.htc_balance));
     let paper6 = [(-15.0, "119 km"), (-5.0, "126 km"), (5.0, "133 km"), (15.0, "170 km"), (23.0, "201 km")];
     let mut ranges = Vec::new();
     for (amb, paper) in paper6 {
         let k = run(&model, &params(&model, amb, "ptc_only", [0.0; 6]));
         row("ptc_only", amb, &k, paper);
         ranges.push(k.range);
-        stats.push(("ptc_only", k.steps, k.events, k.lu, k.wall, k.balance));
+        stats.push(("ptc_only", k.steps, k.events, k.lu, k.wall, k.balance, k.htc_balance));
     }
     for (name, heat, paper) in
         [("none", [0.0; 6], "405.8; 111.1; 11.2"), ("full", [10.0; 6], "373.8; 127.1; 9.0")]
@@ -111,7 +121,7 @@ fn main() {
         for amb in [-15.0, -7.0, 0.0] {
             let k = run(&model, &params(&model, amb, "full_system", heat));
             row(name, amb, &k, if amb == -7.0 { paper } else { "—" });
-            stats.push((if name == "none" { "none" } else { "full" }, k.steps, k.events, k.lu, k.wall, k.balance));
+            stats.push((if name == "none" { "none" } else { "full" }, k.steps, k.events, k.lu, k.wall, k.balance, k.htc_balance));
         }
     }
     println!(
@@ -119,14 +129,14 @@ fn main() {
         100.0 * (1.0 - ranges[0] / ranges[4]),
         100.0 * (1.0 - ranges[0] / ranges[3])
     );
-    println!("\n| run | steps | events | LU factorisations | wall s | energy balance error |");
-    println!("|---|---|---|---|---|---|");
-    for (n, st, ev, lu, w, b) in &stats {
-        println!("| {n} | {st} | {ev} | {lu} | {w:.3} | {:.2e} |", b);
+    println!("\n| run | steps | events | LU factorisations | wall s | battery energy balance error | HTC heat balance error |");
+    println!("|---|---|---|---|---|---|---|");
+    for (n, st, ev, lu, w, b, h) in &stats {
+        println!("| {n} | {st} | {ev} | {lu} | {w:.3} | {b:.2e} | {h:.2e} |");
     }
     // A 300 s stage restarted from a saved state (the DP's unit of work).
     let p = params(&model, -7.0, "full_system", [0.0, 0.0, 0.0, 0.0, 10.0, 10.0]);
-    let spec = SimSpec { t_end: 1200.0, interval: Some(1200.0), rtol: 1e-5, ..SimSpec::default() };
+    let spec = spec(1200.0);
     let first = model.simulate(&p, &spec).unwrap();
     let mut sim = model.simulator(&p, &spec).unwrap();
     let n = 20;
