@@ -10,7 +10,10 @@ use std::time::Instant;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let path = args.first().cloned().unwrap_or_else(|| "systems/ev_heat_pump/model.toml".into());
+    let path = args
+        .first()
+        .cloned()
+        .unwrap_or_else(|| "systems/ev_heat_pump/model.toml".into());
     let mut t_end = 1800.0;
     let mut sets = Vec::new();
     let mut vars = Vec::new();
@@ -29,7 +32,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let t = Instant::now();
     let mut s = Session::new();
     let model = s.compile_file(&path)?;
-    eprintln!("compile {:.3} s, {} unknowns", t.elapsed().as_secs_f64(), model.compiled().output_names().len());
+    eprintln!(
+        "compile {:.3} s, {} unknowns",
+        t.elapsed().as_secs_f64(),
+        model.compiled().output_names().len()
+    );
     let mut p = model.params();
     for (k, v) in &sets {
         if k == "batt_heat_kW" {
@@ -41,7 +48,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     let env = |k: &str, d: f64| std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d);
-    let method = if std::env::var("METHOD").as_deref() == Ok("esdirk") { kirchhoff::Method::Esdirk34 } else { kirchhoff::Method::Bdf };
+    let method = if std::env::var("METHOD").as_deref() == Ok("esdirk") {
+        kirchhoff::Method::Esdirk34
+    } else {
+        kirchhoff::Method::Bdf
+    };
     let spec = SimSpec {
         t_end,
         interval: Some(if trace.is_empty() { t_end } else { env("DT", 60.0) }),

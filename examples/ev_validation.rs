@@ -56,7 +56,14 @@ fn params(model: &Model, t_amb_c: f64, variant: &str, heat_kw: [f64; 6]) -> Para
 
 /// The solver settings of the tests and of VALIDATION.md.
 fn spec(t_end: f64) -> SimSpec {
-    SimSpec { t_end, interval: Some(t_end), rtol: 1e-4, atol_scale: 1e-5, method: Method::Esdirk34, ..SimSpec::default() }
+    SimSpec {
+        t_end,
+        interval: Some(t_end),
+        rtol: 1e-4,
+        atol_scale: 1e-5,
+        method: Method::Esdirk34,
+        ..SimSpec::default()
+    }
 }
 
 fn run(model: &Model, p: &ParamSet) -> Kpis {
@@ -100,14 +107,32 @@ fn main() {
     let t = Instant::now();
     let mut s = Session::new();
     let model = s.compile_file(MODEL).unwrap_or_else(|e| panic!("{e}"));
-    println!("Compiled in {:.2} s ({} outputs).\n", t.elapsed().as_secs_f64(), model.compiled().output_names().len());
+    println!(
+        "Compiled in {:.2} s ({} outputs).\n",
+        t.elapsed().as_secs_f64(),
+        model.compiled().output_names().len()
+    );
     println!("| case | T_amb °C | Wh/km | range km | mean cabin °C | final battery °C | final SOC | HVAC kWh | compressor kWh | heat to battery kWh | heat to cabin kWh | paper (Wh/km; km; °C) |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut stats = Vec::new();
     let k = run(&model, &params(&model, 23.0, "no_hvac", [0.0; 6]));
     row("no_hvac", 23.0, &k, "243 (band 216–269)");
-    stats.push(("no_hvac 23 °C", k.steps, k.events, k.lu, k.wall, k.balance, k.htc_balance));
-    let paper6 = [(-15.0, "119 km"), (-5.0, "126 km"), (5.0, "133 km"), (15.0, "170 km"), (23.0, "201 km")];
+    stats.push((
+        "no_hvac 23 °C",
+        k.steps,
+        k.events,
+        k.lu,
+        k.wall,
+        k.balance,
+        k.htc_balance,
+    ));
+    let paper6 = [
+        (-15.0, "119 km"),
+        (-5.0, "126 km"),
+        (5.0, "133 km"),
+        (15.0, "170 km"),
+        (23.0, "201 km"),
+    ];
     let mut ranges = Vec::new();
     for (amb, paper) in paper6 {
         let k = run(&model, &params(&model, amb, "ptc_only", [0.0; 6]));
@@ -115,13 +140,22 @@ fn main() {
         ranges.push(k.range);
         stats.push(("ptc_only", k.steps, k.events, k.lu, k.wall, k.balance, k.htc_balance));
     }
-    for (name, heat, paper) in
-        [("none", [0.0; 6], "405.8; 111.1; 11.2"), ("full", [10.0; 6], "373.8; 127.1; 9.0")]
-    {
+    for (name, heat, paper) in [
+        ("none", [0.0; 6], "405.8; 111.1; 11.2"),
+        ("full", [10.0; 6], "373.8; 127.1; 9.0"),
+    ] {
         for amb in [-15.0, -7.0, 0.0] {
             let k = run(&model, &params(&model, amb, "full_system", heat));
             row(name, amb, &k, if amb == -7.0 { paper } else { "—" });
-            stats.push((if name == "none" { "none" } else { "full" }, k.steps, k.events, k.lu, k.wall, k.balance, k.htc_balance));
+            stats.push((
+                if name == "none" { "none" } else { "full" },
+                k.steps,
+                k.events,
+                k.lu,
+                k.wall,
+                k.balance,
+                k.htc_balance,
+            ));
         }
     }
     println!(

@@ -1,0 +1,233 @@
+//! Validation of the heat-pump EV system (`systems/ev_heat_pump/model.toml`)
+//! against the paper's Section 4 (Jeffs et al.): the no-HVAC consumption
+//! band at 23 degC, the PTC-only range sweep of Table 6 (direction and the
+//! 40-70 % loss band), no versus full battery heating at -7 degC (Table 8
+//! directions) and the battery energy balance. The KPI values are also
+//! snapshotted (rounded to 0.1) so that model changes show up in review.
+
+use kirchhoff::{Method, Model, Session, SimSpec};
+use std::sync::OnceLock;
+
+const MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/systems/ev_heat_pump/model.toml");
+const STAGES: [f64; 6] = [0.0, 300.0, 600.0, 900.0, 1200.0, 1500.0];
+
+#[derive(Clone, Copy, Debug)]
+struct Case {
+    name: &'static str,
+    ambient_c: f64,
+    /// `no_hvac`, `ptc_only` or the full system (`none`, `full`).
+    variant: &'static str,
+    heat_kw: f64,
+}
+
+#[derive(Clone, Debug)]
+struct Kpis {
+    case: Case,
+    energy_wh_km: f64,
+    range_km: f64,
+    mean_cabin_c: f64,
+    final_battery_c: f64,
+    final_soc: f64,
+    hvac_kwh: f64,
+    /// (E_ocv - (drive + aux + HVAC + Joule heat of the cell resistors)) / E_ocv.
+    balance: f64,
+    /// (heat into the HTC node - heat out - heat stored) / heat in.
+    htc_balance: f64,
+}
+
+const CASES: [Case; 8] = [
+    Case {
+        name: "no_hvac",
+        ambient_c: 23.0,
+        variant: "no_hvac",
+        heat_kw: 0.0,
+    },
+    Case {
+        name: "ptc_only",
+        ambient_c: -15.0,
+        variant: "ptc_only",
+        heat_kw: 0.0,
+    },
+    Case {
+        name: "ptc_only",
+        ambient_c: -5.0,
+        variant: "ptc_only",
+        heat_kw: 0.0,
+    },
+    Case {
+        name: "ptc_only",
+        ambient_c: 5.0,
+        variant: "ptc_only",
+        heat_kw: 0.0,
+    },
+    Case {
+        name: "ptc_only",
+        ambient_c: 15.0,
+        variant: "ptc_only",
+        heat_kw: 0.0,
+    },
+    Case {
+        name: "ptc_only",
+        ambient_c: 23.0,
+        variant: "ptc_only",
+        heat_kw: 0.0,
+    },
+    Case {
+        name: "none",
+        ambient_c: -7.0,
+        variant: "full_system",
+        heat_kw: 0.0,
+    },
+    Case {
+        name: "full",
+        ambient_c: -7.0,
+        variant: "full_system",
+        heat_kw: 10.0,
+    },
+];
+
+fn simulate(model: &Model, c: Case) -> Kpis {
+    let mut p = model.params();
+    p.set("T_amb", c.ambient_c + 273.15).unwrap();
+    match c.variant {
+        "no_hvac" => p.set("hvac_on", 0.0).unwrap(),
+        "ptc_only" => {
+            p.set("hp_on", 0.0).unwrap();
+            p.set("pcm_on", 0.0).unwrap();
+            p.set("P_ptc", 6500.0).unwrap();
+        }
+        _ => {}
+    }
+    p.set_table("batt_heat", &STAGES, &[c.heat_kw * 1000.0; 6]).unwrap();
+    let spec = SimSpec {
+        t_end: 1800.0,
+        interval: Some(1800.0),
+        rtol: 1e-4,
+        atol_scale: 1e-5,
+        method: Method::Esdirk34,
+        ..SimSpec::default()
+    };
+    let out = model
+        .simulate(&p, &spec)
+        .unwrap_or_else(|e| panic!("{c:?} does not simulate: {e}"));
+    let f = |n: &str| out.final_value(n).unwrap_or_else(|e| panic!("{n}: {e}"));
+    let e_ocv = f("E_ocv");
+    let htc_in = f("E_cond") + f("E_ptc") + f("E_pcm");
+    let stored = p.get("C_htc").unwrap() * (f("htc.T") - p.get("T_amb").unwrap());
+    let htc_out = f("Q_cab_in") + f("Q_batt_in") + stored;
+    Kpis {
+        case: c,
+        energy_wh_km: f("energy_Wh_per_km"),
+        range_km: f("range_km"),
+        mean_cabin_c: f("mean_cabin_C"),
+        final_battery_c: f("batt.T") - 273.15,
+        final_soc: f("batt.SOC"),
+        hvac_kwh: f("E_hvac") / 3.6e6,
+        balance: (e_ocv - (f("E_drive") + f("E_aux") + f("E_hvac") + f("E_joule"))) / e_ocv,
+        htc_balance: if htc_in > 0.0 { (htc_in - htc_out) / htc_in } else { 0.0 },
+    }
+}
+
+/// All cases, simulated once (on two threads) and shared by the tests.
+fn results() -> &'static [Kpis] {
+    static R: OnceLock<Vec<Kpis>> = OnceLock::new();
+    R.get_or_init(|| {
+        let model = Session::new()
+            .compile_file(MODEL)
+            .unwrap_or_else(|e| panic!("model does not compile:\n{e}"));
+        let (a, b) = CASES.split_at(4);
+        std::thread::scope(|s| {
+            let m2 = model.clone();
+            let h = s.spawn(move || b.iter().map(|&c| simulate(&m2, c)).collect::<Vec<_>>());
+            let mut r: Vec<Kpis> = a.iter().map(|&c| simulate(&model, c)).collect();
+            r.extend(h.join().unwrap());
+            r
+        })
+    })
+}
+
+fn find(name: &str, ambient_c: f64) -> &'static Kpis {
+    results()
+        .iter()
+        .find(|k| k.case.name == name && k.case.ambient_c == ambient_c)
+        .unwrap()
+}
+
+#[test]
+fn no_hvac_at_23c_is_inside_the_band_of_real_suvs() {
+    // Paper Table 5: 216-269 Wh/km for real electric SUVs (the paper's model: 243).
+    let k = find("no_hvac", 23.0);
+    assert!((216.0..=269.0).contains(&k.energy_wh_km), "{k:?}");
+    assert!(k.hvac_kwh.abs() < 1e-9, "no HVAC energy expected: {k:?}");
+}
+
+#[test]
+fn ptc_only_range_grows_with_ambient_and_loses_40_to_70_percent() {
+    let temps = [-15.0, -5.0, 5.0, 15.0, 23.0];
+    let r: Vec<f64> = temps.iter().map(|&t| find("ptc_only", t).range_km).collect();
+    for w in r.windows(2) {
+        assert!(w[1] > w[0], "range must grow with ambient temperature: {r:?}");
+    }
+    // Paper Sec. 4.2: 41 % from 23 to -15 degC, literature band 40-70 %.
+    let loss = 1.0 - r[0] / r[4];
+    assert!((0.40..=0.70).contains(&loss), "loss {loss} from {r:?}");
+}
+
+#[test]
+fn full_battery_heating_at_minus_7c_gives_more_range_and_a_cooler_cabin() {
+    // Paper Table 8: none 111.1 km / 11.2 degC, full 127.1 km / 9.0 degC.
+    let (none, full) = (find("none", -7.0), find("full", -7.0));
+    assert!(full.range_km > none.range_km, "{none:?}\n{full:?}");
+    assert!(full.mean_cabin_c < none.mean_cabin_c, "{none:?}\n{full:?}");
+    assert!(
+        full.final_battery_c >= 19.0 && none.final_battery_c < 5.0,
+        "{none:?}\n{full:?}"
+    );
+}
+
+#[test]
+fn battery_energy_equals_traction_hvac_aux_and_losses() {
+    // The Joule heat is integrated from the resistor currents, independently
+    // of the terminal power, so this checks the circuit and the integration;
+    // the energy left in the RC capacitors is far below the tolerance.
+    for k in results() {
+        assert!(
+            k.balance.abs() < 0.005,
+            "energy balance error {} in {:?}",
+            k.balance,
+            k.case
+        );
+    }
+}
+
+#[test]
+fn htc_heat_in_equals_heat_delivered_plus_stored() {
+    for k in results() {
+        assert!(
+            k.htc_balance.abs() < 0.005,
+            "HTC balance error {} in {:?}",
+            k.htc_balance,
+            k.case
+        );
+    }
+}
+
+#[test]
+fn kpi_snapshot() {
+    let mut s =
+        String::from("case,ambient_C,energy_Wh_per_km,range_km,mean_cabin_C,final_battery_C,final_soc_pct,hvac_MJ\n");
+    for k in results() {
+        s.push_str(&format!(
+            "{},{:.1},{:.1},{:.1},{:.1},{:.1},{:.1},{:.1}\n",
+            k.case.name,
+            k.case.ambient_c,
+            k.energy_wh_km,
+            k.range_km,
+            k.mean_cabin_c,
+            k.final_battery_c,
+            100.0 * k.final_soc,
+            3.6 * k.hvac_kwh
+        ));
+    }
+    insta::assert_snapshot!(s);
+}
