@@ -388,9 +388,10 @@ fn event_iteration<S: System>(
         w.cons.make_consistent(a, t, &mut w.y, &w.atol, w.rtol)?;
     }
     let d = a.d.borrow();
+    let d_names = a.model.d_names();
     let mut changing: Vec<String> = (0..d.len())
         .filter(|&i| d[i] != w.d_before[i])
-        .map(|i| format!("d[{i}]"))
+        .map(|i| d_names.get(i).cloned().unwrap_or_else(|| format!("d[{i}]")))
         .collect();
     changing.extend(
         (0..w.y.len())
