@@ -178,21 +178,25 @@ impl<'m> ModelBackend<'m> {
 }
 
 /// Lays a `(start_s, kW)` schedule onto a table of fixed length `n`
-/// (breakpoints in s, values in W): the request is 0 before the first start;
-/// unused breakpoints are placed after `t_end`, holding the last value.
+/// (breakpoints in s, values in W). The request is 0 before the first start:
+/// when there is room, a zero breakpoint goes first (a schedule that fills the
+/// table exactly relies on its first start being the run's start). Unused
+/// breakpoints are placed after `t_end`, holding the last value.
 fn schedule_table(schedule: &[(f64, f64)], n: usize, t_end: f64) -> Result<(Vec<f64>, Vec<f64>), BackendError> {
-    if schedule.len() + 1 > n {
+    if schedule.len() > n || n == 0 {
         return Err(failed(format!(
-            "the heat schedule has {} steps but the model's heat_request table has room for {}",
+            "the heat schedule has {} steps but the model's heat_request table has {} breakpoints",
             schedule.len(),
-            n.saturating_sub(1)
+            n
         )));
     }
     let mut x = Vec::with_capacity(n);
     let mut v = Vec::with_capacity(n);
-    let first = schedule.first().map(|s| s.0).unwrap_or(0.0);
-    x.push(first.min(0.0) - 1.0);
-    v.push(0.0);
+    if schedule.len() < n {
+        let first = schedule.first().map(|s| s.0).unwrap_or(0.0);
+        x.push(first.min(0.0) - 1.0);
+        v.push(0.0);
+    }
     for (t, kw) in schedule {
         x.push(*t);
         v.push(kw * 1e3);
@@ -369,6 +373,8 @@ mod tests {
         let (x, v) = schedule_table(&[(0.0, 10.0), (300.0, 3.33)], 5, 1800.0).unwrap();
         assert_eq!(x, vec![-1.0, 0.0, 300.0, 1801.0, 1802.0]);
         assert_eq!(v, vec![0.0, 10000.0, 3330.0, 3330.0, 3330.0]);
-        assert!(schedule_table(&[(0.0, 1.0); 5], 5, 1800.0).is_err());
+        let (x, v) = schedule_table(&[(0.0, 1.0), (300.0, 2.0)], 2, 1800.0).unwrap();
+        assert_eq!((x, v), (vec![0.0, 300.0], vec![1000.0, 2000.0]));
+        assert!(schedule_table(&[(0.0, 1.0); 6], 5, 1800.0).is_err());
     }
 }
