@@ -41,8 +41,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for (k, v) in &sets {
         if k == "batt_heat_kW" {
             // The same battery heat request in every 300 s stage.
-            let x = [0.0, 300.0, 600.0, 900.0, 1200.0, 1500.0];
-            p.set_table("batt_heat", &x, &[*v * 1000.0; 6])?;
+            let x = [0.0, 300.0, 600.0, 900.0, 1200.0, 1500.0, 1800.0, 2100.0];
+            p.set_table("batt_heat", &x, &[*v * 1000.0; 8])?;
         } else {
             p.set(k, *v)?;
         }

@@ -11,7 +11,7 @@ use kirchhoff::{Method, Model, ParamSet, Session, SimSpec};
 use std::time::Instant;
 
 const MODEL: &str = "systems/ev_heat_pump/model.toml";
-const STAGE_X: [f64; 6] = [0.0, 300.0, 600.0, 900.0, 1200.0, 1500.0];
+const STAGE_X: [f64; 8] = [0.0, 300.0, 600.0, 900.0, 1200.0, 1500.0, 1800.0, 2100.0];
 
 /// KPIs of one run, in the paper's units.
 struct Kpis {
@@ -37,16 +37,12 @@ fn c2k(c: f64) -> f64 {
 }
 
 /// Parameters of a case: ambient in degC, variant and battery heating schedule in kW.
-fn params(model: &Model, t_amb_c: f64, variant: &str, heat_kw: [f64; 6]) -> ParamSet {
+fn params(model: &Model, t_amb_c: f64, variant: &str, heat_kw: [f64; 8]) -> ParamSet {
     let mut p = model.params();
     p.set("T_amb", c2k(t_amb_c)).unwrap();
     match variant {
-        "no_hvac" => p.set("hvac_on", 0.0).unwrap(),
-        "ptc_only" => {
-            p.set("hp_on", 0.0).unwrap();
-            p.set("pcm_on", 0.0).unwrap();
-            p.set("P_ptc", 6500.0).unwrap();
-        }
+        "no_hvac" => p.set("hvac_mode", 0.0).unwrap(),
+        "ptc_only" => p.set("hvac_mode", 1.0).unwrap(),
         _ => {}
     }
     let w: Vec<f64> = heat_kw.iter().map(|k| k * 1000.0).collect();
@@ -115,7 +111,7 @@ fn main() {
     println!("| case | T_amb °C | Wh/km | range km | mean cabin °C | final battery °C | final SOC | HVAC kWh | compressor kWh | heat to battery kWh | heat to cabin kWh | paper (Wh/km; km; °C) |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut stats = Vec::new();
-    let k = run(&model, &params(&model, 23.0, "no_hvac", [0.0; 6]));
+    let k = run(&model, &params(&model, 23.0, "no_hvac", [0.0; 8]));
     row("no_hvac", 23.0, &k, "243 (band 216–269)");
     stats.push((
         "no_hvac 23 °C",
@@ -135,14 +131,14 @@ fn main() {
     ];
     let mut ranges = Vec::new();
     for (amb, paper) in paper6 {
-        let k = run(&model, &params(&model, amb, "ptc_only", [0.0; 6]));
+        let k = run(&model, &params(&model, amb, "ptc_only", [0.0; 8]));
         row("ptc_only", amb, &k, paper);
         ranges.push(k.range);
         stats.push(("ptc_only", k.steps, k.events, k.lu, k.wall, k.balance, k.htc_balance));
     }
     for (name, heat, paper) in [
-        ("none", [0.0; 6], "405.8; 111.1; 11.2"),
-        ("full", [10.0; 6], "373.8; 127.1; 9.0"),
+        ("none", [0.0; 8], "405.8; 111.1; 11.2"),
+        ("full", [10.0; 8], "373.8; 127.1; 9.0"),
     ] {
         for amb in [-15.0, -7.0, 0.0] {
             let k = run(&model, &params(&model, amb, "full_system", heat));
@@ -169,7 +165,12 @@ fn main() {
         println!("| {n} | {st} | {ev} | {lu} | {w:.3} | {b:.2e} | {h:.2e} |");
     }
     // A 300 s stage restarted from a saved state (the DP's unit of work).
-    let p = params(&model, -7.0, "full_system", [0.0, 0.0, 0.0, 0.0, 10.0, 10.0]);
+    let p = params(
+        &model,
+        -7.0,
+        "full_system",
+        [0.0, 0.0, 0.0, 0.0, 10.0, 10.0, 10.0, 10.0],
+    );
     let spec = spec(1200.0);
     let first = model.simulate(&p, &spec).unwrap();
     let mut sim = model.simulator(&p, &spec).unwrap();

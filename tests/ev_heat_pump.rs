@@ -9,7 +9,7 @@ use kirchhoff::{Method, Model, Session, SimSpec};
 use std::sync::OnceLock;
 
 const MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/systems/ev_heat_pump/model.toml");
-const STAGES: [f64; 6] = [0.0, 300.0, 600.0, 900.0, 1200.0, 1500.0];
+const STAGES: [f64; 8] = [0.0, 300.0, 600.0, 900.0, 1200.0, 1500.0, 1800.0, 2100.0];
 
 #[derive(Clone, Copy, Debug)]
 struct Case {
@@ -90,15 +90,11 @@ fn simulate(model: &Model, c: Case) -> Kpis {
     let mut p = model.params();
     p.set("T_amb", c.ambient_c + 273.15).unwrap();
     match c.variant {
-        "no_hvac" => p.set("hvac_on", 0.0).unwrap(),
-        "ptc_only" => {
-            p.set("hp_on", 0.0).unwrap();
-            p.set("pcm_on", 0.0).unwrap();
-            p.set("P_ptc", 6500.0).unwrap();
-        }
+        "no_hvac" => p.set("hvac_mode", 0.0).unwrap(),
+        "ptc_only" => p.set("hvac_mode", 1.0).unwrap(),
         _ => {}
     }
-    p.set_table("batt_heat", &STAGES, &[c.heat_kw * 1000.0; 6]).unwrap();
+    p.set_table("batt_heat", &STAGES, &[c.heat_kw * 1000.0; 8]).unwrap();
     let spec = SimSpec {
         t_end: 1800.0,
         interval: Some(1800.0),
