@@ -6,13 +6,14 @@ use kirchhoff::codegen::System;
 use kirchhoff::{Model, Session, SimSpec};
 use std::path::PathBuf;
 
-const EXAMPLES: [&str; 6] = [
+const EXAMPLES: [&str; 7] = [
     "two_masses",
     "rc_circuit",
     "chain",
     "algebraic_loop",
     "thermostat",
     "features",
+    "grid",
 ];
 
 fn path(name: &str) -> PathBuf {
@@ -137,6 +138,7 @@ fn every_example_simulates() {
         let t_end = match name {
             "thermostat" => 7200.0,
             "rc_circuit" => 0.5,
+            "grid" => 2000.0,
             _ => 60.0,
         };
         let spec = SimSpec {
@@ -209,4 +211,42 @@ fn examples_behave_physically() {
         t.iter().all(|&x| x > 292.15 - 0.1 && x < 294.15 + 0.1),
         "room.T left the band"
     );
+
+    // Plate: 20 W into cell 6 (row 2, cell 2), which leaks to the edge
+    // through one conductor (G = 1 W/K) and settles near 320 K; cells
+    // 7 and 8 beyond it follow; row 1 is not heated and stays at 300 K.
+    let m = compile("grid");
+    let out = m
+        .simulate(
+            &m.params(),
+            &SimSpec {
+                t_end: 5000.0,
+                interval: Some(50.0),
+                ..SimSpec::default()
+            },
+        )
+        .unwrap();
+    let hot = out.final_value("plate.cap[6].T").unwrap();
+    assert!((hot - 320.0).abs() < 0.5, "plate.cap[6].T = {hot}");
+    let far = out.final_value("plate.cap[8].T").unwrap();
+    assert!((far - hot).abs() < 1.0, "plate.cap[8].T = {far}");
+    let cool = out.series("plate.cap[3].T").unwrap();
+    assert!(cool.iter().all(|&x| (x - 300.0).abs() < 1e-6));
+    // The reset generated for cell 6 fires once it passes T_max.
+    let mut p = m.params();
+    p.set("plate.T_max", 310.0).unwrap();
+    let out = m
+        .simulate(
+            &p,
+            &SimSpec {
+                t_end: 5000.0,
+                interval: Some(10.0),
+                ..SimSpec::default()
+            },
+        )
+        .unwrap();
+    let t6 = out.series("plate.cap[6].T").unwrap();
+    let peak = t6.iter().cloned().fold(f64::MIN, f64::max);
+    assert!(peak < 310.5, "peak {peak}");
+    assert!(t6.windows(2).any(|w| w[0] - w[1] > 20.0), "no reset seen");
 }

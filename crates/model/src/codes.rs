@@ -37,4 +37,5 @@ pub const BAD_VALUE: &str = "model::E035";
 pub const INDEX_MISUSE: &str = "model::E036";
 pub const BAD_CAUSALITY: &str = "model::E037";
 pub const PARAM_CYCLE: &str = "model::E038";
+pub const FOR_DEPTH: &str = "model::E039";
 pub const FIXED_WITHOUT_START: &str = "model::W001";

@@ -2,7 +2,7 @@
 //! runtime expressions, connection sets, and the balance checks.
 
 use crate::codes;
-use crate::types::{fmt_dim, CompType, Hop, Item, OverTarget, RefT, TExpr};
+use crate::types::{fmt_dim, CompType, ForT, Hop, Item, OverTarget, RefT, TExpr, WhenT, MAX_FOR_DEPTH};
 use kirchhoff_dae::{
     BinOp, Diagnostic, Equation, EquationKind, Expr, ExternalId, FlatDae, Origin, ParamId, Parameter, Span, Table,
     TableId, UnOp, VarId, VarKind, Variable, WhenAction, WhenClause,
@@ -94,7 +94,35 @@ fn join(prefix: &str, name: &str) -> String {
     }
 }
 
-type Ctx = (usize, Option<f64>);
+/// Values of the enclosing `for` indices, outermost first.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct ForVals {
+    n: usize,
+    v: [f64; MAX_FOR_DEPTH],
+}
+
+impl ForVals {
+    const NONE: ForVals = ForVals {
+        n: 0,
+        v: [0.0; MAX_FOR_DEPTH],
+    };
+
+    /// These values and one more, innermost (the depth is checked when
+    /// `for` blocks are compiled).
+    fn with(mut self, x: f64) -> ForVals {
+        if self.n < MAX_FOR_DEPTH {
+            self.v[self.n] = x;
+            self.n += 1;
+        }
+        self
+    }
+
+    fn get(&self, k: usize) -> Option<f64> {
+        (k < self.n).then(|| self.v[k])
+    }
+}
+
+type Ctx = (usize, ForVals);
 
 impl<'a> Flattener<'a> {
     pub fn new(types: &'a [CompType], sources: &'a SourceMap, name: String) -> Self {
@@ -201,7 +229,7 @@ impl<'a> Flattener<'a> {
                 let value = match self.override_of(id, |o| matches!(o, OverTarget::Param(q) if *q == i)) {
                     Some((e, pctx)) => self.eval_struct(e, pctx),
                     None => match &p.default {
-                        Some(e) => self.eval_struct(e, (id, None)),
+                        Some(e) => self.eval_struct(e, (id, ForVals::NONE)),
                         None => {
                             self.missing_param(id, i);
                             Err(None)
@@ -299,7 +327,7 @@ impl<'a> Flattener<'a> {
                     Slot::One(self.instantiate(decl.ty, Some(id), Some(k), join(&prefix, &decl.name), path))
                 }
                 Some((e, span)) => {
-                    let n = match self.eval_struct(e, (id, None)) {
+                    let n = match self.eval_struct(e, (id, ForVals::NONE)) {
                         Ok(v) if v.fract() == 0.0 && (0.0..=1e6).contains(&v) => v as usize,
                         Ok(v) => {
                             let d = Diagnostic::error(
@@ -353,7 +381,7 @@ impl<'a> Flattener<'a> {
             .iter()
             .rev()
             .find(|o| pick(&o.target))
-            .map(|o| (&o.value, (p, None)))
+            .map(|o| (&o.value, (p, ForVals::NONE)))
     }
 
     fn missing_param(&mut self, id: usize, i: usize) {
@@ -385,7 +413,7 @@ impl<'a> Flattener<'a> {
     }
 
     /// Follows hops from instance `id`.
-    fn walk(&self, id: usize, hops: &[Hop], fv: Option<f64>) -> Result<usize, Option<Diagnostic>> {
+    fn walk(&self, id: usize, hops: &[Hop], fv: ForVals) -> Result<usize, Option<Diagnostic>> {
         let mut cur = id;
         for h in hops {
             match self.insts[cur].children.get(h.child) {
@@ -424,7 +452,7 @@ impl<'a> Flattener<'a> {
         let ev = |x: &TExpr| self.eval_struct(x, ctx);
         Ok(match e {
             TExpr::Const(v) => *v,
-            TExpr::ForIndex => ctx.1.ok_or(None)?,
+            TExpr::ForIndex(k) => ctx.1.get(*k).ok_or(None)?,
             TExpr::Ref(r) => {
                 let t = self.walk(ctx.0, &r.hops, ctx.1).map_err(|e| {
                     e.map(|d| {
@@ -540,7 +568,7 @@ impl<'a> Flattener<'a> {
             TExpr::Const(v) => Expr::Const(*v),
             TExpr::Time => Expr::Time,
             TExpr::Initial => Expr::Initial,
-            TExpr::ForIndex => Expr::Const(ctx.1.ok_or(None)?),
+            TExpr::ForIndex(k) => Expr::Const(ctx.1.get(*k).ok_or(None)?),
             TExpr::Ref(r) => match r.item {
                 Item::Param(p) => {
                     let t = self.walk(ctx.0, &r.hops, ctx.1)?;
@@ -624,7 +652,7 @@ impl<'a> Flattener<'a> {
             let value = match self.override_of(id, |o| matches!(o, OverTarget::Param(q) if *q == i)) {
                 Some((e, pctx)) => self.tr_or_report(e, pctx, id),
                 None => match &p.default {
-                    Some(e) => self.tr_or_report(e, (id, None), id),
+                    Some(e) => self.tr_or_report(e, (id, ForVals::NONE), id),
                     None => {
                         self.missing_param(id, i);
                         None
@@ -640,7 +668,7 @@ impl<'a> Flattener<'a> {
             let start = match self.override_of(id, |o| matches!(o, OverTarget::Start(q) if *q == i)) {
                 Some((e, pctx)) => self.tr_or_report(e, pctx, id),
                 None => match &v.start {
-                    Some(e) => self.tr_or_report(e, (id, None), id),
+                    Some(e) => self.tr_or_report(e, (id, ForVals::NONE), id),
                     None => None,
                 },
             };
@@ -652,8 +680,8 @@ impl<'a> Flattener<'a> {
             }
         }
         for eq in &t.eqs {
-            let l = self.tr_or_report(&eq.lhs, (id, None), id);
-            let r = self.tr_or_report(&eq.rhs, (id, None), id);
+            let l = self.tr_or_report(&eq.lhs, (id, ForVals::NONE), id);
+            let r = self.tr_or_report(&eq.rhs, (id, ForVals::NONE), id);
             if let (Some(l), Some(r)) = (l, r) {
                 self.push_eq(l, r, EquationKind::User, id, eq.span);
             }
@@ -667,7 +695,7 @@ impl<'a> Flattener<'a> {
                 let value = inp
                     .default
                     .as_ref()
-                    .and_then(|e| self.tr_or_report(e, (id, None), id))
+                    .and_then(|e| self.tr_or_report(e, (id, ForVals::NONE), id))
                     .unwrap_or(Expr::Const(0.0));
                 let pid = ParamId(self.dae.parameters.len() as u32);
                 let unit = self.dae.variables[vid.index()].unit.clone();
@@ -683,98 +711,116 @@ impl<'a> Flattener<'a> {
             self.push_eq(Expr::Var(vid), rhs, EquationKind::Binding, id, inp.span);
         }
         for c in &t.connects {
-            self.connect(id, c, None);
+            self.connect(id, c, ForVals::NONE);
         }
         for f in &t.fors {
-            let range = (
-                self.eval_struct(&f.from, (id, None)),
-                self.eval_struct(&f.to, (id, None)),
+            self.expand_for(id, f, ForVals::NONE);
+        }
+        for w in &t.whens {
+            self.add_when(id, w, ForVals::NONE);
+        }
+    }
+
+    /// Generates a `for` block's connections, equations, nested blocks and
+    /// `when` clauses once per index value; `outer` holds the indices of the
+    /// enclosing blocks.
+    fn expand_for(&mut self, id: usize, f: &ForT, outer: ForVals) {
+        let range = (
+            self.eval_struct(&f.from, (id, outer)),
+            self.eval_struct(&f.to, (id, outer)),
+        );
+        let (from, to) = match range {
+            (Ok(a), Ok(b)) => (a, b),
+            (Err(e), _) | (_, Err(e)) => {
+                if let Some(d) = e {
+                    let d = if d.span.is_dummy() {
+                        Diagnostic { span: f.span, ..d }
+                    } else {
+                        d
+                    };
+                    self.push_at(d, id);
+                }
+                return;
+            }
+        };
+        if from.fract() != 0.0 || to.fract() != 0.0 || from.abs() > 1e9 || to.abs() > 1e9 || (to - from) > 1e7 {
+            let d = Diagnostic::error(
+                codes::STRUCT_EVAL,
+                format!("a `for` range needs whole-number bounds, found {from}:{to}"),
+                f.span,
             );
-            let (from, to) = match range {
-                (Ok(a), Ok(b)) => (a, b),
-                (Err(e), _) | (_, Err(e)) => {
+            self.push_at(d, id);
+            return;
+        }
+        let mut i = from;
+        while i <= to {
+            let fv = outer.with(i);
+            for c in &f.connects {
+                self.connect(id, c, fv);
+            }
+            for eq in &f.equations {
+                let l = self.tr_or_report(&eq.lhs, (id, fv), id);
+                let r = self.tr_or_report(&eq.rhs, (id, fv), id);
+                if let (Some(l), Some(r)) = (l, r) {
+                    self.push_eq(l, r, EquationKind::User, id, eq.span);
+                }
+            }
+            for g in &f.fors {
+                self.expand_for(id, g, fv);
+            }
+            for w in &f.whens {
+                self.add_when(id, w, fv);
+            }
+            i += 1.0;
+        }
+    }
+
+    fn add_when(&mut self, id: usize, w: &WhenT, fv: ForVals) {
+        let Some(cond) = self.tr_or_report(&w.cond, (id, fv), id) else {
+            return;
+        };
+        let mut actions = Vec::new();
+        for a in &w.actions {
+            let var = match self.var_of(&a.target, (id, fv)) {
+                Ok(v) => v,
+                Err(e) => {
                     if let Some(d) = e {
-                        let d = if d.span.is_dummy() {
-                            Diagnostic { span: f.span, ..d }
-                        } else {
-                            d
-                        };
                         self.push_at(d, id);
                     }
                     continue;
                 }
             };
-            if from.fract() != 0.0 || to.fract() != 0.0 || from.abs() > 1e9 || to.abs() > 1e9 || (to - from) > 1e7 {
-                let d = Diagnostic::error(
-                    codes::STRUCT_EVAL,
-                    format!("a `for` range needs whole-number bounds, found {from}:{to}"),
-                    f.span,
-                );
-                self.push_at(d, id);
-                continue;
-            }
-            let mut i = from;
-            while i <= to {
-                for c in &f.connects {
-                    self.connect(id, c, Some(i));
-                }
-                for eq in &f.equations {
-                    let l = self.tr_or_report(&eq.lhs, (id, Some(i)), id);
-                    let r = self.tr_or_report(&eq.rhs, (id, Some(i)), id);
-                    if let (Some(l), Some(r)) = (l, r) {
-                        self.push_eq(l, r, EquationKind::User, id, eq.span);
-                    }
-                }
-                i += 1.0;
-            }
-        }
-        for w in &t.whens {
-            let Some(cond) = self.tr_or_report(&w.cond, (id, None), id) else {
+            let Some(value) = self.tr_or_report(&a.value, (id, fv), id) else {
                 continue;
             };
-            let mut actions = Vec::new();
-            for a in &w.actions {
-                let var = match self.var_of(&a.target, (id, None)) {
-                    Ok(v) => v,
-                    Err(e) => {
-                        if let Some(d) = e {
-                            self.push_at(d, id);
-                        }
-                        continue;
-                    }
-                };
-                let Some(value) = self.tr_or_report(&a.value, (id, None), id) else {
-                    continue;
-                };
-                actions.push(if a.reinit {
-                    WhenAction::Reinit {
-                        var,
-                        value,
-                        span: a.span,
-                    }
-                } else {
-                    WhenAction::Assign {
-                        var,
-                        value,
-                        span: a.span,
-                    }
-                });
-            }
-            let origin = self.origin(id);
-            self.dae.whens.push(WhenClause {
-                condition: cond,
-                actions,
-                origin,
-                span: w.span,
+            actions.push(if a.reinit {
+                WhenAction::Reinit {
+                    var,
+                    value,
+                    span: a.span,
+                }
+            } else {
+                WhenAction::Assign {
+                    var,
+                    value,
+                    span: a.span,
+                }
             });
         }
+        let origin = self.origin(id);
+        self.dae.whens.push(WhenClause {
+            condition: cond,
+            actions,
+            origin,
+            span: w.span,
+        });
     }
 
     fn find(&mut self, x: u32) -> u32 {
         find_in(&mut self.uf, x)
     }
 
-    fn connect(&mut self, id: usize, c: &crate::types::ConnectT, fv: Option<f64>) {
+    fn connect(&mut self, id: usize, c: &crate::types::ConnectT, fv: ForVals) {
         let mut elems = Vec::with_capacity(c.ends.len());
         let mut local = Vec::with_capacity(c.ends.len());
         for end in &c.ends {

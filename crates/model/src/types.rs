@@ -22,7 +22,8 @@ pub(crate) enum TExpr {
     Const(f64),
     Time,
     Initial,
-    ForIndex,
+    /// The index of the enclosing `for` block at this nesting depth (0 = outermost).
+    ForIndex(usize),
     Ref(Box<RefT>),
     Der(Box<RefT>),
     Pre(Box<RefT>),
@@ -167,6 +168,8 @@ pub(crate) struct ForT {
     pub to: TExpr,
     pub connects: Vec<ConnectT>,
     pub equations: Vec<EqT>,
+    pub fors: Vec<ForT>,
+    pub whens: Vec<WhenT>,
     pub span: Span,
 }
 
@@ -382,9 +385,13 @@ fn read_csv(path: &Path) -> Result<Csv, String> {
     Ok(Csv { header, columns })
 }
 
+/// How deep `for` blocks may nest (the index values travel in a fixed array).
+pub(crate) const MAX_FOR_DEPTH: usize = 4;
+
 struct Scope<'t> {
     t: &'t CompType,
-    for_var: Option<&'t str>,
+    /// Index names of the enclosing `for` blocks, outermost first.
+    for_var: Vec<&'t str>,
     in_when: bool,
 }
 
@@ -731,7 +738,7 @@ impl<'a> Env<'a> {
                 let target = (t.params[i].unit, t.params[i].dunit.dimension);
                 let sc = Scope {
                     t: &t,
-                    for_var: None,
+                    for_var: Vec::new(),
                     in_when: false,
                 };
                 if let Some(e) = self.value(&sc, v, target, "a parameter value", diags) {
@@ -755,7 +762,7 @@ impl<'a> Env<'a> {
                 let target = (t.vars[i].unit, t.vars[i].dunit.dimension);
                 let sc = Scope {
                     t: &t,
-                    for_var: None,
+                    for_var: Vec::new(),
                     in_when: false,
                 };
                 if let Some(e) = self.value(&sc, s, target, "a start value", diags) {
@@ -781,7 +788,7 @@ impl<'a> Env<'a> {
             let target = (t.vars[var].unit, t.vars[var].dunit.dimension);
             let sc = Scope {
                 t: &t,
-                for_var: None,
+                for_var: Vec::new(),
                 in_when: false,
             };
             let default = match &inp.default {
@@ -847,7 +854,7 @@ impl<'a> Env<'a> {
         for (k, inst) in inst_asts.iter().enumerate() {
             let sc = Scope {
                 t: &t,
-                for_var: None,
+                for_var: Vec::new(),
                 in_when: false,
             };
             let count = inst.count.as_ref().and_then(|c| {
@@ -927,7 +934,7 @@ impl<'a> Env<'a> {
         {
             let sc = Scope {
                 t: &t,
-                for_var: None,
+                for_var: Vec::new(),
                 in_when: false,
             };
             for e in &ast.equations {
@@ -940,7 +947,7 @@ impl<'a> Env<'a> {
         let connects: Vec<ConnectT> = {
             let sc = Scope {
                 t: &t,
-                for_var: None,
+                for_var: Vec::new(),
                 in_when: false,
             };
             ast.connects
@@ -949,61 +956,105 @@ impl<'a> Env<'a> {
                 .collect()
         };
         t.connects = connects;
-        let mut fors = Vec::new();
-        for f in &ast.fors {
-            let sc0 = Scope {
-                t: &t,
-                for_var: None,
-                in_when: false,
-            };
-            let from = self.expr(&sc0, &f.range.from, diags).map(|x| x.0);
-            let to = self.expr(&sc0, &f.range.to, diags).map(|x| x.0);
-            let sc = Scope {
-                t: &t,
-                for_var: Some(f.range.var.name.as_str()),
-                in_when: false,
-            };
-            let connects = f.connects.iter().filter_map(|c| self.connect(&sc, c, diags)).collect();
-            let equations = f
-                .equations
-                .iter()
-                .filter_map(|e| self.equation(&sc, &e.lhs, &e.rhs, e.span, diags))
-                .collect();
-            if let (Some(from), Some(to)) = (from, to) {
-                fors.push(ForT {
-                    from,
-                    to,
-                    connects,
-                    equations,
-                    span: f.range.span,
-                });
-            }
-        }
+        let fors = ast
+            .fors
+            .iter()
+            .filter_map(|f| self.for_block(&t, &[], f, diags))
+            .collect();
         t.fors = fors;
-        let mut whens = Vec::new();
-        for w in &ast.whens {
-            let sc = Scope {
-                t: &t,
-                for_var: None,
-                in_when: true,
-            };
-            let cond = self.expr(&sc, &w.condition, diags);
-            let mut actions = Vec::new();
-            for a in &w.actions {
-                if let Some(act) = self.action(&sc, a, diags) {
-                    actions.push(act);
-                }
-            }
-            if let Some((cond, _)) = cond {
-                whens.push(WhenT {
-                    cond,
-                    actions,
-                    span: w.condition.span,
-                });
-            }
-        }
+        let whens = ast
+            .whens
+            .iter()
+            .filter_map(|w| self.when_block(&t, &[], w, diags))
+            .collect();
         t.whens = whens;
         t
+    }
+
+    /// Compiles a `for` block inside the blocks whose indices are `outer`.
+    fn for_block<'t>(
+        &self,
+        t: &'t CompType,
+        outer: &[&'t str],
+        f: &'t kirchhoff_syntax::doc::ForAst,
+        diags: &mut Vec<Diagnostic>,
+    ) -> Option<ForT> {
+        if outer.len() >= MAX_FOR_DEPTH {
+            diags.push(Diagnostic::error(
+                codes::FOR_DEPTH,
+                format!("`for` blocks nest at most {MAX_FOR_DEPTH} deep"),
+                f.range.span,
+            ));
+            return None;
+        }
+        // The bounds see the outer indices only.
+        let sc0 = Scope {
+            t,
+            for_var: outer.to_vec(),
+            in_when: false,
+        };
+        let from = self.expr(&sc0, &f.range.from, diags).map(|x| x.0);
+        let to = self.expr(&sc0, &f.range.to, diags).map(|x| x.0);
+        let mut vars = outer.to_vec();
+        vars.push(f.range.var.name.as_str());
+        let sc = Scope {
+            t,
+            for_var: vars.clone(),
+            in_when: false,
+        };
+        let connects = f.connects.iter().filter_map(|c| self.connect(&sc, c, diags)).collect();
+        let equations = f
+            .equations
+            .iter()
+            .filter_map(|e| self.equation(&sc, &e.lhs, &e.rhs, e.span, diags))
+            .collect();
+        let fors = f
+            .fors
+            .iter()
+            .filter_map(|g| self.for_block(t, &vars, g, diags))
+            .collect();
+        let whens = f
+            .whens
+            .iter()
+            .filter_map(|w| self.when_block(t, &vars, w, diags))
+            .collect();
+        Some(ForT {
+            from: from?,
+            to: to?,
+            connects,
+            equations,
+            fors,
+            whens,
+            span: f.range.span,
+        })
+    }
+
+    /// Compiles a `when` clause inside the `for` blocks whose indices are `outer`.
+    fn when_block<'t>(
+        &self,
+        t: &'t CompType,
+        outer: &[&'t str],
+        w: &kirchhoff_syntax::doc::WhenAst,
+        diags: &mut Vec<Diagnostic>,
+    ) -> Option<WhenT> {
+        let sc = Scope {
+            t,
+            for_var: outer.to_vec(),
+            in_when: true,
+        };
+        let cond = self.expr(&sc, &w.condition, diags);
+        let mut actions = Vec::new();
+        for a in &w.actions {
+            if let Some(act) = self.action(&sc, a, diags) {
+                actions.push(act);
+            }
+        }
+        let (cond, _) = cond?;
+        Some(WhenT {
+            cond,
+            actions,
+            span: w.condition.span,
+        })
     }
 
     fn table(&mut self, tb: &TableAst, diags: &mut Vec<Diagnostic>) -> Option<TableT> {
@@ -1452,8 +1503,11 @@ impl<'a> Env<'a> {
     /// whether the item is a discrete variable.
     fn name(&self, sc: &Scope, n: &Name, diags: &mut Vec<Diagnostic>) -> Option<(TExpr, Dim, Option<bool>)> {
         let segs = &n.segments;
-        if segs.len() == 1 && segs[0].index.is_none() && sc.for_var == Some(segs[0].ident.name.as_str()) {
-            return Some((TExpr::ForIndex, None, None));
+        if segs.len() == 1 && segs[0].index.is_none() {
+            // The innermost `for` index of that name shadows outer ones.
+            if let Some(k) = sc.for_var.iter().rposition(|v| *v == segs[0].ident.name) {
+                return Some((TExpr::ForIndex(k), None, None));
+            }
         }
         let mut t = sc.t;
         let mut hops = Vec::new();
@@ -1595,9 +1649,7 @@ impl<'a> Env<'a> {
                     };
                     let mut d = Diagnostic::error(codes::UNDEFINED_NAME, what, seg.ident.span);
                     let mut names: Vec<&str> = t.sym_names().collect();
-                    if let Some(f) = sc.for_var {
-                        names.push(f);
-                    }
+                    names.extend(sc.for_var.iter().copied());
                     names.sort_unstable();
                     if let Some(h) = suggest(&seg.ident.name, names.iter().copied()) {
                         d = d.with_help(h);
@@ -2084,7 +2136,7 @@ fn refers_to_vars(e: &TExpr) -> bool {
         TExpr::Ref(r) => !matches!(r.item, Item::Param(_)),
         TExpr::Der(_) | TExpr::Pre(_) => true,
         TExpr::Time | TExpr::Initial => true,
-        TExpr::Const(_) | TExpr::ForIndex => false,
+        TExpr::Const(_) | TExpr::ForIndex(_) => false,
         TExpr::Unary(_, a) | TExpr::NoEvent(a) => refers_to_vars(a),
         TExpr::Binary(_, a, b) => refers_to_vars(a) || refers_to_vars(b),
         TExpr::If(c, a, b) => refers_to_vars(c) || refers_to_vars(a) || refers_to_vars(b),

@@ -1,5 +1,6 @@
 //! The public API: load_str with relative `uses`, source map positions,
-//! rendering, external functions, tables, inputs, flow signs and deep connection ends.
+//! rendering, external functions, tables, inputs, flow signs, deep connection
+//! ends, nested `for` blocks and `when` inside `for`.
 
 use kirchhoff_dae::{Dimension, EquationKind, Expr, ExternalFunction, FunctionRegistry, TableData};
 use kirchhoff_model::Frontend;
@@ -234,6 +235,93 @@ fn deep_ends_report_unknown_ports_and_missing_indices() {
     assert!(codes.contains(&"model::E024".to_string()), "{r}");
     let (codes, r) = bad("r.N.port");
     assert!(codes.contains(&"model::E030".to_string()), "{r}");
+}
+
+const GRID: &str = r#"
+[components.Grid]
+doc = "N rows of M capacitors, each row a chain; every capacitor is reset when too hot."
+ports.a = "HeatPort"
+parameters.N = { default = 2, structural = true }
+parameters.M = { default = 3, structural = true }
+parameters.T_max = { unit = "K", default = 400.0 }
+instances.cap = { type = "HeatCapacitor", count = 'N * M' }
+instances.cond = { type = "ThermalConductor", count = 'N * (M - 1)' }
+
+[[components.Grid.for]]
+range = 'i in 1:N'
+connect = [["a", "cap[(i - 1) * M + 1].port"]]
+[[components.Grid.for.for]]
+range = 'j in 1:M-1'
+connect = [
+  ["cap[(i - 1) * M + j].port", "cond[(i - 1) * (M - 1) + j].a"],
+  ["cond[(i - 1) * (M - 1) + j].b", "cap[(i - 1) * M + j + 1].port"],
+]
+[[components.Grid.for.for.when]]
+condition = 'cap[(i - 1) * M + j].T > T_max'
+do = ['reinit(cap[(i - 1) * M + j].T, T_max - i - j)']
+"#;
+
+#[test]
+fn nested_for_blocks_and_when_inside_for() {
+    let text = format!(
+        "{HEAD}{GRID}[system]\nname = \"s\"\ninstances.g = {{ type = \"Grid\", N = 3, M = 4 }}\n\
+         instances.src = {{ type = \"FixedTemperature\", T = 350.0 }}\nconnect = [[\"src.port\", \"g.a\"]]\n"
+    );
+    let dae = match load(&text) {
+        Ok(d) => d,
+        Err((_, r)) => panic!("{r}"),
+    };
+    assert_eq!(dae.balance().0, dae.balance().1);
+    let pr = kirchhoff_dae::print::ExprPrinter::new(&dae);
+    let flows: Vec<String> = dae
+        .equations
+        .iter()
+        .filter(|e| e.kind == EquationKind::ConnectFlow)
+        .map(|e| pr.to_string(&e.lhs))
+        .collect();
+    // Row 2 runs from cap[5] to cap[8] through cond[4..6].
+    assert!(
+        flows
+            .iter()
+            .any(|f| f == "g.cond[4].b.Q_flow + g.cap[6].port.Q_flow + g.cond[5].a.Q_flow"),
+        "{flows:?}"
+    );
+    assert!(
+        flows.iter().any(|f| f == "g.cond[6].b.Q_flow + g.cap[8].port.Q_flow"),
+        "{flows:?}"
+    );
+    // The three row heads share the grid's port.
+    let head = flows.iter().find(|f| f.contains("-g.a.Q_flow")).unwrap();
+    for c in ["g.cap[1]", "g.cap[5]", "g.cap[9]"] {
+        assert!(head.contains(c), "{head}");
+    }
+    // One reset per conductor position (j < M), with both indices evaluated.
+    assert_eq!(dae.whens.len(), 3 * 3);
+    let whens: Vec<String> = dae
+        .whens
+        .iter()
+        .map(|w| format!("{} | {:?}", pr.to_string(&w.condition), w.actions.len()))
+        .collect();
+    assert!(whens.iter().any(|w| w.starts_with("g.cap[7].T > g.T_max")), "{whens:?}");
+    let last = dae.whens.last().unwrap();
+    let kirchhoff_dae::WhenAction::Reinit { value, .. } = &last.actions[0] else {
+        panic!("a reinit")
+    };
+    assert_eq!(pr.to_string(value), "g.T_max - 3.0 - 3.0");
+}
+
+#[test]
+fn for_blocks_nest_at_most_four_deep() {
+    let mut comp = String::from("[components.D]\nports.p = \"HeatPort\"\nequations = ['p.Q_flow = 0']\n");
+    let mut key = String::from("components.D.for");
+    for k in 0..5 {
+        comp.push_str(&format!("[[{key}]]\nrange = 'i{k} in 1:1'\n"));
+        key.push_str(".for");
+    }
+    let text = format!("{HEAD}{comp}[system]\nname = \"s\"\ninstances.d = \"D\"\n");
+    let (d, r) = load(&text).expect_err("too deep");
+    assert!(d.iter().any(|d| d.code == "model::E039"), "{r}");
+    assert!(r.contains("i4 in 1:1"), "the error points at the fifth range:\n{r}");
 }
 
 #[test]

@@ -158,6 +158,11 @@ pub struct ForAst {
     pub range: RangeAst,
     pub connects: Vec<ConnectAst>,
     pub equations: Vec<EquationAst>,
+    /// Nested `for` blocks (`[[components.X.for.for]]`), which see this
+    /// block's index too.
+    pub fors: Vec<ForAst>,
+    /// `when` clauses generated once per index value.
+    pub whens: Vec<WhenAst>,
     pub span: Span,
 }
 
@@ -884,6 +889,8 @@ impl<'a> Reader<'a> {
         let mut range = None;
         let mut connects = Vec::new();
         let mut equations = Vec::new();
+        let mut fors = Vec::new();
+        let mut whens = Vec::new();
         for (k, x) in t.iter() {
             match k.get_ref().as_ref() {
                 "range" => {
@@ -896,7 +903,9 @@ impl<'a> Reader<'a> {
                 }
                 "connect" => connects = self.connects(x),
                 "equations" => equations = self.equations(x),
-                _ => self.unknown_key(k, &["range", "connect", "equations"], "a `for` block"),
+                "for" => fors = self.blocks(x, |r, v| r.for_block(v)),
+                "when" => whens = self.blocks(x, |r, v| r.when_block(v)),
+                _ => self.unknown_key(k, &["range", "connect", "equations", "for", "when"], "a `for` block"),
             }
         }
         match range {
@@ -904,6 +913,8 @@ impl<'a> Reader<'a> {
                 range,
                 connects,
                 equations,
+                fors,
+                whens,
                 span,
             }),
             None => {
