@@ -55,6 +55,7 @@ fn measure(n: usize, reps: usize) -> Row {
     // A virtual path in `systems/examples/` so that `uses` resolves.
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("systems/examples/chain_bench.toml");
     let mut best: Option<Row> = None;
+    let mut cpu_sum = 0.0;
     for _ in 0..reps {
         let mut session = Session::new();
         let c0 = cpu_time();
@@ -79,11 +80,18 @@ fn measure(n: usize, reps: usize) -> Row {
             cpu,
         };
         drop(model);
+        cpu_sum += cpu;
         if best.is_none_or(|b| row.wall < b.wall) {
             best = Some(row);
         }
     }
-    best.expect("at least one repetition")
+    // The thread's CPU clock advances in scheduler ticks, so a single short
+    // run can read 0; the mean over the repetitions is reported instead.
+    best.map(|b| Row {
+        cpu: cpu_sum / reps as f64,
+        ..b
+    })
+    .expect("at least one repetition")
 }
 
 fn main() {
@@ -93,10 +101,10 @@ fn main() {
         .unwrap_or_else(|| vec![100, 1000, 10000]);
     let rows: Vec<Row> = sizes
         .iter()
-        .map(|&n| measure(n, if n <= 1000 { 7 } else { 3 }))
+        .map(|&n| measure(n, if n <= 1000 { 15 } else { 3 }))
         .collect();
     println!("TOML text -> ready model (Session::compile_str), best wall time of several runs");
-    println!("phases from Session::last_times (wall); cpu = CPU time of the thread for the whole call");
+    println!("phases from Session::last_times (wall); cpu = mean CPU time of the thread for the whole call");
     println!(
         "{:>7} {:>7} {:>10} {:>11} {:>10} {:>10} {:>10} {:>8} {:>8}",
         "N", "eqs", "front_ms", "analysis_ms", "codegen_ms", "total_ms", "cpu_ms", "x(N0)", "us/eq"
