@@ -208,6 +208,53 @@ fn htc_heat_in_equals_heat_delivered_plus_stored() {
     }
 }
 
+/// Paper Table 3, linear between the points and held outside.
+fn c_eff_table3(t_c: f64) -> f64 {
+    let (x, y) = ([-20.0, -10.0, 0.0, 25.0], [0.780, 0.842, 0.918, 1.000]);
+    if t_c <= x[0] {
+        return y[0];
+    }
+    for k in 1..4 {
+        if t_c <= x[k] {
+            return y[k - 1] + (t_c - x[k - 1]) / (x[k] - x[k - 1]) * (y[k] - y[k - 1]);
+        }
+    }
+    y[3]
+}
+
+#[test]
+fn capacity_at_0_1c_follows_c_eff_of_table_3() {
+    // Paper Sec. 4.1 / Fig. 11: 0.1 C discharges at -15, -5, 5 and 15 degC.
+    // The capacity seen by the SOC (charge per SOC drop) must be the nominal
+    // 120 Ah scaled by C_eff at the pack temperature.
+    let model = Session::new().compile_file(MODEL).unwrap();
+    for t_c in [-15.0, -5.0, 5.0, 15.0] {
+        let mut p = model.params();
+        p.set("T_amb", t_c + 273.15).unwrap();
+        p.set("hvac_mode", 0.0).unwrap();
+        p.set("I_dis", 0.1 * p.get("I_dis_1C").unwrap()).unwrap();
+        let spec = SimSpec {
+            t_end: 3600.0,
+            interval: Some(3600.0),
+            rtol: 1e-4,
+            atol_scale: 1e-5,
+            method: Method::Esdirk34,
+            ..SimSpec::default()
+        };
+        let out = model.simulate(&p, &spec).unwrap();
+        let ah = out.final_value("charge").unwrap() / 3600.0;
+        let dsoc = p.get("SOC_start").unwrap() - out.final_value("batt.SOC").unwrap();
+        let t_end = out.final_value("batt.T").unwrap() - 273.15;
+        assert!((ah - 12.0).abs() < 1e-3, "0.1 C for 1 h draws 12 Ah, got {ah}");
+        let expected = 120.0 * c_eff_table3(0.5 * (t_c + t_end));
+        let capacity = ah / dsoc;
+        assert!(
+            (capacity / expected - 1.0).abs() < 0.01,
+            "{t_c} degC: {capacity} Ah vs {expected} Ah"
+        );
+    }
+}
+
 #[test]
 fn kpi_snapshot() {
     let mut s =
