@@ -92,6 +92,20 @@ fn run(model: &Model, p: &ParamSet) -> Kpis {
     }
 }
 
+/// Paper Table 3, linear between the points and held outside.
+fn c_eff_table3(t_c: f64) -> f64 {
+    let (x, y) = ([-20.0, -10.0, 0.0, 25.0], [0.780, 0.842, 0.918, 1.000]);
+    if t_c <= x[0] {
+        return y[0];
+    }
+    for k in 1..4 {
+        if t_c <= x[k] {
+            return y[k - 1] + (t_c - x[k - 1]) / (x[k] - x[k - 1]) * (y[k] - y[k - 1]);
+        }
+    }
+    y[3]
+}
+
 fn row(case: &str, amb: f64, k: &Kpis, paper: &str) {
     println!(
         "| {case} | {amb:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} | {paper} |",
@@ -163,6 +177,22 @@ fn main() {
     println!("|---|---|---|---|---|---|---|");
     for (n, st, ev, lu, w, b, h) in &stats {
         println!("| {n} | {st} | {ev} | {lu} | {w:.3} | {b:.2e} | {h:.2e} |");
+    }
+    // Sec. 4.1 / Fig. 11: 0.1 C from full until SOC = 0, battery soaked at ambient.
+    println!("\n| 0.1 C discharge at °C | capacity Ah | capacity / 120 Ah | mean battery °C | C_eff (Table 3) at that temperature |");
+    println!("|---|---|---|---|---|");
+    for amb in [-15.0, -5.0, 5.0, 15.0] {
+        let mut p = params(&model, amb, "no_hvac", [0.0; 8]);
+        p.set("SOC_start", 1.0).unwrap();
+        p.set("I_dis", 0.1 * p.get("I_dis_1C").unwrap()).unwrap();
+        let out = model.simulate(&p, &spec(40000.0)).unwrap();
+        let ah = out.final_value("charge").unwrap() / 3600.0;
+        let t_mean = 0.5 * (amb + out.final_value("batt.T").unwrap() - 273.15);
+        println!(
+            "| {amb:.0} | {ah:.1} | {:.3} | {t_mean:.1} | {:.3} |",
+            ah / 120.0,
+            c_eff_table3(t_mean)
+        );
     }
     // A 300 s stage restarted from a saved state (the DP's unit of work).
     let p = params(
