@@ -208,6 +208,26 @@ fn htc_heat_in_equals_heat_delivered_plus_stored() {
     }
 }
 
+#[test]
+fn a_battery_above_its_target_receives_no_heat() {
+    // The thermal switch starts open when the pack starts above 20 degC.
+    let model = Session::new().compile_file(MODEL).unwrap();
+    let mut p = model.params();
+    p.set("T_amb", 296.15).unwrap();
+    p.set_table("batt_heat", &STAGES, &[10e3; 8]).unwrap();
+    let spec = SimSpec {
+        t_end: 600.0,
+        interval: Some(600.0),
+        rtol: 1e-4,
+        atol_scale: 1e-5,
+        method: Method::Esdirk34,
+        ..SimSpec::default()
+    };
+    let out = model.simulate(&p, &spec).unwrap();
+    assert!(out.final_value("Q_batt_in").unwrap().abs() < 1e-6);
+    assert_eq!(out.final_value("sw.closed").unwrap(), 0.0);
+}
+
 /// Paper Table 3, linear between the points and held outside.
 fn c_eff_table3(t_c: f64) -> f64 {
     let (x, y) = ([-20.0, -10.0, 0.0, 25.0], [0.780, 0.842, 0.918, 1.000]);
