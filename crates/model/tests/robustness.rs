@@ -49,7 +49,7 @@ fn load_all(name: &str, texts: impl Iterator<Item = String>) -> (usize, usize) {
 
 #[test]
 fn every_prefix_of_the_example_systems() {
-    for name in ["features.toml", "chain.toml", "thermostat.toml"] {
+    for name in ["features.toml", "chain.toml", "thermostat.toml", "grid.toml"] {
         let text = std::fs::read_to_string(root().join("systems/examples").join(name)).unwrap();
         let prefixes: Vec<String> = (0..=text.len())
             .filter(|&i| text.is_char_boundary(i))
