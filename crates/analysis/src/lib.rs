@@ -358,7 +358,13 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
     struct CEq {
         lhs: CExpr,
         rhs: CExpr,
+        /// The number used in blocks (see [`Assign::equation`]).
         index: usize,
+        /// The `FlatDae` equation it comes from (itself, or the constraint a
+        /// differentiated equation was derived from), for diagnostics.
+        origin: usize,
+        /// Created by index reduction.
+        derived: bool,
     }
     let eqs: Vec<CEq> = ar
         .kept
@@ -369,6 +375,8 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                 lhs: conv.expr(&e.lhs, true),
                 rhs: conv.expr(&e.rhs, true),
                 index: i,
+                origin: i,
+                derived: false,
             }
         })
         .collect();
@@ -544,11 +552,14 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
             dummies.push(d);
             // Differentiated equations are numbered after the DAE's own.
             let index = dae.equations.len() + differentiated.len();
-            differentiated.push(eqs[r].index);
+            let origin = eqs[r].origin;
+            differentiated.push(origin);
             eqs.push(CEq {
                 lhs: dl,
                 rhs: dr,
                 index,
+                origin,
+                derived: true,
             });
         }
     };
@@ -582,18 +593,26 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
             );
         }
     }
-    for w in &whens {
+    // Read the actions from the DAE (not `whens`) for their spans; the
+    // alias resolution repeats the one done when converting them.
+    for w in &dae.whens {
         for a in &w.actions {
-            if let CAction::Reinit { var, .. } = a {
-                if is_dummy[var.index()] {
+            if let WhenAction::Reinit { var, span, .. } = a {
+                let target = match &ar.map[var.index()] {
+                    Some(AliasTarget::Var { var: r, .. }) => *r,
+                    _ => *var,
+                };
+                if is_dummy[target.index()] {
+                    let name = if target == *var {
+                        format!("`{}`", dae.var(*var).name)
+                    } else {
+                        format!("`{}` (an alias of `{}`)", dae.var(*var).name, dae.var(target).name)
+                    };
                     errors.push(
                         Diagnostic::error(
                             "analysis::E006",
-                            format!(
-                                "`reinit` of `{}`, which index reduction made an algebraic variable",
-                                dae.var(*var).name
-                            ),
-                            w.span,
+                            format!("`reinit` of {name}, which index reduction made an algebraic variable"),
+                            *span,
                         )
                         .with_help("re-initialise another state of the rigidly coupled group"),
                     );
@@ -608,10 +627,13 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
     let free_rows: Vec<u32> = (0..g.n_rows as u32).filter(|&r| mr[r as usize] == NONE).collect();
     let free_cols = mc.iter().filter(|&&r| r == NONE).count();
     let printer = kirchhoff_dae::print::ExprPrinter::new(dae);
-    let eq_text = |i: usize| {
-        let e = &dae.equations[i];
-        format!("{} = {}", printer.to_string(&e.lhs), printer.to_string(&e.rhs))
+    // Diagnostics name rows by their origin, an index into
+    // `dae.equations`; `get` keeps a bad index from panicking regardless.
+    let eq_text = |r: usize| match dae.equations.get(eqs[r].origin) {
+        Some(e) => format!("{} = {}", printer.to_string(&e.lhs), printer.to_string(&e.rhs)),
+        None => String::from("?"),
     };
+    let eq_span = |r: usize| dae.equations.get(eqs[r].origin).map_or(Span::DUMMY, |e| e.span);
     let balance_note = format!("after alias elimination: {} equations, {} unknowns", g.n_rows, g.n_cols);
     if !free_rows.is_empty() || free_cols > 0 {
         let mut high_index = false;
@@ -629,25 +651,34 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
             if !st.is_empty() {
                 high_index = true;
                 if errors.len() < 20 {
-                    let e = &dae.equations[eqs[r as usize].index];
                     let names: Vec<String> = st.iter().map(|v| dae.var(*v).name.clone()).collect();
-                    let mut d = Diagnostic::error(
-                        "analysis::E003",
+                    // A differentiated constraint left unmatched needs a
+                    // second differentiation, which is not implemented.
+                    let message = if eqs[r as usize].derived {
+                        format!(
+                            "equation `{}` constrains states {} algebraically even after one \
+                             differentiation (index > 2)",
+                            eq_text(r as usize),
+                            list(&names, 8)
+                        )
+                    } else {
                         format!(
                             "equation `{}` constrains states {} algebraically (index > 1)",
-                            eq_text(eqs[r as usize].index),
+                            eq_text(r as usize),
                             list(&names, 8)
-                        ),
-                        e.span,
-                    );
+                        )
+                    };
+                    let mut d = Diagnostic::error("analysis::E003", message, eq_span(r as usize));
                     for v in st.iter().take(8) {
                         d = d.with_label(dae.var(*v).span, format!("state `{}`", dae.var(*v).name));
                     }
-                    for &r2 in rows.iter().filter(|&&r2| r2 != r).take(8) {
-                        d = d.with_label(
-                            dae.equations[eqs[r2 as usize].index].span,
-                            "coupled through this equation",
-                        );
+                    let origin = eqs[r as usize].origin;
+                    for &r2 in rows
+                        .iter()
+                        .filter(|&&r2| r2 != r && eqs[r2 as usize].origin != origin)
+                        .take(8)
+                    {
+                        d = d.with_label(eq_span(r2 as usize), "coupled through this equation");
                     }
                     errors.push(d.with_note(balance_note.clone()).with_help(
                         "these states are not independent: merge them into one state, or put a dynamic \
@@ -660,8 +691,16 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
         }
         if !over_rows.is_empty() {
             let (rows, _) = matching::over_determined(&g, &mc, &over_rows);
-            let first = eqs[over_rows[0] as usize].index;
-            let names: Vec<String> = rows.iter().map(|&r| eq_text(eqs[r as usize].index)).collect();
+            let first = eqs[over_rows[0] as usize].origin;
+            // A constraint and its derivative share one origin: name it once.
+            let mut origins: Vec<usize> = Vec::new();
+            let mut names: Vec<String> = Vec::new();
+            for &r in &rows {
+                if !origins.contains(&eqs[r as usize].origin) {
+                    origins.push(eqs[r as usize].origin);
+                    names.push(eq_text(r as usize));
+                }
+            }
             let mut d = Diagnostic::error(
                 "analysis::E002",
                 format!(
@@ -669,13 +708,10 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                     over_rows.len(),
                     list(&names, 6)
                 ),
-                dae.equations[first].span,
+                eq_span(over_rows[0] as usize),
             );
-            for &r in rows.iter().filter(|&&r| eqs[r as usize].index != first).take(10) {
-                d = d.with_label(
-                    dae.equations[eqs[r as usize].index].span,
-                    "involved in the over-determined part",
-                );
+            for &r in rows.iter().filter(|&&r| eqs[r as usize].origin != first).take(10) {
+                d = d.with_label(eq_span(r as usize), "involved in the over-determined part");
             }
             errors.push(
                 d.with_note(balance_note.clone())
@@ -691,7 +727,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
             };
             let span = rows
                 .first()
-                .map(|&r| dae.equations[eqs[r as usize].index].span)
+                .map(|&r| eq_span(r as usize))
                 .unwrap_or_else(|| dae.var(var_of(unknowns[ucols[0] as usize])).span);
             let mut d = Diagnostic::error(
                 "analysis::E001",
@@ -710,7 +746,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                 );
             }
             for &r in rows.iter().take(8) {
-                d = d.with_label(dae.equations[eqs[r as usize].index].span, "involves these variables");
+                d = d.with_label(eq_span(r as usize), "involves these variables");
             }
             errors.push(d.with_note(balance_note.clone()).with_help(
                 "add an equation (a binding, a boundary condition) for one of these variables, \

@@ -510,3 +510,71 @@ fn rigid_coupling_with_different_fixed_starts_warns() {
     let cm = analyse(&b.build()).unwrap();
     assert!(cm.warnings.iter().any(|w| w.code == "analysis::W002"));
 }
+
+/// Asserts an E003 at the span of equation `c` and that nothing panicked.
+fn assert_high_index_at(dae: &FlatDae, c: usize) {
+    let err = analyse(dae).unwrap_err();
+    assert_eq!(codes(Err(err.clone())), vec!["analysis::E003"]);
+    assert_eq!(err[0].span, dae.equations[c].span, "{}", err[0].message);
+}
+
+#[test]
+fn pendulum_index_three_points_at_the_rod_constraint() {
+    // Cartesian pendulum: the rod length constrains the positions, and its
+    // derivative still constrains the state `x` (a second differentiation
+    // would be needed).
+    let mut b = DaeBuilder::new("pendulum");
+    b.param("L", 1.0);
+    b.param("g", 9.81);
+    b.state("x", 1.0);
+    b.state("y", 0.0);
+    b.state("vx", 0.0);
+    b.state("vy", 0.0);
+    b.var("lam");
+    b.eq("der(x) = vx");
+    b.eq("der(y) = vy");
+    b.eq("der(vx) = -lam * x");
+    b.eq("der(vy) = -lam * y - g");
+    let c = b.eq("x^2 + y^2 = L^2");
+    let dae = b.build();
+    assert_high_index_at(&dae, c);
+    let err = analyse(&dae).unwrap_err();
+    // The message names the user's constraint, not its derivative.
+    assert!(
+        err[0].message.contains("`x ^ 2.0 + y ^ 2.0 = L ^ 2.0`")
+            && err[0].message.contains("after one differentiation"),
+        "{}",
+        err[0].message
+    );
+}
+
+#[test]
+fn prescribed_position_index_three_points_at_the_constraint() {
+    let mut b = DaeBuilder::new("s");
+    b.param("m", 2.0);
+    b.param("A", 0.1);
+    b.param("w", 3.0);
+    b.state("x", 0.0);
+    b.state("v", 1.0);
+    b.var("F");
+    b.eq("der(x) = v");
+    b.eq("m * der(v) = F");
+    let c = b.eq("x = A * sin(w * time)");
+    assert_high_index_at(&b.build(), c);
+}
+
+#[test]
+fn reinit_of_dummy_state_points_at_the_action() {
+    let (mut dae, _) = two_capacitors("a.port.T = b.port.T");
+    let mut b = DaeBuilder::new("m");
+    b.dae = std::mem::take(&mut dae);
+    b.when("a.T > 400", &[], &[("a.T", "300"), ("b.T", "300")]);
+    let dae = b.build();
+    let err = analyse(&dae).unwrap_err();
+    assert_eq!(codes(Err(err.clone())), vec!["analysis::E006"]);
+    let kirchhoff_dae::WhenAction::Reinit { span, .. } = &dae.whens[0].actions[1] else {
+        panic!("second action is the reinit of b.T");
+    };
+    assert_eq!(err[0].span, *span);
+    assert_ne!(err[0].span, dae.whens[0].span);
+}
