@@ -90,9 +90,12 @@ enum Command {
         /// Worker threads (default: all CPUs).
         #[arg(long)]
         threads: Option<usize>,
-        /// Relative tolerance of every simulation.
-        #[arg(long, default_value_t = 1e-6)]
-        rtol: f64,
+        /// Relative tolerance of every simulation (default: the experiment's `[solver]`).
+        #[arg(long)]
+        rtol: Option<f64>,
+        /// Integration method (default: the experiment's `[solver]`, else BDF).
+        #[arg(long, value_enum)]
+        method: Option<MethodArg>,
     },
 }
 
@@ -251,7 +254,8 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             out,
             threads,
             rtol,
-        } => run_experiment(cli, session, file, out, *threads, *rtol),
+            method,
+        } => run_experiment(cli, session, file, out, *threads, *rtol, *method),
     }
 }
 
@@ -261,7 +265,8 @@ fn run_experiment(
     file: &std::path::Path,
     out: &std::path::Path,
     threads: Option<usize>,
-    rtol: f64,
+    rtol: Option<f64>,
+    method: Option<MethodArg>,
 ) -> Result<(), Error> {
     use kirchhoff::experiment::{parse_experiment, run_experiment, ModelBackend, ProgressEvent, RunOptions};
     let text =
@@ -281,9 +286,16 @@ fn run_experiment(
         system.display(),
         t.elapsed().as_secs_f64() * 1e3
     );
-    let opts = kirchhoff::sim::SimOptions {
-        rtol,
-        ..Default::default()
+    let mut opts = kirchhoff::sim::SimOptions::default();
+    if let Some(r) = rtol.or(exp.solver.rtol) {
+        opts.rtol = r;
+    }
+    if let Some(a) = exp.solver.atol {
+        opts.atol_scale = a;
+    }
+    opts.method = match (method, exp.solver.method.as_deref()) {
+        (Some(MethodArg::Esdirk34), _) | (None, Some("esdirk34")) => Method::Esdirk34,
+        _ => Method::Bdf,
     };
     let backend = ModelBackend::new(model.compiled(), &exp.model, opts).map_err(|e| Error::Io(e.to_string()))?;
     let bar = indicatif::ProgressBar::hidden();

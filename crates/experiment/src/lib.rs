@@ -42,5 +42,5 @@ pub use runner::{
     amb_tag, file_stem, run_experiment, DpRecord, ProfileRecord, ProgressEvent, Results, RunOptions, RunRecord, Samples,
 };
 pub use schema::{
-    parse_experiment, Case, DpSpec, Experiment, GridSpec, KpiSettings, Outputs, Scenario, Strategy, WeightSet,
+    parse_experiment, Case, SolverSettings, DpSpec, Experiment, GridSpec, KpiSettings, Outputs, Scenario, Strategy, WeightSet,
 };

@@ -257,6 +257,13 @@ impl<'m> Backend for ModelBackend<'m> {
         let mut rows_t: Vec<f64> = Vec::new();
         let mut rows: Vec<Vec<f64>> = Vec::new();
         let mut snapshots = Vec::new();
+        if req.snapshot_times.first().is_some_and(|t| (*t - req.t0).abs() < 1e-9) {
+            snapshots.push(StateSnapshot {
+                t: req.t0,
+                y: start.y.clone(),
+                d: start.d.clone(),
+            });
+        }
         let mut seg_start = req.t0;
         for &b in &bounds {
             let mut times = vec![seg_start];

@@ -72,6 +72,19 @@ pub struct Experiment {
     /// `[model]`: which parameters, tables and variables of the system play
     /// the roles the back end needs, as `(role, name)` pairs.
     pub model: Vec<(String, String)>,
+    /// `[solver]`: integration settings for every run of the experiment.
+    pub solver: SolverSettings,
+}
+
+/// `[solver]` of an experiment; unset fields keep the simulator's defaults.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SolverSettings {
+    /// `"bdf"` or `"esdirk34"`.
+    pub method: Option<String>,
+    /// Relative tolerance.
+    pub rtol: Option<f64>,
+    /// Absolute tolerance as a fraction of each variable's nominal value.
+    pub atol: Option<f64>,
 }
 
 /// Roles a `[model]` table may bind (see `model_backend`).
@@ -541,6 +554,7 @@ impl Reader {
                 "case",
                 "outputs",
                 "model",
+                "solver",
             ],
         )?;
         let file_start = Span::new(self.source, 0, 0);
@@ -599,6 +613,27 @@ impl Reader {
         let scenario = self.scenario(top.get("scenario").map(|(_, v)| v), file_start);
         let kpi = self.kpi(top.get("kpi").map(|(_, v)| v));
         let outputs = self.outputs(top.get("outputs").map(|(_, v)| v));
+        let mut solver = SolverSettings::default();
+        if let Some((_, v)) = top.get("solver") {
+            if let Some(f) = self.fields(v, "[solver]", &["method", "rtol", "atol"]) {
+                if let Some((_, v)) = f.get("method") {
+                    if let Some(m) = self.string(v) {
+                        if m == "bdf" || m == "esdirk34" {
+                            solver.method = Some(m);
+                        } else {
+                            let span = self.span(v.span());
+                            self.invalid(format!("unknown method `{m}`"), span, "use \"bdf\" or \"esdirk34\"");
+                        }
+                    }
+                }
+                if let Some((_, v)) = f.get("rtol") {
+                    solver.rtol = self.positive(v, "rtol");
+                }
+                if let Some((_, v)) = f.get("atol") {
+                    solver.atol = self.positive(v, "atol");
+                }
+            }
+        }
         let mut model = Vec::new();
         if let Some((_, v)) = top.get("model") {
             if let Some(f) = self.fields(v, "[model]", MODEL_ROLES) {
@@ -660,6 +695,7 @@ impl Reader {
             cases,
             outputs,
             model,
+            solver,
         })
     }
 
