@@ -37,10 +37,18 @@ pub enum EvalError {
     NonFinite { variable: String, time: f64 },
     /// Event iteration did not settle: discrete values kept changing.
     #[error("event iteration at t = {time} did not settle after {iterations} iterations (chattering); still changing: {changing}")]
-    Chattering { time: f64, iterations: usize, changing: String },
+    Chattering {
+        time: f64,
+        iterations: usize,
+        changing: String,
+    },
     /// An external function was called outside its domain.
     #[error("{function} failed at t = {time}: {message}")]
-    External { function: String, message: String, time: f64 },
+    External {
+        function: String,
+        message: String,
+        time: f64,
+    },
 }
 
 /// Whether discrete updates run at the start of a simulation or at an event.
@@ -83,14 +91,38 @@ pub trait System: Send + Sync {
     fn start(&self, p: &[f64], y: &mut [f64], d: &mut [f64]);
 
     /// `out = f(t, y, d, p)`.
-    fn rhs(&self, t: f64, y: &[f64], d: &[f64], p: &[f64], ws: &mut Self::Workspace, out: &mut [f64]) -> Result<(), EvalError>;
+    fn rhs(
+        &self,
+        t: f64,
+        y: &[f64],
+        d: &[f64],
+        p: &[f64],
+        ws: &mut Self::Workspace,
+        out: &mut [f64],
+    ) -> Result<(), EvalError>;
     /// Sparsity pattern of `df/dy`, fixed for the model's life.
     fn jacobian_pattern(&self) -> &CscPattern;
     /// Values of `df/dy` in the order of [`System::jacobian_pattern`].
-    fn jacobian(&self, t: f64, y: &[f64], d: &[f64], p: &[f64], ws: &mut Self::Workspace, values: &mut [f64]) -> Result<(), EvalError>;
+    fn jacobian(
+        &self,
+        t: f64,
+        y: &[f64],
+        d: &[f64],
+        p: &[f64],
+        ws: &mut Self::Workspace,
+        values: &mut [f64],
+    ) -> Result<(), EvalError>;
 
     /// Zero-crossing functions; an event is a sign change of any entry.
-    fn roots(&self, t: f64, y: &[f64], d: &[f64], p: &[f64], ws: &mut Self::Workspace, out: &mut [f64]) -> Result<(), EvalError>;
+    fn roots(
+        &self,
+        t: f64,
+        y: &[f64],
+        d: &[f64],
+        p: &[f64],
+        ws: &mut Self::Workspace,
+        out: &mut [f64],
+    ) -> Result<(), EvalError>;
     /// The first time event strictly after `t` (table breakpoints of time
     /// tables, sample instants), if any.
     fn next_time_event(&self, t: f64, d: &[f64], p: &[f64]) -> Option<f64>;
@@ -116,7 +148,15 @@ pub trait System: Send + Sync {
     /// eliminated ones included).
     fn output_names(&self) -> &[String];
     /// Evaluates all outputs at `(t, y, d)`.
-    fn outputs(&self, t: f64, y: &[f64], d: &[f64], p: &[f64], ws: &mut Self::Workspace, out: &mut [f64]) -> Result<(), EvalError>;
+    fn outputs(
+        &self,
+        t: f64,
+        y: &[f64],
+        d: &[f64],
+        p: &[f64],
+        ws: &mut Self::Workspace,
+        out: &mut [f64],
+    ) -> Result<(), EvalError>;
 
     /// Names of the `d` entries, for event and chattering reports; empty if
     /// the model does not name them.

@@ -28,7 +28,10 @@ pub enum BinOp {
 
 impl BinOp {
     pub fn is_relation(self) -> bool {
-        matches!(self, BinOp::Lt | BinOp::Le | BinOp::Gt | BinOp::Ge | BinOp::Eq | BinOp::Ne)
+        matches!(
+            self,
+            BinOp::Lt | BinOp::Le | BinOp::Gt | BinOp::Ge | BinOp::Eq | BinOp::Ne
+        )
     }
 
     pub fn is_logical(self) -> bool {
@@ -146,7 +149,10 @@ impl Builtin {
     /// Functions whose value jumps (or whose branch switches) and so create
     /// events when used outside `noEvent`.
     pub fn is_discontinuous(self) -> bool {
-        matches!(self, Builtin::Abs | Builtin::Sign | Builtin::Min | Builtin::Max | Builtin::Floor | Builtin::Ceil)
+        matches!(
+            self,
+            Builtin::Abs | Builtin::Sign | Builtin::Min | Builtin::Max | Builtin::Floor | Builtin::Ceil
+        )
     }
 }
 

@@ -30,7 +30,11 @@ pub struct Span {
 
 impl Span {
     /// The span of generated items that have no place in any source.
-    pub const DUMMY: Span = Span { source: u32::MAX, start: 0, end: 0 };
+    pub const DUMMY: Span = Span {
+        source: u32::MAX,
+        start: 0,
+        end: 0,
+    };
 
     pub fn new(source: u32, start: u32, end: u32) -> Self {
         Span { source, start, end }
@@ -89,7 +93,10 @@ pub struct Unit {
 
 impl Unit {
     pub fn dimensionless() -> Self {
-        Unit { dimension: Dimension::NONE, text: String::new() }
+        Unit {
+            dimension: Dimension::NONE,
+            text: String::new(),
+        }
     }
 }
 
@@ -247,11 +254,17 @@ impl FlatDae {
     }
 
     pub fn var_by_name(&self, name: &str) -> Option<VarId> {
-        self.variables.iter().position(|v| v.name == name).map(|i| VarId(i as u32))
+        self.variables
+            .iter()
+            .position(|v| v.name == name)
+            .map(|i| VarId(i as u32))
     }
 
     pub fn param_by_name(&self, name: &str) -> Option<ParamId> {
-        self.parameters.iter().position(|p| p.name == name).map(|i| ParamId(i as u32))
+        self.parameters
+            .iter()
+            .position(|p| p.name == name)
+            .map(|i| ParamId(i as u32))
     }
 
     /// Number of continuous-time equations against continuous unknowns: a

@@ -155,7 +155,11 @@ impl fmt::Display for FlatDae {
         if !self.parameters.is_empty() {
             writeln!(f, "parameters")?;
             for par in &self.parameters {
-                let unit = if par.unit.text.is_empty() { String::new() } else { format!(" [{}]", par.unit.text) };
+                let unit = if par.unit.text.is_empty() {
+                    String::new()
+                } else {
+                    format!(" [{}]", par.unit.text)
+                };
                 writeln!(f, "  {}{} = {}", par.name, unit, p.to_string(&par.value))?;
             }
         }
@@ -175,7 +179,11 @@ impl fmt::Display for FlatDae {
                 VarKind::Continuous => "",
                 VarKind::Discrete => "discrete ",
             };
-            let unit = if v.unit.text.is_empty() { String::new() } else { format!(" [{}]", v.unit.text) };
+            let unit = if v.unit.text.is_empty() {
+                String::new()
+            } else {
+                format!(" [{}]", v.unit.text)
+            };
             let start = match &v.start {
                 Some(s) => format!(" start {}{}", p.to_string(s), if v.fixed { " fixed" } else { "" }),
                 None => String::new(),

@@ -73,7 +73,13 @@ impl fmt::Display for Dimension {
         let mut den = Vec::new();
         for &i in &order {
             let e = self.0[i];
-            let term = |e: i8| if e == 1 { BASE[i].to_string() } else { format!("{}^{}", BASE[i], e) };
+            let term = |e: i8| {
+                if e == 1 {
+                    BASE[i].to_string()
+                } else {
+                    format!("{}^{}", BASE[i], e)
+                }
+            };
             if e > 0 {
                 num.push(term(e));
             } else if e < 0 {

@@ -34,13 +34,14 @@ pub mod schema;
 
 pub use backend::{Backend, BackendError, Hvac, Integrals, RunOutcome, RunRequest, Series, StateSnapshot, Test};
 pub use error::ExperimentError;
-pub use model_backend::ModelBackend;
 /// DP settings that appear in [`DpSpec`].
 pub use kirchhoff_dp::{ForwardMode, OutOfGrid};
 pub use kpi::{cost_terms, kpis, Kpis, ZERO_C};
+pub use model_backend::ModelBackend;
 pub use runner::{
     amb_tag, file_stem, run_experiment, DpRecord, ProfileRecord, ProgressEvent, Results, RunOptions, RunRecord, Samples,
 };
 pub use schema::{
-    parse_experiment, Case, SolverSettings, DpSpec, Experiment, GridSpec, KpiSettings, Outputs, Scenario, Strategy, WeightSet,
+    parse_experiment, Case, DpSpec, Experiment, GridSpec, KpiSettings, Outputs, Scenario, SolverSettings, Strategy,
+    WeightSet,
 };
