@@ -1,0 +1,41 @@
+//! The Bari test-set problems as TOML models (`systems/testset/`), compiled
+//! and simulated through the facade, against their published references.
+//! Absolute tolerances are the default `1e-6 * nominal` per variable.
+
+use kirchhoff::sim::testing::{mescd, CHEMAKZO_REF, ROBERTSON_REF};
+use kirchhoff::{Session, SimSpec};
+
+fn final_values(file: &str, t_end: f64, names: &[&str]) -> Vec<f64> {
+    let mut s = Session::new();
+    let model = s.compile_file(file).unwrap_or_else(|e| panic!("{file}: {e}"));
+    let vars = names.iter().map(|n| n.to_string()).collect();
+    let spec = SimSpec { t_end, interval: Some(t_end), rtol: 1e-6, vars: Some(vars), ..SimSpec::default() };
+    let out = model.simulate(&model.params(), &spec).expect("simulation succeeds");
+    names.iter().map(|n| out.final_value(n).expect("recorded")).collect()
+}
+
+#[test]
+fn robertson_toml_reaches_the_reference() {
+    let y = final_values("systems/testset/robertson.toml", 1e11, &["y1", "y2", "y3"]);
+    let sc = mescd(&y, &ROBERTSON_REF, 1e-6, 1e-6);
+    assert!(sc >= 6.5, "mescd {sc}, y = {y:?}");
+}
+
+#[test]
+fn chemakzo_toml_reaches_the_reference() {
+    let y = final_values("systems/testset/chemakzo.toml", 180.0, &["y1", "y2", "y3", "y4", "y5", "y6"]);
+    let sc = mescd(&y, &CHEMAKZO_REF, 1e-6, 1e-6);
+    assert!(sc >= 6.3, "mescd {sc}, y = {y:?}");
+}
+
+#[test]
+fn vanderpol_toml_matches_a_tight_run() {
+    let mut s = Session::new();
+    let model = s.compile_file("systems/testset/vanderpol.toml").expect("compiles");
+    let run = |rtol: f64| {
+        let spec = SimSpec { t_end: 2000.0, interval: Some(2000.0), rtol, atol_scale: rtol, ..SimSpec::default() };
+        model.simulate(&model.params(), &spec).expect("runs").final_value("y1").expect("recorded")
+    };
+    let (loose, tight) = (run(1e-6), run(1e-10));
+    assert!((loose - tight).abs() < 1e-3 * tight.abs(), "{loose} vs {tight}");
+}
