@@ -42,6 +42,8 @@ pub use kirchhoff_sim::{Method, SimError, StartState, Stats};
 
 mod io;
 pub use io::atomic_write;
+pub mod reference;
+pub use reference::{library_reference, library_reference_files};
 
 use kirchhoff_analysis::CausalModel;
 use kirchhoff_sim::{OutputSpec, OutputTimes, SimOptions, Simulator};

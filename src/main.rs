@@ -97,6 +97,14 @@ enum Command {
         #[arg(long, value_enum)]
         method: Option<MethodArg>,
     },
+    /// Write the Markdown reference of library files (connectors, components, external functions).
+    Doc {
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Output file (default: standard output).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
 }
 
 fn main() -> ExitCode {
@@ -256,6 +264,19 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             rtol,
             method,
         } => run_experiment(cli, session, file, out, *threads, *rtol, *method),
+        Command::Doc { files, output } => write_reference(session, files, output.as_deref()),
+    }
+}
+
+fn write_reference(session: &Session, files: &[PathBuf], output: Option<&std::path::Path>) -> Result<(), Error> {
+    let text = kirchhoff::library_reference_files(files, session.registry())?;
+    match output {
+        Some(path) => kirchhoff::atomic_write(path, text.as_bytes())
+            .map_err(|e| Error::Io(format!("cannot write `{}`: {e}", path.display()))),
+        None => {
+            print!("{text}");
+            Ok(())
+        }
     }
 }
 

@@ -16,12 +16,14 @@
 
 pub mod doc;
 pub mod expr;
+pub mod reference;
 mod render;
 mod source;
 pub mod units;
 
 pub use doc::{parse_file, FileAst};
 pub use expr::{Ast, AstKind, EquationAst, Ident, Name, StatementAst};
+pub use reference::file_reference;
 pub use render::{render, render_plain};
 pub use source::SourceMap;
 pub use units::{parse_unit, UnitDef};
