@@ -39,9 +39,10 @@ pub use kirchhoff_dp::{ForwardMode, OutOfGrid};
 pub use kpi::{cost_terms, kpis, Kpis, ZERO_C};
 pub use model_backend::ModelBackend;
 pub use runner::{
-    amb_tag, file_stem, run_experiment, DpRecord, ProfileRecord, ProgressEvent, Results, RunOptions, RunRecord, Samples,
+    amb_tag, file_stem, run_experiment, DpRecord, ExhaustiveRecord, ProfileRecord, ProgressEvent, Results, RunOptions,
+    RunRecord, Samples,
 };
 pub use schema::{
-    parse_experiment, Case, DpSpec, Experiment, GridSpec, KpiSettings, Outputs, Scenario, SolverSettings, Strategy,
-    WeightSet,
+    parse_experiment, Case, DpSpec, ExhaustiveSpec, Experiment, GridSpec, KpiSettings, Outputs, Scenario,
+    SolverSettings, Strategy, WeightSet,
 };

@@ -4,7 +4,7 @@
 //!
 //! - `checkpoints/`: DP cost-matrix checkpoints (kept, so a re-run resumes or reuses them);
 //! - `.tmp-<pid>/`: staging area of the running process;
-//! - result files (`kpis.csv`, `kpis.md`, `schedules.csv`, `reconstruction.csv`, `report.md`,
+//! - result files (`kpis.csv`, `kpis.md`, `schedules.csv`, `reconstruction.csv`, `exhaustive.csv`, `report.md`,
 //!   `series/`, `plots/`, `inputs/`), moved from the staging area only after all were written;
 //! - `manifest.json`, written last (temporary file + rename): its presence marks a complete run.
 //!
@@ -232,6 +232,27 @@ pub fn schedules_csv(results: &Results, t_end: f64) -> String {
     s
 }
 
+/// `exhaustive.csv`: every schedule of every exhaustive search, sorted by cost; the schedule is
+/// the heat request per stage in kW separated by spaces, the cost empty for infeasible runs.
+pub fn exhaustive_csv(results: &Results) -> String {
+    let mut s = String::from("case,ambient_C,weights,rank,schedule,cost\n");
+    for e in &results.exhaustive {
+        for (r, sch) in e.ranked.iter().enumerate() {
+            let kw: Vec<String> = e.heat_kW(&sch.controls).iter().map(|q| csv_f(*q)).collect();
+            s += &format!(
+                "{},{},{},{},{},{}\n",
+                csv_s(&e.case),
+                csv_f(e.ambient_C),
+                csv_s(&e.weights),
+                r + 1,
+                kw.join(" "),
+                sch.cost.map_or(String::new(), csv_f)
+            );
+        }
+    }
+    s
+}
+
 fn run_stem(case: &str, weights: &str, ambient_C: f64) -> String {
     if weights.is_empty() {
         format!("{}_{}", file_stem(case), amb_tag(ambient_C))
@@ -291,6 +312,9 @@ pub fn write_all(
             }
         }
         out.write("reconstruction.csv", s.into_bytes())?;
+    }
+    if !results.exhaustive.is_empty() {
+        out.write("exhaustive.csv", exhaustive_csv(results).into_bytes())?;
     }
     for r in &results.runs {
         if let Some(series) = &r.series {

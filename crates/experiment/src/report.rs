@@ -259,6 +259,7 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
             let _ = writeln!(s, "\nCost matrix of `{case}`: {n} stage simulations.");
         }
         s += "\n";
+        exhaustive_md(&mut s, results, a);
     }
     let plots = plot_names(exp, results);
     if !plots.is_empty() {
@@ -268,6 +269,42 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
         }
     }
     s
+}
+
+/// The exhaustive searches at ambient `a`: true optimum vs the DP schedule.
+fn exhaustive_md(s: &mut String, results: &Results, a: f64) {
+    let ex: Vec<_> = results
+        .exhaustive
+        .iter()
+        .filter(|e| (e.ambient_C - a).abs() < 1e-9)
+        .collect();
+    if ex.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "### Exhaustive check: every schedule simulated continuously\n\nJ as the DP's re-simulated cost (Eq. 15 with the Eq. 16 normalisation by the `none` run); gap = J(DP) − J(optimum); rank 1 = optimal. Full list in `exhaustive.csv`.\n\n| case | weights | schedules (infeasible) | optimum (kW) | J optimum | DP schedule (kW) | J DP | gap | gap % | DP rank | J min / median / max |\n|---|---|---:|---|---:|---|---:|---:|---:|---:|---|"
+    );
+    let kw = |v: Vec<f64>| v.iter().map(|q| format!("{q}")).collect::<Vec<_>>().join(", ");
+    for e in ex {
+        let n = e.ranked.len();
+        let infeasible = n - e.costs().len();
+        let (opt_kw, opt_j) = e.ranked.first().map_or((String::new(), f64::NAN), |r| {
+            (kw(e.heat_kW(&r.controls)), r.cost.unwrap_or(f64::NAN))
+        });
+        let (gap, gap_pct) = e.gap();
+        let (lo, med, hi) = e.distribution();
+        let _ = writeln!(
+            s,
+            "| {} | {} | {n} ({infeasible}) | {opt_kw} | {opt_j:.5} | {} | {:.5} | {gap:.5} | {gap_pct:.2} | {} of {n} | {lo:.4} / {med:.4} / {hi:.4} |",
+            e.case,
+            e.weights,
+            kw(e.heat_kW(&e.dp_controls)),
+            e.dp_resimulated_cost,
+            e.dp_rank,
+        );
+    }
+    s.push('\n');
 }
 
 /// The Section 4 comparisons: no-HVAC consumption at 23 °C, PTC-only ranges (Table 6) and

@@ -13,10 +13,10 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use tracing::info;
 
-use crate::backend::{Backend, BackendError, Hvac, RunOutcome, RunRequest, Series, StateSnapshot, Test};
+use crate::backend::{Backend, BackendError, Hvac, Integrals, RunOutcome, RunRequest, Series, StateSnapshot, Test};
 use crate::error::ExperimentError;
 use crate::kpi::{cost_terms, kpis, Kpis, ZERO_C};
-use crate::schema::{Case, DpSpec, Experiment, KpiSettings, Strategy};
+use crate::schema::{Case, DpSpec, ExhaustiveSpec, Experiment, KpiSettings, Strategy};
 
 /// Progress reported to the caller (the CLI draws bars from it).
 #[derive(Debug, Clone, PartialEq)]
@@ -128,6 +128,77 @@ pub struct DpRecord {
     pub mean_gap_K: Vec<f64>,
 }
 
+/// One schedule of an exhaustive search with its cost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RankedSchedule {
+    /// Control index per stage.
+    pub controls: Vec<usize>,
+    /// Cost J of the continuous run (the DP's re-simulated cost); `None` if the run was
+    /// infeasible.
+    pub cost: Option<f64>,
+}
+
+/// The exhaustive search of one weighting at one ambient temperature.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExhaustiveRecord {
+    /// Case name.
+    pub case: String,
+    /// The DP case searched.
+    pub of: String,
+    /// Weighting name.
+    pub weights: String,
+    /// Ambient temperature in °C.
+    pub ambient_C: f64,
+    /// Controls of the DP case in kW.
+    pub controls_kW: Vec<f64>,
+    /// Every schedule, sorted by cost (ties and infeasible runs by enumeration order,
+    /// infeasible last); rank r is `ranked[r - 1]`.
+    pub ranked: Vec<RankedSchedule>,
+    /// The DP's schedule (control indices).
+    pub dp_controls: Vec<usize>,
+    /// The DP's re-simulated cost as recorded by the DP case.
+    pub dp_resimulated_cost: f64,
+    /// The DP schedule's cost within this enumeration (the same request, so equal to
+    /// `dp_resimulated_cost` for a deterministic back end).
+    pub dp_cost: Option<f64>,
+    /// 1-based rank of the DP schedule: one plus the number of schedules strictly cheaper.
+    pub dp_rank: usize,
+}
+
+impl ExhaustiveRecord {
+    /// Heat requests in kW of a schedule.
+    pub fn heat_kW(&self, controls: &[usize]) -> Vec<f64> {
+        controls.iter().map(|c| self.controls_kW[*c]).collect()
+    }
+
+    /// Feasible costs in increasing order.
+    pub fn costs(&self) -> Vec<f64> {
+        self.ranked.iter().filter_map(|r| r.cost).collect()
+    }
+
+    /// Minimum, median and maximum of the feasible costs (NaN if none is feasible).
+    pub fn distribution(&self) -> (f64, f64, f64) {
+        let c = self.costs();
+        if c.is_empty() {
+            return (f64::NAN, f64::NAN, f64::NAN);
+        }
+        let n = c.len();
+        let median = if n % 2 == 1 {
+            c[n / 2]
+        } else {
+            0.5 * (c[n / 2 - 1] + c[n / 2])
+        };
+        (c[0], median, c[n - 1])
+    }
+
+    /// The DP's re-simulated cost minus the optimum, absolute and in % of the optimum.
+    pub fn gap(&self) -> (f64, f64) {
+        let opt = self.ranked.first().and_then(|r| r.cost).unwrap_or(f64::NAN);
+        let d = self.dp_resimulated_cost - opt;
+        (d, 100.0 * d / opt)
+    }
+}
+
 /// Sampled grid-state profiles of the bound cases, for plots (paper Fig. 17).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ProfileRecord {
@@ -152,6 +223,9 @@ pub struct Results {
     pub profiles: Vec<ProfileRecord>,
     /// Cost-matrix entries evaluated per DP case and ambient (including loaded ones).
     pub matrix_entries: Vec<(String, f64, usize)>,
+    /// Exhaustive searches, in case order, then ambient order, then weighting order.
+    #[serde(default)]
+    pub exhaustive: Vec<ExhaustiveRecord>,
 }
 
 /// Runs an experiment and writes its outputs to `options.out_dir`.
@@ -267,7 +341,9 @@ impl<B: Backend> Runner<'_, B> {
     fn request(&self, case: &Case, ambient_C: f64) -> RunRequest {
         let s = &self.exp.scenario;
         let (test, schedule, cutoff) = match &case.strategy {
-            Strategy::None | Strategy::Dp(_) => (Test::Drive { hvac: Hvac::HeatPump }, vec![], None),
+            Strategy::None | Strategy::Dp(_) | Strategy::Exhaustive(_) => {
+                (Test::Drive { hvac: Hvac::HeatPump }, vec![], None)
+            }
             Strategy::Full { power_kW, target_C } => (
                 Test::Drive { hvac: Hvac::HeatPump },
                 vec![(0.0, *power_kW)],
@@ -337,7 +413,7 @@ impl<B: Backend> Runner<'_, B> {
         // Non-DP cases at their own ambients, plus those DP cases depend on at the DP ambients.
         let mut jobs: Vec<(usize, f64)> = Vec::new();
         for (i, c) in exp.cases.iter().enumerate() {
-            if matches!(c.strategy, Strategy::Dp(_)) {
+            if matches!(c.strategy, Strategy::Dp(_) | Strategy::Exhaustive(_)) {
                 continue;
             }
             for &a in self.ambients(c) {
@@ -399,6 +475,8 @@ impl<B: Backend> Runner<'_, B> {
                         self.run_dp(c, dp, a, &singles, &mut results)?;
                     }
                 }
+                // After all DP cases, which it compares with.
+                Strategy::Exhaustive(_) => {}
                 _ => {
                     for &a in self.ambients(c) {
                         if let Some(s) = singles.iter().find(|s| s.case == i && same(s.ambient_C, a)) {
@@ -408,7 +486,188 @@ impl<B: Backend> Runner<'_, B> {
                 }
             }
         }
+        for c in &exp.cases {
+            if let Strategy::Exhaustive(ex) = &c.strategy {
+                for &a in self.ambients(c) {
+                    self.run_exhaustive(c, ex, a, &singles, &mut results)?;
+                }
+            }
+        }
         Ok(results)
+    }
+
+    /// The Eq. 16 normalisation totals: the cost terms of the baseline's whole run.
+    fn baseline_terms(&self, dp: &DpSpec, base: &Single) -> Result<[f64; 3], String> {
+        let terms = cost_terms(&base.outcome.integrals, self.exp.scenario.t_end(), &self.exp.kpi);
+        // Eq. 16 divides by the baseline totals; a non-positive total would flip the sign of that
+        // term (for example a baseline cabin above the comfort target on average).
+        if let Some(i) = terms.iter().position(|t| !(t.is_finite() && *t > 0.0)) {
+            return Err(format!(
+                "baseline `{}` has cost term j{} = {}; the normalisation of Eq. 16 needs positive totals",
+                dp.baseline,
+                i + 1,
+                terms[i]
+            ));
+        }
+        Ok(terms)
+    }
+
+    /// The continuous run of a DP-case schedule (paper step 5), also used by the exhaustive
+    /// search so that both score identical runs.
+    fn resimulation_request(&self, case: &Case, dp: &DpSpec, a: f64, heat_kW: &[f64]) -> RunRequest {
+        let mut req = self.request(case, a);
+        req.schedule = heat_kW
+            .iter()
+            .enumerate()
+            .map(|(k, q)| (k as f64 * dp.stage_s, *q))
+            .collect();
+        req.snapshot_times = sample_times(0.0, self.exp.scenario.t_end(), dp.sample_s);
+        req
+    }
+
+    /// J of a continuous run: the whole-run cost terms weighted as one stage.
+    fn continuous_cost(&self, weighting: &Weighting, integrals: &Integrals) -> f64 {
+        weighting.stage_cost(0, &cost_terms(integrals, self.exp.scenario.t_end(), &self.exp.kpi))
+    }
+
+    /// Simulates every control sequence of the DP case `ex.of` continuously and ranks them with
+    /// the DP's re-simulated cost, once per requested weighting (the runs do not depend on it).
+    fn run_exhaustive(
+        &self,
+        case: &Case,
+        ex: &ExhaustiveSpec,
+        a: f64,
+        singles: &[Single],
+        results: &mut Results,
+    ) -> Result<(), ExperimentError> {
+        let name = case.name.as_str();
+        let inconsistent = |reason: String| ExperimentError::Inconsistent {
+            case: name.to_string(),
+            ambient_C: a,
+            reason,
+        };
+        let Some((dp_case, dp)) = self.exp.cases.iter().find_map(|c| match &c.strategy {
+            Strategy::Dp(dp) if c.name == ex.of => Some((c, dp)),
+            _ => None,
+        }) else {
+            return Err(inconsistent(format!("`{}` is not a DP case", ex.of)));
+        };
+        let base = self
+            .single(singles, &dp.baseline, a)
+            .ok_or_else(|| inconsistent(format!("baseline `{}` did not run at {a} °C", dp.baseline)))?;
+        let base_terms = self.baseline_terms(dp, base).map_err(inconsistent)?;
+        let n_stages = dp.n_stages(self.exp.scenario.t_end());
+        let n_controls = dp.controls_kW.len();
+        let total = (n_controls as u64)
+            .checked_pow(n_stages as u32)
+            .filter(|n| *n <= ex.max_schedules)
+            .ok_or_else(|| {
+                inconsistent(format!(
+                    "{n_controls}^{n_stages} schedules exceed max_schedules = {}",
+                    ex.max_schedules
+                ))
+            })? as usize;
+        // Schedule i has the control of stage k in base-`n_controls` digit k, stage 0 most
+        // significant, so enumeration order is lexicographic.
+        let decode = |mut i: usize| {
+            let mut c = vec![0usize; n_stages];
+            for k in (0..n_stages).rev() {
+                c[k] = i % n_controls;
+                i /= n_controls;
+            }
+            c
+        };
+        self.progress(ProgressEvent::Step(format!(
+            "exhaustive `{name}` at {a} °C: {total} continuous runs"
+        )));
+        info!(case = name, ambient_C = a, schedules = total, "exhaustive search");
+        let done = std::sync::atomic::AtomicUsize::new(0);
+        let step = (total / 100).max(1);
+        let terms: Vec<Result<Option<Integrals>, ExperimentError>> = (0..total)
+            .into_par_iter()
+            .map(|i| {
+                let heat: Vec<f64> = decode(i).iter().map(|c| dp.controls_kW[*c]).collect();
+                // Exactly the DP's re-simulation request (series and snapshot times may place
+                // solver stops); only the integrals are kept.
+                let req = self.resimulation_request(dp_case, dp, a, &heat);
+                let r = match self.pool.run(&req) {
+                    Ok(o) => Ok(Some(o.integrals)),
+                    Err(BackendError::Infeasible(_)) => Ok(None),
+                    Err(e) => Err(Self::backend_err(name, a)(e)),
+                };
+                let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                if n == total || n.is_multiple_of(step) {
+                    self.progress(ProgressEvent::CostMatrix {
+                        case: name.to_string(),
+                        ambient_C: a,
+                        done: n,
+                        total,
+                    });
+                }
+                r
+            })
+            .collect();
+        let integrals: Vec<Option<Integrals>> = terms.into_iter().collect::<Result<_, _>>()?;
+        let selected: Vec<_> = dp
+            .weights
+            .iter()
+            .filter(|w| ex.weights.is_empty() || ex.weights.contains(&w.name))
+            .collect();
+        for ws in selected {
+            let weighting =
+                Weighting::normalised(ws.w.to_vec(), &base_terms).map_err(|source| ExperimentError::Dp {
+                    case: name.to_string(),
+                    ambient_C: a,
+                    source,
+                })?;
+            let costs: Vec<Option<f64>> = integrals
+                .iter()
+                .map(|o| o.as_ref().map(|i| self.continuous_cost(&weighting, i)))
+                .collect();
+            let mut order: Vec<usize> = (0..total).collect();
+            // Infeasible last, then by cost; the stable sort breaks ties by enumeration order.
+            order.sort_by(|&x, &y| match (costs[x], costs[y]) {
+                (Some(p), Some(q)) => p.total_cmp(&q),
+                (Some(_), None) => std::cmp::Ordering::Less,
+                (None, Some(_)) => std::cmp::Ordering::Greater,
+                (None, None) => std::cmp::Ordering::Equal,
+            });
+            let rec = results
+                .dp
+                .iter()
+                .find(|d| d.case == ex.of && d.weights == ws.name && same(d.ambient_C, a))
+                .ok_or_else(|| inconsistent(format!("DP case `{}` did not run `{}` at {a} °C", ex.of, ws.name)))?;
+            let dp_index = rec.controls.iter().fold(0usize, |acc, c| acc * n_controls + c);
+            let dp_cost = costs.get(dp_index).copied().flatten();
+            let dp_rank = 1 + costs
+                .iter()
+                .filter(|c| match (c, dp_cost) {
+                    (Some(c), Some(d)) => *c < d,
+                    (Some(_), None) => true,
+                    _ => false,
+                })
+                .count();
+            info!(case = name, ambient_C = a, weights = %ws.name, rank = dp_rank, "exhaustive result");
+            results.exhaustive.push(ExhaustiveRecord {
+                case: name.to_string(),
+                of: ex.of.clone(),
+                weights: ws.name.clone(),
+                ambient_C: a,
+                controls_kW: dp.controls_kW.clone(),
+                ranked: order
+                    .iter()
+                    .map(|&i| RankedSchedule {
+                        controls: decode(i),
+                        cost: costs[i],
+                    })
+                    .collect(),
+                dp_controls: rec.controls.clone(),
+                dp_resimulated_cost: rec.resimulated_cost,
+                dp_cost,
+                dp_rank,
+            });
+        }
+        Ok(())
     }
 
     fn single<'s>(&self, singles: &'s [Single], name: &str, a: f64) -> Option<&'s Single> {
@@ -464,17 +723,7 @@ impl<B: Backend> Runner<'_, B> {
             })
             .collect::<Result<_, _>>()?;
 
-        let base_terms = cost_terms(&base.outcome.integrals, t_end, &exp.kpi);
-        // Eq. 16 divides by the baseline totals; a non-positive total would flip the sign of that
-        // term (for example a baseline cabin above the comfort target on average).
-        if let Some(i) = base_terms.iter().position(|t| !(t.is_finite() && *t > 0.0)) {
-            return Err(inconsistent(format!(
-                "baseline `{}` has cost term j{} = {}; the normalisation of Eq. 16 needs positive totals",
-                dp.baseline,
-                i + 1,
-                base_terms[i]
-            )));
-        }
+        let base_terms = self.baseline_terms(dp, base).map_err(inconsistent)?;
         // Step 1: grid bounds from the bound cases' sampled states.
         let mut lo = vec![f64::INFINITY; vars.len()];
         let mut hi = vec![f64::NEG_INFINITY; vars.len()];
@@ -626,18 +875,11 @@ impl<B: Backend> Runner<'_, B> {
                 }
             }
             // Step 5: continuous re-simulation of the schedule; the reported KPIs.
-            let mut req = self.request(case, a);
-            req.schedule = heat_kW
-                .iter()
-                .enumerate()
-                .map(|(k, q)| (k as f64 * dp.stage_s, *q))
-                .collect();
-            req.snapshot_times = sample_times(0.0, t_end, dp.sample_s);
+            let req = self.resimulation_request(case, dp, a, &heat_kW);
             let o = self.pool.run(&req).map_err(&berr)?;
             let resimulated = self.samples(&o.snapshots, &vars, dp.sample_s).map_err(&berr)?;
             let (max_gap_K, mean_gap_K) = gaps(&reconstructed, &resimulated, vars.len());
-            let re_terms = cost_terms(&o.integrals, t_end, &exp.kpi);
-            let resimulated_cost = weighting.stage_cost(0, &re_terms);
+            let resimulated_cost = self.continuous_cost(&weighting, &o.integrals);
             results.runs.push(RunRecord {
                 case: name.to_string(),
                 strategy: "dp".into(),

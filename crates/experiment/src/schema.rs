@@ -203,7 +203,24 @@ pub enum Strategy {
         /// Discharge rate in 1/h.
         c_rate: f64,
     },
+    /// Every control sequence of a DP case, each simulated continuously and scored with the
+    /// DP's re-simulated cost: the true optimum and the DP schedule's rank.
+    Exhaustive(ExhaustiveSpec),
 }
+
+/// The exhaustive strategy's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExhaustiveSpec {
+    /// The DP case whose controls, stages, weightings and normalisation are used.
+    pub of: String,
+    /// Weighting names of that case to score; empty means all of them.
+    pub weights: Vec<String>,
+    /// Refuse to enumerate more schedules than this (controls^stages).
+    pub max_schedules: u64,
+}
+
+/// Default of [`ExhaustiveSpec::max_schedules`]: 4^6 = 4096 fits, 4^8 does not.
+pub const DEFAULT_MAX_SCHEDULES: u64 = 10_000;
 
 impl Strategy {
     /// The strategy keyword as written in files and in `kpis.csv`.
@@ -216,6 +233,7 @@ impl Strategy {
             Strategy::Schedule { .. } => "schedule",
             Strategy::Dp(_) => "dp",
             Strategy::Capacity { .. } => "capacity",
+            Strategy::Exhaustive(_) => "exhaustive",
         }
     }
 }
@@ -318,7 +336,16 @@ struct Reader {
 }
 
 /// The Table 7 weight names (accepted as given; listed for suggestions only).
-const STRATEGIES: &[&str] = &["none", "full", "ptc_only", "no_hvac", "schedule", "dp", "capacity"];
+const STRATEGIES: &[&str] = &[
+    "none",
+    "full",
+    "ptc_only",
+    "no_hvac",
+    "schedule",
+    "dp",
+    "capacity",
+    "exhaustive",
+];
 
 fn edit_distance(a: &str, b: &str) -> usize {
     let a: Vec<char> = a.chars().collect();
@@ -842,6 +869,7 @@ impl Reader {
                 "sample_s",
             ],
             "capacity" => &["c_rate"],
+            "exhaustive" => &["of", "weights", "max_schedules"],
             _ => &[],
         };
         let mut allowed: Vec<&str> = COMMON.to_vec();
@@ -900,6 +928,40 @@ impl Reader {
                 Strategy::Capacity { c_rate }
             }
             "dp" => Strategy::Dp(self.dp(&f, ctx)?),
+            "exhaustive" => {
+                let of = match f.get("of") {
+                    Some((_, v)) => self.string(v)?,
+                    None => "dp".to_string(),
+                };
+                let weights = match f.get("weights") {
+                    Some((_, v)) => match v.get_ref() {
+                        DeValue::String(s) => vec![s.to_string()],
+                        _ => self.strings(v)?,
+                    },
+                    None => Vec::new(),
+                };
+                let max_schedules = match f.get("max_schedules") {
+                    Some((_, v)) => {
+                        let x = self.number(v)?;
+                        if x.fract() != 0.0 || !(1.0..=1e9).contains(&x) {
+                            let span = self.span(v.span());
+                            self.invalid(
+                                format!("max_schedules must be an integer in 1..=1e9, got {x}"),
+                                span,
+                                "use e.g. 10000",
+                            );
+                            return None;
+                        }
+                        x as u64
+                    }
+                    None => DEFAULT_MAX_SCHEDULES,
+                };
+                Strategy::Exhaustive(ExhaustiveSpec {
+                    of,
+                    weights,
+                    max_schedules,
+                })
+            }
             _ => return None,
         };
         Some(Case {
@@ -1151,7 +1213,12 @@ impl Reader {
                                     Some("the normalisation of Eq. 16 uses the no-heating run".into()),
                                 );
                             }
-                            Some(o) if matches!(o.strategy, Strategy::Dp(_) | Strategy::Capacity { .. }) => {
+                            Some(o)
+                                if matches!(
+                                    o.strategy,
+                                    Strategy::Dp(_) | Strategy::Capacity { .. } | Strategy::Exhaustive(_)
+                                ) =>
+                            {
                                 self.err(
                                     "experiment::E009",
                                     format!(
@@ -1166,8 +1233,72 @@ impl Reader {
                         }
                     }
                 }
+                Strategy::Exhaustive(ex) => self.check_exhaustive(c, ex, cases, t_end),
                 _ => {}
             }
+        }
+    }
+
+    /// An exhaustive case must name a DP case and some of its weightings, and its schedule
+    /// count must stay within `max_schedules`.
+    fn check_exhaustive(&mut self, c: &Case, ex: &ExhaustiveSpec, cases: &[Case], t_end: f64) {
+        let dp = match cases.iter().find(|o| o.name == ex.of) {
+            Some(Case {
+                strategy: Strategy::Dp(dp),
+                ..
+            }) => dp,
+            Some(o) => {
+                self.err(
+                    "experiment::E009",
+                    format!(
+                        "exhaustive case `{}` refers to `{}`, which has strategy `{}`, not `dp`",
+                        c.name,
+                        ex.of,
+                        o.strategy.keyword()
+                    ),
+                    c.span,
+                    Some("set `of` to the name of a DP case".into()),
+                );
+                return;
+            }
+            None => {
+                let names: Vec<&str> = cases.iter().map(|o| o.name.as_str()).collect();
+                let help = suggest(&ex.of, &names).unwrap_or_else(|| "set `of` to the name of a DP case".into());
+                self.err(
+                    "experiment::E009",
+                    format!("exhaustive case `{}` refers to unknown case `{}`", c.name, ex.of),
+                    c.span,
+                    Some(help),
+                );
+                return;
+            }
+        };
+        for w in &ex.weights {
+            if !dp.weights.iter().any(|ws| &ws.name == w) {
+                let names: Vec<&str> = dp.weights.iter().map(|ws| ws.name.as_str()).collect();
+                let help =
+                    suggest(w, &names).unwrap_or_else(|| format!("weightings of `{}`: {}", ex.of, names.join(", ")));
+                self.err(
+                    "experiment::E010",
+                    format!("DP case `{}` has no weighting `{w}`", ex.of),
+                    c.span,
+                    Some(help),
+                );
+            }
+        }
+        let n = (dp.controls_kW.len() as f64).powf(dp.n_stages(t_end) as f64);
+        if n > ex.max_schedules as f64 {
+            self.invalid(
+                format!(
+                    "`{}` would simulate {n} schedules ({} controls over {} stages), more than max_schedules = {}",
+                    c.name,
+                    dp.controls_kW.len(),
+                    dp.n_stages(t_end),
+                    ex.max_schedules
+                ),
+                c.span,
+                "raise `max_schedules` if the run time is acceptable",
+            );
         }
     }
 }

@@ -87,7 +87,8 @@ fn draft_paper_experiments_parse() {
         val.cases[1].ambient_C.as_deref(),
         Some(&[-15.0, -5.0, 5.0, 15.0, 23.0][..])
     );
-    assert_eq!(val.cases[1].overrides, [("hvac.ptc.P_max".to_string(), 6500.0)]);
+    assert!(val.cases[1].overrides.is_empty());
+    assert_eq!(val.cases[2].overrides, [("SOC_start".to_string(), 1.0)]);
 }
 
 #[test]
@@ -288,4 +289,50 @@ fn unbounded_grid_is_e006() {
         panic!()
     };
     assert_eq!((dp.states[0].lo_C, dp.states[0].hi_C), (Some(-10.0), Some(30.0)));
+}
+
+#[test]
+fn exhaustive_m7_copies_the_paper_dp_case() {
+    let ex = parse_experiment(
+        0,
+        include_str!("../../../systems/ev_heat_pump/experiments/exhaustive_m7.toml"),
+    )
+    .unwrap();
+    let m7 = parse_experiment(
+        0,
+        include_str!("../../../systems/ev_heat_pump/experiments/paper_m7.toml"),
+    )
+    .unwrap();
+    let kinds: Vec<&str> = ex.cases.iter().map(|c| c.strategy.keyword()).collect();
+    assert_eq!(kinds, ["none", "full", "dp", "exhaustive"]);
+    let (Strategy::Dp(a), Strategy::Dp(b)) = (&ex.cases[2].strategy, &m7.cases[2].strategy) else {
+        panic!()
+    };
+    // Same DP apart from the weightings, which are a subset of the paper's.
+    assert_eq!(
+        DpSpec {
+            weights: vec![],
+            ..a.clone()
+        },
+        DpSpec {
+            weights: vec![],
+            ..b.clone()
+        }
+    );
+    assert!(a.weights.iter().all(|w| b.weights.contains(w)));
+    for (x, y) in ex.cases[..2].iter().zip(&m7.cases[..2]) {
+        assert_eq!(
+            (&x.name, &x.strategy, &x.ambient_C, &x.overrides),
+            (&y.name, &y.strategy, &y.ambient_C, &y.overrides)
+        );
+    }
+    assert_eq!(
+        (&ex.scenario, &ex.kpi, &ex.model, &ex.solver),
+        (&m7.scenario, &m7.kpi, &m7.model, &m7.solver)
+    );
+    let Strategy::Exhaustive(e) = &ex.cases[3].strategy else {
+        panic!()
+    };
+    assert_eq!((e.of.as_str(), e.max_schedules), ("dp", 4096));
+    assert_eq!(e.weights, ["Neutral N", "Cabin N"]);
 }

@@ -533,3 +533,130 @@ fn profile_case_supplies_the_static_parameters() {
         }
     }
 }
+
+const EXHAUSTIVE: &str = r#"
+[strategy.exhaustive]
+of = "dp"
+weights = ["Neutral N", "Cabin N"]
+max_schedules = 64
+"#;
+
+#[test]
+fn exhaustive_strategy_finds_the_true_optimum_and_ranks_the_dp() {
+    let text = format!("{TOY_DP}{EXHAUSTIVE}");
+    let exp = parse(&text);
+    let toy = Toy::new(false);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let res = run(&exp, &toy, &out, 2).unwrap();
+    let Strategy::Dp(dp) = &exp.cases[2].strategy else {
+        panic!()
+    };
+    // Independent reference: the no-heating totals and every schedule's continuous cost.
+    let none = &res.runs[0].kpis;
+    let base = [none.j1_ocv_energy_J, none.j2_soc_drop, none.j3_discomfort_Ks];
+    let names: Vec<&str> = res.exhaustive.iter().map(|e| e.weights.as_str()).collect();
+    assert_eq!(names, ["Neutral N", "Cabin N"]);
+    for e in &res.exhaustive {
+        let ws = dp.weights.iter().find(|w| w.name == e.weights).unwrap();
+        assert_eq!(
+            (e.case.as_str(), e.of.as_str(), e.ambient_C),
+            ("exhaustive", "dp", -7.0)
+        );
+        assert_eq!(e.ranked.len(), 64);
+        let mut seen: Vec<&Vec<usize>> = e.ranked.iter().map(|r| &r.controls).collect();
+        seen.sort();
+        seen.dedup();
+        assert_eq!(seen.len(), 64, "every schedule exactly once");
+        let reference: Vec<(Vec<usize>, f64)> = e
+            .ranked
+            .iter()
+            .map(|r| {
+                let c = cost(&toy, &exp, &e.heat_kW(&r.controls), ws.w, &base);
+                let j = r.cost.expect("the toy has no infeasible runs");
+                assert!((j - c).abs() <= 1e-9 * c.abs(), "{:?}: {j} vs {c}", r.controls);
+                (r.controls.clone(), c)
+            })
+            .collect();
+        let costs = e.costs();
+        assert!(costs.windows(2).all(|w| w[0] <= w[1]), "sorted by cost");
+        let best = reference.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+        assert_eq!(e.ranked[0].controls, best.0, "{}", e.weights);
+        // The DP row of the same weighting: its schedule, scored by the identical request.
+        let rec = res.dp.iter().find(|d| d.weights == e.weights).unwrap();
+        assert_eq!(e.dp_controls, rec.controls);
+        assert_eq!(e.dp_cost, Some(rec.resimulated_cost));
+        let dp_ref = reference.iter().find(|r| r.0 == rec.controls).unwrap().1;
+        let rank = 1 + reference.iter().filter(|r| r.1 < dp_ref).count();
+        assert_eq!(e.dp_rank, rank, "{}", e.weights);
+        let (gap, gap_pct) = e.gap();
+        assert!((gap - (rec.resimulated_cost - best.1)).abs() < 1e-12);
+        assert!((0.0..2e-3).contains(&gap), "{}: gap {gap}", e.weights);
+        assert!((gap_pct - 100.0 * gap / best.1).abs() < 1e-9);
+        assert_eq!(gap == 0.0, e.dp_rank == 1);
+        let (lo, med, hi) = e.distribution();
+        assert_eq!((lo, hi), (costs[0], costs[63]));
+        assert_eq!(med, 0.5 * (costs[31] + costs[32]));
+    }
+    // Outputs: the report section and the full ranking.
+    let csv = fs::read_to_string(out.join("exhaustive.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 1 + 128);
+    assert_eq!(lines[0], "case,ambient_C,weights,rank,schedule,cost");
+    let first = &res.exhaustive[0];
+    let kw: Vec<String> = first
+        .heat_kW(&first.ranked[0].controls)
+        .iter()
+        .map(|q| format!("{q}"))
+        .collect();
+    assert_eq!(
+        lines[1],
+        format!(
+            "exhaustive,-7,Neutral N,1,{},{}",
+            kw.join(" "),
+            first.ranked[0].cost.unwrap()
+        )
+    );
+    let report = fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("### Exhaustive check"), "{report}");
+    assert!(report.contains(&format!("| {} of 64 |", first.dp_rank)), "{report}");
+    let manifest = fs::read_to_string(out.join("manifest.json")).unwrap();
+    assert!(manifest.contains("exhaustive.csv"));
+
+    // Deterministic whatever the thread count.
+    let one = dir.path().join("one");
+    let res1 = run(&exp, &toy, &one, 1).unwrap();
+    assert_eq!(res1.exhaustive, res.exhaustive);
+    assert_eq!(fs::read(one.join("exhaustive.csv")).unwrap(), csv.into_bytes());
+}
+
+#[test]
+fn exhaustive_settings_are_checked() {
+    let code = |extra: &str| match parse_experiment(0, &format!("{TOY_DP}{extra}")) {
+        Ok(_) => panic!("accepted {extra}"),
+        Err(d) => d.iter().map(|d| d.code.clone()).collect::<Vec<_>>(),
+    };
+    // 4^3 = 64 schedules exceed the guard.
+    assert_eq!(
+        code("[strategy.exhaustive]\nmax_schedules = 63\n"),
+        ["experiment::E006"]
+    );
+    assert_eq!(code("[strategy.exhaustive]\nof = \"full\"\n"), ["experiment::E009"]);
+    assert_eq!(code("[strategy.exhaustive]\nof = \"dpp\"\n"), ["experiment::E009"]);
+    assert_eq!(
+        code("[strategy.exhaustive]\nweights = \"Neutral X\"\n"),
+        ["experiment::E010"]
+    );
+    assert_eq!(code("[strategy.exhaustive]\nmax_schedule = 10\n"), ["experiment::E003"]);
+    // Defaults: `of = "dp"`, all weightings, guard 10 000.
+    let exp = parse(&format!("{TOY_DP}[strategy.exhaustive]\n"));
+    let Strategy::Exhaustive(ex) = &exp.cases[3].strategy else {
+        panic!()
+    };
+    assert_eq!((ex.of.as_str(), ex.weights.len(), ex.max_schedules), ("dp", 0, 10_000));
+    let one = parse(&format!("{TOY_DP}[strategy.exhaustive]\nweights = \"Cabin N\"\n"));
+    let Strategy::Exhaustive(ex) = &one.cases[3].strategy else {
+        panic!()
+    };
+    assert_eq!(ex.weights, ["Cabin N"]);
+}
