@@ -1344,15 +1344,24 @@ impl<'a> Env<'a> {
         }
         let (p0, s0) = info[0];
         for &(p, s) in &info[1..] {
-            if p.connector != p0.connector {
-                diags.push(
-                    Diagnostic::error(
-                        codes::CONNECTOR_MISMATCH,
-                        format!("cannot connect a `{}` port to a `{}` port", p0.connector, p.connector),
-                        s,
-                    )
-                    .with_label(s0, format!("this is a `{}`", p0.connector)),
-                );
+            if p.connector != p0.connector && !signals_compatible(p0, p) {
+                let mut d = Diagnostic::error(
+                    codes::CONNECTOR_MISMATCH,
+                    format!("cannot connect a `{}` port to a `{}` port", p0.connector, p.connector),
+                    s,
+                )
+                .with_label(s0, format!("this is a `{}`", p0.connector));
+                if is_signal(p0) && is_signal(p) {
+                    d = d.with_note(format!(
+                        "signal connectors connect when they have the same variables in the same order; \
+                         `{}` has {} and `{}` has {}",
+                        p0.connector,
+                        var_list(p0),
+                        p.connector,
+                        var_list(p)
+                    ));
+                }
+                diags.push(d);
                 return None;
             }
             for (a, b) in p0.vars.iter().zip(&p.vars) {
@@ -2142,4 +2151,26 @@ fn refers_to_vars(e: &TExpr) -> bool {
         TExpr::If(c, a, b) => refers_to_vars(c) || refers_to_vars(a) || refers_to_vars(b),
         TExpr::Call(_, args) | TExpr::Table(_, args) | TExpr::External(_, args) => args.iter().any(refers_to_vars),
     }
+}
+
+/// True for a port whose connector holds only signal variables (such as
+/// `RealInput` and `RealOutput`).
+fn is_signal(p: &PortT) -> bool {
+    !p.vars.is_empty() && p.vars.iter().all(|v| v.kind == ConnVarKind::Signal)
+}
+
+/// Two signal connectors of different names still connect when their
+/// variables have the same names in the same order: a `RealOutput` drives a
+/// `RealInput`. Connection equations pair variables by position, hence the
+/// order; units are checked per variable by the caller.
+fn signals_compatible(a: &PortT, b: &PortT) -> bool {
+    is_signal(a)
+        && is_signal(b)
+        && a.vars.len() == b.vars.len()
+        && a.vars.iter().zip(&b.vars).all(|(x, y)| x.name == y.name)
+}
+
+fn var_list(p: &PortT) -> String {
+    let names: Vec<String> = p.vars.iter().map(|v| format!("`{}`", v.name)).collect();
+    names.join(", ")
 }
