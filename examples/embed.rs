@@ -31,7 +31,11 @@ fn main() -> Result<(), kirchhoff::Error> {
     // A parameter change is a new value in the parameter vector: no recompilation.
     let mut p = model.params();
     p.set("T_amb", 273.15 - 7.0)?;
-    let spec = SimSpec { t_end: 1800.0, interval: Some(300.0), ..SimSpec::default() };
+    let spec = SimSpec {
+        t_end: 1800.0,
+        interval: Some(300.0),
+        ..SimSpec::default()
+    };
     let run = model.simulate(&p, &spec)?;
     for (t, temp) in run.time().iter().zip(run.series("mass.T")?) {
         println!("t = {t:6.0} s   T = {:.3} °C", temp - 273.15);
@@ -40,7 +44,10 @@ fn main() -> Result<(), kirchhoff::Error> {
     // Restart: six 300 s pieces, each from the previous final state, on one
     // reusable simulator (create one per worker thread for parallel runs).
     let mut sim = model.simulator(&p, &spec)?;
-    let out = OutputSpec { times: OutputTimes::FinalOnly, vars: Some(model.output_indices(&["mass.T".into()])?) };
+    let out = OutputSpec {
+        times: OutputTimes::FinalOnly,
+        vars: Some(model.output_indices(&["mass.T".into()])?),
+    };
     let mut state = sim.initial_state(0.0);
     for k in 1..=6 {
         let r = sim.run(&state, 300.0 * k as f64, &out)?;

@@ -9,7 +9,13 @@ fn final_values(file: &str, t_end: f64, names: &[&str]) -> Vec<f64> {
     let mut s = Session::new();
     let model = s.compile_file(file).unwrap_or_else(|e| panic!("{file}: {e}"));
     let vars = names.iter().map(|n| n.to_string()).collect();
-    let spec = SimSpec { t_end, interval: Some(t_end), rtol: 1e-6, vars: Some(vars), ..SimSpec::default() };
+    let spec = SimSpec {
+        t_end,
+        interval: Some(t_end),
+        rtol: 1e-6,
+        vars: Some(vars),
+        ..SimSpec::default()
+    };
     let out = model.simulate(&model.params(), &spec).expect("simulation succeeds");
     names.iter().map(|n| out.final_value(n).expect("recorded")).collect()
 }
@@ -23,7 +29,11 @@ fn robertson_toml_reaches_the_reference() {
 
 #[test]
 fn chemakzo_toml_reaches_the_reference() {
-    let y = final_values("systems/testset/chemakzo.toml", 180.0, &["y1", "y2", "y3", "y4", "y5", "y6"]);
+    let y = final_values(
+        "systems/testset/chemakzo.toml",
+        180.0,
+        &["y1", "y2", "y3", "y4", "y5", "y6"],
+    );
     let sc = mescd(&y, &CHEMAKZO_REF, 1e-6, 1e-6);
     assert!(sc >= 6.3, "mescd {sc}, y = {y:?}");
 }
@@ -33,8 +43,18 @@ fn vanderpol_toml_matches_a_tight_run() {
     let mut s = Session::new();
     let model = s.compile_file("systems/testset/vanderpol.toml").expect("compiles");
     let run = |rtol: f64| {
-        let spec = SimSpec { t_end: 2000.0, interval: Some(2000.0), rtol, atol_scale: rtol, ..SimSpec::default() };
-        model.simulate(&model.params(), &spec).expect("runs").final_value("y1").expect("recorded")
+        let spec = SimSpec {
+            t_end: 2000.0,
+            interval: Some(2000.0),
+            rtol,
+            atol_scale: rtol,
+            ..SimSpec::default()
+        };
+        model
+            .simulate(&model.params(), &spec)
+            .expect("runs")
+            .final_value("y1")
+            .expect("recorded")
     };
     let (loose, tight) = (run(1e-6), run(1e-10));
     assert!((loose - tight).abs() < 1e-3 * tight.abs(), "{loose} vs {tight}");
