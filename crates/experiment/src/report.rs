@@ -283,7 +283,7 @@ fn exhaustive_md(s: &mut String, results: &Results, a: f64) {
     }
     let _ = writeln!(
         s,
-        "### Exhaustive check: every schedule simulated continuously\n\nJ as the DP's re-simulated cost (Eq. 15 with the Eq. 16 normalisation by the `none` run); gap = J(DP) − J(optimum); rank 1 = optimal. Full list in `exhaustive.csv`.\n\n| case | weights | schedules (infeasible) | optimum (kW) | J optimum | DP schedule (kW) | J DP | gap | gap % | DP rank | J min / median / max |\n|---|---|---:|---|---:|---|---:|---:|---:|---:|---|"
+        "### Exhaustive check: every schedule simulated continuously\n\nJ as the DP's re-simulated cost (Eq. 15 with the Eq. 16 normalisation by the `none` run); gap = J(DP) − J(optimum); DP rank = 1 + the number of schedules strictly cheaper (rank 1 = optimal), with the number of other schedules of exactly the same J. Full list in `exhaustive.csv` (its rank column is the position in the sorted list).\n\n| case | weights | schedules (infeasible) | optimum (kW) | J optimum | DP schedule (kW) | J DP | gap | gap % | DP rank | J min / median / max |\n|---|---|---:|---|---:|---|---:|---:|---:|---:|---|"
     );
     let kw = |v: Vec<f64>| v.iter().map(|q| format!("{q}")).collect::<Vec<_>>().join(", ");
     for e in ex {
@@ -294,9 +294,14 @@ fn exhaustive_md(s: &mut String, results: &Results, a: f64) {
         });
         let (gap, gap_pct) = e.gap();
         let (lo, med, hi) = e.distribution();
+        let ties = e
+            .ranked
+            .iter()
+            .filter(|r| r.cost.is_some() && r.cost == e.dp_cost && r.controls != e.dp_controls)
+            .count();
         let _ = writeln!(
             s,
-            "| {} | {} | {n} ({infeasible}) | {opt_kw} | {opt_j:.5} | {} | {:.5} | {gap:.5} | {gap_pct:.2} | {} of {n} | {lo:.4} / {med:.4} / {hi:.4} |",
+            "| {} | {} | {n} ({infeasible}) | {opt_kw} | {opt_j:.6} | {} | {:.6} | {gap:.3e} | {gap_pct:.4} | {} of {n} ({ties} tied) | {lo:.4} / {med:.4} / {hi:.4} |",
             e.case,
             e.weights,
             kw(e.heat_kW(&e.dp_controls)),

@@ -619,7 +619,7 @@ fn exhaustive_strategy_finds_the_true_optimum_and_ranks_the_dp() {
     );
     let report = fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("### Exhaustive check"), "{report}");
-    assert!(report.contains(&format!("| {} of 64 |", first.dp_rank)), "{report}");
+    assert!(report.contains(&format!("| {} of 64 (", first.dp_rank)), "{report}");
     let manifest = fs::read_to_string(out.join("manifest.json")).unwrap();
     assert!(manifest.contains("exhaustive.csv"));
 
