@@ -347,32 +347,10 @@ const STRATEGIES: &[&str] = &[
     "exhaustive",
 ];
 
-fn edit_distance(a: &str, b: &str) -> usize {
-    let a: Vec<char> = a.chars().collect();
-    let b: Vec<char> = b.chars().collect();
-    let mut prev: Vec<usize> = (0..=b.len()).collect();
-    let mut cur = vec![0; b.len() + 1];
-    for i in 1..=a.len() {
-        cur[0] = i;
-        for j in 1..=b.len() {
-            let sub = prev[j - 1] + usize::from(a[i - 1] != b[j - 1]);
-            cur[j] = sub.min(prev[j] + 1).min(cur[j - 1] + 1);
-        }
-        std::mem::swap(&mut prev, &mut cur);
-    }
-    prev[b.len()]
-}
-
-/// A "did you mean" line for the closest option within a small edit distance.
+/// A "did you mean" line for the closest option within a small edit
+/// distance; the same rule as the model files use.
 fn suggest(name: &str, options: &[&str]) -> Option<String> {
-    let mut best: Option<(&str, usize)> = None;
-    for o in options {
-        let d = edit_distance(name, o);
-        if d <= 2.max(name.len() / 3) && best.is_none_or(|(_, bd)| d < bd) {
-            best = Some((o, d));
-        }
-    }
-    best.map(|(o, _)| format!("did you mean `{o}`?"))
+    kirchhoff_syntax::doc::suggest(name, options.iter().copied())
 }
 
 /// Fields of one table, looked up by name with unknown keys reported.
