@@ -42,7 +42,26 @@ struct Cg<'a> {
     time_tables: Vec<u32>,
 }
 
-impl Cg<'_> {
+impl<'a> Cg<'a> {
+    /// A generator for tapes over `p` alone (parameter defaults, start
+    /// values), which may not read variables.
+    fn params_only(dae: &'a FlatDae, tables: &'a [TableMeta]) -> Self {
+        let nv = dae.variables.len();
+        Cg {
+            b: Builder::new(),
+            dae,
+            tables,
+            var_slot: vec![NONE; nv],
+            der_slot: vec![NONE; nv],
+            y_of_var: vec![NONE; nv],
+            y_of_der: vec![NONE; nv],
+            d_of_var: vec![NONE; nv],
+            n_dvars: 0,
+            params_only: true,
+            time_tables: Vec::new(),
+        }
+    }
+
     fn var(&mut self, v: VarId) -> Result<u32, String> {
         let i = v.index();
         if self.params_only {
@@ -330,19 +349,7 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
 
     // Parameter program.
     let order = param_order(dae)?;
-    let mut pg = Cg {
-        b: Builder::new(),
-        dae,
-        tables: &tables,
-        var_slot: vec![NONE; nv],
-        der_slot: vec![NONE; nv],
-        y_of_var: vec![NONE; nv],
-        y_of_der: vec![NONE; nv],
-        d_of_var: vec![NONE; nv],
-        n_dvars: 0,
-        params_only: true,
-        time_tables: Vec::new(),
-    };
+    let mut pg = Cg::params_only(dae, &tables);
     let mut segments = Vec::new();
     for &i in &order {
         let par = &dae.parameters[i];
@@ -599,19 +606,7 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
     let (jac, pattern) = crate::jac::build(&tape, main_end as usize, &rows, rows.len());
 
     // Start values over p.
-    let mut sg = Cg {
-        b: Builder::new(),
-        dae,
-        tables: &tables,
-        var_slot: vec![NONE; nv],
-        der_slot: vec![NONE; nv],
-        y_of_var: vec![NONE; nv],
-        y_of_der: vec![NONE; nv],
-        d_of_var: vec![NONE; nv],
-        n_dvars: 0,
-        params_only: true,
-        time_tables: Vec::new(),
-    };
+    let mut sg = Cg::params_only(dae, &tables);
     let mut start_y = Vec::new();
     let start_expr = |sg: &mut Cg, v: Option<VarId>, errs: &mut Vec<Diagnostic>| -> u32 {
         let e = v
