@@ -59,3 +59,23 @@ fn vanderpol_toml_matches_a_tight_run() {
     let (loose, tight) = (run(1e-6), run(1e-10));
     assert!((loose - tight).abs() < 1e-3 * tight.abs(), "{loose} vs {tight}");
 }
+
+/// `irreducible = true` keeps the Akzo Nobel `y6` a DAE unknown: the dump
+/// lists it as an algebraic and its equation as a torn block's residual.
+#[test]
+fn irreducible_keeps_an_algebraic_in_the_dae() {
+    let mut s = Session::new();
+    let m = s.compile_file("systems/testset/chemakzo.toml").expect("compiles");
+    let text = kirchhoff::analysis::dae_text(m.causal(), m.dae());
+    let mut settings = insta::Settings::clone_current();
+    settings.set_prepend_module_to_snapshot(false);
+    settings.bind(|| insta::assert_snapshot!("chemakzo_dae", text));
+    // The same model with the attribute removed solves y6 out.
+    let src = std::fs::read_to_string("systems/testset/chemakzo.toml").expect("readable");
+    let plain = src.replace(", irreducible = true", "");
+    assert_ne!(plain, src, "the test model declares y6 irreducible");
+    let m2 = s.compile_str("chemakzo_plain.toml", &plain).expect("compiles");
+    let text2 = kirchhoff::analysis::dae_text(m2.causal(), m2.dae());
+    assert!(text.contains("5 states, 1 algebraic"), "{text}");
+    assert!(text2.contains("5 states, 0 algebraic"), "{text2}");
+}

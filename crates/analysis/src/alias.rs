@@ -1,7 +1,7 @@
 //! Alias elimination: `x = y`, `x = -y`, `x + y = 0`, `x = const`, `x = param`.
 //!
 //! A signed union-find groups variables that are equal up to sign; each group
-//! keeps one representative (states first, then variables with fixed starts,
+//! keeps one representative (states first, then irreducible variables, then variables with fixed starts,
 //! then any start, then declaration order). A group bound to a constant or
 //! parameter expression is eliminated entirely. Two states, or a state and a
 //! binding, are never merged: such an equation is a constraint on states and
@@ -131,9 +131,10 @@ pub(crate) fn eliminate(dae: &FlatDae, is_state: &[bool], to_c: &dyn Fn(&Expr) -
     let mut warnings = Vec::new();
     let mut kept = Vec::new();
     let mut alias_eq = vec![usize::MAX; n];
-    let rank = |v: usize, starts: &[VarStart]| -> (bool, bool, bool, std::cmp::Reverse<usize>) {
+    let rank = |v: usize, starts: &[VarStart]| -> (bool, bool, bool, bool, std::cmp::Reverse<usize>) {
         (
             is_state[v],
+            dae.variables[v].irreducible,
             starts[v].fixed && starts[v].value.is_some(),
             starts[v].value.is_some(),
             std::cmp::Reverse(v),

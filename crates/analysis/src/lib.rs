@@ -777,6 +777,9 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
     // overflows the stack on long dependency chains) and, like it, returns
     // the components in reverse topological order: dependencies first.
     let sccs = petgraph::algo::kosaraju_scc(&graph);
+    // Irreducible variables are never assigned explicitly, so they end up as
+    // tears: DAE unknowns whose error the integrator controls.
+    let keep = |u: Unknown| matches!(u, Unknown::Var(v) if dae.var(v).irreducible);
     let mut blocks = Vec::with_capacity(sccs.len());
     let mut algebraics = Vec::new();
     for scc in sccs {
@@ -785,7 +788,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
         if rows.len() == 1 {
             let r = rows[0];
             let u = unknowns[mr[r] as usize];
-            if let Some(value) = cexpr::solve_for(&eqs[r].lhs, &eqs[r].rhs, u) {
+            if let Some(value) = cexpr::solve_for(&eqs[r].lhs, &eqs[r].rhs, u).filter(|_| !keep(u)) {
                 blocks.push(Block::Explicit(Assign {
                     unknown: u,
                     value,
@@ -794,7 +797,9 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                 continue;
             }
         }
-        let block = tear(&rows, &g, &mr, &unknowns, &|r| (&eqs[r].lhs, &eqs[r].rhs, eqs[r].index));
+        let block = tear(&rows, &g, &mr, &unknowns, &keep, &|r| {
+            (&eqs[r].lhs, &eqs[r].rhs, eqs[r].index)
+        });
         if let Block::Torn { tears, .. } = &block {
             algebraics.extend_from_slice(tears);
         }
@@ -851,6 +856,7 @@ fn tear<'a>(
     g: &Bipartite,
     mr: &[u32],
     unknowns: &[Unknown],
+    keep: &dyn Fn(Unknown) -> bool,
     eq: &dyn Fn(usize) -> (&'a CExpr, &'a CExpr, usize),
 ) -> Block {
     const LOOKAHEAD_MAX: usize = 200;
@@ -874,7 +880,10 @@ fn tear<'a>(
             let (lhs, rhs, _) = eq(r);
             row_vars[e]
                 .iter()
-                .map(|&v| cexpr::solve_for(lhs, rhs, unknowns[cols[v] as usize]).is_some())
+                .map(|&v| {
+                    let u = unknowns[cols[v] as usize];
+                    !keep(u) && cexpr::solve_for(lhs, rhs, u).is_some()
+                })
                 .collect()
         })
         .collect();

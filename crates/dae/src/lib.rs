@@ -112,6 +112,11 @@ pub struct Variable {
     /// For states: the start value is an initial condition that must hold
     /// (`true`), or only a guess (`false`). For algebraics it is always a guess.
     pub fixed: bool,
+    /// Keep this variable a solver unknown: analysis never solves an equation
+    /// for it explicitly or eliminates it as an alias, so its error enters the
+    /// integrator's error norm (like ModelingToolkit's `irreducible`).
+    #[serde(default)]
+    pub irreducible: bool,
     /// Typical magnitude, used for absolute tolerances and scaling.
     pub nominal: Option<f64>,
     pub min: Option<f64>,

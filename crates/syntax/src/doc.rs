@@ -90,6 +90,8 @@ pub struct VarAst {
     pub unit: Option<Sp<String>>,
     pub start: Option<ValueAst>,
     pub fixed: Option<bool>,
+    /// Keep the variable as a solver unknown (never solved for explicitly).
+    pub irreducible: Option<bool>,
     pub nominal: Option<Sp<f64>>,
     pub min: Option<Sp<f64>>,
     pub max: Option<Sp<f64>>,
@@ -713,6 +715,7 @@ impl<'a> Reader<'a> {
             unit: None,
             start: None,
             fixed: None,
+            irreducible: None,
             nominal: None,
             min: None,
             max: None,
@@ -723,13 +726,14 @@ impl<'a> Reader<'a> {
                 "unit" => p.unit = self.string(x),
                 "start" => p.start = self.value(x),
                 "fixed" => p.fixed = self.bool(x),
+                "irreducible" => p.irreducible = self.bool(x),
                 "nominal" => p.nominal = self.number(x),
                 "min" => p.min = self.number(x),
                 "max" => p.max = self.number(x),
                 "doc" => p.doc = self.string(x).map(|s| s.value).unwrap_or_default(),
                 _ => self.unknown_key(
                     k,
-                    &["unit", "start", "fixed", "nominal", "min", "max", "doc"],
+                    &["unit", "start", "fixed", "irreducible", "nominal", "min", "max", "doc"],
                     "a variable",
                 ),
             }
