@@ -60,15 +60,17 @@ fn run(path: &str, sets: &[(&str, f64)], t_end: f64, interval: f64, names: &[&st
 }
 
 fn run_with(path: &str, sets: &[(&str, f64)], t_end: f64, interval: f64, rtol: f64, names: &[&str]) -> Run {
+    run_sets(path, &[sets], t_end, interval, rtol, names)
+        .pop()
+        .expect("one parameter set gives one run")
+}
+
+/// Compiles `path` once and simulates it for each parameter set.
+fn run_sets(path: &str, sets: &[&[(&str, f64)]], t_end: f64, interval: f64, rtol: f64, names: &[&str]) -> Vec<Run> {
     let mut s = Session::new();
     let model = s
         .compile_file(path)
         .unwrap_or_else(|e| panic!("{path} does not compile:\n{e}"));
-    let mut p = model.params();
-    for (name, value) in sets {
-        p.set(name, *value)
-            .unwrap_or_else(|e| panic!("{path}: cannot set {name}: {e}"));
-    }
     let spec = SimSpec {
         t0: 0.0,
         t_end,
@@ -76,21 +78,30 @@ fn run_with(path: &str, sets: &[(&str, f64)], t_end: f64, interval: f64, rtol: f
         rtol,
         ..SimSpec::default()
     };
-    let r = model
-        .simulate(&p, &spec)
-        .unwrap_or_else(|e| panic!("{path} does not simulate:\n{e}"));
-    let series = names
-        .iter()
-        .map(|n| {
-            r.series(n)
-                .unwrap_or_else(|e| panic!("{path}: no series {n}: {e}"))
-                .to_vec()
+    sets.iter()
+        .map(|set| {
+            let mut p = model.params();
+            for (name, value) in set.iter() {
+                p.set(name, *value)
+                    .unwrap_or_else(|e| panic!("{path}: cannot set {name}: {e}"));
+            }
+            let r = model
+                .simulate(&p, &spec)
+                .unwrap_or_else(|e| panic!("{path} {set:?} does not simulate:\n{e}"));
+            let series = names
+                .iter()
+                .map(|n| {
+                    r.series(n)
+                        .unwrap_or_else(|e| panic!("{path}: no series {n}: {e}"))
+                        .to_vec()
+                })
+                .collect();
+            Run {
+                t: r.time().to_vec(),
+                series,
+            }
         })
-        .collect();
-    Run {
-        t: r.time().to_vec(),
-        series,
-    }
+        .collect()
 }
 
 fn assert_close(what: &str, got: f64, want: f64, tol: f64) {
@@ -220,6 +231,87 @@ fn hysteresis_switches_at_both_thresholds() {
     assert_close("on again", again, 2.0 * PI + PI / 6.0, 5e-3);
 }
 
+/// The Ramp of signal_blocks.toml: -1 until 0.5 s, +2 per second until 2.5 s, then 3.
+fn ramp_r(t: f64) -> f64 {
+    -1.0 + 4.0 * ((t - 0.5) / 2.0).clamp(0.0, 1.0)
+}
+
+/// Integral of `ramp_r` from 0 to t, piecewise by hand.
+fn ramp_r_integral(t: f64) -> f64 {
+    if t < 0.5 {
+        -t
+    } else if t < 2.5 {
+        let s = t - 0.5;
+        -0.5 - s + s * s
+    } else {
+        1.5 + 3.0 * (t - 2.5)
+    }
+}
+
+#[test]
+fn signal_blocks_match_their_closed_forms() {
+    let names = [
+        "r.y.u",
+        "s.y.u",
+        "q.y.u",
+        "add.y.u",
+        "add3.y.u",
+        "fb.y.u",
+        "prod.y.u",
+        "mn.y.u",
+        "mx.y.u",
+        "lim.y.u",
+        "sw.y.u",
+        "integ.y.u",
+        "lag.y.u",
+        "thermostat.y.u",
+    ];
+    let r = run("tests/components/signal_blocks.toml", &[], 4.0, 0.01, &names);
+    let c = 0.7;
+    // Sample times avoid the kinks and events (0.5, 2, 2.5 s), where an
+    // output point may hold the value before or after the event.
+    for t in [0.25, 0.61, 1.0, 1.33, 1.71, 1.97, 2.23, 2.71, 3.49, 3.9] {
+        let rr = ramp_r(t);
+        let ss = 0.5 + (t / 2.0).min(1.0);
+        let qq = if t < 2.0 { 0.0 } else { 1.0 };
+        let want = [
+            rr,
+            ss,
+            qq,
+            2.0 * rr - 3.0 * ss,
+            rr + 2.0 * ss + 3.0 * c,
+            rr - c,
+            rr * ss,
+            rr.min(ss),
+            rr.max(ss),
+            rr.clamp(-0.5, 1.5),
+            if qq > 0.5 { rr } else { c },
+        ];
+        for (i, w) in want.iter().enumerate() {
+            assert_close(&format!("{} at {t} s", names[i]), r.at(i, t), *w, 1e-9);
+        }
+        assert_close(
+            &format!("integrator at {t} s"),
+            r.at(11, t),
+            1.0 + 2.0 * ramp_r_integral(t),
+            1e-4,
+        );
+        assert_close(
+            &format!("first-order lag at {t} s"),
+            r.at(12, t),
+            2.0 * c + (1.0 - 2.0 * c) * (-t / 0.5).exp(),
+            1e-4,
+        );
+    }
+    // The inverse hysteresis on sin(t) starts on, switches off above 0.5
+    // (t = pi/6) and on again below -0.5 (t = 7 pi/6).
+    let off = r.crossing(13, 0.5, false).expect("the thermostat switches off");
+    let on = r.crossing(13, 0.5, true).expect("the thermostat switches on again");
+    assert_close("thermostat off", off, PI / 6.0, 5e-3);
+    assert_close("thermostat on", on, 7.0 * PI / 6.0, 5e-3);
+    assert_close("thermostat holds off at t = pi", r.at(13, PI), 0.0, 1e-12);
+}
+
 // ------------------------------------------------------------------ fluid
 
 /// Mass flow of a path dp = k m sqrt(m^2 + m_lin^2) for a given dp (bisection).
@@ -336,6 +428,135 @@ fn heat_exchangers_match_epsilon_ntu_closed_forms() {
     let qa = crossflow_unmixed_eff(400.0 / cmin, cmin / cmax) * cmin * 75.0;
     assert_rel("air heat", r.last(4), qa, 1e-4);
     assert_rel("air outlet", r.last(5), 268.15 + qa / ca, 1e-6);
+}
+
+#[test]
+fn valve_flow_follows_its_opening() {
+    let (leak, m_lin, m_nom, total) = (1e-3, 0.01, 0.2, 0.3);
+    let k_line = 9000.0 / (m_nom * m_nom);
+    let openings = [-0.2, 0.0, 0.3, 0.7, 1.0, 1.5];
+    let sets: Vec<Vec<(&str, f64)>> = openings.iter().map(|&y| vec![("opening", y)]).collect();
+    let sets: Vec<&[(&str, f64)]> = sets.iter().map(|s| s.as_slice()).collect();
+    let runs = run_sets(
+        "tests/components/valve_split.toml",
+        &sets,
+        1.0,
+        0.5,
+        1e-6,
+        &["valve.mdot", "line.mdot", "valve.dp", "inlet.T.u", "valve.y_eff"],
+    );
+    let mut previous = 0.0;
+    for (&y, r) in openings.iter().zip(&runs) {
+        let y_eff = leak + (1.0 - leak) * y.clamp(0.0, 1.0);
+        let k_valve = 6000.0 / (m_nom * y_eff).powi(2);
+        let m_valve = split(k_valve, k_line, m_lin, total);
+        let dp = k_line * (total - m_valve) * ((total - m_valve).powi(2) + m_lin * m_lin).sqrt();
+        assert_close(&format!("y_eff at y = {y}"), r.last(4), y_eff, 1e-12);
+        assert_close(
+            &format!("valve flow at y = {y}"),
+            r.last(0),
+            m_valve,
+            1e-5 * m_valve + 1e-9,
+        );
+        assert_rel(&format!("parallel flow at y = {y}"), r.last(1), total - m_valve, 1e-5);
+        assert_rel(&format!("pressure drop at y = {y}"), r.last(2), dp, 1e-5);
+        assert_close(&format!("inlet temperature at y = {y}"), r.last(3), 318.15, 1e-6);
+        assert!(
+            r.last(0) >= previous - 1e-12,
+            "valve flow falls as the valve opens at y = {y}"
+        );
+        previous = r.last(0);
+    }
+    // Clipping: beyond the ends the valve behaves as at the ends.
+    assert_close("below 0 as closed", runs[0].last(0), runs[1].last(0), 1e-12);
+    assert_close("above 1 as open", runs[5].last(0), runs[4].last(0), 1e-12);
+    // Closed, only the leakage flows: y_eff = leak, so about leak^2 times the open share.
+    assert!(runs[1].last(0) < 1e-4, "closed valve passes {}", runs[1].last(0));
+}
+
+/// Operating point of the pump curve dp_max (n^2 - f(m)/m_max^2) on a loop
+/// k f(m), f(m) = m sqrt(m^2 + m_lin^2), by bisection.
+fn pump_operating_point(dp_max: f64, m_max: f64, n: f64, k: f64, m_lin: f64) -> f64 {
+    let f = |m: f64| m * (m * m + m_lin * m_lin).sqrt();
+    let (mut lo, mut hi) = (0.0, m_max * n.max(1e-9) * 1.01);
+    for _ in 0..200 {
+        let m = 0.5 * (lo + hi);
+        if dp_max * (n * n - f(m) / (m_max * m_max)) - k * f(m) > 0.0 {
+            lo = m;
+        } else {
+            hi = m;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+#[test]
+fn pump_curve_meets_the_loop_resistance() {
+    let (dp_max, m_max, m_lin, rho) = (6.0e4, 0.6, 0.01, 1065.0);
+    let (k1, k2) = (1.5e4 / 0.04, 1.0e4 / 0.09);
+    let names = ["pump.mdot", "pump.dp", "pump.P_hyd", "pipe1.dp", "pipe2.mdot"];
+    let runs = run_sets(
+        "tests/components/pump_curve.toml",
+        &[&[], &[("n0", 0.25), ("n1", 0.8)]],
+        2.0,
+        0.01,
+        1e-6,
+        &names,
+    );
+    for ((n0, n1), r) in [(0.4, 1.0), (0.25, 0.8)].into_iter().zip(&runs) {
+        // Ramp from n0 at 0.5 s to n1 at 1.5 s; the hydraulics are massless.
+        for t in [0.25, 0.8, 1.13, 1.9] {
+            let n = n0 + (n1 - n0) * (t - 0.5_f64).clamp(0.0, 1.0);
+            let m = pump_operating_point(dp_max, m_max, n, k1 + k2, m_lin);
+            let f = m * (m * m + m_lin * m_lin).sqrt();
+            let what = |s: &str| format!("{s} at n = {n:.3}");
+            assert_rel(&what("pump flow"), r.at(0, t), m, 1e-4);
+            assert_rel(&what("pump head"), r.at(1, t), (k1 + k2) * f, 2e-4);
+            assert_rel(&what("hydraulic power"), r.at(2, t), (k1 + k2) * f * m / rho, 3e-4);
+            assert_rel(&what("first pipe's drop"), r.at(3, t), k1 * f, 2e-4);
+            assert_rel(&what("flow round the loop"), r.at(4, t), m, 1e-4);
+        }
+    }
+}
+
+/// Dry air density at 1 atm from the ideal-gas law (the media function
+/// adds a compressibility below 1e-3).
+fn air_density(t: f64) -> f64 {
+    101325.0 / (287.05 * t)
+}
+
+#[test]
+fn radiator_matches_the_crossflow_closed_form() {
+    let (cp, cp_air, t_in, t_amb, m_c) = (3312.0, 1006.0, 363.15, 268.15, 0.3);
+    let (ua, area, k_ram, v_fan) = (1500.0, 0.4, 0.3, 3.0);
+    let cases: [(f64, f64); 4] = [(0.0, 1.0), (25.0, 0.0), (10.0, 1.7), (-10.0, 0.5)];
+    let sets: Vec<Vec<(&str, f64)>> = cases
+        .iter()
+        .map(|&(v, fan)| vec![("v", v), ("fan", fan), ("m_cool", m_c)])
+        .collect();
+    let sets: Vec<&[(&str, f64)]> = sets.iter().map(|s| s.as_slice()).collect();
+    let runs = run_sets(
+        "tests/components/radiator.toml",
+        &sets,
+        2.0,
+        1.0,
+        1e-6,
+        &["rad.m_air", "rad.Q_flow", "outlet.T.u", "amb.port.Q_flow"],
+    );
+    for (&(v, fan), r) in cases.iter().zip(&runs) {
+        let m_air = air_density(t_amb) * area * (k_ram * v.abs() + fan.clamp(0.0, 1.0) * v_fan);
+        let (cc, ca) = (m_c * cp, m_air * cp_air);
+        let (cmin, cmax) = (cc.min(ca), cc.max(ca));
+        let q = crossflow_unmixed_eff(ua / cmin, cmin / cmax) * cmin * (t_in - t_amb);
+        let what = |s: &str| format!("{s} at v = {v} m/s, fan {fan}");
+        assert_rel(&what("air flow"), r.last(0), m_air, 1.5e-3);
+        assert_rel(&what("heat rejected"), r.last(1), q, 1e-3);
+        assert_rel(&what("outlet cooling"), t_in - r.last(2), q / cc, 1e-3);
+        assert_close(&what("outlet energy balance"), r.last(2), t_in - r.last(1) / cc, 1e-4);
+        assert_rel(&what("heat reaching the ambient"), r.last(3), r.last(1), 1e-9);
+    }
+    // More air rejects more heat: the 25 m/s ram air beats the fan alone.
+    assert!(runs[1].last(1) > runs[0].last(1));
 }
 
 // ------------------------------------------------------------------ battery
@@ -459,6 +680,144 @@ fn drive_cycle_speed_and_distance_follow_the_table() {
     assert!(r.last(3) < 0.9, "SOC falls");
 }
 
+#[test]
+fn coast_down_road_load_at_constant_speed() {
+    let (a, b, c, m, f_rot, t_ref) = (159.0, 3.851, 0.4016, 2722.0, 1.05, 293.15);
+    // (speed m/s, acceleration m/s^2, ambient K)
+    let cases: [(f64, f64, f64); 4] = [
+        (25.0, 0.0, 293.15),
+        (12.0, 0.8, 266.15),
+        (30.0, -0.5, 308.15),
+        (0.0, 0.0, 293.15),
+    ];
+    let sets: Vec<Vec<(&str, f64)>> = cases
+        .iter()
+        .map(|&(v, acc, t)| vec![("v", v), ("a0", acc), ("T_amb", t)])
+        .collect();
+    let sets: Vec<&[(&str, f64)]> = sets.iter().map(|s| s.as_slice()).collect();
+    let runs = run_sets(
+        "tests/components/road_abc.toml",
+        &sets,
+        1.0,
+        0.5,
+        1e-6,
+        &["road.F", "road.P_wheel.u"],
+    );
+    for (&(v, acc, t), r) in cases.iter().zip(&runs) {
+        // Ideal-gas density ratio rho(T)/rho(T_ref) = T_ref/T; tanh(v/0.1) = 1 above 1 m/s.
+        let s = if v > 1.0 { 1.0 } else { (v / 0.1f64).tanh() };
+        let f = (a + b * v + c * t_ref / t * v * v) * s + m * f_rot * acc;
+        let what = |q: &str| format!("{q} at {v} m/s, {acc} m/s^2, {t} K");
+        assert_close(&what("road load"), r.last(0), f, 1e-3 * c * v * v + 1e-9);
+        assert_close(&what("wheel power"), r.last(1), f * v, (1e-3 * c * v * v + 1e-9) * v);
+    }
+    // At rest and without acceleration there is no road load.
+    assert_close("standstill", runs[3].last(0), 0.0, 1e-12);
+}
+
+/// Bilinear interpolation on a grid, held beyond its ends (the tables'
+/// "linear"/"hold" rule), written independently of the table code.
+fn bilinear(xs: &[f64], ys: &[f64], v: &[[f64; 6]; 6], x: f64, y: f64) -> f64 {
+    let locate = |g: &[f64], q: f64| -> (usize, f64) {
+        let q = q.clamp(g[0], g[g.len() - 1]);
+        let k = (0..g.len() - 1).find(|&k| q <= g[k + 1]).unwrap_or(g.len() - 2);
+        (k, (q - g[k]) / (g[k + 1] - g[k]))
+    };
+    let ((i, u), (j, w)) = (locate(xs, x), locate(ys, y));
+    (1.0 - u) * (1.0 - w) * v[i][j]
+        + u * (1.0 - w) * v[i + 1][j]
+        + (1.0 - u) * w * v[i][j + 1]
+        + u * w * v[i + 1][j + 1]
+}
+
+#[test]
+fn motor_maps_give_electrical_power_losses_and_regen_limit() {
+    // MotorInverterMap's default map (vehicle.toml), rows over speed.
+    let ws = [0.0, 100.0, 300.0, 600.0, 1000.0, 1400.0];
+    let taus = [0.0, 20.0, 60.0, 150.0, 250.0, 350.0];
+    let map = [
+        [0.70, 0.70, 0.70, 0.70, 0.70, 0.70],
+        [0.75, 0.86, 0.90, 0.89, 0.86, 0.83],
+        [0.78, 0.91, 0.94, 0.94, 0.92, 0.90],
+        [0.80, 0.92, 0.95, 0.95, 0.94, 0.93],
+        [0.80, 0.91, 0.94, 0.95, 0.94, 0.93],
+        [0.78, 0.89, 0.93, 0.94, 0.93, 0.92],
+    ];
+    // MotorInverter's default 1-D table over |P_s|/P_max.
+    let ex = [0.0, 0.02, 0.05, 0.1, 0.2, 0.4, 0.7, 1.0];
+    let ey = [0.70, 0.80, 0.87, 0.91, 0.93, 0.94, 0.93, 0.91];
+    let (p_max, p_regen_max, regen, eta_gear) = (3.4e5, 1.5e5, 0.6, 0.97);
+    let (c_map, c_drive, t_end) = (1.0e5, 2.0e5, 10.0);
+    // (w rad/s, tau N m, P_wheel W): motoring, generating, beyond the grid
+    // with a clipped regeneration, reversed speed, zero power.
+    let cases: [(f64, f64, f64); 5] = [
+        (450.0, 100.0, 5.0e4),
+        (450.0, -100.0, -3.0e4),
+        (1600.0, 400.0, -4.0e5),
+        (-200.0, 30.0, 2.0e5),
+        (800.0, 0.0, 0.0),
+    ];
+    let sets: Vec<Vec<(&str, f64)>> = cases
+        .iter()
+        .map(|&(w, tau, p)| vec![("w", w), ("tau", tau), ("P_wheel", p)])
+        .collect();
+    let sets: Vec<&[(&str, f64)]> = sets.iter().map(|s| s.as_slice()).collect();
+    let names = [
+        "map.eta",
+        "map.P_el.u",
+        "map.P_loss",
+        "mapMass.T",
+        "drive.P_s",
+        "drive.eta",
+        "drive.P_el.u",
+        "drive.P_loss",
+        "driveMass.T",
+    ];
+    let runs = run_sets("tests/components/motor_map.toml", &sets, t_end, 5.0, 1e-6, &names);
+    for (&(w, tau, p_wheel), r) in cases.iter().zip(&runs) {
+        let what = |q: &str| format!("{q} at w = {w}, tau = {tau}, P_wheel = {p_wheel}");
+        // 2-D map: P_el = P_s/eta motoring, P_s eta generating, waste heat |P_el - P_s|.
+        let p_s = w * tau;
+        let eta = bilinear(&ws, &taus, &map, w.abs(), tau.abs());
+        let p_el = if p_s >= 0.0 { p_s / eta } else { p_s * eta };
+        let loss = (p_el - p_s).abs();
+        assert_close(&what("map efficiency"), r.last(0), eta, 1e-12);
+        assert_close(&what("map electrical power"), r.last(1), p_el, 1e-9 * p_el.abs() + 1e-9);
+        assert_close(&what("map losses"), r.last(2), loss, 1e-9 * loss + 1e-9);
+        assert_close(
+            &what("map winding warms"),
+            r.last(3) - 300.0,
+            loss * t_end / c_map,
+            1e-6,
+        );
+        // 1-D: gear losses, brake blending and the regeneration limit.
+        let ps = if p_wheel >= 0.0 {
+            p_wheel / eta_gear
+        } else {
+            (regen * p_wheel * eta_gear).max(-p_regen_max)
+        };
+        let eta1 = interp(&ex, &ey, ps.abs() / p_max);
+        let p_el1 = if ps >= 0.0 { ps / eta1 } else { ps * eta1 };
+        let loss1 = (p_el1 - ps).abs();
+        assert_close(&what("shaft power"), r.last(4), ps, 1e-9 * ps.abs() + 1e-9);
+        assert_close(&what("1-D efficiency"), r.last(5), eta1, 1e-12);
+        assert_close(
+            &what("1-D electrical power"),
+            r.last(6),
+            p_el1,
+            1e-9 * p_el1.abs() + 1e-9,
+        );
+        assert_close(&what("1-D losses"), r.last(7), loss1, 1e-9 * loss1 + 1e-9);
+        assert_close(
+            &what("1-D winding warms"),
+            r.last(8) - 300.0,
+            loss1 * t_end / c_drive,
+            1e-6,
+        );
+    }
+    assert_close("regeneration clipped", runs[2].last(4), -p_regen_max, 1e-6);
+}
+
 // ------------------------------------------------------------------ heat pump and cabin
 
 #[test]
@@ -527,6 +886,64 @@ fn cabin_reaches_its_heat_balance() {
     assert_close("cabin air", r.last(0), t_cab, 0.02);
     assert_close("hard furnishings", r.last(2), t_cab, 0.02);
     assert_rel("recovered exhaust heat", r.last(1), 0.3 * ca * (t_cab - t_amb), 1e-3);
+}
+
+#[test]
+fn ptc_heater_cycles_between_its_thresholds() {
+    // Heater volume as a first-order lag: tau = rho V/m, T_hi = T_in + P/(m cp).
+    let (rho, v, cp, m, t_in, p_nom, eta): (f64, f64, f64, f64, f64, f64, f64) =
+        (1065.0, 5.0e-4, 3312.0, 0.05, 350.0, 4000.0, 0.95);
+    let (t_on, t_off): (f64, f64) = (358.15, 363.15);
+    let tau = rho * v / m;
+    let t_hi = t_in + p_nom / (m * cp);
+    let names = ["ptc.T", "ptc.on", "ptc.P_el.u"];
+    let runs = run_sets(
+        "tests/components/ptc_heater.toml",
+        &[&[], &[("enable", 0.5)], &[("ptc.on_start", 0.0), ("T0", 360.0)]],
+        30.0,
+        0.01,
+        1e-6,
+        &names,
+    );
+    let r = &runs[0];
+    let off1 = tau * ((t_hi - t_in) / (t_hi - t_off)).ln();
+    let on1 = off1 + tau * ((t_off - t_in) / (t_on - t_in)).ln();
+    let off2 = on1 + tau * ((t_hi - t_on) / (t_hi - t_off)).ln();
+    assert_close("first switch-off", r.crossing(1, 0.5, false).unwrap(), off1, 0.01);
+    assert_close("switch-on", r.crossing(1, 0.5, true).unwrap(), on1, 0.01);
+    let second = (1..r.t.len())
+        .find(|&k| r.t[k] > on1 + 0.1 && r.series[1][k] < 0.5)
+        .map(|k| r.t[k])
+        .expect("switches off a second time");
+    assert_close("second switch-off", second, off2, 0.02);
+    for t in [2.0, 6.0] {
+        let exact = t_hi + (t_in - t_hi) * (-t / tau).exp();
+        assert_close(&format!("heating T({t})"), r.at(0, t), exact, 1e-3);
+        assert_close(&format!("P_el({t})"), r.at(2, t), p_nom / eta, 1e-6);
+    }
+    let t = off1 + 2.0;
+    let exact = t_in + (t_off - t_in) * (-(t - off1) / tau).exp();
+    assert_close("cooling T", r.at(0, t), exact, 2e-3);
+    assert_close("no power while off", r.at(2, t), 0.0, 1e-12);
+    let peak = r.series[0].iter().cloned().fold(f64::MIN, f64::max);
+    assert!(peak < t_off + 0.01, "peak {peak} K overshoots T_off");
+    // Half enabled: T_in + P/2/(m cp) stays below T_off, so it never switches.
+    let half = &runs[1];
+    let t_half = t_in + 0.5 * p_nom / (m * cp);
+    assert!(t_half < t_off);
+    assert_close(
+        "half power, final T",
+        half.last(0),
+        t_half + (t_in - t_half) * (-30.0 / tau).exp(),
+        1e-3,
+    );
+    assert!(half.series[1].iter().all(|&o| o == 1.0), "stays on");
+    assert_close("half power drawn", half.last(2), 0.5 * p_nom / eta, 1e-6);
+    // Starting off inside the band, it cools to T_on and then switches on.
+    let cold = &runs[2];
+    let on = cold.crossing(1, 0.5, true).expect("switches on at T_on");
+    assert_close("on at T_on", on, tau * ((360.0 - t_in) / (t_on - t_in)).ln(), 0.01);
+    assert_close("off before", cold.at(2, on - 0.1), 0.0, 1e-12);
 }
 
 // ------------------------------------------------------------------ flattened text
