@@ -21,6 +21,7 @@ fn compiled_run(file: &str, names: &[&str], t_end: f64, opts: &SimOptions, reps:
     let out = OutputSpec {
         times: kirchhoff::sim::OutputTimes::FinalOnly,
         vars: Some(idx),
+        snapshots: Vec::new(),
     };
     let mut sim = kirchhoff::sim::Simulator::new(model.compiled(), opts).expect("simulator");
     sim.set_params(p.as_slice());

@@ -47,6 +47,7 @@ fn main() -> Result<(), kirchhoff::Error> {
     let out = OutputSpec {
         times: OutputTimes::FinalOnly,
         vars: Some(model.output_indices(&["mass.T".into()])?),
+        snapshots: Vec::new(),
     };
     let mut state = sim.initial_state(0.0);
     for k in 1..=6 {

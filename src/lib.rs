@@ -72,10 +72,11 @@ pub enum Error {
 }
 
 impl Error {
-    /// Stable codes of the diagnostics carried, for tests and tools.
+    /// Stable codes of the diagnostics or the simulation error carried, for tests and tools.
     pub fn codes(&self) -> Vec<&str> {
         match self {
             Error::Diagnostics { diagnostics, .. } => diagnostics.iter().map(|d| d.code.as_str()).collect(),
+            Error::Sim(e) => vec![e.code()],
             _ => Vec::new(),
         }
     }
@@ -319,7 +320,11 @@ impl Model {
             Some(dt) => OutputTimes::Interval(dt),
             None => OutputTimes::Steps,
         };
-        Ok(OutputSpec { times, vars })
+        Ok(OutputSpec {
+            times,
+            vars,
+            snapshots: Vec::new(),
+        })
     }
 
     /// One simulation from the model's start values at `spec.t0`.

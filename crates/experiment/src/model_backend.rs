@@ -221,7 +221,7 @@ impl<'m> Backend for ModelBackend<'m> {
     fn run(&self, sim: &mut Self::Sim, req: &RunRequest) -> Result<RunOutcome, BackendError> {
         let p = self.params_for(req)?;
         sim.set_params(p.as_slice());
-        let mut start = match &req.start {
+        let start = match &req.start {
             Some(s) => StartState {
                 t: req.t0,
                 y: s.y.clone(),
@@ -246,16 +246,29 @@ impl<'m> Backend for ModelBackend<'m> {
                 .ok_or_else(|| failed(format!("no variable `{n}` to record")))?;
             cols.push(i);
         }
-        // Segment boundaries: snapshot times, then the end.
-        let mut bounds: Vec<f64> = req
+        // Snapshot times strictly inside the run are captured by the integrator in one
+        // continuous integration (it stops exactly there without restarting); one at `t0`
+        // is the start state itself.
+        let snap_times: Vec<f64> = req
             .snapshot_times
             .iter()
             .copied()
             .filter(|t| *t > req.t0 && *t < req.t_end)
             .collect();
-        bounds.push(req.t_end);
-        let mut rows_t: Vec<f64> = Vec::new();
-        let mut rows: Vec<Vec<f64>> = Vec::new();
+        let mut times = vec![req.t0];
+        if let Some(dt) = dt {
+            let mut k = (req.t0 / dt).floor() + 1.0;
+            while k * dt < req.t_end - 1e-9 {
+                times.push(k * dt);
+                k += 1.0;
+            }
+        }
+        times.push(req.t_end);
+        let out = OutputSpec {
+            times: OutputTimes::At(times),
+            vars: Some(cols.clone()),
+            snapshots: snap_times,
+        };
         let mut snapshots = Vec::new();
         if req.snapshot_times.first().is_some_and(|t| (*t - req.t0).abs() < 1e-9) {
             snapshots.push(StateSnapshot {
@@ -264,40 +277,23 @@ impl<'m> Backend for ModelBackend<'m> {
                 d: start.d.clone(),
             });
         }
-        let mut seg_start = req.t0;
-        for &b in &bounds {
-            let mut times = vec![seg_start];
-            if let Some(dt) = dt {
-                let mut k = (seg_start / dt).floor() + 1.0;
-                while k * dt < b - 1e-9 {
-                    times.push(k * dt);
-                    k += 1.0;
-                }
+        let r = sim
+            .run(&start, req.t_end, &out)
+            .map_err(|e| failed(format!("simulation failed: {e}")))?;
+        snapshots.extend(
+            r.snapshots
+                .into_iter()
+                .map(|s| StateSnapshot { t: s.t, y: s.y, d: s.d }),
+        );
+        let start = r.final_state;
+        let mut rows_t: Vec<f64> = Vec::new();
+        let mut rows: Vec<Vec<f64>> = Vec::new();
+        for (t, row) in r.t.iter().zip(r.values) {
+            if rows_t.last().is_some_and(|l| (l - t).abs() < 1e-12) {
+                continue;
             }
-            times.push(b);
-            let out = OutputSpec {
-                times: OutputTimes::At(times),
-                vars: Some(cols.clone()),
-            };
-            let r = sim
-                .run(&start, b, &out)
-                .map_err(|e| failed(format!("simulation failed: {e}")))?;
-            for (t, row) in r.t.iter().zip(r.values) {
-                if rows_t.last().is_some_and(|l| (l - t).abs() < 1e-12) {
-                    continue;
-                }
-                rows_t.push(*t);
-                rows.push(row);
-            }
-            start = r.final_state;
-            if b < req.t_end {
-                snapshots.push(StateSnapshot {
-                    t: b,
-                    y: start.y.clone(),
-                    d: start.d.clone(),
-                });
-            }
-            seg_start = b;
+            rows_t.push(*t);
+            rows.push(row);
         }
         let first = rows.first().ok_or_else(|| failed("the run produced no output"))?;
         let last = rows.last().expect("non-empty");

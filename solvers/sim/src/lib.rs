@@ -8,6 +8,8 @@
 //! let start = sim.initial_state(0.0);                               // model start values, initial = true
 //! let r = sim.run(&start, 300.0, &OutputSpec::interval(10.0))?;     // r.t, r.names, r.values, r.stats
 //! let next = sim.run(&r.final_state, 600.0, &OutputSpec::final_only())?;  // continuation
+//! let s = sim.run(&start, 600.0, &OutputSpec::final_only().with_snapshots(vec![300.0]))?;
+//! let from_300 = &s.snapshots[0];                                   // StartState at 300 s, initial = false
 //! ```
 //!
 //! Semantics:
@@ -20,6 +22,11 @@
 //!   step capped by the previous one) and the event counted.
 //! - Time events (`System::next_time_event`) and `t_end` are solver stop
 //!   times; output times are interpolated, never stopped at.
+//! - Snapshot times (`OutputSpec::snapshots`) are stop times too, but the
+//!   integrator continues from them without a restart (order and step-size
+//!   history kept). Each `SimResult::snapshots` entry is the exact
+//!   integrator state there, before any event at that instant: the same as
+//!   `final_state` of a run ending there, so restarting from it continues.
 //! - Outputs at an event instant show the post-event values; with
 //!   `OutputTimes::Steps` both sides are recorded (two rows, same `t`).
 //! - Each `run` builds a fresh diffsol solver on the stored problem, so the

@@ -56,6 +56,7 @@ struct Recorded {
     steps: usize,
     rejected: usize,
     setups: usize,
+    snapshots: Vec<StartState>,
 }
 
 impl<'m, S: System> Simulator<'m, S> {
@@ -202,6 +203,7 @@ impl<'m, S: System> Simulator<'m, S> {
             names,
             values: rec.values,
             final_state,
+            snapshots: rec.snapshots,
             stats,
         })
     }
@@ -236,6 +238,7 @@ impl<'m, S: System> Simulator<'m, S> {
                 model.n_params()
             )));
         }
+        check_snapshot_times(&out.snapshots, start.t, t_end)?;
         if let Some(v) = &out.vars {
             if let Some(&bad) = v.iter().find(|&&i| i >= model.output_names().len()) {
                 return Err(invalid(format!(
@@ -285,9 +288,13 @@ impl<'m, S: System> Simulator<'m, S> {
             steps: 0,
             rejected: 0,
             setups: 0,
+            snapshots: Vec::with_capacity(out.snapshots.len()),
         };
         event_iteration(a, w, &self.opts, mode, t)?;
         let mut sched = Schedule::new(&out.times, t, t_end)?;
+        let mut snaps = Snapshots::new(&out.snapshots, t, t_end);
+        // A snapshot within rounding of `t0` cannot be a stop time; it is the start state.
+        snaps.take(a, w, t, &mut rec);
 
         if t_end == t {
             sched.emit_at(a, w, out, t, &mut rec)?;
@@ -303,7 +310,9 @@ impl<'m, S: System> Simulator<'m, S> {
                     BdfState::new_without_initialise(problem).map_err(|e| map_err(e, a, w, t, 0.0))?;
                 init_state(&mut state, problem, w, t, self.opts.h0);
                 let solver = problem.bdf_solver::<LS>(state).map_err(|e| map_err(e, a, w, t, 0.0))?;
-                drive(solver, problem, w, &self.opts, out, &mut sched, &mut t, t_end, &mut rec)?;
+                drive(
+                    solver, problem, w, &self.opts, out, &mut sched, &mut snaps, &mut t, t_end, &mut rec,
+                )?;
             }
             Method::Esdirk34 => {
                 let mut state: RkState<V> =
@@ -312,8 +321,22 @@ impl<'m, S: System> Simulator<'m, S> {
                 let solver = problem
                     .sdirk_solver::<LS, _>(state, Tableau::esdirk34())
                     .map_err(|e| map_err(e, a, w, t, 0.0))?;
-                drive(solver, problem, w, &self.opts, out, &mut sched, &mut t, t_end, &mut rec)?;
+                drive(
+                    solver, problem, w, &self.opts, out, &mut sched, &mut snaps, &mut t, t_end, &mut rec,
+                )?;
             }
+        }
+        // Snapshots within rounding of `t_end` are the final state.
+        snaps.take(a, w, t_end, &mut rec);
+        if rec.snapshots.len() != out.snapshots.len() {
+            return Err(SimError::Solver {
+                time: t_end,
+                message: format!(
+                    "internal: {} of {} snapshots captured",
+                    rec.snapshots.len(),
+                    out.snapshots.len()
+                ),
+            });
         }
         Ok(rec)
     }
@@ -569,13 +592,14 @@ fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
     opts: &SimOptions,
     out: &OutputSpec,
     sched: &mut Schedule,
+    snaps: &mut Snapshots,
     t: &mut f64,
     t_end: f64,
     rec: &mut Recorded,
 ) -> Result<(), SimError> {
     let a = problem.eqn();
     *solver.config_mut().as_base_mut().maximum_number_timesteps = opts.max_steps;
-    let mut stop = next_stop(a, *t, t_end);
+    let (mut stop, mut stop_is_event) = next_stop(a, *t, t_end, snaps);
     set_stop(&mut solver, stop, a, w)?;
     loop {
         let h_before = solver.state().h.abs();
@@ -609,9 +633,19 @@ fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
                     sched.emit_at(a, w, out, tn, rec)?;
                     break;
                 }
-                // A time event.
-                handle_event(&mut solver, problem, w, opts, out, sched, rec, tn, h_before, true)?;
-                stop = next_stop(a, tn, t_end);
+                // Snapshots first: they hold the left limit at an event instant.
+                snaps.take(a, w, tn, rec);
+                if stop_is_event {
+                    handle_event(&mut solver, problem, w, opts, out, sched, rec, tn, h_before, true)?;
+                } else {
+                    // Only a snapshot time: a step ended here and stepping goes on
+                    // with the solver's history untouched.
+                    if sched.steps {
+                        push_row(a, w, out, tn, None, rec)?;
+                    }
+                    sched.emit_at(a, w, out, tn, rec)?;
+                }
+                (stop, stop_is_event) = next_stop(a, tn, t_end, snaps);
                 set_stop(&mut solver, stop, a, w)?;
             }
             OdeSolverStopReason::RootFound(tr, _idx) => {
@@ -622,14 +656,14 @@ fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
                 w.interp = v;
                 r.map_err(|e| map_err(e, a, w, tr, h_before))?;
                 *t = tr;
+                snaps.take(a, w, tr, rec);
                 let changed = handle_event(&mut solver, problem, w, opts, out, sched, rec, tr, h_before, false)?;
                 if tr >= t_end {
                     break;
                 }
                 // Discrete changes can move the next time event.
                 if changed {
-                    let new_stop = next_stop(a, tr, t_end);
-                    stop = new_stop;
+                    (stop, stop_is_event) = next_stop(a, tr, t_end, snaps);
                     set_stop(&mut solver, stop, a, w)?;
                 }
             }
@@ -646,12 +680,76 @@ fn fill_stats<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S
     rec.setups = s.number_of_linear_solver_setups;
 }
 
-/// Earliest of the next time event and `t_end`.
-fn next_stop<S: System>(a: &Adapter<'_, S>, t: f64, t_end: f64) -> f64 {
+/// Earliest of the next time event, the next snapshot time and `t_end`, and
+/// whether it is a time event. A snapshot within rounding of the time event
+/// or `t_end` after it is merged into that stop.
+fn next_stop<S: System>(a: &Adapter<'_, S>, t: f64, t_end: f64, snaps: &Snapshots) -> (f64, bool) {
     let d = a.d.borrow();
-    match a.model.next_time_event(t, &d, &a.p) {
-        Some(te) if te > t && te < t_end => te,
-        _ => t_end,
+    let te = match a.model.next_time_event(t, &d, &a.p) {
+        Some(te) if te > t && te < t_end => Some(te),
+        _ => None,
+    };
+    let limit = te.unwrap_or(t_end);
+    match snaps.pending() {
+        Some(ts) if ts < limit - snaps.tol => (ts, false),
+        _ => (limit, te.is_some()),
+    }
+}
+
+/// Rejects snapshot times that are not finite, not strictly ascending or not
+/// strictly inside `(t0, t_end)`.
+fn check_snapshot_times(times: &[f64], t0: f64, t_end: f64) -> Result<(), SimError> {
+    let invalid = |message: String| Err(SimError::InvalidInput { message });
+    if let Some(x) = times.iter().find(|x| !x.is_finite()) {
+        return invalid(format!("snapshot time {x} is not finite"));
+    }
+    if let Some(w) = times.windows(2).find(|w| w[1] <= w[0]) {
+        return invalid(format!(
+            "snapshot times must be strictly ascending, got {} after {}",
+            w[1], w[0]
+        ));
+    }
+    if let Some(x) = times.iter().find(|&&x| x <= t0 || x >= t_end) {
+        return invalid(format!(
+            "snapshot time {x} is not strictly inside the run ({t0}, {t_end})"
+        ));
+    }
+    Ok(())
+}
+
+/// Snapshot times still to be captured.
+struct Snapshots {
+    times: Vec<f64>,
+    next: usize,
+    /// Snapshots this close to a stop are taken at that stop: the integrator
+    /// cannot stop again within its time rounding.
+    tol: f64,
+}
+
+impl Snapshots {
+    fn new(times: &[f64], t0: f64, t_end: f64) -> Self {
+        Self {
+            times: times.to_vec(),
+            next: 0,
+            tol: 1e-11 * t_end.abs().max(t0.abs()).max(t_end - t0).max(1.0),
+        }
+    }
+
+    fn pending(&self) -> Option<f64> {
+        self.times.get(self.next).copied()
+    }
+
+    /// Captures every pending snapshot due at `t` from `w.y` and the current `d`.
+    fn take<S: System>(&mut self, a: &Adapter<'_, S>, w: &Work, t: f64, rec: &mut Recorded) {
+        while let Some(ts) = self.pending().filter(|&ts| ts <= t + self.tol) {
+            rec.snapshots.push(StartState {
+                t: ts,
+                y: w.y.clone(),
+                d: a.d.borrow().clone(),
+                initial: false,
+            });
+            self.next += 1;
+        }
     }
 }
 

@@ -65,6 +65,11 @@ pub struct OutputSpec {
     pub times: OutputTimes,
     /// Indices into `System::output_names()`; `None` = all outputs.
     pub vars: Option<Vec<usize>>,
+    /// Times strictly inside `(t0, t_end)`, strictly ascending, at which the
+    /// full state is captured into [`SimResult::snapshots`]. The integrator
+    /// stops exactly at each (like at a time event) and continues without a
+    /// restart, so its step-size and order history are kept.
+    pub snapshots: Vec<f64>,
 }
 
 impl OutputSpec {
@@ -72,18 +77,26 @@ impl OutputSpec {
         Self {
             times: OutputTimes::FinalOnly,
             vars: None,
+            snapshots: Vec::new(),
         }
     }
     pub fn interval(dt: f64) -> Self {
         Self {
             times: OutputTimes::Interval(dt),
             vars: None,
+            snapshots: Vec::new(),
         }
+    }
+    /// The same spec, also capturing the full state at `times`.
+    pub fn with_snapshots(mut self, times: Vec<f64>) -> Self {
+        self.snapshots = times;
+        self
     }
     pub fn steps() -> Self {
         Self {
             times: OutputTimes::Steps,
             vars: None,
+            snapshots: Vec::new(),
         }
     }
 }
@@ -127,6 +140,12 @@ pub struct SimResult {
     pub values: Vec<Vec<f64>>,
     /// State at `t_end` (continuous `y`, discrete `d`), for a restart.
     pub final_state: StartState,
+    /// One state per [`OutputSpec::snapshots`] time (`initial: false`): the
+    /// integrator's own `y` there and the discrete `d`, both before any event
+    /// at that instant, i.e. what `final_state` of a run ending there would
+    /// be. A run started from it (which begins with event iteration) thus
+    /// continues this run.
+    pub snapshots: Vec<StartState>,
     pub stats: Stats,
 }
 

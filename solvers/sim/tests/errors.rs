@@ -220,6 +220,7 @@ fn bad_inputs_are_rejected() {
     let out = OutputSpec {
         times: kirchhoff_sim::OutputTimes::FinalOnly,
         vars: Some(vec![7]),
+        snapshots: Vec::new(),
     };
     assert_eq!(sim.run(&ok, 1.0, &out).unwrap_err().code(), "sim::E007");
     let opts = SimOptions {

@@ -123,6 +123,7 @@ fn heat_chain_matches_eigen_solution() {
     let out = OutputSpec {
         times: OutputTimes::At(times.clone()),
         vars: None,
+        snapshots: Vec::new(),
     };
     let opts = SimOptions {
         rtol: 1e-9,
@@ -220,6 +221,7 @@ fn time_events_toggle_at_sample_instants() {
     let out = OutputSpec {
         times: OutputTimes::At(vec![1.0, 2.0, 2.8, 3.5]),
         vars: None,
+        snapshots: Vec::new(),
     };
     let r = simulate(&m, &m.default_params(), 0.0, 3.5, &SimOptions::default(), &out).unwrap();
     assert_eq!(r.t, vec![1.0, 2.0, 2.8, 3.5]);

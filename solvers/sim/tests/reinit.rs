@@ -23,6 +23,7 @@ fn six_restarts_equal_one_continuous_run() {
             &OutputSpec {
                 times: kirchhoff_sim::OutputTimes::At(boundaries.clone()),
                 vars: None,
+                snapshots: Vec::new(),
             },
         )
         .unwrap();

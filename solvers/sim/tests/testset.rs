@@ -66,6 +66,7 @@ fn van_der_pol_mu_1000() {
     let out = OutputSpec {
         times: kirchhoff_sim::OutputTimes::At(times.clone()),
         vars: None,
+        snapshots: Vec::new(),
     };
     let tight = SimOptions {
         rtol: 1e-10,
