@@ -179,6 +179,88 @@ fn pcm_plateau_lasts_latent_heat_over_heat_flow() {
     );
 }
 
+#[test]
+fn prescribed_sources_convection_and_sensor() {
+    let (c, t0) = (5000.0, 330.0);
+    let cases: [(f64, f64, f64); 2] = [(500.0, 25.0, 280.0), (-200.0, 40.0, 300.0)];
+    let sets: Vec<Vec<(&str, f64)>> = cases
+        .iter()
+        .map(|&(q, gc, tf)| vec![("Q", q), ("Gc", gc), ("T_f", tf)])
+        .collect();
+    let sets: Vec<&[(&str, f64)]> = sets.iter().map(|s| s.as_slice()).collect();
+    let runs = run_sets(
+        "tests/components/thermal_sources.toml",
+        &sets,
+        400.0,
+        1.0,
+        1e-6,
+        &["body.T", "sensor.T.u", "conv.Q_flow", "fluid.port.Q_flow"],
+    );
+    for (&(q, gc, tf), r) in cases.iter().zip(&runs) {
+        let t_inf = tf + q / gc;
+        for t in [50.0, 200.0, 400.0] {
+            let exact = t_inf + (t0 - t_inf) * (-gc * t / c).exp();
+            let what = |s: &str| format!("{s} at {t} s, Q = {q}, Gc = {gc}");
+            assert_close(&what("capacitor"), r.at(0, t), exact, 2e-3);
+            assert_close(&what("sensor"), r.at(1, t), r.at(0, t), 1e-9);
+            assert_close(&what("convection"), r.at(2, t), gc * (exact - tf), 0.1);
+            assert_close(&what("heat into the fluid"), r.at(3, t), r.at(2, t), 1e-9);
+        }
+    }
+}
+
+#[test]
+fn speed_conductance_interpolates_its_table() {
+    // FASTSim 3 calibration points (km/h -> W/K), held outside; scale 1.5.
+    let vs = [10.0, 20.0, 50.0, 100.0, 130.0];
+    let gs = [49.0, 75.0, 105.0, 122.0, 127.0];
+    let speeds = [35.0, 5.0, 77.0, 150.0, -35.0];
+    let sets: Vec<Vec<(&str, f64)>> = speeds.iter().map(|&v| vec![("v", v / 3.6)]).collect();
+    let sets: Vec<&[(&str, f64)]> = sets.iter().map(|s| s.as_slice()).collect();
+    let runs = run_sets(
+        "tests/components/thermal_sources.toml",
+        &sets,
+        1.0,
+        1.0,
+        1e-6,
+        &["panels.G", "panels.Q_flow", "outside.port.Q_flow"],
+    );
+    for (&v, r) in speeds.iter().zip(&runs) {
+        let g = 1.5 * interp(&vs, &gs, v.abs());
+        assert_close(&format!("G at {v} km/h"), r.last(0), g, 1e-9);
+        assert_close(&format!("Q at {v} km/h"), r.last(1), g * 30.0, 1e-7);
+        assert_close(&format!("Q received at {v} km/h"), r.last(2), g * 30.0, 1e-7);
+    }
+}
+
+#[test]
+fn pcm_melts_on_heating_only_when_enabled() {
+    // 10 kg, cp 2200 J/(kg K), L 169 kJ/kg, T_melt 75 degC, band 1 K, 1 kW from 70 degC.
+    let (cs, ml, q) = (10.0 * 2200.0, 10.0 * 169000.0, 1000.0);
+    let runs = run_sets(
+        "tests/components/pcm_heating.toml",
+        &[&[], &[("pcm.melt_on_heating", 0.0)]],
+        2000.0,
+        0.5,
+        1e-6,
+        &["pcm.T"],
+    );
+    let enter = 5.0 * cs / q;
+    for (r, latent) in runs.iter().zip([true, false]) {
+        let t_in = r.crossing(0, 348.15, true).expect("heats into the band");
+        let t_out = r.crossing(0, 349.15, true).expect("heats out of the band");
+        let band = if latent { (cs + ml) / q } else { cs / q };
+        assert_close(&format!("entering the band (latent {latent})"), t_in, enter, 0.5);
+        assert_close(&format!("time in the band (latent {latent})"), t_out - t_in, band, 1.0);
+        assert_close(
+            &format!("after the band (latent {latent})"),
+            r.last(0),
+            349.15 + (2000.0 - enter - band) * q / cs,
+            0.05,
+        );
+    }
+}
+
 // ------------------------------------------------------------------ control
 
 #[test]
@@ -772,6 +854,7 @@ fn motor_maps_give_electrical_power_losses_and_regen_limit() {
         "drive.P_el.u",
         "drive.P_loss",
         "driveMass.T",
+        "bus.P.u",
     ];
     let runs = run_sets("tests/components/motor_map.toml", &sets, t_end, 5.0, 1e-6, &names);
     for (&(w, tau, p_wheel), r) in cases.iter().zip(&runs) {
@@ -816,6 +899,10 @@ fn motor_maps_give_electrical_power_losses_and_regen_limit() {
         );
     }
     assert_close("regeneration clipped", runs[2].last(4), -p_regen_max, 1e-6);
+    // The bus adds the drive's electrical power, the 350 W base load and 1.2 kW of HVAC.
+    for r in &runs {
+        assert_close("bus total", r.last(9), r.last(6) + 350.0 + 1200.0, 1e-6);
+    }
 }
 
 // ------------------------------------------------------------------ heat pump and cabin
@@ -944,6 +1031,132 @@ fn ptc_heater_cycles_between_its_thresholds() {
     let on = cold.crossing(1, 0.5, true).expect("switches on at T_on");
     assert_close("on at T_on", on, tau * ((360.0 - t_in) / (t_on - t_in)).ln(), 0.01);
     assert_close("off before", cold.at(2, on - 0.1), 0.0, 1e-12);
+}
+
+#[test]
+fn refrigerant_cycle_cop_power_limit_and_pressure_derating() {
+    let names = [
+        "cycle.COP",
+        "cycle.P",
+        "cycle.f_lim",
+        "cycle.Q_cond",
+        "cycle.Q_evap",
+        "condT.T.u",
+        "cycle.p_cond",
+        "evapSide.port.Q_flow",
+    ];
+    let c = 273.15;
+    // MODELLING.md (CoolProp): COP at evaporating/condensing temperatures, 5 K
+    // superheat and subcooling, eta_is 0.7; p_sat(40 degC) and p_sat(60 degC).
+    let cop_cases: [(f64, f64, f64); 5] = [
+        (-10.0, 40.0, 3.98),
+        (-10.0, 60.0, 2.80),
+        (-10.0, 75.0, 2.23),
+        (-15.0, 75.0, 2.10),
+        (-20.0, 75.0, 1.98),
+    ];
+    let sets: Vec<Vec<(&str, f64)>> = cop_cases
+        .iter()
+        .map(|&(te, tc, _)| vec![("T_e", te + c), ("T_c", tc + c), ("P_dem", 2000.0)])
+        .collect();
+    let sets: Vec<&[(&str, f64)]> = sets.iter().map(|s| s.as_slice()).collect();
+    let runs = run_sets(
+        "tests/components/refrigerant_limits.toml",
+        &sets,
+        1.0,
+        1.0,
+        1e-6,
+        &names,
+    );
+    for (&(te, tc, cop), r) in cop_cases.iter().zip(&runs) {
+        let what = |s: &str| format!("{s} at {te}/{tc} degC");
+        // The reference values are given to three digits.
+        assert_close(&what("COP"), r.last(0), cop, 0.006);
+        assert_close(&what("power below the limit"), r.last(1), 2000.0, 1e-9);
+        assert_close(&what("condenser heat"), r.last(3), r.last(0) * 2000.0, 1e-6);
+        assert_close(&what("evaporator heat"), r.last(4), r.last(3) - 2000.0, 1e-6);
+        assert_close(&what("heat drawn from the source"), r.last(7), -r.last(4), 1e-6);
+        assert_close(&what("sensed condensing temperature"), r.last(5), tc + c, 1e-9);
+    }
+    assert_rel("p_sat(40 degC)", runs[0].last(6), 1016593.0, 1e-5);
+    assert_rel("p_sat(60 degC)", runs[1].last(6), 1681784.2, 1e-5);
+    // At -10/60 degC: a demand above the 2.5 kW default is clipped; a
+    // pressure limit 1.7 MPa derates linearly over the 0.1 MPa band below it;
+    // a limit below p_sat stops the compressor; a negative demand gives zero.
+    let lim_sets: [&[(&str, f64)]; 4] = [
+        &[("P_dem", 4000.0)],
+        &[("P_dem", 4000.0), ("cycle.p_max", 1.7e6)],
+        &[("P_dem", 4000.0), ("cycle.p_max", 1.6e6)],
+        &[("P_dem", -100.0)],
+    ];
+    let lim = run_sets(
+        "tests/components/refrigerant_limits.toml",
+        &lim_sets,
+        1.0,
+        1.0,
+        1e-6,
+        &names,
+    );
+    let f = (1.7e6 - 1681784.2) / 1.0e5;
+    assert_close("clipped to P_max", lim[0].last(1), 2500.0, 1e-9);
+    assert_close("no derating below the band", lim[0].last(2), 1.0, 1e-12);
+    assert_close("derating factor", lim[1].last(2), f, 1e-5);
+    assert_close("derated power", lim[1].last(1), 2500.0 * f, 2500.0 * 1e-5);
+    assert_close(
+        "derated condenser heat",
+        lim[1].last(3),
+        lim[1].last(0) * 2500.0 * f,
+        0.05,
+    );
+    assert_close("stopped above the limit", lim[2].last(1), 0.0, 1e-12);
+    assert_close("no negative power", lim[3].last(1), 0.0, 1e-12);
+}
+
+#[test]
+fn ventilation_heater_core_and_recovery_balance() {
+    let (cp, cp_air, t_in, t_cab, t_amb, m_c, ua, eta_rec): (f64, f64, f64, f64, f64, f64, f64, f64) =
+        (3312.0, 1006.0, 338.15, 291.15, 266.15, 0.1, 250.0, 0.3);
+    let runs = run_sets(
+        "tests/components/cabin_vent.toml",
+        &[&[], &[("m_air", 0.3)]],
+        1.0,
+        1.0,
+        1e-6,
+        &[
+            "vent.Q_core",
+            "vent.T_supply",
+            "cabin.port.Q_flow",
+            "recovery.port.Q_flow",
+            "amb.port.Q_flow",
+            "outlet.T.u",
+        ],
+    );
+    for (m_air, r) in [0.08_f64, 0.3].into_iter().zip(&runs) {
+        let (cc, ca) = (m_c * cp, m_air * cp_air);
+        let (cmin, cmax) = (cc.min(ca), cc.max(ca));
+        let q_core = crossflow_unmixed_eff(ua / cmin, cmin / cmax) * cmin * (t_in - t_amb);
+        let t_sup = t_amb + q_core / ca;
+        let q_cab = ca * (t_sup - t_cab);
+        let q_rec = eta_rec * ca * (t_cab - t_amb);
+        let what = |s: &str| format!("{s} at {m_air} kg/s of air");
+        assert_rel(&what("heater-core heat"), r.last(0), q_core, 1e-5);
+        assert_close(&what("supply air"), r.last(1), t_sup, 1e-4);
+        assert_rel(&what("cabin gain"), r.last(2), q_cab, 1e-4);
+        assert_rel(&what("recovered heat"), r.last(3), q_rec, 1e-5);
+        assert_rel(
+            &what("exhaust to ambient"),
+            r.last(4),
+            ca * (t_cab - t_amb) - q_rec,
+            1e-5,
+        );
+        assert_close(
+            &what("energy balance"),
+            r.last(2) + r.last(3) + r.last(4),
+            r.last(0),
+            1e-6 * q_core,
+        );
+        assert_close(&what("coolant outlet"), r.last(5), t_in - q_core / cc, 1e-4);
+    }
 }
 
 // ------------------------------------------------------------------ flattened text
