@@ -347,6 +347,7 @@ fn signal_blocks_match_their_closed_forms() {
         "integ.y.u",
         "lag.y.u",
         "thermostat.y.u",
+        "gain.y.u",
     ];
     let r = run("tests/components/signal_blocks.toml", &[], 4.0, 0.01, &names);
     let c = 0.7;
@@ -372,6 +373,7 @@ fn signal_blocks_match_their_closed_forms() {
         for (i, w) in want.iter().enumerate() {
             assert_close(&format!("{} at {t} s", names[i]), r.at(i, t), *w, 1e-9);
         }
+        assert_close(&format!("gain at {t} s"), r.at(14, t), -1.5 * ss, 1e-9);
         assert_close(
             &format!("integrator at {t} s"),
             r.at(11, t),
@@ -439,11 +441,21 @@ fn bypass_loop_splits_flow_by_path_resistance() {
             &[("opening", opening), ("m_pump", total)],
             10.0,
             1.0,
-            &["pipe.a.m_flow", "bypassLine.a.m_flow", "pump.a.m_flow"],
+            &[
+                "pipe.a.m_flow",
+                "bypassLine.a.m_flow",
+                "pump.a.m_flow",
+                "pump.dp",
+                "pump.P_hyd",
+            ],
         );
         assert_rel("main-path flow", r.last(0), m_main, 1e-5);
         assert_rel("bypass flow", r.last(1), total - m_main, 1e-5);
         assert_rel("pump flow", r.last(2), total, 1e-9);
+        // The pump's head is the drop over either parallel path.
+        let dp = k_main * m_main * (m_main * m_main + m_lin * m_lin).sqrt();
+        assert_rel("pump head", r.last(3), dp, 1e-5);
+        assert_rel("hydraulic power", r.last(4), dp * total / 1065.0, 1e-5);
     }
 }
 
@@ -691,6 +703,31 @@ fn battery_constant_current_discharge() {
     );
 }
 
+#[test]
+fn battery_joule_heat_model_follows_the_rc_branch() {
+    let (i_cell, cells) = (40.0, 108.0 * 3.0);
+    let r = run(
+        "tests/components/battery_joule.toml",
+        &[],
+        600.0,
+        10.0,
+        &["batt.Q_gen", "batt.SOC"],
+    );
+    // Uncharged RC branch at t = 0: only R0 heats.
+    let r0 = 0.4 * dcir(0.9, 298.15);
+    assert_rel("heat at t = 0", r.series[0][0], cells * i_cell * i_cell * r0, 1e-6);
+    // After 20 RC time constants the branch carries I R1 (it lags the slowly
+    // falling R1 by under 1 %).
+    let soc = 0.9 - i_cell * 600.0 / (40.0 * 3600.0);
+    assert_close("SOC", r.last(1), soc, 1e-6);
+    assert_rel(
+        "heat after charging the branch",
+        r.last(0),
+        cells * i_cell * i_cell * dcir(soc, 298.15),
+        1e-2,
+    );
+}
+
 // ------------------------------------------------------------------ vehicle
 
 #[test]
@@ -716,6 +753,25 @@ fn road_load_and_underbody_convection_at_constant_speed() {
     let re = 101325.0 / (287.05 * tf) * v * 4.0 / mu;
     let h = (0.037 * re.powf(0.8) - 871.0) * pr.powf(1.0 / 3.0) * k / 4.0;
     assert_rel("flat-plate coefficient", r.last(1), h, 0.03);
+}
+
+#[test]
+fn road_load_on_a_grade_while_accelerating() {
+    let (m, f_rot, g, crr, cda) = (2500.0, 1.05, 9.80665, 0.012, 0.78);
+    let (v, grade, a) = (60.0 / 3.6, 0.05_f64, 0.3);
+    let r = run(
+        "tests/components/vehicle_road.toml",
+        &[("v", v), ("road.grade", grade), ("a0", a)],
+        1.0,
+        0.5,
+        &["road.F", "road.F_roll", "road.P_wheel.u"],
+    );
+    let rho = 101325.0 / (287.05 * 273.15);
+    let f_roll = m * g * (crr * grade.cos() + grade.sin());
+    let f = m * f_rot * a + f_roll + 0.5 * rho * cda * v * v;
+    assert_rel("rolling and grade force", r.last(1), f_roll, 1e-9);
+    assert_rel("road load", r.last(0), f, 1e-3);
+    assert_rel("wheel power", r.last(2), f * v, 1e-3);
 }
 
 #[test]
