@@ -653,6 +653,25 @@ fn radiator_matches_the_crossflow_closed_form() {
     assert!(runs[1].last(1) > runs[0].last(1));
 }
 
+#[test]
+fn counterflow_with_balanced_capacity_rates() {
+    // Equal flows make C_r = 1, where the effectiveness is NTU/(1 + NTU).
+    let cp: f64 = 3312.0;
+    let r = run(
+        "tests/components/hx_closed_form.toml",
+        &[("m1", 0.25), ("m2", 0.25)],
+        5.0,
+        1.0,
+        &["hx.Q_flow", "hx.Cr", "hx.b2.h"],
+    );
+    let c = 0.25 * cp;
+    let ntu = 500.0 / c;
+    let q = ntu / (1.0 + ntu) * c * (353.15 - 293.15);
+    assert_close("C_r", r.last(1), 1.0, 1e-12);
+    assert_rel("balanced counterflow heat", r.last(0), q, 1e-4);
+    assert_rel("cold outlet", r.last(2) / cp, 293.15 + q / c, 1e-6);
+}
+
 // ------------------------------------------------------------------ battery
 
 /// OCV of the PyBaMM ECM example set, linear between its points.
