@@ -1,16 +1,24 @@
 //! Runs the Section 4 validation cases of the heat-pump EV model
-//! (`systems/ev_heat_pump/model.toml`) and prints them as the markdown tables
-//! of `systems/ev_heat_pump/VALIDATION.md`, with solver statistics and the
-//! timing of a full cycle and of a 300 s stage restarted from a saved state.
+//! (`systems/ev_heat_pump/model.toml`) as the markdown tables of
+//! `systems/ev_heat_pump/VALIDATION.md`, with solver statistics, a sensitivity
+//! study of the −7 °C strategy differences, and the timing of a 300 s stage
+//! restarted from a saved state.
 //!
-//! `cargo run --release --example ev_validation`
+//! `cargo run --release --example ev_validation` prints the tables;
+//! `cargo run --release --example ev_validation -- --write` replaces the
+//! generated section of VALIDATION.md (between its `generated` markers) in place,
+//! atomically, leaving the hand-written discussion around it untouched.
 
 use kirchhoff::codegen::System;
 use kirchhoff::sim::OutputSpec;
 use kirchhoff::{Method, Model, ParamSet, Session, SimSpec};
+use std::fmt::Write as _;
 use std::time::Instant;
 
 const MODEL: &str = "systems/ev_heat_pump/model.toml";
+const REPORT: &str = "systems/ev_heat_pump/VALIDATION.md";
+const BEGIN: &str = "<!-- generated:begin (cargo run --release --example ev_validation -- --write) -->";
+const END: &str = "<!-- generated:end -->";
 const STAGE_X: [f64; 8] = [0.0, 300.0, 600.0, 900.0, 1200.0, 1500.0, 1800.0, 2100.0];
 
 /// KPIs of one run, in the paper's units.
@@ -106,27 +114,79 @@ fn c_eff_table3(t_c: f64) -> f64 {
     y[3]
 }
 
-fn row(case: &str, amb: f64, k: &Kpis, paper: &str) {
-    println!(
+fn row(o: &mut String, case: &str, amb: f64, k: &Kpis, paper: &str) {
+    let _ = writeln!(
+        o,
         "| {case} | {amb:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} | {paper} |",
         k.energy, k.range, k.cabin, k.batt_c, k.soc, k.hvac_kwh, k.comp_kwh, k.q_batt_kwh, k.q_cab_kwh
     );
 }
 
+/// Full minus no battery heating at −7 °C under changed assumptions: which
+/// unknown inputs decide the size of the Table 8 differences.
+fn sensitivity(o: &mut String, model: &Model) {
+    let _ = writeln!(
+        o,
+        "\n| −7 °C variant (assumption changed) | none: range km / cabin °C / Wh/km | full: range km / cabin °C / Wh/km | full − none: range km, cabin K, Wh/km |"
+    );
+    let _ = writeln!(o, "|---|---|---|---|");
+    let variants: [(&str, &[(&str, f64)]); 6] = [
+        ("as committed (PCM charged at 90 °C, m_air 0.35 kg/s)", &[]),
+        ("PCM at 76 °C (latent heat only)", &[("T_pcm_start", c2k(76.0))]),
+        ("PCM bypassed (`pcm_on = 0`)", &[("pcm_on", 0.0)]),
+        ("m_air 0.2 kg/s", &[("m_air", 0.2)]),
+        (
+            "m_air 0.2 kg/s, PCM at 76 °C",
+            &[("m_air", 0.2), ("T_pcm_start", c2k(76.0))],
+        ),
+        ("PTC 6.5 kW instead of 4 kW", &[("P_ptc_hp", 6500.0)]),
+    ];
+    let _ = writeln!(
+        o,
+        "| paper Table 8 | 111.1 / 11.2 / 405.8 | 127.1 / 9.0 / 373.8 | +16.0, −2.2, −32.0 |"
+    );
+    for (label, sets) in variants {
+        let mut k = Vec::new();
+        for heat in [[0.0; 8], [10.0; 8]] {
+            let mut p = params(model, -7.0, "full_system", heat);
+            for (n, v) in sets {
+                p.set(n, *v).unwrap_or_else(|e| panic!("{n}: {e}"));
+            }
+            k.push(run(model, &p));
+        }
+        let (a, b) = (&k[0], &k[1]);
+        let _ = writeln!(
+            o,
+            "| {label} | {:.1} / {:.1} / {:.1} | {:.1} / {:.1} / {:.1} | {:+.1}, {:+.1}, {:+.1} |",
+            a.range,
+            a.cabin,
+            a.energy,
+            b.range,
+            b.cabin,
+            b.energy,
+            b.range - a.range,
+            b.cabin - a.cabin,
+            b.energy - a.energy
+        );
+    }
+}
+
 fn main() {
+    let write = std::env::args().any(|a| a == "--write");
+    let mut o = String::new();
     let t = Instant::now();
     let mut s = Session::new();
     let model = s.compile_file(MODEL).unwrap_or_else(|e| panic!("{e}"));
-    println!(
-        "Compiled in {:.2} s ({} outputs).\n",
+    eprintln!(
+        "Compiled in {:.2} s ({} outputs).",
         t.elapsed().as_secs_f64(),
         model.compiled().output_names().len()
     );
-    println!("| case | T_amb °C | Wh/km | range km | mean cabin °C | final battery °C | final SOC | HVAC kWh | compressor kWh | heat to battery kWh | heat to cabin kWh | paper (Wh/km; km; °C) |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(o, "| case | T_amb °C | Wh/km | range km | mean cabin °C | final battery °C | final SOC | HVAC kWh | compressor kWh | heat to battery kWh | heat to cabin kWh | paper (Wh/km; km; °C) |");
+    let _ = writeln!(o, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut stats = Vec::new();
     let k = run(&model, &params(&model, 23.0, "no_hvac", [0.0; 8]));
-    row("no_hvac", 23.0, &k, "243 (band 216–269)");
+    row(&mut o, "no_hvac", 23.0, &k, "243 (band 216–269)");
     stats.push((
         "no_hvac 23 °C",
         k.steps,
@@ -146,7 +206,7 @@ fn main() {
     let mut ranges = Vec::new();
     for (amb, paper) in paper6 {
         let k = run(&model, &params(&model, amb, "ptc_only", [0.0; 8]));
-        row("ptc_only", amb, &k, paper);
+        row(&mut o, "ptc_only", amb, &k, paper);
         ranges.push(k.range);
         stats.push(("ptc_only", k.steps, k.events, k.lu, k.wall, k.balance, k.htc_balance));
     }
@@ -156,7 +216,7 @@ fn main() {
     ] {
         for amb in [-15.0, -7.0, 0.0] {
             let k = run(&model, &params(&model, amb, "full_system", heat));
-            row(name, amb, &k, if amb == -7.0 { paper } else { "—" });
+            row(&mut o, name, amb, &k, if amb == -7.0 { paper } else { "—" });
             stats.push((
                 if name == "none" { "none" } else { "full" },
                 k.steps,
@@ -168,19 +228,20 @@ fn main() {
             ));
         }
     }
-    println!(
+    let _ = writeln!(
+        o,
         "\nPTC-only range loss 23 → −15 °C: {:.1} % (paper 41 %, band 40–70 %); 15 → −15 °C: {:.1} % (paper 30 %).",
         100.0 * (1.0 - ranges[0] / ranges[4]),
         100.0 * (1.0 - ranges[0] / ranges[3])
     );
-    println!("\n| run | steps | events | LU factorisations | wall s | battery energy balance error | HTC heat balance error |");
-    println!("|---|---|---|---|---|---|---|");
+    let _ = writeln!(o, "\n| run | steps | events | LU factorisations | wall s | battery energy balance error | HTC heat balance error |");
+    let _ = writeln!(o, "|---|---|---|---|---|---|---|");
     for (n, st, ev, lu, w, b, h) in &stats {
-        println!("| {n} | {st} | {ev} | {lu} | {w:.3} | {b:.2e} | {h:.2e} |");
+        let _ = writeln!(o, "| {n} | {st} | {ev} | {lu} | {w:.3} | {b:.2e} | {h:.2e} |");
     }
     // Sec. 4.1 / Fig. 11: 0.1 C from full until SOC = 0, battery soaked at ambient.
-    println!("\n| 0.1 C discharge at °C | capacity Ah | capacity / 120 Ah | mean battery °C | C_eff (Table 3) at that temperature |");
-    println!("|---|---|---|---|---|");
+    let _ = writeln!(o, "\n| 0.1 C discharge at °C | capacity Ah | capacity / 120 Ah | mean battery °C | C_eff (Table 3) at that temperature |");
+    let _ = writeln!(o, "|---|---|---|---|---|");
     for amb in [-15.0, -5.0, 5.0, 15.0] {
         let mut p = params(&model, amb, "no_hvac", [0.0; 8]);
         p.set("SOC_start", 1.0).unwrap();
@@ -188,7 +249,8 @@ fn main() {
         let out = model.simulate(&p, &spec(40000.0)).unwrap();
         let ah = out.final_value("charge").unwrap() / 3600.0;
         let t_mean = 0.5 * (amb + out.final_value("batt.T").unwrap() - 273.15);
-        println!(
+        let _ = writeln!(
+            o,
             "| {amb:.0} | {ah:.1} | {:.3} | {t_mean:.1} | {:.3} |",
             ah / 120.0,
             c_eff_table3(t_mean)
@@ -209,8 +271,22 @@ fn main() {
     for _ in 0..n {
         sim.run(&first.final_state, 1500.0, &OutputSpec::final_only()).unwrap();
     }
-    println!(
+    let _ = writeln!(
+        o,
         "\n300 s stage (1200–1500 s, 10 kW battery heating) restarted from a saved state: {:.2} ms per run (mean of {n}).",
         t.elapsed().as_secs_f64() * 1e3 / n as f64
     );
+    sensitivity(&mut o, &model);
+    if write {
+        let doc = std::fs::read_to_string(REPORT).unwrap_or_else(|e| panic!("{REPORT}: {e}"));
+        let (Some(b), Some(e)) = (doc.find(BEGIN), doc.find(END)) else {
+            panic!("{REPORT} has no `{BEGIN}` … `{END}` section to replace");
+        };
+        let updated = format!("{}{BEGIN}\n\n{o}\n{}", &doc[..b], &doc[e..]);
+        kirchhoff::atomic_write(std::path::Path::new(REPORT), updated.as_bytes())
+            .unwrap_or_else(|e| panic!("{REPORT}: {e}"));
+        eprintln!("wrote the generated section of {REPORT}");
+    } else {
+        print!("{o}");
+    }
 }
