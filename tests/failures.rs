@@ -2,7 +2,7 @@
 //! never a truncated result: `x' = k x²` from `x(0) = 1` has the solution
 //! `1 / (1 − k t)`, which leaves every bound at `t = 1/k`.
 
-use kirchhoff::{Method, Session, SimSpec};
+use kirchhoff::{Method, Session, SimError, SimSpec};
 
 const BLOWUP: &str = r#"
 [kirchhoff]
@@ -30,14 +30,14 @@ fn finite_time_blow_up_is_step_size_too_small_at_the_singularity() {
             };
             let e = m.simulate(&p, &spec).expect_err("cannot pass the singularity");
             assert_eq!(e.codes(), vec!["sim::E001"], "{method:?}, k = {k}: {e}");
-            let text = e.to_string();
-            // The reported time is the singularity's, to the step control's resolution.
-            let t: f64 = text
-                .split("t = ")
-                .nth(1)
-                .and_then(|r| r.split_whitespace().next())
-                .and_then(|v| v.parse().ok())
-                .unwrap_or_else(|| panic!("no time in `{text}`"));
+            let kirchhoff::Error::Sim(SimError::StepSizeTooSmall { time: t, step, worst }) = &e else {
+                panic!("{method:?}, k = {k}: not E001: {e}");
+            };
+            // The reported time is the singularity's, to the step control's resolution,
+            // with the step that failed and the variable that blew up.
+            let t = *t;
+            assert!(*step > 0.0 && *step < 1e-6, "{method:?}, k = {k}: h = {step}");
+            assert_eq!(worst.first().map(|w| w.0.as_str()), Some("x"), "{e}");
             assert!((t - 1.0 / k).abs() < 1e-3 / k, "{method:?}, k = {k}: t = {t}");
         }
     }

@@ -4,9 +4,17 @@ use kirchhoff_codegen::EvalError;
 
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum SimError {
-    /// The step size fell below the minimum at `time`.
-    #[error("sim::E001: step size too small at t = {time} (h = {step:e})")]
-    StepSizeTooSmall { time: f64, step: f64 },
+    /// The step size fell below the minimum at `time`; `worst` lists the
+    /// variables with the largest weighted error contribution there.
+    #[error(
+        "sim::E001: step size too small at t = {time} (h = {step:e}); worst variables: {}",
+        fmt_worst(worst)
+    )]
+    StepSizeTooSmall {
+        time: f64,
+        step: f64,
+        worst: Vec<(String, f64)>,
+    },
     /// Newton's method (or the error test) kept failing at `time`; `worst`
     /// lists the variables with the largest weighted residual contribution.
     #[error(
@@ -18,9 +26,18 @@ pub enum SimError {
         step: f64,
         worst: Vec<(String, f64)>,
     },
-    /// More than `steps` steps in one run.
-    #[error("sim::E003: too many steps ({steps}) before t = {time}")]
-    TooManySteps { time: f64, steps: usize },
+    /// More than `steps` steps in one run; `step` is the last step size and
+    /// `worst` the variables that kept it small.
+    #[error(
+        "sim::E003: too many steps ({steps}) before t = {time} (h = {step:e}); worst variables: {}",
+        fmt_worst(worst)
+    )]
+    TooManySteps {
+        time: f64,
+        steps: usize,
+        step: f64,
+        worst: Vec<(String, f64)>,
+    },
     /// The algebraic equations could not be satisfied at the start or after
     /// an event; `residuals` names the worst rows.
     #[error(

@@ -845,12 +845,17 @@ fn map_err<S: System>(e: DiffsolError, a: &Adapter<'_, S>, w: &Work, time: f64, 
         return SimError::Eval(ev);
     }
     match e {
-        DiffsolError::OdeSolverError(OdeSolverError::TooManyTimesteps { time, num_steps }) => {
-            SimError::TooManySteps { time, steps: num_steps }
-        }
-        DiffsolError::OdeSolverError(OdeSolverError::StepSizeTooSmall { time }) => {
-            SimError::StepSizeTooSmall { time, step }
-        }
+        DiffsolError::OdeSolverError(OdeSolverError::TooManyTimesteps { time, num_steps }) => SimError::TooManySteps {
+            time,
+            steps: num_steps,
+            step,
+            worst: worst_contributions(a, w, time, step),
+        },
+        DiffsolError::OdeSolverError(OdeSolverError::StepSizeTooSmall { time }) => SimError::StepSizeTooSmall {
+            time,
+            step,
+            worst: worst_contributions(a, w, time, step),
+        },
         DiffsolError::OdeSolverError(OdeSolverError::TooManyNonlinearSolverFailures { time, .. })
         | DiffsolError::OdeSolverError(OdeSolverError::TooManyErrorTestFailures { time, .. }) => {
             SimError::NewtonFailure {

@@ -190,7 +190,7 @@ fn step_budget_exhaustion_is_too_many_steps() {
     };
     let e = simulate(&m, &m.default_params(), 0.0, 1e11, &opts, &OutputSpec::final_only()).unwrap_err();
     match e {
-        SimError::TooManySteps { steps, time } => {
+        SimError::TooManySteps { steps, time, .. } => {
             assert_eq!(steps, 50);
             assert!(time > 0.0 && time < 1e11);
         }
