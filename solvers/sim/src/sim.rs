@@ -1,8 +1,35 @@
 //! The event loop: consistent initialisation, stepping, root and time
 //! events, event iteration and integrator restarts.
 
+use std::cell::Cell;
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::Once;
 use std::time::Instant;
+
+thread_local! {
+    /// Set while this thread runs solver code whose panics become a [`SimError`].
+    static IN_SOLVER: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Runs `f`, turning a panic (diffsol panics on some singular matrices) into
+/// `Err` without the default hook's message on stderr: the caller reports it
+/// as `sim::E009`. Panics on other threads, or outside solver code, still
+/// reach the previous hook unchanged.
+fn quiet_unwind<R>(f: impl FnOnce() -> R) -> std::thread::Result<R> {
+    static HOOK: Once = Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !IN_SOLVER.with(Cell::get) {
+                previous(info);
+            }
+        }));
+    });
+    let was = IN_SOLVER.with(|c| c.replace(true));
+    let r = catch_unwind(AssertUnwindSafe(f));
+    IN_SOLVER.with(|c| c.set(was));
+    r
+}
 
 use diffsol::error::OdeSolverError;
 use diffsol::{
@@ -161,7 +188,7 @@ impl<'m, S: System> Simulator<'m, S> {
             self.problem.eqn().counters.jac.get(),
             self.work.cons.factorisations,
         );
-        let r = catch_unwind(AssertUnwindSafe(|| self.run_inner(start, t_end, out)));
+        let r = quiet_unwind(|| self.run_inner(start, t_end, out));
         let rec = match r {
             Ok(r) => r?,
             Err(panic) => {
@@ -901,5 +928,18 @@ impl<'m, S: System> Simulator<'m, S> {
     /// Absolute tolerances in use (per unknown).
     pub fn atol(&self) -> &[f64] {
         &self.work.atol
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::quiet_unwind;
+
+    #[test]
+    fn solver_panics_become_errors_and_the_flag_is_restored() {
+        let r: std::thread::Result<()> = quiet_unwind(|| panic!("singular"));
+        assert!(r.is_err());
+        assert!(!super::IN_SOLVER.with(std::cell::Cell::get));
+        assert_eq!(quiet_unwind(|| 3).ok(), Some(3));
     }
 }

@@ -275,3 +275,47 @@ fn newton_failure_names_the_worst_variable() {
         other => panic!("unexpected {other:?}"),
     }
 }
+
+/// `x' = 1`, `0 = z − x` with a Jacobian whose algebraic pivot is exactly
+/// zero: every LU factorisation of the iteration matrix is singular.
+struct SingularPivot;
+impl HandModel for SingularPivot {
+    fn names(&self) -> Vec<String> {
+        vec!["x".into(), "z".into()]
+    }
+    fn differential(&self) -> Vec<bool> {
+        vec![true, false]
+    }
+    fn params(&self) -> Vec<f64> {
+        vec![]
+    }
+    fn start(&self, _p: &[f64], y: &mut [f64], _d: &mut [f64]) {
+        y[0] = 0.0;
+        y[1] = 0.0;
+    }
+    fn rhs(&self, _t: f64, y: &[f64], _d: &[f64], _p: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
+        out[0] = 1.0;
+        out[1] = y[1] - y[0];
+        Ok(())
+    }
+    fn jac(&self, _t: f64, _y: &[f64], _d: &[f64], _p: &[f64], w: &mut JacWriter) {
+        w.set(0, 0, 0.0);
+        w.set(1, 0, -1.0);
+        w.set(1, 1, 0.0);
+    }
+}
+
+#[test]
+fn a_singular_iteration_matrix_is_an_error_not_a_panic() {
+    let m = Hand::new(SingularPivot);
+    for method in [kirchhoff_sim::Method::Bdf, kirchhoff_sim::Method::Esdirk34] {
+        let opts = SimOptions {
+            method,
+            ..Default::default()
+        };
+        let r = simulate(&m, &[], 0.0, 10.0, &opts, &OutputSpec::final_only());
+        let e = r.expect_err("the iteration matrix is singular");
+        eprintln!("{method:?}: {e}");
+        assert!(["sim::E002", "sim::E009"].contains(&e.code()), "{method:?}: {e}");
+    }
+}
