@@ -5,7 +5,7 @@ use std::fmt::Write;
 
 use crate::error::ExperimentError;
 use crate::paper;
-use crate::plot::{line_chart, steps, Line};
+use crate::plot::{line_chart, panels, steps, Line};
 use crate::runner::{amb_tag, file_stem, DpRecord, Results, RunRecord};
 use crate::schema::{Experiment, Strategy};
 
@@ -435,7 +435,7 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
         let title = format!("Battery heat request, {case} at {} °C", r1(a));
         out.push((
             format!("schedules_{tag}.svg"),
-            line_chart(&title, "time (s)", "heat request (kW)", &lines).map_err(err)?,
+            panels(&title, "time (s)", "heat request (kW)", &lines).map_err(err)?,
         ));
 
         let vars = &recs[0].vars;
@@ -490,19 +490,9 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
                     )
                 })
                 .collect();
-            for (j, (rn, sn)) in names.iter().enumerate() {
-                lines.push(Line {
-                    label: rn,
-                    points: d
-                        .reconstructed
-                        .t
-                        .iter()
-                        .zip(&d.reconstructed.x)
-                        .map(|(t, x)| (*t, x[j]))
-                        .collect(),
-                    dashed: true,
-                    colour: Some(j),
-                });
+            // Re-simulated solid in the palette, reconstructed dashed in black on top: the gap
+            // is often below a line width, and the dashes keep both visible.
+            for (j, (_, sn)) in names.iter().enumerate() {
                 lines.push(Line {
                     label: sn,
                     points: d
@@ -514,6 +504,20 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
                         .collect(),
                     dashed: false,
                     colour: Some(j),
+                });
+            }
+            for (j, (rn, _)) in names.iter().enumerate() {
+                lines.push(Line {
+                    label: rn,
+                    points: d
+                        .reconstructed
+                        .t
+                        .iter()
+                        .zip(&d.reconstructed.x)
+                        .map(|(t, x)| (*t, x[j]))
+                        .collect(),
+                    dashed: true,
+                    colour: Some(10 + j % 2),
                 });
             }
             let title = format!("{}: reconstructed vs re-simulated, {case} at {} °C", d.weights, r1(a));
