@@ -294,3 +294,67 @@ fn kpi_snapshot() {
     }
     insta::assert_snapshot!(s);
 }
+
+/// DP re-initialisation puts the grid temperatures into a profile state taken
+/// from another run. A battery placed above the thermal switch's 20 degC while
+/// the profile's switch is closed must still get no heat: the back end's
+/// `reinit` makes the latches follow the new state.
+#[test]
+fn a_reinitialised_battery_above_the_switch_threshold_gets_no_heat() {
+    use kirchhoff::experiment::{parse_experiment, Backend, ModelBackend, RunRequest, Test};
+    use kirchhoff::sim::{Method as M, SimOptions};
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/systems/ev_heat_pump/experiments/paper_m7.toml"
+    );
+    let exp = parse_experiment(0, &std::fs::read_to_string(path).unwrap()).expect("experiment parses");
+    let model = Session::new().compile_file(MODEL).unwrap();
+    let opts = SimOptions {
+        rtol: 1e-4,
+        atol_scale: 1e-5,
+        method: M::Esdirk34,
+        ..SimOptions::default()
+    };
+    let backend = ModelBackend::new(model.compiled(), &exp.model, opts).expect("roles bind");
+    let mut sim = backend.new_sim().unwrap();
+    let request = |t0: f64, t_end: f64, start, snapshot_times: Vec<f64>, kw: f64| RunRequest {
+        cycle: "wltc_class3b".into(),
+        repeat: 1,
+        ambient_K: 266.15,
+        t0,
+        t_end,
+        test: Test::Drive {
+            hvac: kirchhoff::experiment::Hvac::HeatPump,
+        },
+        schedule: vec![(0.0, kw)],
+        heat_cutoff_K: None,
+        start,
+        overrides: vec![],
+        series: None,
+        snapshot_times,
+    };
+    // The no-heating profile at 600 s: a cold pack, the switch closed.
+    let base = backend
+        .run(&mut sim, &request(0.0, 600.0, None, vec![600.0], 0.0))
+        .unwrap();
+    let profile = base.final_state.clone();
+    let closed = model
+        .compiled()
+        .d_names()
+        .iter()
+        .position(|n| n == "sw.closed")
+        .expect("switch state");
+    assert_eq!(profile.d[closed], 1.0);
+    for (t_batt, heated) in [(273.15 + 22.0, false), (273.15 + 10.0, true)] {
+        let x = backend.reinit(&profile, &["batt.T".into()], &[t_batt]).unwrap();
+        let r = backend
+            .run(&mut sim, &request(600.0, 900.0, Some(x), vec![], 10.0))
+            .unwrap();
+        let q = r.integrals.heat_to_battery_J;
+        if heated {
+            assert!(q > 1e5, "a cold pack is heated: {q} J");
+        } else {
+            assert!(q.abs() < 1.0, "a pack above 20 degC gets no heat: {q} J");
+        }
+    }
+}

@@ -292,6 +292,12 @@ impl CompiledModel {
         &self.d_names
     }
 
+    /// Indices in `d` of the stored `when` conditions (the value each
+    /// condition had at the last event; a `when` fires on a false → true edge).
+    pub fn when_slots(&self) -> impl Iterator<Item = usize> + '_ {
+        self.whens.iter().map(|w| w.d_index as usize)
+    }
+
     /// Per `y` entry: whether the start value must hold at initialisation
     /// (fixed state starts); algebraic entries are always guesses.
     pub fn fixed(&self) -> &[bool] {

@@ -359,6 +359,15 @@ impl<'m> Backend for ModelBackend<'m> {
             let i = self.y_index(n)?;
             s.y[i] = *v;
         }
+        // A grid state can lie across a latch's threshold from the profile's state (a
+        // battery re-initialised above the thermal switch's 20 degC while the profile's
+        // switch is closed). Clearing the stored `when` conditions makes every condition
+        // that holds at the new state fire once at the restart, so latches follow it.
+        for k in self.model.when_slots() {
+            if let Some(c) = s.d.get_mut(k) {
+                *c = 0.0;
+            }
+        }
         Ok(s)
     }
 
