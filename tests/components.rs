@@ -1061,7 +1061,13 @@ fn ptc_heater_cycles_between_its_thresholds() {
     let names = ["ptc.T", "ptc.on", "ptc.P_el.u"];
     let runs = run_sets(
         "tests/components/ptc_heater.toml",
-        &[&[], &[("enable", 0.5)], &[("ptc.on_start", 0.0), ("T0", 360.0)]],
+        &[
+            &[],
+            &[("enable", 0.5)],
+            &[("ptc.on_start", 0.0), ("T0", 360.0)],
+            &[("ptc.on_start", 0.0), ("T0", 340.0)],
+            &[("ptc.on_start", 1.0), ("T0", 370.0)],
+        ],
         30.0,
         0.01,
         1e-6,
@@ -1106,6 +1112,20 @@ fn ptc_heater_cycles_between_its_thresholds() {
     let on = cold.crossing(1, 0.5, true).expect("switches on at T_on");
     assert_close("on at T_on", on, tau * ((360.0 - t_in) / (t_on - t_in)).ln(), 0.01);
     assert_close("off before", cold.at(2, on - 0.1), 0.0, 1e-12);
+    // Outside the band the start state follows the temperature, whatever on_start says:
+    // below T_on it heats from t = 0, above T_off it stays off until it has cooled to T_on.
+    let below = &runs[3];
+    assert_eq!(below.series[1][0], 1.0, "starts on below T_on");
+    assert_close("heats from the start", below.at(2, 0.5), p_nom / eta, 1e-6);
+    let above = &runs[4];
+    assert_eq!(above.series[1][0], 0.0, "starts off above T_off");
+    let on = above.crossing(1, 0.5, true).expect("switches on at T_on");
+    assert_close(
+        "on at T_on from above",
+        on,
+        tau * ((370.0 - t_in) / (t_on - t_in)).ln(),
+        0.01,
+    );
 }
 
 #[test]

@@ -602,6 +602,10 @@ impl System for CompiledModel {
         &self.output_names
     }
 
+    fn has_initial_conditions(&self) -> bool {
+        self.whens.iter().any(|w| w.uses_initial)
+    }
+
     fn d_names(&self) -> &[String] {
         &self.d_names
     }

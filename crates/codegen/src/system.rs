@@ -163,4 +163,11 @@ pub trait System: Send + Sync {
     fn d_names(&self) -> &[String] {
         &[]
     }
+
+    /// Whether some `when` condition reads `initial()`: leaving initialisation
+    /// then changes a condition, and the solver runs one event pass at the
+    /// start time after the initial one.
+    fn has_initial_conditions(&self) -> bool {
+        false
+    }
 }

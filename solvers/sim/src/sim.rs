@@ -318,6 +318,12 @@ impl<'m, S: System> Simulator<'m, S> {
             snapshots: Vec::with_capacity(out.snapshots.len()),
         };
         event_iteration(a, w, &self.opts, mode, t)?;
+        if mode == EventMode::Initial && model.has_initial_conditions() {
+            // Leaving initialisation is itself an event: `initial()` turns false, so a
+            // `when initial() or c` condition must store its post-initial value, or its
+            // next rising edge (c becoming true) would go unseen.
+            event_iteration(a, w, &self.opts, EventMode::Event, t)?;
+        }
         let mut sched = Schedule::new(&out.times, t, t_end)?;
         let mut snaps = Snapshots::new(&out.snapshots, t, t_end);
         // A snapshot within rounding of `t0` cannot be a stop time; it is the start state.
