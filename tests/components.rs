@@ -311,6 +311,17 @@ fn hysteresis_switches_at_both_thresholds() {
         .map(|k| r.t[k])
         .expect("switches on again");
     assert_close("on again", again, 2.0 * PI + PI / 6.0, 5e-3);
+    // Starting above the band with y_start = 0, the state starts on (as in Modelica).
+    let r = run(
+        "tests/components/hysteresis.toml",
+        &[("phase", PI / 2.0)],
+        4.0,
+        0.001,
+        &["hyst.y.u"],
+    );
+    assert_eq!(r.series[0][0], 1.0, "starts on above uHigh");
+    let off = r.crossing(0, 0.5, false).expect("switches off");
+    assert_close("off at cos = -0.5", off, 2.0 * PI / 3.0, 5e-3);
 }
 
 /// The Ramp of signal_blocks.toml: -1 until 0.5 s, +2 per second until 2.5 s, then 3.
