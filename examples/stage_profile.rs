@@ -1,0 +1,81 @@
+//! Profiling driver for the DP's unit of work: one 300 s stage of the
+//! heat-pump EV model (`systems/ev_heat_pump/model.toml`) restarted from a
+//! saved state, at the DP study's solver settings (ESDIRK34, rtol 1e-4,
+//! atol 1e-5 x nominal).
+//!
+//! `cargo run --release --example stage_profile -- [N]` runs the −7 °C case
+//! with 10 kW battery heating to 1200 s, then repeats the 1200→1500 s stage
+//! `N` times (default 200) and prints the time per stage (mean and median),
+//! the solver statistics of one stage and a few final values, so that a
+//! change to the solver path can be checked for both speed and results.
+
+use kirchhoff::codegen::System;
+use kirchhoff::sim::OutputSpec;
+use kirchhoff::{Method, Session, SimSpec};
+use std::time::Instant;
+
+const MODEL: &str = "systems/ev_heat_pump/model.toml";
+const STAGE_X: [f64; 8] = [0.0, 300.0, 600.0, 900.0, 1200.0, 1500.0, 1800.0, 2100.0];
+
+fn main() {
+    let n: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(200);
+    let mut s = Session::new();
+    let model = s.compile_file(MODEL).unwrap_or_else(|e| panic!("{e}"));
+    // `STAGE_DUMP=path` saves the compiled model as JSON (for inspecting the tape).
+    if let Ok(path) = std::env::var("STAGE_DUMP") {
+        model
+            .save_compiled(std::path::Path::new(&path))
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+    let mut p = model.params();
+    p.set("T_amb", -7.0 + 273.15).unwrap();
+    let heat: Vec<f64> = [0.0, 0.0, 0.0, 0.0, 10.0, 10.0, 10.0, 10.0]
+        .iter()
+        .map(|k| k * 1000.0)
+        .collect();
+    p.set_table("batt_heat", &STAGE_X, &heat).unwrap();
+    let spec = SimSpec {
+        t_end: 1200.0,
+        interval: Some(1200.0),
+        rtol: 1e-4,
+        atol_scale: 1e-5,
+        method: Method::Esdirk34,
+        ..SimSpec::default()
+    };
+    let first = model.simulate(&p, &spec).unwrap_or_else(|e| panic!("{e}"));
+    let mut sim = model.simulator(&p, &spec).unwrap_or_else(|e| panic!("{e}"));
+    // One warm-up stage, whose statistics and final state are printed.
+    let r = sim
+        .run(&first.final_state, 1500.0, &OutputSpec::final_only())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut times = Vec::with_capacity(n);
+    for _ in 0..n {
+        let t = Instant::now();
+        sim.run(&first.final_state, 1500.0, &OutputSpec::final_only())
+            .unwrap_or_else(|e| panic!("{e}"));
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let mean = times.iter().sum::<f64>() / n.max(1) as f64;
+    times.sort_by(f64::total_cmp);
+    let median = times.get(n / 2).copied().unwrap_or(f64::NAN);
+    let min = times.first().copied().unwrap_or(f64::NAN);
+    let st = &r.stats;
+    println!(
+        "stage 1200-1500 s: steps {} (rejected {}), rhs {}, jac {}, LU {}, events {}",
+        st.steps, st.rejected_steps, st.rhs_evals, st.jac_evals, st.lu_factorisations, st.events
+    );
+    let c = model.compiled();
+    println!(
+        "  n = {}, nnz(J) = {}, roots = {}",
+        c.n(),
+        c.jacobian_pattern().nnz(),
+        c.n_roots()
+    );
+    let names = c.y_names();
+    for var in ["cabinAir.T", "batt.T", "batt.SOC", "htc.T"] {
+        if let Some(i) = names.iter().position(|x| x == var) {
+            println!("  final {var} = {:.9}", r.final_state.y[i]);
+        }
+    }
+    println!("{n} runs: mean {mean:.3} ms, median {median:.3} ms, min {min:.3} ms per stage");
+}
