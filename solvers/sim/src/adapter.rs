@@ -12,10 +12,13 @@
 use std::cell::{Cell, RefCell};
 
 use diffsol::{
-    ConstantOp, FaerContext, FaerSparseMat, FaerVec, LinearOp, Matrix, NonLinearOp, NonLinearOpJacobian, OdeEquations,
-    OdeEquationsRef, Op, UnitCallable, Vector, VectorCommon,
+    ConstantOp, FaerContext, FaerSparseMat, FaerVec, LaError, LinearOp, Matrix, MatrixCommon, NonLinearOp,
+    NonLinearOpJacobian, OdeEquations, OdeEquationsRef, Op, UnitCallable, Vector, VectorCommon,
 };
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, SymbolicLu};
 use faer::sparse::{Pair, SymbolicSparseColMat};
+use faer::{Conj, MatMut, Par};
 use kirchhoff_codegen::{EvalError, System};
 
 pub(crate) type T = f64;
@@ -394,4 +397,176 @@ impl<'m, S: System> OdeEquations for Adapter<'m, S> {
 #[allow(dead_code)]
 fn _uses_vector(v: &V) -> usize {
     v.len()
+}
+
+/// Sparse LU of the iteration matrix for diffsol's Newton solves: faer's
+/// LU with the symbolic analysis done once per solver (in `set_sparsity`) and
+/// only the numeric factorisation repeated, like diffsol's `FaerSparseLU`.
+///
+/// The difference is the solve: `FaerSparseLU` hands faer the right-hand
+/// side as a one-column matrix with column stride 0, which sends faer's row
+/// permutations down a per-row copy path that cost more than both triangular
+/// solves together (about an eighth of an EV stage). Here the right-hand
+/// side is passed as a column-major `n x 1` matrix; the arithmetic is the
+/// same, so results are bit-identical.
+#[derive(Default)]
+pub(crate) struct SparseLu {
+    lu: Option<SparseLuState>,
+}
+
+struct SparseLuState {
+    a: M,
+    symbolic: SymbolicLu<usize>,
+    numeric: NumericLu<usize, f64>,
+    factor_scratch: MemBuffer,
+    solve_scratch: RefCell<MemBuffer>,
+}
+
+impl SparseLu {
+    fn solve_impl(&self, x: &mut V, transpose: bool) -> Result<(), LaError> {
+        let Some(lu) = self.lu.as_ref() else {
+            return Err(LaError::Other("LU not initialised".into()));
+        };
+        let x = x.inner_mut();
+        let n = x.nrows();
+        if x.ncols() != 1 || n != lu.a.nrows() {
+            return Err(LaError::Other(format!(
+                "right-hand side is {n} x {}, matrix is {} x {}",
+                x.ncols(),
+                lu.a.nrows(),
+                lu.a.ncols()
+            )));
+        }
+        let rhs = MatMut::from_column_major_slice_mut(x.col_as_slice_mut(0), n, 1);
+        let f = LuRef::new_unchecked(&lu.symbolic, &lu.numeric);
+        let mut scratch = lu.solve_scratch.borrow_mut();
+        let stack = MemStack::new(&mut scratch);
+        if transpose {
+            f.solve_transpose_in_place_with_conj(Conj::No, rhs, Par::Seq, stack);
+        } else {
+            f.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, stack);
+        }
+        Ok(())
+    }
+}
+
+impl diffsol_la::LinearSolver<M> for SparseLu {
+    fn set_linearisation<L: diffsol_la::LinearOp<T = T, V = V, M = M, C = C>>(&mut self, op: &L) {
+        let lu = self.lu.as_mut().expect("set_sparsity before set_linearisation");
+        op.matrix_inplace(&mut lu.a);
+        // As in diffsol's `FaerSparseLU`: a failed factorisation panics, and
+        // the simulator reports the caught panic as an error (sim::E009).
+        lu.symbolic
+            .factorize_numeric_lu(
+                &mut lu.numeric,
+                lu.a.inner()[0].as_ref(),
+                Par::Seq,
+                MemStack::new(&mut lu.factor_scratch),
+                Default::default(),
+            )
+            .expect("Failed to factorise matrix");
+    }
+
+    fn set_sparsity<L: diffsol_la::LinearOp<T = T, V = V, M = M, C = C>>(&mut self, op: &L) {
+        let a = M::new_from_sparsity(op.nrows(), op.ncols(), op.sparsity(), *op.context());
+        let symbolic =
+            factorize_symbolic_lu(a.inner()[0].symbolic(), Default::default()).expect("Failed to create symbolic LU");
+        let factor_scratch = MemBuffer::new(symbolic.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()));
+        let solve_scratch = RefCell::new(MemBuffer::new(StackReq::any_of(&[
+            symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
+            symbolic.solve_transpose_in_place_scratch::<f64>(1, Par::Seq),
+        ])));
+        self.lu = Some(SparseLuState {
+            a,
+            symbolic,
+            numeric: NumericLu::new(),
+            factor_scratch,
+            solve_scratch,
+        });
+    }
+
+    fn solve_in_place(&self, x: &mut V) -> Result<(), LaError> {
+        self.solve_impl(x, false)
+    }
+
+    fn solve_transpose_in_place(&self, x: &mut V) -> Result<(), LaError> {
+        self.solve_impl(x, true)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use diffsol_la::LinearSolver as _;
+
+    /// A fixed sparse matrix as a diffsol linear operator.
+    struct Fixed(M);
+
+    impl diffsol_la::LinearOp for Fixed {
+        type T = T;
+        type V = V;
+        type M = M;
+        type C = C;
+        fn nrows(&self) -> usize {
+            self.0.nrows()
+        }
+        fn ncols(&self) -> usize {
+            self.0.ncols()
+        }
+        fn context(&self) -> &C {
+            self.0.context()
+        }
+        fn matrix_inplace(&self, y: &mut M) {
+            y.inner_mut()[0].val_mut().copy_from_slice(self.0.inner()[0].val());
+        }
+        fn sparsity(&self) -> Option<SymbolicSparseColMat<usize>> {
+            Some(self.0.inner()[0].symbolic().to_owned().unwrap())
+        }
+    }
+
+    #[test]
+    fn sparse_lu_solves_and_transpose_solves_with_pivoting() {
+        // A zero (1,1) pivot forces a row exchange.
+        let dense = [[0.0, 2.0, 1.0], [1.0, 1.0, 0.0], [3.0, 0.0, 1.0]];
+        let mut pairs = Vec::new();
+        let mut vals = Vec::new();
+        for j in 0..3 {
+            for (i, row) in dense.iter().enumerate() {
+                if row[j] != 0.0 {
+                    pairs.push(Pair::new(i, j));
+                    vals.push(row[j]);
+                }
+            }
+        }
+        let (sym, _) = SymbolicSparseColMat::try_new_from_indices(3, 3, &pairs).unwrap();
+        let mut a = M::new_from_sparsity(3, 3, Some(sym), C::default());
+        a.inner_mut()[0].val_mut().copy_from_slice(&vals);
+        let op = Fixed(a);
+        let mut lu = SparseLu::default();
+        let mut x = V::zeros(3, C::default());
+        assert!(lu.solve_in_place(&mut x).is_err(), "no factorisation yet");
+        lu.set_sparsity(&op);
+        lu.set_linearisation(&op);
+        let want = [1.0, -2.0, 3.0];
+        for transpose in [false, true] {
+            let mut b = V::zeros(3, C::default());
+            for i in 0..3 {
+                sl_mut(&mut b)[i] = (0..3)
+                    .map(|j| if transpose { dense[j][i] } else { dense[i][j] } * want[j])
+                    .sum();
+            }
+            if transpose {
+                lu.solve_transpose_in_place(&mut b).unwrap();
+            } else {
+                lu.solve_in_place(&mut b).unwrap();
+            }
+            for i in 0..3 {
+                assert!(
+                    (sl(&b)[i] - want[i]).abs() < 1e-12,
+                    "transpose {transpose}: {:?}",
+                    sl(&b)
+                );
+            }
+        }
+    }
 }

@@ -33,8 +33,8 @@ fn quiet_unwind<R>(f: impl FnOnce() -> R) -> std::thread::Result<R> {
 
 use diffsol::error::OdeSolverError;
 use diffsol::{
-    BdfState, DiffsolError, FaerSparseLU, OdeBuilder, OdeSolverConfig, OdeSolverMethod, OdeSolverProblem,
-    OdeSolverState, OdeSolverStopReason, RkState, Tableau, Vector, VectorCommon,
+    BdfState, DiffsolError, OdeBuilder, OdeSolverConfig, OdeSolverMethod, OdeSolverProblem, OdeSolverState,
+    OdeSolverStopReason, RkState, Tableau, Vector, VectorCommon,
 };
 use kirchhoff_codegen::{EventMode, System};
 
@@ -43,7 +43,8 @@ use crate::consistent::{worst, Consistency};
 use crate::error::SimError;
 use crate::types::*;
 
-type LS = FaerSparseLU<f64>;
+/// diffsol's `FaerSparseLU` with a faster solve (see [`crate::adapter::SparseLu`]).
+type LS = crate::adapter::SparseLu;
 
 /// Buffers and helpers of one simulator, separate from the diffsol problem so
 /// that a solver can borrow the problem while these are mutated.
