@@ -700,6 +700,8 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
         tape_len: tape.ops.len(),
         jac_nnz: pattern.nnz(),
     };
+    let rel_slots: Vec<u32> = relations.iter().flat_map(|r: &RelInfo| [r.lhs, r.rhs]).collect();
+    let root_ops = crate::tape::cone(&tape, &rel_slots);
     let mut model = CompiledModel {
         name: dae.name.clone(),
         tape,
@@ -714,6 +716,7 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
         n_dvars,
         n_d,
         relations,
+        root_ops,
         whens,
         output_names,
         output_slots,

@@ -98,6 +98,13 @@ pub struct CompiledModel {
     pub(crate) n_dvars: u32,
     pub(crate) n_d: u32,
     pub(crate) relations: Vec<RelInfo>,
+    /// The ops the root functions read (the relations' operands and what
+    /// they depend on), ascending; a small part of the tape up to
+    /// `roots_end`, which `roots` would otherwise run whole after every
+    /// step. Empty in models saved before this existed: `roots` then runs
+    /// the whole prefix.
+    #[serde(default)]
+    pub(crate) root_ops: Vec<u32>,
     pub(crate) whens: Vec<WhenInfo>,
     pub(crate) output_names: Vec<String>,
     pub(crate) output_slots: Vec<u32>,
@@ -504,7 +511,11 @@ impl System for CompiledModel {
         out: &mut [f64],
     ) -> Result<(), EvalError> {
         let cx = self.ctx(t, y, d, d, p, false);
-        self.run(self.roots_end, &cx, ws)?;
+        if self.root_ops.is_empty() {
+            self.run(self.roots_end, &cx, ws)?;
+        } else {
+            tape::eval_list(&self.tape, &self.root_ops, &cx, &mut ws.v, &mut ws.args)?;
+        }
         for (k, o) in out.iter_mut().enumerate().take(self.relations.len()) {
             let (g, h) = self.rel_g(k, &ws.v);
             let on = d[(self.n_dvars as usize) + k] != 0.0;

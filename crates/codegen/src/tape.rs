@@ -406,53 +406,112 @@ pub(crate) fn eval(
     args: &mut [f64],
 ) -> Result<(), EvalError> {
     for i in from..to {
-        let x = match tape.ops[i] {
-            Op::Const(k) => tape.consts[k as usize],
-            Op::Y(k) => cx.y[k as usize],
-            Op::D(k) => cx.d[k as usize],
-            Op::Pre(k) => cx.pre[k as usize],
-            Op::P(k) => cx.p[k as usize],
-            Op::Time => cx.t,
-            Op::Initial => b2f(cx.initial),
-            Op::Neg(a) => -v[a as usize],
-            Op::Not(a) => b2f(v[a as usize] == 0.0),
-            Op::Add(a, b) => v[a as usize] + v[b as usize],
-            Op::Sub(a, b) => v[a as usize] - v[b as usize],
-            Op::Mul(a, b) => v[a as usize] * v[b as usize],
-            Op::Div(a, b) => v[a as usize] / v[b as usize],
-            Op::Pow(a, b) => pow(v[a as usize], v[b as usize]),
-            Op::Cmp(c, a, b) => cmp(c, v[a as usize], v[b as usize]),
-            Op::And(a, b) => b2f(v[a as usize] != 0.0 && v[b as usize] != 0.0),
-            Op::Or(a, b) => b2f(v[a as usize] != 0.0 || v[b as usize] != 0.0),
-            Op::Select(c, a, b) => {
-                if v[c as usize] != 0.0 {
-                    v[a as usize]
-                } else {
-                    v[b as usize]
-                }
-            }
-            Op::F1(f, a) => f1(f, v[a as usize]),
-            Op::F2(f, a, b) => f2(f, v[a as usize], v[b as usize]),
-            Op::Table(t, x, y) => {
-                let m = &cx.tables[t as usize];
-                let yv = if m.two_d { v[y as usize] } else { 0.0 };
-                crate::tables::eval(m, cx.p, v[x as usize], yv).0
-            }
-            Op::Ext(e, start, n) => {
-                let f = match cx.ext.get(e as usize).and_then(|f| f.as_ref()) {
-                    Some(f) => f,
-                    None => return Err(unbound(cx, e)),
-                };
-                let n = n as usize;
-                for k in 0..n {
-                    args[k] = v[tape.ext_args[start as usize + k] as usize];
-                }
-                f.eval(&args[..n])
-            }
-        };
-        v[i] = x;
+        v[i] = op_value(tape, i, cx, v, args)?;
     }
     Ok(())
+}
+
+/// Runs only the ops listed in `list` (ascending, closed under operands, as
+/// built by [`cone`]), writing their slots of `v`; other slots are untouched.
+pub(crate) fn eval_list(tape: &Tape, list: &[u32], cx: &Ctx, v: &mut [f64], args: &mut [f64]) -> Result<(), EvalError> {
+    for &i in list {
+        let i = i as usize;
+        v[i] = op_value(tape, i, cx, v, args)?;
+    }
+    Ok(())
+}
+
+/// Every slot that op `op` reads (conditions included, unlike the
+/// differentiable operands of the Jacobian builder).
+fn operands(op: Op, tape: &Tape, out: &mut Vec<u32>) {
+    out.clear();
+    match op {
+        Op::Const(_) | Op::Y(_) | Op::D(_) | Op::Pre(_) | Op::P(_) | Op::Time | Op::Initial => {}
+        Op::Neg(a) | Op::Not(a) | Op::F1(_, a) => out.push(a),
+        Op::Add(a, b)
+        | Op::Sub(a, b)
+        | Op::Mul(a, b)
+        | Op::Div(a, b)
+        | Op::Pow(a, b)
+        | Op::Cmp(_, a, b)
+        | Op::And(a, b)
+        | Op::Or(a, b)
+        | Op::F2(_, a, b) => out.extend([a, b]),
+        Op::Select(c, a, b) => out.extend([c, a, b]),
+        Op::Table(_, x, y) => {
+            out.push(x);
+            if y != u32::MAX {
+                out.push(y);
+            }
+        }
+        Op::Ext(_, start, n) => out.extend_from_slice(&tape.ext_args[start as usize..(start + n) as usize]),
+    }
+}
+
+/// The ops that the values of `slots` depend on (the slots included), in
+/// ascending order: evaluating just these with [`eval_list`] gives `slots`
+/// the same values as running the whole tape up to them.
+pub(crate) fn cone(tape: &Tape, slots: &[u32]) -> Vec<u32> {
+    let mut need = vec![false; tape.ops.len()];
+    let mut stack: Vec<u32> = slots.to_vec();
+    let mut ops = Vec::new();
+    while let Some(s) = stack.pop() {
+        if std::mem::replace(&mut need[s as usize], true) {
+            continue;
+        }
+        operands(tape.ops[s as usize], tape, &mut ops);
+        stack.extend(ops.iter().copied().filter(|&o| !need[o as usize]));
+    }
+    (0..tape.ops.len() as u32).filter(|&i| need[i as usize]).collect()
+}
+
+/// The value of op `i`, reading its operands from `v`.
+#[inline(always)]
+fn op_value(tape: &Tape, i: usize, cx: &Ctx, v: &[f64], args: &mut [f64]) -> Result<f64, EvalError> {
+    Ok(match tape.ops[i] {
+        Op::Const(k) => tape.consts[k as usize],
+        Op::Y(k) => cx.y[k as usize],
+        Op::D(k) => cx.d[k as usize],
+        Op::Pre(k) => cx.pre[k as usize],
+        Op::P(k) => cx.p[k as usize],
+        Op::Time => cx.t,
+        Op::Initial => b2f(cx.initial),
+        Op::Neg(a) => -v[a as usize],
+        Op::Not(a) => b2f(v[a as usize] == 0.0),
+        Op::Add(a, b) => v[a as usize] + v[b as usize],
+        Op::Sub(a, b) => v[a as usize] - v[b as usize],
+        Op::Mul(a, b) => v[a as usize] * v[b as usize],
+        Op::Div(a, b) => v[a as usize] / v[b as usize],
+        Op::Pow(a, b) => pow(v[a as usize], v[b as usize]),
+        Op::Cmp(c, a, b) => cmp(c, v[a as usize], v[b as usize]),
+        Op::And(a, b) => b2f(v[a as usize] != 0.0 && v[b as usize] != 0.0),
+        Op::Or(a, b) => b2f(v[a as usize] != 0.0 || v[b as usize] != 0.0),
+        Op::Select(c, a, b) => {
+            if v[c as usize] != 0.0 {
+                v[a as usize]
+            } else {
+                v[b as usize]
+            }
+        }
+        Op::F1(f, a) => f1(f, v[a as usize]),
+        Op::F2(f, a, b) => f2(f, v[a as usize], v[b as usize]),
+        Op::Table(t, x, y) => {
+            let m = &cx.tables[t as usize];
+            let yv = if m.two_d { v[y as usize] } else { 0.0 };
+            crate::tables::eval(m, cx.p, v[x as usize], yv).0
+        }
+        Op::Ext(e, start, n) => {
+            let f = match cx.ext.get(e as usize).and_then(|f| f.as_ref()) {
+                Some(f) => f,
+                None => return Err(unbound(cx, e)),
+            };
+            let n = n as usize;
+            for k in 0..n {
+                args[k] = v[tape.ext_args[start as usize + k] as usize];
+            }
+            f.eval(&args[..n])
+        }
+    })
 }
 
 pub(crate) fn unbound(cx: &Ctx, e: u32) -> EvalError {
@@ -460,5 +519,47 @@ pub(crate) fn unbound(cx: &Ctx, e: u32) -> EvalError {
         function: cx.ext_names.get(e as usize).cloned().unwrap_or_default(),
         message: "not bound to an implementation (call CompiledModel::bind with a registry)".into(),
         time: cx.t,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_cone_of_a_slot_evaluates_it_like_the_whole_tape() {
+        let mut b = Builder::new();
+        let y0 = b.load(Op::Y(0));
+        let y1 = b.load(Op::Y(1));
+        let unrelated = b.push(Op::Mul(y0, y0));
+        let two = b.constant(2.0);
+        let sum = b.push(Op::Add(y1, two));
+        let cond = b.push(Op::Cmp(Cmp::Gt, y0, y1));
+        let sel = b.push(Op::Select(cond, sum, y1));
+        let after = b.push(Op::Sub(sel, unrelated));
+        let tape = b.tape;
+        let list = cone(&tape, &[sel]);
+        // The condition of a select is an operand too; later and unrelated ops are not.
+        let mut want = vec![y0, y1, two, sum, cond, sel];
+        want.sort_unstable();
+        assert_eq!(list, want);
+        let cx = Ctx {
+            t: 0.0,
+            y: &[3.0, 1.0],
+            d: &[],
+            pre: &[],
+            p: &[],
+            initial: false,
+            tables: &[],
+            ext: &[],
+            ext_names: &[],
+        };
+        let mut full = vec![f64::NAN; tape.ops.len()];
+        eval(&tape, 0, tape.ops.len(), &cx, &mut full, &mut []).unwrap();
+        let mut part = vec![f64::NAN; tape.ops.len()];
+        eval_list(&tape, &list, &cx, &mut part, &mut []).unwrap();
+        assert_eq!(part[sel as usize], 3.0);
+        assert_eq!(part[sel as usize], full[sel as usize]);
+        assert!(part[unrelated as usize].is_nan() && part[after as usize].is_nan());
     }
 }
