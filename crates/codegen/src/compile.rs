@@ -702,6 +702,17 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
     };
     let rel_slots: Vec<u32> = relations.iter().flat_map(|r: &RelInfo| [r.lhs, r.rhs]).collect();
     let root_ops = crate::tape::cone(&tape, &rel_slots);
+    let (only, keys) = crate::tape::param_only(&tape, main_end as usize);
+    let hoist = crate::model::Hoist {
+        ops: (0..main_end).filter(|&i| only[i as usize]).collect(),
+        keys,
+        rest: (0..main_end).filter(|&i| !only[i as usize]).collect(),
+        root_rest: root_ops
+            .iter()
+            .copied()
+            .filter(|&i| i >= main_end || !only[i as usize])
+            .collect(),
+    };
     let mut model = CompiledModel {
         name: dae.name.clone(),
         tape,
@@ -717,6 +728,7 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
         n_d,
         relations,
         root_ops,
+        hoist: Some(hoist),
         whens,
         output_names,
         output_slots,

@@ -67,6 +67,24 @@ pub(crate) struct StartProgram {
     pub d: Vec<u32>,
 }
 
+/// Parameter-only part of the main segment, evaluated once per parameter
+/// vector instead of on every `rhs`/`jacobian` call (about a third of the
+/// main tape of the EV model: parameter loads and the arithmetic and
+/// external calls on them).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub(crate) struct Hoist {
+    /// Main-segment ops that read only constants and parameters (directly or
+    /// through other such ops), ascending. Tables (whose data would widen the
+    /// key) and `time`/`initial()` are never among them.
+    pub ops: Vec<u32>,
+    /// The parameter slots those ops read: their values are the cache key.
+    pub keys: Vec<u32>,
+    /// The other main-segment ops, ascending.
+    pub rest: Vec<u32>,
+    /// `root_ops` without `ops`.
+    pub root_rest: Vec<u32>,
+}
+
 /// Figures for `kirchhoff check`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Stats {
@@ -105,6 +123,10 @@ pub struct CompiledModel {
     /// the whole prefix.
     #[serde(default)]
     pub(crate) root_ops: Vec<u32>,
+    /// `None` in models saved before it existed: every call then runs the
+    /// whole main segment.
+    #[serde(default)]
+    pub(crate) hoist: Option<Hoist>,
     pub(crate) whens: Vec<WhenInfo>,
     pub(crate) output_names: Vec<String>,
     pub(crate) output_slots: Vec<u32>,
@@ -147,6 +169,11 @@ pub struct Workspace {
     args: Vec<f64>,
     grad: Vec<f64>,
     pending: Vec<(bool, u32, f64)>,
+    /// Values of the `Hoist::keys` parameters when the hoisted slots of `v`
+    /// were last computed, and whether they still hold (a full run of the
+    /// tape may have overwritten them from another parameter vector).
+    hoist_key: Vec<f64>,
+    hoist_valid: bool,
 }
 
 /// Why a parameter or table could not be changed.
@@ -376,8 +403,45 @@ impl CompiledModel {
         }
     }
 
+    /// Runs the tape prefix `0..to` (all ops, hoisted ones included).
     fn run(&self, to: u32, cx: &Ctx, ws: &mut Workspace) -> Result<(), EvalError> {
+        // The hoisted slots get this call's parameters, which need not be
+        // the ones in `hoist_key`.
+        ws.hoist_valid = false;
         tape::eval(&self.tape, 0, to as usize, cx, &mut ws.v, &mut ws.args)
+    }
+
+    /// Makes the hoisted slots of `ws.v` hold their values for `cx.p`,
+    /// evaluating them only if a parameter they read changed (compared
+    /// bitwise, so NaN parameters are handled like any other value).
+    fn ensure_hoisted(&self, h: &Hoist, cx: &Ctx, ws: &mut Workspace) -> Result<(), EvalError> {
+        if ws.hoist_valid
+            && h.keys
+                .iter()
+                .zip(&ws.hoist_key)
+                .all(|(&k, old)| cx.p[k as usize].to_bits() == old.to_bits())
+        {
+            return Ok(());
+        }
+        ws.hoist_valid = false;
+        tape::eval_list(&self.tape, &h.ops, cx, &mut ws.v, &mut ws.args)?;
+        for (old, &k) in ws.hoist_key.iter_mut().zip(&h.keys) {
+            *old = cx.p[k as usize];
+        }
+        ws.hoist_valid = true;
+        Ok(())
+    }
+
+    /// Runs the main segment (`f`), skipping the hoisted ops when their
+    /// values are current.
+    fn run_main(&self, cx: &Ctx, ws: &mut Workspace) -> Result<(), EvalError> {
+        match &self.hoist {
+            None => self.run(self.main_end, cx, ws),
+            Some(h) => {
+                self.ensure_hoisted(h, cx, ws)?;
+                tape::eval_list(&self.tape, &h.rest, cx, &mut ws.v, &mut ws.args)
+            }
+        }
     }
 
     fn rel_g(&self, k: usize, v: &[f64]) -> (f64, f64) {
@@ -414,6 +478,8 @@ impl System for CompiledModel {
             args: vec![0.0; self.max_args],
             grad: vec![0.0; self.max_args],
             pending: Vec::with_capacity(self.whens.iter().map(|w| w.actions.len()).sum()),
+            hoist_key: vec![0.0; self.hoist.as_ref().map_or(0, |h| h.keys.len())],
+            hoist_valid: false,
         }
     }
 
@@ -468,7 +534,7 @@ impl System for CompiledModel {
         out: &mut [f64],
     ) -> Result<(), EvalError> {
         let cx = self.ctx(t, y, d, d, p, false);
-        self.run(self.main_end, &cx, ws)?;
+        self.run_main(&cx, ws)?;
         let mut bad = None;
         for (i, (o, &s)) in out.iter_mut().zip(&self.rows).enumerate() {
             *o = ws.v[s as usize];
@@ -496,7 +562,7 @@ impl System for CompiledModel {
         values: &mut [f64],
     ) -> Result<(), EvalError> {
         let cx = self.ctx(t, y, d, d, p, false);
-        self.run(self.main_end, &cx, ws)?;
+        self.run_main(&cx, ws)?;
         let Workspace { v, dv, args, grad, .. } = ws;
         crate::jac::eval(&self.jac, &self.tape, &self.rows, &cx, v, dv, args, grad, values)
     }
@@ -511,7 +577,10 @@ impl System for CompiledModel {
         out: &mut [f64],
     ) -> Result<(), EvalError> {
         let cx = self.ctx(t, y, d, d, p, false);
-        if self.root_ops.is_empty() {
+        if let Some(h) = &self.hoist {
+            self.ensure_hoisted(h, &cx, ws)?;
+            tape::eval_list(&self.tape, &h.root_rest, &cx, &mut ws.v, &mut ws.args)?;
+        } else if self.root_ops.is_empty() {
             self.run(self.roots_end, &cx, ws)?;
         } else {
             tape::eval_list(&self.tape, &self.root_ops, &cx, &mut ws.v, &mut ws.args)?;
@@ -636,5 +705,63 @@ impl System for CompiledModel {
             *o = ws.v[s as usize];
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::system::{EventMode, System};
+    use kirchhoff_analysis::testing::DaeBuilder;
+    use kirchhoff_dae::FunctionRegistry;
+
+    /// Hoisted parameter expressions stay correct when the parameters change
+    /// between calls on one workspace, also across full runs of the tape.
+    #[test]
+    fn hoisted_parameter_ops_follow_parameter_changes() {
+        let mut b = DaeBuilder::new("hoist");
+        b.param("a", 2.0);
+        b.param("g", 0.5);
+        b.state("x", 1.0);
+        b.var("u");
+        b.eq("u = a * g + exp(a) / (1 + g)");
+        b.eq("der(x) = u * x - a + (if x > a * g then 1 else 2)");
+        let m = crate::compile_dae(&b.build(), &FunctionRegistry::new()).unwrap();
+        let h = m.hoist.as_ref().expect("compiled models hoist");
+        assert!(h.ops.len() >= 6 && !h.keys.is_empty(), "{h:?}");
+        let p1 = m.default_params();
+        let mut p2 = p1.clone();
+        let ia = m.params().names().iter().position(|n| n == "a").unwrap();
+        p2[ia] = 0.25;
+        let y = [0.8];
+        let d = vec![0.0; m.n_discrete()];
+        let eval = |ws: &mut super::Workspace, p: &[f64]| {
+            let (mut f, mut j, mut r) = ([0.0], vec![0.0; m.jacobian_pattern().nnz()], vec![0.0; m.n_roots()]);
+            m.rhs(0.1, &y, &d, p, ws, &mut f).unwrap();
+            m.jacobian(0.1, &y, &d, p, ws, &mut j).unwrap();
+            m.roots(0.1, &y, &d, p, ws, &mut r).unwrap();
+            (f[0], j, r)
+        };
+        let mut shared = m.workspace();
+        let mut results = Vec::new();
+        // Parameter changes between calls.
+        for p in [&p1, &p2, &p1, &p2] {
+            let got = eval(&mut shared, p);
+            assert_eq!(got, eval(&mut m.workspace(), p));
+            results.push(got);
+        }
+        // Full runs of the tape with other parameters in between.
+        let mut out = vec![0.0; m.output_names().len()];
+        let (mut yy, mut dd) = (y.to_vec(), d.clone());
+        for p in [&p1, &p2] {
+            let other = if std::ptr::eq(p, &p1) { &p2 } else { &p1 };
+            eval(&mut shared, p);
+            m.outputs(0.1, &y, &d, other, &mut shared, &mut out).unwrap();
+            assert_eq!(eval(&mut shared, p), eval(&mut m.workspace(), p));
+            m.update_discrete(EventMode::Event, 0.1, &mut yy, &d, &mut dd, other, &mut shared)
+                .unwrap();
+            assert_eq!(eval(&mut shared, p), eval(&mut m.workspace(), p));
+        }
+        assert_ne!(results[0].0, results[1].0, "the parameter change must matter");
+        assert_ne!(results[0].2, results[1].2, "and move the root function");
     }
 }

@@ -465,6 +465,32 @@ pub(crate) fn cone(tape: &Tape, slots: &[u32]) -> Vec<u32> {
     (0..tape.ops.len() as u32).filter(|&i| need[i as usize]).collect()
 }
 
+/// Which of the first `n` ops depend only on constants and parameters
+/// (through other such ops), never on `y`, `d`, time, `initial()` or a
+/// table; and the parameter slots those ops read, ascending.
+pub(crate) fn param_only(tape: &Tape, n: usize) -> (Vec<bool>, Vec<u32>) {
+    let mut only = vec![false; n];
+    let mut keys = Vec::new();
+    let mut ops = Vec::new();
+    for i in 0..n {
+        only[i] = match tape.ops[i] {
+            Op::Const(_) => true,
+            Op::P(k) => {
+                keys.push(k);
+                true
+            }
+            Op::Y(_) | Op::D(_) | Op::Pre(_) | Op::Time | Op::Initial | Op::Table(..) => false,
+            op => {
+                operands(op, tape, &mut ops);
+                ops.iter().all(|&o| (o as usize) < i && only[o as usize])
+            }
+        };
+    }
+    keys.sort_unstable();
+    keys.dedup();
+    (only, keys)
+}
+
 /// The value of op `i`, reading its operands from `v`.
 #[inline(always)]
 fn op_value(tape: &Tape, i: usize, cx: &Ctx, v: &[f64], args: &mut [f64]) -> Result<f64, EvalError> {
