@@ -33,7 +33,7 @@ pub const COLOURS: [RGBColor; 12] = [
 
 /// Plot area width; the legend sits in a strip to its right so that it never hides data.
 const PLOT_W: u32 = 800;
-const LEGEND_W: u32 = 300;
+const LEGEND_W: u32 = 380;
 const HEIGHT: u32 = 480;
 
 type Area<'b> = DrawingArea<SVGBackend<'b>, plotters::coord::Shift>;
