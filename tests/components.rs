@@ -487,6 +487,45 @@ fn heated_loop_stores_exactly_the_heat_supplied() {
     assert_rel("stored heat", gained, q * t_end, 1e-3);
 }
 
+#[test]
+fn loop_stays_well_posed_through_zero_and_reversed_flow() {
+    // Heat balance as in the test above, now while the pump flow swings through zero and
+    // reverses (bypass half open and closed), and with the pump stopped.
+    let (rho, cp, q, t_end) = (1065.0, 3312.0, 2000.0, 100.0);
+    let cases: [&[(&str, f64)]; 3] = [&[], &[("opening", 1.0)], &[("m_pump", 0.0)]];
+    let names = ["pipe.T", "tank.T", "pump.m_flow.u", "pipe.a.m_flow"];
+    let runs = run_sets("tests/components/flow_reversal.toml", &cases, t_end, 0.5, 1e-6, &names);
+    for (r, sets) in runs.iter().zip(cases) {
+        let energy = |k: usize| rho * cp * (2.0e-3 * r.series[0][k] + 5.0e-3 * r.series[1][k]);
+        let gained = energy(r.t.len() - 1) - energy(0);
+        assert_rel(&format!("stored heat {sets:?}"), gained, q * t_end, 1e-3);
+        assert!(r.series[0]
+            .iter()
+            .chain(&r.series[1])
+            .all(|t| t.is_finite() && *t < 400.0));
+    }
+    // The flow really reverses in the main path.
+    let m_main = &runs[1].series[3];
+    assert!(m_main.iter().any(|&m| m < -0.1) && m_main.iter().any(|&m| m > 0.1));
+    // Stopped: the heat stays in the heated pipe. The tank gains only what the zero-flow
+    // regularisation conducts (upwind blending over m_eps = 1e-4 kg/s: at most
+    // m_eps cp ΔT_pipe per port), bounded here by the pipe's final rise over the whole run.
+    let still = &runs[2];
+    let rise_pipe = still.last(0) - still.series[0][0];
+    let rise_tank = still.last(1) - still.series[1][0];
+    let bound = 1.0e-4 * cp * rise_pipe * t_end / (rho * cp * 5.0e-3);
+    assert!(
+        rise_tank >= 0.0 && rise_tank < bound,
+        "tank rise {rise_tank} K, bound {bound} K"
+    );
+    assert_rel(
+        "pipe heated alone",
+        rho * cp * 2.0e-3 * (still.last(0) - still.series[0][0]),
+        q * t_end,
+        1e-3,
+    );
+}
+
 fn counterflow_eff(ntu: f64, cr: f64) -> f64 {
     if (1.0 - cr).abs() < 1e-9 {
         ntu / (1.0 + ntu)
