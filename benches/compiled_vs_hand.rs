@@ -3,9 +3,10 @@
 //!
 //! `cargo bench --bench compiled_vs_hand` prints, per problem, the mean wall
 //! time of both, their ratio, step counts and the accuracy (mescd) reached.
-//! The compiled models are the test-set files in `systems/testset/`; their
-//! algebraic equations are solved explicitly by the analysis, so the compiled
-//! model is the index-0 form of the same DAE.
+//! The compiled models are the test-set files in `systems/testset/`. Robertson's
+//! algebraic equation is solved explicitly by the analysis (the compiled model
+//! is the index-0 form); Akzo Nobel's `y6` is declared `irreducible`, so it is
+//! the same index-1 DAE as the hand-written one.
 
 use kirchhoff::sim::testing::{baseline, mescd, CHEMAKZO_REF, ROBERTSON_REF};
 use kirchhoff::sim::{OutputSpec, SimOptions};
@@ -67,17 +68,7 @@ fn main() {
         atol_scale: 1e-6,
         ..SimOptions::default()
     };
-    let mut s = Session::new();
-    let n = s
-        .compile_file("systems/testset/chemakzo.toml")
-        .expect("compiles")
-        .compiled()
-        .stats()
-        .n_states;
-    let opts = SimOptions {
-        atol: Some(vec![1e-6; n]),
-        ..opts
-    };
+    // chemakzo.toml gives every unknown nominal = 1, so atol_scale is the uniform atol.
     let names = ["y1", "y2", "y3", "y4", "y5", "y6"];
     let (yc, sc, tc) = compiled_run("systems/testset/chemakzo.toml", &names, 180.0, &opts, reps);
     row(
