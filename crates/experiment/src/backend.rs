@@ -74,7 +74,8 @@ pub struct RunRequest {
     pub overrides: Vec<(String, f64)>,
     /// Variables to record and the sampling interval in s (`None`: record nothing).
     pub series: Option<(Vec<String>, f64)>,
-    /// Times (within `[t0, t_end]`, increasing) at which to return full state snapshots.
+    /// Times (within `[t0, t_end]`, increasing) at which to return full state snapshots. A
+    /// time equal to `t_end` gives none: the outcome's `final_state` is that snapshot.
     pub snapshot_times: Vec<f64>,
 }
 
