@@ -526,6 +526,42 @@ fn loop_stays_well_posed_through_zero_and_reversed_flow() {
     );
 }
 
+/// A restart from a run's own final state must succeed. With the valve closed the
+/// pressure residuals sit at a round-off floor far above `atol` of the flows they are
+/// matched to; the consistency solve accepts the point by its (tiny) Newton step.
+#[test]
+fn closed_valve_model_restarts_from_its_final_state() {
+    let mut s = Session::new();
+    let m = s.compile_file("tests/components/valve_split.toml").expect("compiles");
+    for opening in [-0.2, 0.0, 0.3] {
+        let mut p = m.params();
+        p.set("opening", opening).unwrap();
+        let spec = SimSpec {
+            t_end: 20.0,
+            interval: Some(10.0),
+            ..SimSpec::default()
+        };
+        let whole = m.simulate(&p, &spec).expect("runs");
+        let first = m
+            .simulate(
+                &p,
+                &SimSpec {
+                    t_end: 10.0,
+                    ..spec.clone()
+                },
+            )
+            .expect("runs");
+        let mut sim = m.simulator(&p, &spec).expect("simulator");
+        let out = kirchhoff::sim::OutputSpec::final_only();
+        let r = sim
+            .run(&first.final_state, 20.0, &out)
+            .unwrap_or_else(|e| panic!("opening {opening}: restart fails: {e}"));
+        for (a, b) in r.final_state.y.iter().zip(&whole.final_state.y) {
+            assert!((a - b).abs() <= 1e-4 * (1.0 + b.abs()), "opening {opening}: {a} vs {b}");
+        }
+    }
+}
+
 fn counterflow_eff(ntu: f64, cr: f64) -> f64 {
     if (1.0 - cr).abs() < 1e-9 {
         ntu / (1.0 + ntu)

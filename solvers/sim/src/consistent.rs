@@ -217,6 +217,16 @@ impl Consistency {
                 step += (self.dz[k] / w).powi(2);
             }
             let step = (step / self.alg.len() as f64).sqrt();
+            // A Newton step far below the error weights means the point is consistent, whatever
+            // the residual says: residuals carry the units of their equations (pascal, watt),
+            // not of the variables whose atol scales them, and near a closed valve they sit at
+            // a round-off floor the line search cannot lower.
+            if step < 1e-4 {
+                for (k, &i) in self.alg.iter().enumerate() {
+                    y[i] = self.z_old[k] + self.dz[k];
+                }
+                return Ok(());
+            }
             // Backtracking on the scaled residual norm.
             let mut lambda = 1.0;
             let mut accepted = false;
