@@ -1,0 +1,62 @@
+//! A small DP study on the real EV model (`tests/experiments/mini_dp.toml`: two
+//! 300 s stages at −7 °C, two heat levels, a coarse grid) through the library
+//! API, end to end: baselines, cost matrix, backward and forward passes,
+//! re-simulation and the output directory. Its rounded KPI table is
+//! snapshotted so that model or solver changes that move the study show up in
+//! review.
+
+use kirchhoff::experiment::{parse_experiment, run_experiment, ModelBackend, RunOptions};
+use kirchhoff::sim::{Method, SimOptions};
+use kirchhoff::Session;
+use std::path::Path;
+
+const EXPERIMENT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/experiments/mini_dp.toml");
+
+#[test]
+fn mini_dp_study_on_the_ev_model() {
+    let text = std::fs::read_to_string(EXPERIMENT).expect("experiment file");
+    let exp = parse_experiment(0, &text).expect("experiment parses");
+    let mut session = Session::new();
+    let model = session
+        .compile_file(exp.system_path(Path::new(EXPERIMENT)))
+        .expect("EV model compiles");
+    let opts = SimOptions {
+        rtol: exp.solver.rtol.expect("rtol set"),
+        atol_scale: exp.solver.atol.expect("atol set"),
+        method: Method::Esdirk34,
+        ..SimOptions::default()
+    };
+    let backend = ModelBackend::new(model.compiled(), &exp.model, opts).expect("roles bind");
+    let out = std::env::temp_dir().join(format!("kirchhoff-mini-dp-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let results = run_experiment(&exp, &backend, &RunOptions::new(&out)).expect("study runs");
+
+    // Every output is there, the manifest last.
+    for f in [
+        "kpis.csv",
+        "kpis.md",
+        "schedules.csv",
+        "report.md",
+        "reconstruction.csv",
+        "manifest.json",
+    ] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    // The DP's predicted cost is what its continuous re-simulation gives.
+    assert_eq!(results.dp.len(), 3);
+    for d in &results.dp {
+        assert!(
+            (d.predicted_cost - d.resimulated_cost).abs() < 0.01 * d.resimulated_cost.abs(),
+            "{}: J predicted {} vs re-simulated {}",
+            d.weights,
+            d.predicted_cost,
+            d.resimulated_cost
+        );
+    }
+    let kpis = std::fs::read_to_string(out.join("kpis.md")).expect("kpis.md");
+    let schedules = std::fs::read_to_string(out.join("schedules.csv")).expect("schedules.csv");
+    let mut settings = insta::Settings::clone_current();
+    settings.set_prepend_module_to_snapshot(false);
+    settings.bind(|| insta::assert_snapshot!("mini_dp_study", format!("{kpis}\n{schedules}")));
+    let _ = std::fs::remove_dir_all(&out);
+}
