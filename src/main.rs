@@ -336,7 +336,8 @@ fn run_experiment(
                 bar.set_message(s.clone());
             }
         }
-        ProgressEvent::CostMatrix {
+        ProgressEvent::Runs {
+            phase,
             case,
             ambient_C,
             done,
@@ -344,7 +345,7 @@ fn run_experiment(
         } => {
             bar.set_length(*total as u64);
             bar.set_position(*done as u64);
-            bar.set_message(format!("cost matrix {case} at {ambient_C} °C"));
+            bar.set_message(format!("{phase} {case} at {ambient_C} °C"));
         }
     };
     let mut options = RunOptions::new(out);

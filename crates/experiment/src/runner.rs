@@ -23,8 +23,10 @@ use crate::schema::{Case, DpSpec, ExhaustiveSpec, Experiment, KpiSettings, Strat
 pub enum ProgressEvent {
     /// A step started (human-readable).
     Step(String),
-    /// Cost-matrix progress of a DP case.
-    CostMatrix {
+    /// Progress of a batch of simulations: a DP case's cost matrix or an exhaustive search.
+    Runs {
+        /// What the batch is, for the bar's label: `cost matrix` or `exhaustive search`.
+        phase: &'static str,
         /// Case name.
         case: String,
         /// Ambient temperature in °C.
@@ -597,7 +599,8 @@ impl<B: Backend> Runner<'_, B> {
                 };
                 let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                 if n == total || n.is_multiple_of(step) {
-                    self.progress(ProgressEvent::CostMatrix {
+                    self.progress(ProgressEvent::Runs {
+                        phase: "exhaustive search",
                         case: name.to_string(),
                         ambient_C: a,
                         done: n,
@@ -802,7 +805,8 @@ impl<B: Backend> Runner<'_, B> {
         let step = (total / 100).max(1);
         let progress_cb = |p: kirchhoff_dp::Progress| {
             if p.done == p.total || p.done.is_multiple_of(step) {
-                self.progress(ProgressEvent::CostMatrix {
+                self.progress(ProgressEvent::Runs {
+                    phase: "cost matrix",
                     case: name.to_string(),
                     ambient_C: a,
                     done: p.done,

@@ -422,8 +422,12 @@ fn sweep_with_validation_cases() {
     let dir = tempfile::tempdir().unwrap();
     let events = std::sync::Mutex::new(Vec::new());
     let progress = |e: &ProgressEvent| {
-        if let ProgressEvent::CostMatrix {
-            ambient_C, done, total, ..
+        if let ProgressEvent::Runs {
+            phase: "cost matrix",
+            ambient_C,
+            done,
+            total,
+            ..
         } = e
         {
             events.lock().unwrap().push((*ambient_C, *done, *total));
