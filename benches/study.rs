@@ -21,8 +21,8 @@ use kirchhoff::experiment::{
     parse_experiment, run_experiment, Backend, BackendError, Hvac, ModelBackend, Results, RunOptions, RunOutcome,
     RunRequest, Strategy, Test, ZERO_C,
 };
-use kirchhoff::sim::{SimOptions, System};
-use kirchhoff::{Method, Session};
+use kirchhoff::sim::System;
+use kirchhoff::Session;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::time::Instant;
@@ -274,16 +274,7 @@ fn main() {
         .unwrap_or_else(|e| panic!("model does not compile: {e}"));
     println!("compiled {} in {:.2} s", exp.system, t.elapsed().as_secs_f64());
     // Solver settings as `kirchhoff run` derives them.
-    let mut opts = SimOptions::default();
-    if let Some(r) = exp.solver.rtol {
-        opts.rtol = r;
-    }
-    if let Some(a) = exp.solver.atol {
-        opts.atol_scale = a;
-    }
-    if exp.solver.method.as_deref() == Some("esdirk34") {
-        opts.method = Method::Esdirk34;
-    }
+    let opts = exp.solver.sim_options();
     let backend = ModelBackend::new(model.compiled(), &exp.model, opts.clone()).expect("model roles bind");
 
     let dp = exp

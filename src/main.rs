@@ -307,17 +307,16 @@ fn run_experiment(
         system.display(),
         t.elapsed().as_secs_f64() * 1e3
     );
-    let mut opts = kirchhoff::sim::SimOptions::default();
-    if let Some(r) = rtol.or(exp.solver.rtol) {
+    // Command-line settings override the experiment's `[solver]`.
+    let mut opts = exp.solver.sim_options();
+    if let Some(r) = rtol {
         opts.rtol = r;
     }
-    if let Some(a) = exp.solver.atol {
-        opts.atol_scale = a;
+    match method {
+        Some(MethodArg::Esdirk34) => opts.method = Method::Esdirk34,
+        Some(MethodArg::Bdf) => opts.method = Method::Bdf,
+        None => {}
     }
-    opts.method = match (method, exp.solver.method.as_deref()) {
-        (Some(MethodArg::Esdirk34), _) | (None, Some("esdirk34")) => Method::Esdirk34,
-        _ => Method::Bdf,
-    };
     let backend = ModelBackend::new(model.compiled(), &exp.model, opts).map_err(|e| Error::Io(e.to_string()))?;
     let bar = indicatif::ProgressBar::hidden();
     if !cli.quiet && std::io::stderr().is_terminal() {

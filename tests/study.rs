@@ -6,7 +6,7 @@
 //! review.
 
 use kirchhoff::experiment::{parse_experiment, run_experiment, ModelBackend, RunOptions};
-use kirchhoff::sim::{Method, SimOptions};
+use kirchhoff::sim::Method;
 use kirchhoff::Session;
 use std::path::Path;
 
@@ -20,12 +20,8 @@ fn mini_dp_study_on_the_ev_model() {
     let model = session
         .compile_file(exp.system_path(Path::new(EXPERIMENT)))
         .expect("EV model compiles");
-    let opts = SimOptions {
-        rtol: exp.solver.rtol.expect("rtol set"),
-        atol_scale: exp.solver.atol.expect("atol set"),
-        method: Method::Esdirk34,
-        ..SimOptions::default()
-    };
+    let opts = exp.solver.sim_options();
+    assert_eq!(opts.method, Method::Esdirk34);
     let backend = ModelBackend::new(model.compiled(), &exp.model, opts).expect("roles bind");
     let out = std::env::temp_dir().join(format!("kirchhoff-mini-dp-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);

@@ -447,7 +447,7 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
                 }
                 lines.push(Line {
                     label: &p.case,
-                    points: p.samples.t.iter().zip(&p.samples.x).map(|(t, x)| (*t, x[j])).collect(),
+                    points: p.samples.points(j),
                     dashed: true,
                     // Baselines in black and grey, the DP lines in the palette.
                     colour: Some(10 + lines.len() % 2),
@@ -456,13 +456,7 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
             for (i, d) in recs.iter().enumerate() {
                 lines.push(Line {
                     label: &d.weights,
-                    points: d
-                        .resimulated
-                        .t
-                        .iter()
-                        .zip(&d.resimulated.x)
-                        .map(|(t, x)| (*t, x[j]))
-                        .collect(),
+                    points: d.resimulated.points(j),
                     dashed: false,
                     colour: Some(i % 10),
                 });
@@ -495,13 +489,7 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
             for (j, (_, sn)) in names.iter().enumerate() {
                 lines.push(Line {
                     label: sn,
-                    points: d
-                        .resimulated
-                        .t
-                        .iter()
-                        .zip(&d.resimulated.x)
-                        .map(|(t, x)| (*t, x[j]))
-                        .collect(),
+                    points: d.resimulated.points(j),
                     dashed: false,
                     colour: Some(j),
                 });
@@ -509,13 +497,7 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
             for (j, (rn, _)) in names.iter().enumerate() {
                 lines.push(Line {
                     label: rn,
-                    points: d
-                        .reconstructed
-                        .t
-                        .iter()
-                        .zip(&d.reconstructed.x)
-                        .map(|(t, x)| (*t, x[j]))
-                        .collect(),
+                    points: d.reconstructed.points(j),
                     dashed: true,
                     colour: Some(10 + j % 2),
                 });

@@ -95,6 +95,13 @@ pub struct Samples {
     pub x: Vec<Vec<f64>>,
 }
 
+impl Samples {
+    /// `(t, x[j])` points of state `j`, for plotting.
+    pub fn points(&self, j: usize) -> Vec<(f64, f64)> {
+        self.t.iter().zip(&self.x).map(|(t, x)| (*t, x[j])).collect()
+    }
+}
+
 /// The result of one DP weighting at one ambient temperature.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DpRecord {

@@ -87,6 +87,24 @@ pub struct SolverSettings {
     pub atol: Option<f64>,
 }
 
+impl SolverSettings {
+    /// The simulator options these settings give: unset fields keep
+    /// [`kirchhoff_sim::SimOptions::default`]; a method other than `esdirk34` is BDF.
+    pub fn sim_options(&self) -> kirchhoff_sim::SimOptions {
+        let mut o = kirchhoff_sim::SimOptions::default();
+        if let Some(r) = self.rtol {
+            o.rtol = r;
+        }
+        if let Some(a) = self.atol {
+            o.atol_scale = a;
+        }
+        if self.method.as_deref() == Some("esdirk34") {
+            o.method = kirchhoff_sim::Method::Esdirk34;
+        }
+        o
+    }
+}
+
 /// Roles a `[model]` table may bind (see `model_backend`).
 pub const MODEL_ROLES: &[&str] = &[
     "ambient",
