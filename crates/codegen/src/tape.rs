@@ -166,20 +166,7 @@ impl Builder {
     /// applying a few identities (`x*1`, `x+0`, `x*0` is *not* folded: it
     /// would hide a NaN of `x`).
     pub fn push(&mut self, op: Op) -> u32 {
-        let (ops3, n) = match op {
-            Op::Neg(a) | Op::Not(a) | Op::F1(_, a) => ([a, 0, 0], 1),
-            Op::Add(a, b)
-            | Op::Sub(a, b)
-            | Op::Mul(a, b)
-            | Op::Div(a, b)
-            | Op::Pow(a, b)
-            | Op::Cmp(_, a, b)
-            | Op::And(a, b)
-            | Op::Or(a, b)
-            | Op::F2(_, a, b) => ([a, b, 0], 2),
-            Op::Select(c, a, b) => ([c, a, b], 3),
-            _ => ([0, 0, 0], 0),
-        };
+        let (ops3, n) = pure_operands(op);
         let operands = &ops3[..n];
         if !operands.is_empty() && operands.iter().all(|&s| self.const_of(s).is_some()) {
             let v = scalar(op, &|s| self.const_of(s).unwrap_or(f64::NAN));
@@ -426,8 +413,25 @@ pub(crate) fn eval_list(tape: &Tape, list: &[u32], cx: &Ctx, v: &mut [f64], args
 fn operands(op: Op, tape: &Tape, out: &mut Vec<u32>) {
     out.clear();
     match op {
-        Op::Const(_) | Op::Y(_) | Op::D(_) | Op::Pre(_) | Op::P(_) | Op::Time | Op::Initial => {}
-        Op::Neg(a) | Op::Not(a) | Op::F1(_, a) => out.push(a),
+        Op::Table(_, x, y) => {
+            out.push(x);
+            if y != u32::MAX {
+                out.push(y);
+            }
+        }
+        Op::Ext(_, start, n) => out.extend_from_slice(&tape.ext_args[start as usize..(start + n) as usize]),
+        _ => {
+            let (ops3, n) = pure_operands(op);
+            out.extend_from_slice(&ops3[..n]);
+        }
+    }
+}
+
+/// The operand slots of a pure arithmetic op (none for leaves, tables and
+/// external calls), without allocating.
+fn pure_operands(op: Op) -> ([u32; 3], usize) {
+    match op {
+        Op::Neg(a) | Op::Not(a) | Op::F1(_, a) => ([a, 0, 0], 1),
         Op::Add(a, b)
         | Op::Sub(a, b)
         | Op::Mul(a, b)
@@ -436,15 +440,9 @@ fn operands(op: Op, tape: &Tape, out: &mut Vec<u32>) {
         | Op::Cmp(_, a, b)
         | Op::And(a, b)
         | Op::Or(a, b)
-        | Op::F2(_, a, b) => out.extend([a, b]),
-        Op::Select(c, a, b) => out.extend([c, a, b]),
-        Op::Table(_, x, y) => {
-            out.push(x);
-            if y != u32::MAX {
-                out.push(y);
-            }
-        }
-        Op::Ext(_, start, n) => out.extend_from_slice(&tape.ext_args[start as usize..(start + n) as usize]),
+        | Op::F2(_, a, b) => ([a, b, 0], 2),
+        Op::Select(c, a, b) => ([c, a, b], 3),
+        _ => ([0, 0, 0], 0),
     }
 }
 
