@@ -11,23 +11,10 @@
 //! as the integration itself.
 
 use crate::backend::{Backend, BackendError, Hvac, Integrals, RunOutcome, RunRequest, Series, StateSnapshot, Test};
+use crate::schema::VAR_ROLES;
 use kirchhoff_codegen::{CompiledModel, ParamSet, System};
 use kirchhoff_sim::{OutputSpec, OutputTimes, SimOptions, Simulator, StartState};
 use std::collections::HashMap;
-
-/// Role names whose binding is a model variable (read from outputs).
-const VAR_ROLES: &[&str] = &[
-    "ocv_energy",
-    "soc",
-    "cabin_T_integral",
-    "battery_T",
-    "c_eff",
-    "distance",
-    "hvac_energy",
-    "heat_to_battery",
-    "heat_to_cabin",
-    "charge",
-];
 
 /// A compiled model plus its default parameters and role bindings.
 pub struct ModelBackend<'m> {
@@ -378,7 +365,27 @@ impl<'m> Backend for ModelBackend<'m> {
 
 #[cfg(test)]
 mod tests {
-    use super::schedule_table;
+    use super::{schedule_table, VAR_ROLES};
+
+    /// `run` reads the role outputs by position in this order.
+    #[test]
+    fn variable_roles_are_the_outputs_run_reads() {
+        assert_eq!(
+            VAR_ROLES,
+            [
+                "ocv_energy",
+                "soc",
+                "cabin_T_integral",
+                "battery_T",
+                "c_eff",
+                "distance",
+                "hvac_energy",
+                "heat_to_battery",
+                "heat_to_cabin",
+                "charge"
+            ]
+        );
+    }
 
     #[test]
     fn schedule_is_laid_onto_a_fixed_table() {

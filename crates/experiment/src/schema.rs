@@ -105,7 +105,8 @@ impl SolverSettings {
     }
 }
 
-/// Roles a `[model]` table may bind (see `model_backend`).
+/// Roles a `[model]` table may bind (see `model_backend`): the first
+/// [`N_PARAM_ROLES`] name parameters or tables, the rest ([`VAR_ROLES`]) variables.
 pub const MODEL_ROLES: &[&str] = &[
     "ambient",
     "heat_request",
@@ -123,6 +124,12 @@ pub const MODEL_ROLES: &[&str] = &[
     "heat_to_cabin",
     "charge",
 ];
+
+/// How many of [`MODEL_ROLES`] bind parameters or tables.
+pub const N_PARAM_ROLES: usize = 5;
+
+/// The roles of [`MODEL_ROLES`] whose binding is a model variable (read from outputs).
+pub const VAR_ROLES: &[&str] = MODEL_ROLES.split_at(N_PARAM_ROLES).1;
 
 impl Experiment {
     /// The system file, resolved against the directory of the experiment file.
