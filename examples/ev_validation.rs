@@ -100,20 +100,6 @@ fn run(model: &Model, p: &ParamSet) -> Kpis {
     }
 }
 
-/// Paper Table 3, linear between the points and held outside.
-fn c_eff_table3(t_c: f64) -> f64 {
-    let (x, y) = ([-20.0, -10.0, 0.0, 25.0], [0.780, 0.842, 0.918, 1.000]);
-    if t_c <= x[0] {
-        return y[0];
-    }
-    for k in 1..4 {
-        if t_c <= x[k] {
-            return y[k - 1] + (t_c - x[k - 1]) / (x[k] - x[k - 1]) * (y[k] - y[k - 1]);
-        }
-    }
-    y[3]
-}
-
 fn row(o: &mut String, case: &str, amb: f64, k: &Kpis, paper: &str) {
     let _ = writeln!(
         o,
@@ -253,7 +239,7 @@ fn main() {
             o,
             "| {amb:.0} | {ah:.1} | {:.3} | {t_mean:.1} | {:.3} |",
             ah / 120.0,
-            c_eff_table3(t_mean)
+            kirchhoff::experiment::paper::table3_c_eff(t_mean)
         );
     }
     // A 300 s stage restarted from a saved state (the DP's unit of work).

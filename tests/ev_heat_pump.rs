@@ -228,20 +228,6 @@ fn a_battery_above_its_target_receives_no_heat() {
     assert_eq!(out.final_value("sw.closed").unwrap(), 0.0);
 }
 
-/// Paper Table 3, linear between the points and held outside.
-fn c_eff_table3(t_c: f64) -> f64 {
-    let (x, y) = ([-20.0, -10.0, 0.0, 25.0], [0.780, 0.842, 0.918, 1.000]);
-    if t_c <= x[0] {
-        return y[0];
-    }
-    for k in 1..4 {
-        if t_c <= x[k] {
-            return y[k - 1] + (t_c - x[k - 1]) / (x[k] - x[k - 1]) * (y[k] - y[k - 1]);
-        }
-    }
-    y[3]
-}
-
 #[test]
 fn capacity_at_0_1c_follows_c_eff_of_table_3() {
     // Paper Sec. 4.1 / Fig. 11: 0.1 C discharges at -15, -5, 5 and 15 degC.
@@ -266,7 +252,7 @@ fn capacity_at_0_1c_follows_c_eff_of_table_3() {
         let dsoc = p.get("SOC_start").unwrap() - out.final_value("batt.SOC").unwrap();
         let t_end = out.final_value("batt.T").unwrap() - 273.15;
         assert!((ah - 12.0).abs() < 1e-3, "0.1 C for 1 h draws 12 Ah, got {ah}");
-        let expected = 120.0 * c_eff_table3(0.5 * (t_c + t_end));
+        let expected = 120.0 * kirchhoff::experiment::paper::table3_c_eff(0.5 * (t_c + t_end));
         let capacity = ah / dsoc;
         assert!(
             (capacity / expected - 1.0).abs() < 0.01,

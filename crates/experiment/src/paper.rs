@@ -96,3 +96,18 @@ pub const NO_HVAC_23C_WH_PER_KM: f64 = 243.0;
 
 /// Table 3: capacity factor C_eff at 0.1 C by battery temperature (°C).
 pub const TABLE3_C_EFF: &[(f64, f64)] = &[(-20.0, 0.780), (-10.0, 0.842), (0.0, 0.918), (25.0, 1.000)];
+
+/// Table 3 interpolated linearly between its points and held outside them.
+pub fn table3_c_eff(t_c: f64) -> f64 {
+    let t = TABLE3_C_EFF;
+    if t_c <= t[0].0 {
+        return t[0].1;
+    }
+    for w in t.windows(2) {
+        let ((x0, y0), (x1, y1)) = (w[0], w[1]);
+        if t_c <= x1 {
+            return y0 + (t_c - x0) / (x1 - x0) * (y1 - y0);
+        }
+    }
+    t[t.len() - 1].1
+}
