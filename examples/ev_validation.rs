@@ -34,6 +34,12 @@ struct Kpis {
     q_cab_kwh: f64,
     balance: f64,
     htc_balance: f64,
+    core_balance: f64,
+    pcm_kwh: f64,
+    rec_kwh: f64,
+    rec_share: f64,
+    amb_kwh: f64,
+    motor_kwh: f64,
     steps: usize,
     events: usize,
     lu: usize,
@@ -78,9 +84,15 @@ fn run(model: &Model, p: &ParamSet) -> Kpis {
     let f = |n: &str| out.final_value(n).unwrap();
     let e_ocv = f("E_ocv");
     let parts = f("E_drive") + f("E_aux") + f("E_hvac") + f("E_joule");
+    let t_amb = p.get("T_amb").unwrap();
+    let pv = |n: &str| p.get(n).unwrap();
+    // HTC coolant: condenser + PCM + PTC = heater core + battery branch + heat stored in the two volumes.
     let htc_in = f("E_cond") + f("E_ptc") + f("E_pcm");
-    let htc_stored = p.get("C_htc").unwrap() * (f("htc.T") - p.get("T_amb").unwrap());
-    let htc_out = f("Q_cab_in") + f("Q_batt_in") + htc_stored;
+    let htc_stored = pv("C_sup") * (f("sup.T") - t_amb) + pv("C_ret") * (f("ret.T") - t_amb);
+    let htc_out = f("E_core") + f("Q_batt_in") + htc_stored;
+    // Heater core: heat from the coolant = heat to the cabin air + heat stored in the core.
+    let core_in = f("E_core");
+    let core_out = f("Q_cab_in") + pv("C_core") * (f("core.T") - t_amb);
     Kpis {
         energy: f("energy_Wh_per_km"),
         range: f("range_km"),
@@ -93,6 +105,12 @@ fn run(model: &Model, p: &ParamSet) -> Kpis {
         q_cab_kwh: f("Q_cab_in") / 3.6e6,
         balance: (e_ocv - parts) / e_ocv,
         htc_balance: if htc_in > 0.0 { (htc_in - htc_out) / htc_in } else { 0.0 },
+        core_balance: if core_in.abs() > 0.0 { (core_in - core_out) / core_in } else { 0.0 },
+        pcm_kwh: f("E_pcm") / 3.6e6,
+        rec_kwh: f("E_rec") / 3.6e6,
+        rec_share: if f("E_rec_max") > 0.0 { f("E_rec") / f("E_rec_max") } else { 0.0 },
+        amb_kwh: f("E_ambhx") / 3.6e6,
+        motor_kwh: f("E_motorhx") / 3.6e6,
         steps: out.stats.steps,
         events: out.stats.events,
         lu: out.stats.lu_factorisations,
@@ -116,15 +134,13 @@ fn sensitivity(o: &mut String, model: &Model) {
         "\n| −7 °C variant (assumption changed) | none: range km / cabin °C / Wh/km | full: range km / cabin °C / Wh/km | full − none: range km, cabin K, Wh/km |"
     );
     let _ = writeln!(o, "|---|---|---|---|");
-    let variants: [(&str, &[(&str, f64)]); 6] = [
-        ("as committed (PCM charged at 90 °C, m_air 0.35 kg/s)", &[]),
-        ("PCM at 76 °C (latent heat only)", &[("T_pcm_start", c2k(76.0))]),
-        ("PCM bypassed (`pcm_on = 0`)", &[("pcm_on", 0.0)]),
-        ("m_air 0.2 kg/s", &[("m_air", 0.2)]),
-        (
-            "m_air 0.2 kg/s, PCM at 76 °C",
-            &[("m_air", 0.2), ("T_pcm_start", c2k(76.0))],
-        ),
+    let variants: [(&str, &[(&str, f64)]); 7] = [
+        ("as committed", &[]),
+        ("PCM half charged (`pcm_charge = 0.5`)", &[("pcm_charge", 0.5)]),
+        ("PCM empty (`pcm_charge = 0`)", &[("pcm_charge", 0.0)]),
+        ("ventilation 0.05 kg/s", &[("m_air", 0.05)]),
+        ("ventilation 0.12 kg/s", &[("m_air", 0.12)]),
+        ("pack heat capacity −20 %", &[("C_batt", 0.8 * model.params().get("C_batt").unwrap())]),
         ("PTC 6.5 kW instead of 4 kW", &[("P_ptc_hp", 6500.0)]),
     ];
     let _ = writeln!(
@@ -170,18 +186,10 @@ fn main() {
     );
     let _ = writeln!(o, "| case | T_amb °C | Wh/km | range km | mean cabin °C | final battery °C | final SOC | HVAC kWh | compressor kWh | heat to battery kWh | heat to cabin kWh | paper (Wh/km; km; °C) |");
     let _ = writeln!(o, "|---|---|---|---|---|---|---|---|---|---|---|---|");
-    let mut stats = Vec::new();
+    let mut stats: Vec<(String, Kpis)> = Vec::new();
     let k = run(&model, &params(&model, 23.0, "no_hvac", [0.0; 8]));
     row(&mut o, "no_hvac", 23.0, &k, "243 (band 216–269)");
-    stats.push((
-        "no_hvac 23 °C",
-        k.steps,
-        k.events,
-        k.lu,
-        k.wall,
-        k.balance,
-        k.htc_balance,
-    ));
+    stats.push(("no_hvac 23 °C".into(), k));
     let paper6 = [
         (-15.0, "119 km"),
         (-5.0, "126 km"),
@@ -194,7 +202,7 @@ fn main() {
         let k = run(&model, &params(&model, amb, "ptc_only", [0.0; 8]));
         row(&mut o, "ptc_only", amb, &k, paper);
         ranges.push(k.range);
-        stats.push(("ptc_only", k.steps, k.events, k.lu, k.wall, k.balance, k.htc_balance));
+        stats.push((format!("ptc_only {amb:.0} °C"), k));
     }
     for (name, heat, paper) in [
         ("none", [0.0; 8], "405.8; 111.1; 11.2"),
@@ -203,15 +211,7 @@ fn main() {
         for amb in [-15.0, -7.0, 0.0] {
             let k = run(&model, &params(&model, amb, "full_system", heat));
             row(&mut o, name, amb, &k, if amb == -7.0 { paper } else { "—" });
-            stats.push((
-                if name == "none" { "none" } else { "full" },
-                k.steps,
-                k.events,
-                k.lu,
-                k.wall,
-                k.balance,
-                k.htc_balance,
-            ));
+            stats.push((format!("{name} {amb:.0} °C"), k));
         }
     }
     let _ = writeln!(
@@ -220,10 +220,25 @@ fn main() {
         100.0 * (1.0 - ranges[0] / ranges[4]),
         100.0 * (1.0 - ranges[0] / ranges[3])
     );
-    let _ = writeln!(o, "\n| run | steps | events | LU factorisations | wall s | battery energy balance error | HTC heat balance error |");
-    let _ = writeln!(o, "|---|---|---|---|---|---|---|");
-    for (n, st, ev, lu, w, b, h) in &stats {
-        let _ = writeln!(o, "| {n} | {st} | {ev} | {lu} | {w:.3} | {b:.2e} | {h:.2e} |");
+    let _ = writeln!(o, "\n| run | steps | events | LU factorisations | wall s | battery energy balance error | HTC heat balance error | heater core balance error |");
+    let _ = writeln!(o, "|---|---|---|---|---|---|---|---|");
+    for (n, k) in &stats {
+        let _ = writeln!(
+            o,
+            "| {n} | {} | {} | {} | {:.3} | {:.2e} | {:.2e} | {:.2e} |",
+            k.steps, k.events, k.lu, k.wall, k.balance, k.htc_balance, k.core_balance
+        );
+    }
+    // Energy audit: the PCM within its 4 kWh, the exhaust recovery within the second-law
+    // bound of an ideal exchanger (share <= 1; the model's effectiveness is 0.3).
+    let _ = writeln!(o, "\n| run | PCM delivered kWh (≤ 4) | exhaust recovered kWh | recovered / ideal exchanger | ambient HX kWh | motor HX kWh |");
+    let _ = writeln!(o, "|---|---|---|---|---|---|");
+    for (n, k) in &stats {
+        let _ = writeln!(
+            o,
+            "| {n} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            k.pcm_kwh, k.rec_kwh, k.rec_share, k.amb_kwh, k.motor_kwh
+        );
     }
     // Sec. 4.1 / Fig. 11: 0.1 C from full until SOC = 0, battery soaked at ambient.
     let _ = writeln!(o, "\n| 0.1 C discharge at °C | capacity Ah | capacity / 120 Ah | mean battery °C | C_eff (Table 3) at that temperature |");

@@ -72,7 +72,7 @@ fn main() {
         c.n_roots()
     );
     let names = c.y_names();
-    for var in ["cabinAir.T", "batt.T", "batt.SOC", "htc.T"] {
+    for var in ["cabinAir.T", "batt.T", "batt.SOC", "sup.T"] {
         if let Some(i) = names.iter().position(|x| x == var) {
             println!("  final {var} = {:.9}", r.final_state.y[i]);
         }

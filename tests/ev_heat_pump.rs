@@ -31,7 +31,7 @@ struct Kpis {
     hvac_kwh: f64,
     /// (E_ocv - (drive + aux + HVAC + Joule heat of the cell resistors)) / E_ocv.
     balance: f64,
-    /// (heat into the HTC node - heat out - heat stored) / heat in.
+    /// (heat into the HTC coolant - heat out - heat stored in its volumes) / heat in.
     htc_balance: f64,
 }
 
@@ -109,8 +109,9 @@ fn simulate(model: &Model, c: Case) -> Kpis {
     let f = |n: &str| out.final_value(n).unwrap_or_else(|e| panic!("{n}: {e}"));
     let e_ocv = f("E_ocv");
     let htc_in = f("E_cond") + f("E_ptc") + f("E_pcm");
-    let stored = p.get("C_htc").unwrap() * (f("htc.T") - p.get("T_amb").unwrap());
-    let htc_out = f("Q_cab_in") + f("Q_batt_in") + stored;
+    let t_amb = p.get("T_amb").unwrap();
+    let stored = p.get("C_sup").unwrap() * (f("sup.T") - t_amb) + p.get("C_ret").unwrap() * (f("ret.T") - t_amb);
+    let htc_out = f("E_core") + f("Q_batt_in") + stored;
     Kpis {
         case: c,
         energy_wh_km: f("energy_Wh_per_km"),
@@ -225,7 +226,7 @@ fn a_battery_above_its_target_receives_no_heat() {
     };
     let out = model.simulate(&p, &spec).unwrap();
     assert!(out.final_value("Q_batt_in").unwrap().abs() < 1e-6);
-    assert_eq!(out.final_value("sw.closed").unwrap(), 0.0);
+    assert_eq!(out.final_value("bb.closed").unwrap(), 0.0);
 }
 
 #[test]
@@ -328,7 +329,7 @@ fn a_reinitialised_battery_above_the_switch_threshold_gets_no_heat() {
         .compiled()
         .d_names()
         .iter()
-        .position(|n| n == "sw.closed")
+        .position(|n| n == "bb.closed")
         .expect("switch state");
     assert_eq!(profile.d[closed], 1.0);
     for (t_batt, heated) in [(273.15 + 22.0, false), (273.15 + 10.0, true)] {

@@ -43,6 +43,6 @@ pub use runner::{
     RunRecord, Samples,
 };
 pub use schema::{
-    parse_experiment, Case, DpSpec, ExhaustiveSpec, Experiment, GridSpec, KpiSettings, Outputs, Scenario,
+    parse_experiment, Case, DpSpec, ExhaustiveSpec, Experiment, GridSpec, KpiSettings, Outputs, ReinitRule, Scenario,
     SolverSettings, Strategy, WeightSet,
 };

@@ -16,7 +16,7 @@ use tracing::info;
 use crate::backend::{Backend, BackendError, Hvac, Integrals, RunOutcome, RunRequest, Series, StateSnapshot, Test};
 use crate::error::ExperimentError;
 use crate::kpi::{cost_terms, kpis, Kpis, ZERO_C};
-use crate::schema::{Case, DpSpec, ExhaustiveSpec, Experiment, KpiSettings, Strategy};
+use crate::schema::{Case, DpSpec, ExhaustiveSpec, Experiment, KpiSettings, ReinitRule, Strategy};
 
 /// Progress reported to the caller (the CLI draws bars from it).
 #[derive(Debug, Clone, PartialEq)]
@@ -932,8 +932,25 @@ impl<B: Backend> Runner<'_, B> {
         q: &StageQuery<'_>,
         run: impl Fn(&RunRequest) -> Result<RunOutcome, BackendError>,
     ) -> Result<(StageOutcome, RunOutcome), String> {
-        let x_K: Vec<f64> = q.x.iter().map(|v| v + ZERO_C).collect();
-        let start = self.backend.reinit(profile, vars, &x_K).map_err(|e| e.to_string())?;
+        let mut x_K: Vec<f64> = q.x.iter().map(|v| v + ZERO_C).collect();
+        let mut names = vars.to_vec();
+        if dp.reinit == ReinitRule::Follow {
+            // A follower keeps its profile offset from its grid state, so a body that tracks
+            // the state within seconds (furnishings, a heater core) starts consistent with it.
+            for (j, g) in dp.states.iter().enumerate() {
+                if g.follow.is_empty() {
+                    continue;
+                }
+                let mut read = vec![g.var.clone()];
+                read.extend(g.follow.iter().cloned());
+                let v = self.backend.grid_x(profile, &read).map_err(|e| e.to_string())?;
+                for (f, vf) in g.follow.iter().zip(&v[1..]) {
+                    names.push(f.clone());
+                    x_K.push(vf + (x_K[j] - v[0]));
+                }
+            }
+        }
+        let start = self.backend.reinit(profile, &names, &x_K).map_err(|e| e.to_string())?;
         let t0 = q.stage as f64 * dp.stage_s;
         let mut req = template.clone();
         req.t0 = t0;

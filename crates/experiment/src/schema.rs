@@ -274,6 +274,19 @@ pub struct GridSpec {
     pub lo_C: Option<f64>,
     /// Upper bound in °C; `None`: from the bound cases, rounded up to the step.
     pub hi_C: Option<f64>,
+    /// Model variables that follow this state when a stage is re-initialised under
+    /// [`ReinitRule::Follow`]: each keeps its offset from the state in the profile.
+    pub follow: Vec<String>,
+}
+
+/// How the non-grid states of a DP stage start are taken from the profile.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ReinitRule {
+    /// Every non-grid state from the static profile (paper Sec. 5.1).
+    Profile,
+    /// As `Profile`, but the `follow` variables of each grid state are shifted by the same
+    /// amount as the state itself (bodies that track it within the stage).
+    Follow,
 }
 
 /// A named weighting (paper Table 7): weights of j1 (energy), j2 (SOC drop), j3 (discomfort).
@@ -311,6 +324,8 @@ pub struct DpSpec {
     pub weights: Vec<WeightSet>,
     /// Interval in s of the state samples used for bounds, plots and the reconstruction gap.
     pub sample_s: f64,
+    /// Re-initialisation rule of the non-grid states.
+    pub reinit: ReinitRule,
 }
 
 impl DpSpec {
@@ -870,6 +885,7 @@ impl Reader {
                 "out_of_grid",
                 "weights",
                 "sample_s",
+                "reinit",
             ],
             "capacity" => &["c_rate"],
             "exhaustive" => &["of", "weights", "max_schedules"],
@@ -1045,6 +1061,20 @@ impl Reader {
                 }
             },
         };
+        let reinit = match f.get("reinit") {
+            None => Some(ReinitRule::Profile),
+            Some((_, v)) => match self.string(v)?.as_str() {
+                "profile" => Some(ReinitRule::Profile),
+                "follow" => Some(ReinitRule::Follow),
+                other => {
+                    let span = self.span(v.span());
+                    let help = suggest(other, &["profile", "follow"])
+                        .unwrap_or_else(|| "use \"profile\" or \"follow\"".into());
+                    self.invalid(format!("unknown re-initialisation rule `{other}`"), span, help);
+                    None
+                }
+            },
+        };
         let states = self.required(f, "states", ctx, |r, v| r.grid_specs(v));
         if let (Some(b), Some(st)) = (&bounds_from, &states) {
             if b.is_empty() && st.iter().any(|g| g.lo_C.is_none() || g.hi_C.is_none()) {
@@ -1069,6 +1099,7 @@ impl Reader {
             out_of_grid: out_of_grid?,
             weights: weights?,
             sample_s: sample_s?,
+            reinit: reinit?,
         })
     }
 
@@ -1085,11 +1116,15 @@ impl Reader {
         let mut out = Vec::new();
         for item in a.iter() {
             let ctx = "a DP state";
-            let f = self.fields(item, ctx, &["var", "step_K", "lo_C", "hi_C"])?;
+            let f = self.fields(item, ctx, &["var", "step_K", "lo_C", "hi_C", "follow"])?;
             let var = self.required(&f, "var", ctx, |r, v| r.string(v));
             let step_K = self.required(&f, "step_K", ctx, |r, v| r.positive(v, "step_K"));
             let lo_C = f.get("lo_C").and_then(|(_, v)| self.number(v));
             let hi_C = f.get("hi_C").and_then(|(_, v)| self.number(v));
+            let follow = match f.get("follow") {
+                Some((_, v)) => self.strings(v),
+                None => Some(Vec::new()),
+            };
             if let (Some(lo), Some(hi)) = (lo_C, hi_C) {
                 if hi <= lo {
                     self.invalid(
@@ -1104,6 +1139,7 @@ impl Reader {
                 step_K: step_K?,
                 lo_C,
                 hi_C,
+                follow: follow?,
             });
         }
         Some(out)
