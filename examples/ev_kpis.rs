@@ -46,12 +46,21 @@ fn kpis(model: &Model, p: &ParamSet) -> Result<serde_json::Value, String> {
     let spec = SimSpec {
         t_end: 1800.0,
         interval: Some(60.0),
-        rtol: 1e-4,
+        // Tighter than the study's 1e-4, so that the fit's finite differences see the
+        // parameters and not the step-size controller.
+        rtol: 1e-5,
         atol_scale: 1e-5,
         method: Method::Esdirk34,
         ..SimSpec::default()
     };
-    let out = model.simulate(p, &spec).map_err(|e| e.to_string())?;
+    // A failed run is retried once at a slightly different tolerance: a solver failure at one
+    // parameter point must not end a fit (the failure is reported if the retry fails too).
+    let out = match model.simulate(p, &spec) {
+        Ok(o) => o,
+        Err(first) => model
+            .simulate(p, &SimSpec { rtol: 2e-5, ..spec.clone() })
+            .map_err(|e| format!("{first}; retried at rtol 2e-5: {e}"))?,
+    };
     let f = |n: &str| out.final_value(n).map_err(|e| e.to_string());
     // Cabin heat in the first minute (paper Fig. 18).
     let q60 = out.series("Q_cab_in").map_err(|e| e.to_string())?[1];
@@ -66,6 +75,8 @@ fn kpis(model: &Model, p: &ParamSet) -> Result<serde_json::Value, String> {
         "q_cab_kWh": f("Q_cab_in")? / 3.6e6,
         "q_cab_60s_kJ": q60 / 1e3,
         "joule_kWh": f("E_joule")? / 3.6e6,
+        "hvac_kWh": f("E_hvac")? / 3.6e6,
+        "ptc_kWh": f("E_ptc")? / 3.6e6,
     }))
 }
 

@@ -33,6 +33,13 @@ struct Kpis {
     balance: f64,
     /// (heat into the HTC coolant - heat out - heat stored in its volumes) / heat in.
     htc_balance: f64,
+    /// (heat into the heater core - heat to the cabin air - heat stored in the core) / heat in.
+    core_balance: f64,
+    /// Heat delivered by the PCM store, kWh.
+    pcm_kwh: f64,
+    /// Recovered exhaust heat and the bound of an ideal exchanger between the same streams, J.
+    rec_j: f64,
+    rec_max_j: f64,
 }
 
 const CASES: [Case; 8] = [
@@ -122,6 +129,18 @@ fn simulate(model: &Model, c: Case) -> Kpis {
         hvac_kwh: f("E_hvac") / 3.6e6,
         balance: (e_ocv - (f("E_drive") + f("E_aux") + f("E_hvac") + f("E_joule"))) / e_ocv,
         htc_balance: if htc_in > 0.0 { (htc_in - htc_out) / htc_in } else { 0.0 },
+        core_balance: {
+            let core_in = f("E_core");
+            let core_out = f("Q_cab_in") + p.get("C_core").unwrap() * (f("core.T") - t_amb);
+            if core_in.abs() > 0.0 {
+                (core_in - core_out) / core_in
+            } else {
+                0.0
+            }
+        },
+        pcm_kwh: f("E_pcm") / 3.6e6,
+        rec_j: f("E_rec"),
+        rec_max_j: f("E_rec_max"),
     }
 }
 
@@ -171,15 +190,42 @@ fn ptc_only_range_grows_with_ambient_and_loses_40_to_70_percent() {
 }
 
 #[test]
-fn full_battery_heating_at_minus_7c_gives_more_range_and_a_cooler_cabin() {
-    // Paper Table 8: none 111.1 km / 11.2 degC, full 127.1 km / 9.0 degC.
+fn full_battery_heating_at_minus_7c_takes_heat_from_the_cabin_and_saves_energy() {
+    // Paper Table 8: none 405.8 Wh/km, 111.1 km, 11.2 degC; full 373.8 Wh/km, 127.1 km,
+    // 9.0 degC (full - none: -32 Wh/km, +16 km, -2.2 K). The bands are the acceptance of the
+    // model-fidelity issue: the trade-off must come out of the physics, in the paper's sizes.
     let (none, full) = (find("none", -7.0), find("full", -7.0));
-    assert!(full.range_km > none.range_km, "{none:?}\n{full:?}");
-    assert!(full.mean_cabin_c < none.mean_cabin_c, "{none:?}\n{full:?}");
-    assert!(
-        full.final_battery_c >= 19.0 && none.final_battery_c < 5.0,
-        "{none:?}\n{full:?}"
-    );
+    let d_cab = full.mean_cabin_c - none.mean_cabin_c;
+    let d_energy = full.energy_wh_km - none.energy_wh_km;
+    let d_range = full.range_km - none.range_km;
+    assert!((-4.0..=-1.0).contains(&d_cab), "cabin {d_cab:+.2} K\n{none:?}\n{full:?}");
+    assert!(d_energy <= -15.0, "energy {d_energy:+.1} Wh/km\n{none:?}\n{full:?}");
+    assert!((10.0..=20.0).contains(&d_range), "range {d_range:+.1} km\n{none:?}\n{full:?}");
+    assert!((9.0..=13.0).contains(&none.mean_cabin_c), "no-heating cabin {:.1} degC", none.mean_cabin_c);
+    assert!(full.final_battery_c >= 19.0, "{full:?}");
+}
+
+#[test]
+fn energy_audit_pcm_within_4_kwh_and_recovery_within_its_exchanger() {
+    for k in results() {
+        // Table 2: 4 kWh usable; the fade-out below the melting point is inside that figure.
+        assert!(k.pcm_kwh <= 4.0 + 1e-6, "PCM gave {} kWh in {:?}", k.pcm_kwh, k.case);
+        // Exhaust recovery never exceeds what an ideal exchanger between the exhaust and the
+        // chiller loop could pass (the second-law bound; the model's effectiveness is 0.3).
+        assert!(
+            k.rec_j <= 0.3 * k.rec_max_j * (1.0 + 1e-6) + 1e-3,
+            "recovered {} J of at most {} J in {:?}",
+            k.rec_j,
+            0.3 * k.rec_max_j,
+            k.case
+        );
+        assert!(
+            k.core_balance.abs() < 0.005,
+            "heater core balance error {} in {:?}",
+            k.core_balance,
+            k.case
+        );
+    }
 }
 
 #[test]

@@ -38,11 +38,12 @@ END = "<!-- generated:end -->"
 # Free parameters: name, lower bound, upper bound, why these bounds.
 FREE = [
     ("k_road", 0.85, 1.25, "road load and drivetrain scale on the MODELLING rough check (Crr 0.012, CdA 0.78 m^2)"),
-    ("Ea_batt", 2.0e4, 6.0e4, "activation energy of the cell resistances: 20 kJ/mol (PyBaMM ECM example) to 60 kJ/mol; PyBaMM's Chen2020 graphite kinetics use 35 kJ/mol"),
+    ("Ea_batt", 2.0e4, 4.0e4, "activation energy of the cell resistances: 20 kJ/mol (PyBaMM ECM example) to 40 kJ/mol (R0 12.9 times its 25 degC value at -15 degC; PyBaMM's Chen2020 graphite kinetics use 35 kJ/mol); above it the pack cannot deliver the WLTC's power at -15 degC"),
     ("C_batt", 2.6e5, 4.2e5, "pack heat capacity: 324 cells of about 1 kg at 0.8-1.1 kJ/(kg K), plus up to 20 % module metal"),
     ("m_air", 0.03, 0.12, "fresh-air flow of a winter blower, 0.03-0.12 kg/s"),
-    ("k_furn", 0.7, 1.5, "scale on the furnishing capacities and conductances (FASTSim 3 lumped cabins 74-80 kJ/K at 1)"),
+    ("k_panel", 0.8, 2.5, "scale on the panel conductance of the FASTSim 3 Bolt-like shell: an SUV has more glazing and surface (assumption)"),
     ("pcm_charge", 0.0, 1.0, "initial charge of the PCM store (share of its 4 kWh)"),
+    ("m_htc", 0.10, 0.40, "HTC pump flow: 6-24 L/min, the range of electric auxiliary coolant pumps"),
 ]
 
 # Targets: case, KPI, paper value, tolerance (the residual is (model - paper) / tolerance).
@@ -107,17 +108,20 @@ def main():
     scale = hi - lo
     # Start from the committed model's values.
     base = m.kpis({}, ["none_m7"])  # checks the server runs
-    x0 = np.array([1.0, 2.0e4, 3.4e5, 0.08, 1.0, 1.0])
+    # Start inside the box (a start on a bound stalls the trust region there).
+    x0 = np.array([1.10, 3.8e4, 3.6e5, 0.11, 2.2, 0.57, 0.25])
     x0 = np.clip(x0, lo, hi)
 
     def residuals(z):
         x = lo + z * scale
         k = m.kpis(to_params(x), FIT_CASES)
-        return np.array([(k[c][kpi] - ref) / tol for c, kpi, ref, tol, _ in TARGETS])
+        r = np.array([(k[c][kpi] - ref) / tol for c, kpi, ref, tol, _ in TARGETS])
+        print(f"eval {m.calls}: x = {np.array2string(x, precision=4)}, |r|^2 = {float(r @ r):.3f}", file=sys.stderr, flush=True)
+        return r
 
     z0 = (x0 - lo) / scale
     fit = least_squares(
-        residuals, z0, bounds=(0.0, 1.0), method="trf", diff_step=1e-3, x_scale=1.0, max_nfev=200
+        residuals, z0, bounds=(0.0, 1.0), method="trf", diff_step=1e-2, x_scale=1.0, max_nfev=40
     )
     x = lo + fit.x * scale
     r = fit.fun
@@ -140,7 +144,7 @@ def main():
     o.append(f"Fit: scipy least_squares (trf), {fit.nfev} residual evaluations, {m.calls} KPI-server calls, "
              f"status {fit.status} ({fit.message}); weighted sum of squares {float(r @ r):.3f} "
              f"over {len(r)} targets and {len(x)} parameters.\n")
-    o.append("| parameter | fitted | ± (1 σ) | bounds | committed before | why these bounds |")
+    o.append("| parameter | fitted | ± (1 σ) | bounds | start | why these bounds |")
     o.append("|---|---|---|---|---|---|")
     for i, (name, a, b, why) in enumerate(FREE):
         o.append(f"| `{name}` | {x[i]:.6g} | {se[i]:.2g} | {a:g} … {b:g} | {x0[i]:g} | {why} |")

@@ -89,6 +89,22 @@ pub fn table11_levels(heat_kW: &[f64], stage_s: f64, controls_kW: &[f64]) -> [St
     [0, 1, 2].map(|i| name(if lens[i] > 0.0 { sums[i] / lens[i] } else { 0.0 }))
 }
 
+/// When a schedule first requests heat (`"never"` if it does not) and whether it heats
+/// more in its last third than in its first (`"yes"`/`"no"`), by the mean request per third.
+pub fn heating_timing(heat_kW: &[f64], stage_s: f64) -> (String, &'static str) {
+    let begins = heat_kW
+        .iter()
+        .position(|q| *q > 1e-9)
+        .map_or("never".to_string(), |k| format!("{:.0} s", k as f64 * stage_s));
+    let n = heat_kW.len();
+    let third = |i: usize| -> f64 {
+        let (lo, hi) = (i * n / 3, (i + 1) * n / 3);
+        heat_kW[lo..hi.max(lo + 1).min(n)].iter().sum::<f64>()
+    };
+    let later = if n >= 3 && third(2) > third(0) + 1e-9 { "yes" } else { "no" };
+    (begins, later)
+}
+
 /// The Table 11 priority of a Table 7 weighting name (its first word; "Cabin" is the paper's
 /// "Comfort").
 fn priority(weights: &str) -> &str {
@@ -175,13 +191,18 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
         }
         let _ = writeln!(
             s,
-            "### Recommended battery heating (Table 11 analogue)\n\nLevel nearest to the mean request of each third of the cycle.\n\n| weights | start | middle | end | paper (priority row) |\n|---|---|---|---|---|"
+            "### Recommended battery heating (Table 11 analogue)\n\nLevel nearest to the mean request of each third of the cycle; the first stage with a request; whether the last third requests more than the first (the paper's pattern: heating delayed to the end, Sec. 6.3).\n\n| weights | start | middle | end | heating begins | heats later than it starts | paper (priority row) |\n|---|---|---|---|---|---|---|"
         );
         for d in &dps {
             let (stage_s, controls) = dp_settings(exp, &d.case);
             let lv = table11_levels(&d.heat_kW, stage_s, &controls);
             let p = paper::table11(priority(&d.weights), a).map_or("–".to_string(), |p| p.join(" / "));
-            let _ = writeln!(s, "| {} | {} | {} | {} | {p} |", d.weights, lv[0], lv[1], lv[2]);
+            let (begins, later) = heating_timing(&d.heat_kW, stage_s);
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {begins} | {later} | {p} |",
+                d.weights, lv[0], lv[1], lv[2]
+            );
         }
         s += "\n";
 
@@ -510,4 +531,21 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::heating_timing;
+
+    #[test]
+    fn heating_timing_names_the_first_stage_and_the_late_pattern() {
+        // The paper's Cabin N schedule: nothing until 1200 s, then heating (Figs. 16a, 19a).
+        assert_eq!(
+            heating_timing(&[0.0, 0.0, 0.0, 0.0, 3.33, 3.33], 300.0),
+            ("1200 s".to_string(), "yes")
+        );
+        // Full heating from the start, stopped by the switch: early, not later.
+        assert_eq!(heating_timing(&[10.0, 10.0, 10.0, 0.0, 0.0, 0.0], 300.0), ("0 s".to_string(), "no"));
+        assert_eq!(heating_timing(&[0.0; 6], 300.0), ("never".to_string(), "no"));
+    }
 }

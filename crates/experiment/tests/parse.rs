@@ -40,6 +40,10 @@ fn draft_paper_experiments_parse() {
             include_str!("../../../systems/ev_heat_pump/experiments/paper_m7.toml"),
         ),
         (
+            "paper_m7_follow",
+            include_str!("../../../systems/ev_heat_pump/experiments/paper_m7_follow.toml"),
+        ),
+        (
             "paper_sweep",
             include_str!("../../../systems/ev_heat_pump/experiments/paper_sweep.toml"),
         ),
@@ -57,6 +61,18 @@ fn draft_paper_experiments_parse() {
         include_str!("../../../systems/ev_heat_pump/experiments/paper_m7.toml"),
     )
     .unwrap();
+    let dp = |e: &Experiment| match &e.cases.iter().find(|c| c.name == "dp").unwrap().strategy {
+        Strategy::Dp(d) => d.clone(),
+        _ => panic!("the dp case is a DP"),
+    };
+    assert_eq!(dp(&m7).reinit, ReinitRule::Profile, "paper_m7 keeps the paper's rule");
+    let follow = parse_experiment(
+        0,
+        include_str!("../../../systems/ev_heat_pump/experiments/paper_m7_follow.toml"),
+    )
+    .unwrap();
+    assert_eq!(dp(&follow).reinit, ReinitRule::Follow);
+    assert_eq!(dp(&follow).states[0].follow, ["hard.T", "soft.T"]);
     let names: Vec<&str> = m7.cases.iter().map(|c| c.name.as_str()).collect();
     assert_eq!(names, ["none", "full", "dp"]);
     let Strategy::Dp(dp) = &m7.cases[2].strategy else {

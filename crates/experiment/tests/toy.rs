@@ -664,3 +664,32 @@ fn exhaustive_settings_are_checked() {
     };
     assert_eq!(ex.weights, ["Cabin N"]);
 }
+
+/// The `follow` re-initialisation rule (paper Sec. 5.1 takes every non-grid state from the
+/// static profile; `follow` shifts the listed bodies with their grid state). On the coupled
+/// toy the heater temperature drives the cabin, so letting it follow the cabin state changes
+/// the stage results; with an empty follow list the rule is the paper's, bit for bit.
+#[test]
+fn follow_rule_shifts_the_listed_bodies_and_is_the_profile_rule_without_them() {
+    let toy = Toy::new(true);
+    let base = parse(TOY_DP);
+    let with = |text: &str| parse(&TOY_DP.replace("forward = \"reevaluate\"", text));
+    let follow = with("forward = \"reevaluate\"\nreinit = \"follow\"");
+    let follow_heater = parse(
+        &TOY_DP
+            .replace("forward = \"reevaluate\"", "forward = \"reevaluate\"\nreinit = \"follow\"")
+            .replace("{ var = \"cabin.T\", step_K = 2.0 }", "{ var = \"cabin.T\", step_K = 2.0, follow = [\"heater.T\"] }"),
+    );
+    let Strategy::Dp(dp) = &follow_heater.cases.iter().find(|c| c.name == "dp").unwrap().strategy else {
+        panic!("the dp case is a DP");
+    };
+    assert_eq!(dp.reinit, ReinitRule::Follow);
+    assert_eq!(dp.states[0].follow, vec!["heater.T".to_string()]);
+    let dir = tempfile::tempdir().unwrap();
+    let r_base = run(&base, &toy, &dir.path().join("base"), 1).unwrap();
+    let r_empty = run(&follow, &toy, &dir.path().join("empty"), 1).unwrap();
+    let r_heater = run(&follow_heater, &toy, &dir.path().join("heater"), 1).unwrap();
+    let costs = |r: &Results| r.dp.iter().map(|d| d.predicted_cost).collect::<Vec<_>>();
+    assert_eq!(costs(&r_base), costs(&r_empty), "no followers: the paper's rule");
+    assert_ne!(costs(&r_base), costs(&r_heater), "a follower changes the cost matrix");
+}
