@@ -58,7 +58,13 @@ fn kpis(model: &Model, p: &ParamSet) -> Result<serde_json::Value, String> {
     let out = match model.simulate(p, &spec) {
         Ok(o) => o,
         Err(first) => model
-            .simulate(p, &SimSpec { rtol: 2e-5, ..spec.clone() })
+            .simulate(
+                p,
+                &SimSpec {
+                    rtol: 2e-5,
+                    ..spec.clone()
+                },
+            )
             .map_err(|e| format!("{first}; retried at rtol 2e-5: {e}"))?,
     };
     let f = |n: &str| out.final_value(n).map_err(|e| e.to_string());

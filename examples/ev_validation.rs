@@ -105,10 +105,18 @@ fn run(model: &Model, p: &ParamSet) -> Kpis {
         q_cab_kwh: f("Q_cab_in") / 3.6e6,
         balance: (e_ocv - parts) / e_ocv,
         htc_balance: if htc_in > 0.0 { (htc_in - htc_out) / htc_in } else { 0.0 },
-        core_balance: if core_in.abs() > 0.0 { (core_in - core_out) / core_in } else { 0.0 },
+        core_balance: if core_in.abs() > 0.0 {
+            (core_in - core_out) / core_in
+        } else {
+            0.0
+        },
         pcm_kwh: f("E_pcm") / 3.6e6,
         rec_kwh: f("E_rec") / 3.6e6,
-        rec_share: if f("E_rec_max") > 0.0 { f("E_rec") / f("E_rec_max") } else { 0.0 },
+        rec_share: if f("E_rec_max") > 0.0 {
+            f("E_rec") / f("E_rec_max")
+        } else {
+            0.0
+        },
         amb_kwh: f("E_ambhx") / 3.6e6,
         motor_kwh: f("E_motorhx") / 3.6e6,
         steps: out.stats.steps,
@@ -140,7 +148,10 @@ fn sensitivity(o: &mut String, model: &Model) {
         ("PCM empty (`pcm_charge = 0`)", &[("pcm_charge", 0.0)]),
         ("ventilation 0.05 kg/s", &[("m_air", 0.05)]),
         ("ventilation 0.12 kg/s", &[("m_air", 0.12)]),
-        ("pack heat capacity −20 %", &[("C_batt", 0.8 * model.params().get("C_batt").unwrap())]),
+        (
+            "pack heat capacity −20 %",
+            &[("C_batt", 0.8 * model.params().get("C_batt").unwrap())],
+        ),
         ("PTC 6.5 kW instead of 4 kW", &[("P_ptc_hp", 6500.0)]),
     ];
     let _ = writeln!(

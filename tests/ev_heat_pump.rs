@@ -198,10 +198,20 @@ fn full_battery_heating_at_minus_7c_takes_heat_from_the_cabin_and_saves_energy()
     let d_cab = full.mean_cabin_c - none.mean_cabin_c;
     let d_energy = full.energy_wh_km - none.energy_wh_km;
     let d_range = full.range_km - none.range_km;
-    assert!((-4.0..=-1.0).contains(&d_cab), "cabin {d_cab:+.2} K\n{none:?}\n{full:?}");
+    assert!(
+        (-4.0..=-1.0).contains(&d_cab),
+        "cabin {d_cab:+.2} K\n{none:?}\n{full:?}"
+    );
     assert!(d_energy <= -15.0, "energy {d_energy:+.1} Wh/km\n{none:?}\n{full:?}");
-    assert!((10.0..=20.0).contains(&d_range), "range {d_range:+.1} km\n{none:?}\n{full:?}");
-    assert!((9.0..=13.0).contains(&none.mean_cabin_c), "no-heating cabin {:.1} degC", none.mean_cabin_c);
+    assert!(
+        (10.0..=20.0).contains(&d_range),
+        "range {d_range:+.1} km\n{none:?}\n{full:?}"
+    );
+    assert!(
+        (9.0..=13.0).contains(&none.mean_cabin_c),
+        "no-heating cabin {:.1} degC",
+        none.mean_cabin_c
+    );
     assert!(full.final_battery_c >= 19.0, "{full:?}");
 }
 

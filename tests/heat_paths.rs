@@ -53,18 +53,34 @@ fn assert_second_law(out: &SimOutput, label: &str) {
         assert!(q_store[k] >= -SLACK, "{}", at("store takes heat"));
         if q_store[k] > 1e-6 {
             assert!(t_store[k] > t_store_in[k], "{}", at("store heats a warmer coolant"));
-            assert!(t_store_out[k] <= t_store[k] + SLACK, "{}", at("store outlet above the store"));
+            assert!(
+                t_store_out[k] <= t_store[k] + SLACK,
+                "{}",
+                at("store outlet above the store")
+            );
         }
         // Battery branch: heat only from a warmer supply; outlet between body and supply.
         assert!(q_bat[k] >= -SLACK, "{}", at("branch cools the battery"));
         if q_bat[k] > 1e-6 {
             assert!(t_sup[k] > t_bat[k], "{}", at("branch heats a warmer body"));
-            assert!(t_br[k] >= t_bat[k] - 1e-3 - SLACK && t_br[k] <= t_sup[k] + SLACK, "{}", at("branch outlet"));
+            assert!(
+                t_br[k] >= t_bat[k] - 1e-3 - SLACK && t_br[k] <= t_sup[k] + SLACK,
+                "{}",
+                at("branch outlet")
+            );
         }
         // Heater core: coolant side either way but downhill, air side only from a warmer core.
-        assert!(q_c[k] * (t_sup[k] - t_core[k]) >= -SLACK, "{}", at("core coolant side uphill"));
+        assert!(
+            q_c[k] * (t_sup[k] - t_core[k]) >= -SLACK,
+            "{}",
+            at("core coolant side uphill")
+        );
         let (lo, hi) = (t_sup[k].min(t_core[k]), t_sup[k].max(t_core[k]));
-        assert!(t_core_out[k] >= lo - SLACK && t_core_out[k] <= hi + SLACK, "{}", at("core outlet"));
+        assert!(
+            t_core_out[k] >= lo - SLACK && t_core_out[k] <= hi + SLACK,
+            "{}",
+            at("core outlet")
+        );
         assert!(q_a[k] >= -SLACK, "{}", at("core cools the air"));
         if q_a[k] > 1e-6 {
             assert!(t_core[k] > t_amb[k], "{}", at("core heats air warmer than itself"));
@@ -76,7 +92,11 @@ fn assert_second_law(out: &SimOutput, label: &str) {
         }
         // Merge: the mixed temperature lies between the two inlets.
         let (a, b) = (t_core_out[k], t_br[k]);
-        assert!(t_mix[k] >= a.min(b) - 1e-3 - SLACK && t_mix[k] <= a.max(b) + SLACK, "{}", at("merge"));
+        assert!(
+            t_mix[k] >= a.min(b) - 1e-3 - SLACK && t_mix[k] <= a.max(b) + SLACK,
+            "{}",
+            at("merge")
+        );
         let _ = t_ret[k];
     }
 }
@@ -105,7 +125,11 @@ fn a_warm_recovery_side_gets_no_exhaust_heat() {
     let t_chill = s(&out, "chill.T");
     for k in 0..q.len() {
         if t_chill[k] > t_cab[k] {
-            assert!(q[k].abs() < 1e-9, "heat recovered from a colder cabin at t = {}", out.time()[k]);
+            assert!(
+                q[k].abs() < 1e-9,
+                "heat recovered from a colder cabin at t = {}",
+                out.time()[k]
+            );
         }
     }
 }
@@ -133,7 +157,9 @@ fn the_loop_conserves_energy() {
     let integral = |v: &[f64]| -> f64 { (1..t.len()).map(|k| 0.5 * (v[k] + v[k - 1]) * (t[k] - t[k - 1])).sum() };
     let q_in = p.get("Q_heat").unwrap() * 1800.0;
     let store_loss = -1.5e5 * d("store.T");
-    let stored = 8000.0 * (d("ret.T") + d("sup.T")) + 3.0e5 * d("bat.T") + 20000.0 * d("cab.T")
+    let stored = 8000.0 * (d("ret.T") + d("sup.T"))
+        + 3.0e5 * d("bat.T")
+        + 20000.0 * d("cab.T")
         + 15000.0 * d("chill.T")
         + 3000.0 * d("core.T");
     let q_vent = s(&out, "vent.Q_vent");
@@ -142,7 +168,10 @@ fn the_loop_conserves_energy() {
     let lost = integral(&to_amb);
     let err = (q_in + store_loss - stored - lost) / (q_in + store_loss);
     // Trapezoidal integration of the loss over 5 s samples limits the accuracy.
-    assert!(err.abs() < 2e-3, "energy error {err}: in {q_in} + {store_loss}, stored {stored}, lost {lost}");
+    assert!(
+        err.abs() < 2e-3,
+        "energy error {err}: in {q_in} + {store_loss}, stored {stored}, lost {lost}"
+    );
 }
 
 #[test]
@@ -159,11 +188,16 @@ fn opening_the_battery_branch_takes_flow_and_heat_from_the_heater_core() {
             assert!(cb[k] <= 0.6 * pump_c + 1e-9, "branch above x_max");
         }
     }
-    assert!(s(&closed, "bb.c.C").iter().all(|c| c.abs() < 1e-12), "a closed branch takes no flow");
+    assert!(
+        s(&closed, "bb.c.C").iter().all(|c| c.abs() < 1e-12),
+        "a closed branch takes no flow"
+    );
     let q_cab = |o: &SimOutput| {
         let t = o.time();
         let v = s(o, "core.Q_a");
-        (1..t.len()).map(|k| 0.5 * (v[k] + v[k - 1]) * (t[k] - t[k - 1])).sum::<f64>()
+        (1..t.len())
+            .map(|k| 0.5 * (v[k] + v[k - 1]) * (t[k] - t[k - 1]))
+            .sum::<f64>()
     };
     assert!(
         q_cab(&open) < 0.95 * q_cab(&closed),
@@ -173,7 +207,11 @@ fn opening_the_battery_branch_takes_flow_and_heat_from_the_heater_core() {
     );
     // When the supply can deliver it, the branch passes exactly the request.
     let q = s(&open, "bb.Q");
-    let lim: Vec<f64> = s(&open, "sup.T").iter().zip(s(&open, "bat.T")).map(|(a, b)| 0.7 * 0.6 * pump_c * (a - b)).collect();
+    let lim: Vec<f64> = s(&open, "sup.T")
+        .iter()
+        .zip(s(&open, "bat.T"))
+        .map(|(a, b)| 0.7 * 0.6 * pump_c * (a - b))
+        .collect();
     let k = q.len() - 1;
     if lim[k] > 8000.0 * 1.01 {
         assert!((q[k] - 8000.0).abs() < 1e-6 * 8000.0, "delivered {} of 8000 W", q[k]);

@@ -101,7 +101,11 @@ pub fn heating_timing(heat_kW: &[f64], stage_s: f64) -> (String, &'static str) {
         let (lo, hi) = (i * n / 3, (i + 1) * n / 3);
         heat_kW[lo..hi.max(lo + 1).min(n)].iter().sum::<f64>()
     };
-    let later = if n >= 3 && third(2) > third(0) + 1e-9 { "yes" } else { "no" };
+    let later = if n >= 3 && third(2) > third(0) + 1e-9 {
+        "yes"
+    } else {
+        "no"
+    };
     (begins, later)
 }
 
@@ -545,7 +549,10 @@ mod tests {
             ("1200 s".to_string(), "yes")
         );
         // Full heating from the start, stopped by the switch: early, not later.
-        assert_eq!(heating_timing(&[10.0, 10.0, 10.0, 0.0, 0.0, 0.0], 300.0), ("0 s".to_string(), "no"));
+        assert_eq!(
+            heating_timing(&[10.0, 10.0, 10.0, 0.0, 0.0, 0.0], 300.0),
+            ("0 s".to_string(), "no")
+        );
         assert_eq!(heating_timing(&[0.0; 6], 300.0), ("never".to_string(), "no"));
     }
 }

@@ -677,8 +677,14 @@ fn follow_rule_shifts_the_listed_bodies_and_is_the_profile_rule_without_them() {
     let follow = with("forward = \"reevaluate\"\nreinit = \"follow\"");
     let follow_heater = parse(
         &TOY_DP
-            .replace("forward = \"reevaluate\"", "forward = \"reevaluate\"\nreinit = \"follow\"")
-            .replace("{ var = \"cabin.T\", step_K = 2.0 }", "{ var = \"cabin.T\", step_K = 2.0, follow = [\"heater.T\"] }"),
+            .replace(
+                "forward = \"reevaluate\"",
+                "forward = \"reevaluate\"\nreinit = \"follow\"",
+            )
+            .replace(
+                "{ var = \"cabin.T\", step_K = 2.0 }",
+                "{ var = \"cabin.T\", step_K = 2.0, follow = [\"heater.T\"] }",
+            ),
     );
     let Strategy::Dp(dp) = &follow_heater.cases.iter().find(|c| c.name == "dp").unwrap().strategy else {
         panic!("the dp case is a DP");
