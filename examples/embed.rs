@@ -1,12 +1,12 @@
 //! Using Kirchhoff as a library: load a system from a string, compile it,
 //! change a parameter without recompiling, simulate, then restart from a
 //! saved state, as a tool that embeds Kirchhoff (or a DP over many short
-//! runs) would.
+//! runs) would; finally save the compiled model and load it back.
 //!
 //! `cargo run --release --example embed`
 
 use kirchhoff::sim::{OutputSpec, OutputTimes};
-use kirchhoff::{Session, SimSpec};
+use kirchhoff::{CompiledFormat, Model, Session, SimSpec};
 
 const SYSTEM: &str = r#"
 [kirchhoff]
@@ -58,5 +58,14 @@ fn main() -> Result<(), kirchhoff::Error> {
     // The model has one state, the mass temperature.
     let pieces = state.y[0];
     println!("continuous run: {continuous:.6} K, six restarted pieces: {pieces:.6} K");
+
+    // A saved model needs no front end or TOML sources to run, and gives the
+    // same results bit for bit (JSON is the default; binary is compact).
+    let path = std::env::temp_dir().join("embedded.kcm");
+    model.save_compiled_as(&path, CompiledFormat::Binary)?;
+    let loaded = Model::load_compiled(&path)?;
+    let again = loaded.simulate(&p, &spec)?;
+    assert_eq!(again.series("mass.T")?, run.series("mass.T")?);
+    println!("reloaded from {}: identical results", path.display());
     Ok(())
 }

@@ -42,6 +42,8 @@ pub use kirchhoff_sim::{Method, SimError, StartState, Stats};
 
 mod io;
 pub use io::atomic_write;
+pub mod saved;
+pub use saved::{CompiledFormat, LoadError, SavedInfo};
 pub mod reference;
 pub use reference::{library_reference, library_reference_files};
 
@@ -69,6 +71,9 @@ pub enum Error {
     UnknownVariable { name: String, hint: String },
     #[error("{0}")]
     Io(String),
+    /// A saved compiled model could not be read (`compiled::E00n`).
+    #[error(transparent)]
+    Saved(#[from] LoadError),
 }
 
 impl Error {
@@ -77,9 +82,45 @@ impl Error {
         match self {
             Error::Diagnostics { diagnostics, .. } => diagnostics.iter().map(|d| d.code.as_str()).collect(),
             Error::Sim(e) => vec![e.code()],
-            _ => Vec::new(),
+            Error::Saved(e) => vec![e.code],
+            Error::Param(e) => vec![e.code()],
+            Error::UnknownVariable { .. } => vec!["kirchhoff::E001"],
+            // Experiment errors carry their code at the start of the text.
+            Error::Io(text) => code_prefix(text).into_iter().collect(),
         }
     }
+}
+
+/// A leading `stage::Ennn` of a message, if any.
+fn code_prefix(text: &str) -> Option<&str> {
+    let (stage, rest) = text.split_once("::")?;
+    let n = rest.find(|c: char| !c.is_ascii_alphanumeric()).unwrap_or(rest.len());
+    let num = &rest[..n];
+    let valid = !stage.is_empty()
+        && stage.chars().all(|c| c.is_ascii_lowercase() || c == '_')
+        && num.len() > 1
+        && num.starts_with('E')
+        && num[1..].chars().all(|c| c.is_ascii_digit());
+    valid.then(|| &text[..stage.len() + 2 + n])
+}
+
+/// Settings of [`Session::run_experiment`] that override the experiment's
+/// `[solver]` table (the CLI's `--threads`, `--rtol` and `--method`).
+#[derive(Clone, Debug, Default)]
+pub struct ExperimentSettings {
+    pub threads: Option<usize>,
+    pub rtol: Option<f64>,
+    pub method: Option<Method>,
+}
+
+/// What an experiment run produced (the files are in the output directory).
+#[derive(Clone, Debug)]
+pub struct ExperimentSummary {
+    pub name: String,
+    pub runs: usize,
+    pub dp_solutions: usize,
+    pub wall: Duration,
+    pub results: kirchhoff_experiment::Results,
 }
 
 /// Timings of the compilation phases, for `kirchhoff check -v`.
@@ -145,6 +186,69 @@ impl Session {
         self.frontend.warnings()
     }
 
+    /// File, 1-based line and column of a diagnostic's main location, if it
+    /// points into a source this session has read.
+    pub fn locate(&self, d: &Diagnostic) -> Option<(std::path::PathBuf, usize, usize)> {
+        let sources = self.frontend.sources();
+        let path = sources.path(d.span.source);
+        let (line, col) = sources.line_col(d.span);
+        (line > 0 && !path.as_os_str().is_empty()).then(|| (path.to_path_buf(), line, col))
+    }
+
+    /// Runs an experiment file as `kirchhoff run` does (without its progress
+    /// bar) and writes the results to `out`.
+    pub fn run_experiment(
+        &mut self,
+        file: impl AsRef<Path>,
+        out: impl AsRef<Path>,
+        settings: &ExperimentSettings,
+    ) -> Result<ExperimentSummary, Error> {
+        use kirchhoff_experiment::{parse_experiment, ModelBackend, RunOptions};
+        let file = file.as_ref();
+        let text =
+            std::fs::read_to_string(file).map_err(|e| Error::Io(format!("cannot read `{}`: {e}", file.display())))?;
+        // The experiment file is parsed against its own source map, so its
+        // diagnostics render with its lines.
+        let mut sources = kirchhoff_syntax::SourceMap::new();
+        let id = sources.add(file.to_path_buf(), text.clone());
+        let exp = parse_experiment(id, &text).map_err(|diagnostics| {
+            let rendered = kirchhoff_syntax::render(&diagnostics, &sources, self.color);
+            Error::Diagnostics { diagnostics, rendered }
+        })?;
+        let system = exp.system_path(file);
+        let model = self.compile_file(&system)?;
+        let mut opts = exp.solver.sim_options();
+        if let Some(r) = settings.rtol {
+            opts.rtol = r;
+        }
+        if let Some(m) = settings.method {
+            opts.method = m;
+        }
+        let backend = ModelBackend::new(model.compiled(), &exp.model, opts).map_err(|e| Error::Io(e.to_string()))?;
+        let mut options = RunOptions::new(out.as_ref());
+        options.threads = settings.threads;
+        let system_text = std::fs::read_to_string(&system).unwrap_or_default();
+        options.inputs = vec![
+            (
+                file.file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| "experiment.toml".into()),
+                text,
+            ),
+            ("system.toml".into(), system_text),
+        ];
+        let t = Instant::now();
+        let results =
+            kirchhoff_experiment::run_experiment(&exp, &backend, &options).map_err(|e| Error::Io(e.to_string()))?;
+        Ok(ExperimentSummary {
+            name: exp.name.clone(),
+            runs: results.runs.len(),
+            dp_solutions: results.dp.len(),
+            wall: t.elapsed(),
+            results,
+        })
+    }
+
     fn diag_error(&self, diagnostics: Vec<Diagnostic>) -> Error {
         let rendered = self.render(&diagnostics);
         Error::Diagnostics { diagnostics, rendered }
@@ -194,10 +298,25 @@ impl Session {
         self.last_times.codegen = t.elapsed();
         let compiled = r.map_err(|d| self.diag_error(d))?;
         Ok(Model {
-            dae: Arc::new(dae),
-            causal: Arc::new(causal),
+            source: Some(Arc::new((dae, causal))),
             compiled: Arc::new(compiled),
+            units: None,
         })
+    }
+
+    /// Loads a model saved by [`Model::save_compiled`] or
+    /// [`Model::save_compiled_as`] (either encoding) and binds its external
+    /// functions from this session's registry.
+    pub fn load_compiled(&self, path: impl AsRef<Path>) -> Result<Model, Error> {
+        let path = path.as_ref();
+        let bytes =
+            std::fs::read(path).map_err(|e| saved::io_error(format!("cannot read `{}`: {e}", path.display())))?;
+        self.load_compiled_bytes(&bytes)
+    }
+
+    /// Like [`Session::load_compiled`] for the bytes of a saved model.
+    pub fn load_compiled_bytes(&self, bytes: &[u8]) -> Result<Model, Error> {
+        Model::from_saved_bytes(bytes, &self.registry)
     }
 
     /// Loads, flattens, analyses and compiles a system file.
@@ -220,12 +339,21 @@ impl Session {
 }
 
 /// A compiled model with its flat DAE and causal structure. Cheap to clone.
+///
+/// A model read back with [`Model::load_compiled`] has only the compiled
+/// form (and the units of its outputs): it simulates exactly like the model
+/// that was saved, but [`Model::dae`] and [`Model::causal`] are empty.
 #[derive(Clone)]
 pub struct Model {
-    dae: Arc<FlatDae>,
-    causal: Arc<CausalModel>,
+    /// The flat DAE and causal model it was compiled from; `None` if loaded.
+    source: Option<Arc<(FlatDae, CausalModel)>>,
     compiled: Arc<CompiledModel>,
+    /// Unit text per output (loaded models, which have no DAE to ask).
+    units: Option<Arc<Vec<String>>>,
 }
+
+/// What a loaded model's [`Model::dae`] and [`Model::causal`] return.
+static NO_SOURCE: std::sync::OnceLock<(FlatDae, CausalModel)> = std::sync::OnceLock::new();
 
 /// What to simulate: the interval, output sampling, tolerances and method.
 #[derive(Clone, Debug, PartialEq)]
@@ -268,12 +396,27 @@ impl SimSpec {
 }
 
 impl Model {
+    /// The flat DAE (empty for a loaded model; see [`Model::has_source`]).
     pub fn dae(&self) -> &FlatDae {
-        &self.dae
+        &self.source_or_empty().0
     }
 
+    /// The causal model (empty for a loaded model).
     pub fn causal(&self) -> &CausalModel {
-        &self.causal
+        &self.source_or_empty().1
+    }
+
+    /// Whether the model was compiled in this process, so that
+    /// [`Model::dae`] and [`Model::causal`] are its real stages.
+    pub fn has_source(&self) -> bool {
+        self.source.is_some()
+    }
+
+    fn source_or_empty(&self) -> &(FlatDae, CausalModel) {
+        match &self.source {
+            Some(s) => s,
+            None => NO_SOURCE.get_or_init(Default::default),
+        }
     }
 
     pub fn compiled(&self) -> &CompiledModel {
@@ -305,10 +448,44 @@ impl Model {
 
     /// The unit text of a flat variable (empty if dimensionless or unknown).
     pub fn unit_of(&self, name: &str) -> &str {
-        self.dae
-            .var_by_name(name)
-            .map(|v| self.dae.var(v).unit.text.as_str())
-            .unwrap_or("")
+        use kirchhoff_codegen::System;
+        match (&self.source, &self.units) {
+            (Some(s), _) => {
+                s.0.var_by_name(name)
+                    .map(|v| s.0.var(v).unit.text.as_str())
+                    .unwrap_or("")
+            }
+            (None, Some(units)) => self
+                .compiled
+                .output_names()
+                .iter()
+                .position(|n| n == name)
+                .and_then(|i| units.get(i))
+                .map(|u| u.as_str())
+                .unwrap_or(""),
+            (None, None) => "",
+        }
+    }
+
+    /// The unit text of every output, in output order.
+    fn output_units(&self) -> Vec<String> {
+        use kirchhoff_codegen::System;
+        match (&self.source, &self.units) {
+            (None, Some(u)) => u.to_vec(),
+            _ => {
+                let dae = self.dae();
+                let unit: std::collections::HashMap<&str, &str> = dae
+                    .variables
+                    .iter()
+                    .map(|v| (v.name.as_str(), v.unit.text.as_str()))
+                    .collect();
+                self.compiled
+                    .output_names()
+                    .iter()
+                    .map(|n| unit.get(n.as_str()).copied().unwrap_or("").to_string())
+                    .collect()
+            }
+        }
     }
 
     fn output_spec(&self, spec: &SimSpec) -> Result<OutputSpec, Error> {
@@ -341,6 +518,15 @@ impl Model {
         Ok(SimOutput::from_result(r))
     }
 
+    /// One simulation continuing from `start` (for example a previous run's
+    /// `final_state`) to `spec.t_end`; `spec.t0` is ignored. Use a
+    /// [`Model::simulator`] instead for many short runs.
+    pub fn simulate_from(&self, p: &ParamSet, spec: &SimSpec, start: &StartState) -> Result<SimOutput, Error> {
+        let out = self.output_spec(spec)?;
+        let mut s = self.simulator(p, spec)?;
+        Ok(SimOutput::from_result(s.run(start, spec.t_end, &out)?))
+    }
+
     /// A reusable simulator for many runs on one thread (re-initialised from
     /// saved states); create one per worker thread.
     pub fn simulator(&self, p: &ParamSet, spec: &SimSpec) -> Result<Simulator<'_, CompiledModel>, Error> {
@@ -349,10 +535,44 @@ impl Model {
         Ok(s)
     }
 
-    /// Saves the compiled model as JSON (atomically).
+    /// Saves the compiled model as JSON in the versioned envelope
+    /// (atomically); [`Model::load_compiled`] reads it back.
     pub fn save_compiled(&self, path: &Path) -> Result<(), Error> {
-        let json = serde_json::to_vec(&*self.compiled).map_err(|e| Error::Io(e.to_string()))?;
-        atomic_write(path, &json).map_err(|e| Error::Io(format!("cannot write `{}`: {e}", path.display())))
+        self.save_compiled_as(path, CompiledFormat::Json)
+    }
+
+    /// Saves the compiled model in the given encoding (atomically).
+    pub fn save_compiled_as(&self, path: &Path, format: CompiledFormat) -> Result<(), Error> {
+        let bytes = self.to_saved_bytes(format)?;
+        atomic_write(path, &bytes)
+            .map_err(|e| saved::io_error(format!("cannot write `{}`: {e}", path.display())).into())
+    }
+
+    /// The bytes [`Model::save_compiled_as`] writes.
+    pub fn to_saved_bytes(&self, format: CompiledFormat) -> Result<Vec<u8>, Error> {
+        Ok(saved::encode(&self.compiled, &self.output_units(), format)?)
+    }
+
+    /// Loads a saved model (JSON or binary, told apart by content) and binds
+    /// its external functions from the standard registry (media
+    /// properties); use [`Session::load_compiled`] for a custom registry.
+    /// A stale, foreign or corrupt file is an [`Error::Saved`] with a code.
+    pub fn load_compiled(path: impl AsRef<Path>) -> Result<Model, Error> {
+        Session::new().load_compiled(path)
+    }
+
+    /// Decodes a saved model and binds it against `registry`.
+    pub fn from_saved_bytes(bytes: &[u8], registry: &FunctionRegistry) -> Result<Model, Error> {
+        let (mut compiled, units, _info) = saved::decode(bytes)?;
+        compiled.bind(registry).map_err(|diagnostics| {
+            let rendered = kirchhoff_syntax::render(&diagnostics, &kirchhoff_syntax::SourceMap::new(), false);
+            Error::Diagnostics { diagnostics, rendered }
+        })?;
+        Ok(Model {
+            source: None,
+            compiled: Arc::new(compiled),
+            units: Some(Arc::new(units)),
+        })
     }
 }
 

@@ -88,8 +88,10 @@ pub struct CWhen {
     pub span: Span,
 }
 
-/// The result of structural analysis: plain data.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// The result of structural analysis: plain data. `Default` is the empty
+/// model, which a facade model loaded from a saved compiled form reports as
+/// its (absent) causal structure.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct CausalModel {
     /// States in `FlatDae` order; `y[0..states.len()]`.
     pub states: Vec<VarId>,

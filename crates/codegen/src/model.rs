@@ -189,6 +189,18 @@ pub enum ParamError {
     TableBreakpoints(String),
 }
 
+impl ParamError {
+    /// A stable code, for tools that bind Kirchhoff (the Python package).
+    pub fn code(&self) -> &'static str {
+        match self {
+            ParamError::UnknownParameter(_) => "param::E001",
+            ParamError::UnknownTable(_) => "param::E002",
+            ParamError::TableShape { .. } => "param::E003",
+            ParamError::TableBreakpoints(_) => "param::E004",
+        }
+    }
+}
+
 /// A full parameter vector with its names, able to re-evaluate dependent
 /// parameters. Setting a parameter that has an expression overrides the
 /// expression (it no longer follows its inputs).
