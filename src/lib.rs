@@ -438,7 +438,7 @@ impl Model {
                 all.iter().position(|o| o == n).ok_or_else(|| Error::UnknownVariable {
                     name: n.clone(),
                     hint: match kirchhoff_syntax::doc::suggest(n, all.iter().map(|s| s.as_str())) {
-                        Some(s) => format!("; did you mean `{s}`?"),
+                        Some(s) => format!("; {s}"),
                         None => String::new(),
                     },
                 })
@@ -618,7 +618,7 @@ impl SimOutput {
             None => Err(Error::UnknownVariable {
                 name: name.to_string(),
                 hint: match kirchhoff_syntax::doc::suggest(name, self.names.iter().map(|s| s.as_str())) {
-                    Some(s) => format!(" outputs; did you mean `{s}`?"),
+                    Some(s) => format!(" outputs; {s}"),
                     None => " outputs".to_string(),
                 },
             }),
