@@ -16,7 +16,7 @@ use tracing::info;
 use crate::backend::{Backend, BackendError, Hvac, Integrals, RunOutcome, RunRequest, Series, StateSnapshot, Test};
 use crate::error::ExperimentError;
 use crate::kpi::{cost_terms, kpis, Kpis, ZERO_C};
-use crate::schema::{Case, DpSpec, ExhaustiveSpec, Experiment, KpiSettings, ReinitRule, Strategy};
+use crate::schema::{Case, DpSpec, ExhaustiveSpec, Experiment, KpiSettings, OnFailure, ReinitRule, Strategy};
 
 /// Progress reported to the caller (the CLI draws bars from it).
 #[derive(Debug, Clone, PartialEq)]
@@ -970,7 +970,18 @@ impl<B: Backend> Runner<'_, B> {
                 let terms = cost_terms(&o.integrals, dp.stage_s, &self.exp.kpi).to_vec();
                 Ok((StageOutcome::feasible(next, terms), o))
             }
-            Err(BackendError::Infeasible(_)) => {
+            Err(e @ (BackendError::Infeasible(_) | BackendError::Failed(_))) => {
+                if let BackendError::Failed(m) = &e {
+                    if dp.on_failure == OnFailure::Abort {
+                        return Err(m.clone());
+                    }
+                    tracing::warn!(
+                        "stage {} from {:?} °C with control {:?} kW failed and counts as infeasible: {m}",
+                        q.stage,
+                        q.x,
+                        q.u
+                    );
+                }
                 // An infeasible stage has no meaningful outcome; the DP only reads the flag.
                 let o = RunOutcome {
                     integrals: Default::default(),
@@ -980,7 +991,6 @@ impl<B: Backend> Runner<'_, B> {
                 };
                 Ok((StageOutcome::infeasible(vars.len(), 3), o))
             }
-            Err(BackendError::Failed(m)) => Err(m),
         }
     }
 }

@@ -279,6 +279,16 @@ pub struct GridSpec {
     pub follow: Vec<String>,
 }
 
+/// What a DP does with a stage whose simulation fails (a solver error, not a declared limit).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum OnFailure {
+    /// Stop the experiment with the solver's error (the default).
+    Abort,
+    /// Treat the stage as infeasible (DPM's large penalty) and go on; each such stage is
+    /// logged as a warning with its stage, grid point and control.
+    Infeasible,
+}
+
 /// How the non-grid states of a DP stage start are taken from the profile.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ReinitRule {
@@ -326,6 +336,8 @@ pub struct DpSpec {
     pub sample_s: f64,
     /// Re-initialisation rule of the non-grid states.
     pub reinit: ReinitRule,
+    /// Treatment of a stage whose simulation fails.
+    pub on_failure: OnFailure,
 }
 
 impl DpSpec {
@@ -886,6 +898,7 @@ impl Reader {
                 "weights",
                 "sample_s",
                 "reinit",
+                "on_solver_failure",
             ],
             "capacity" => &["c_rate"],
             "exhaustive" => &["of", "weights", "max_schedules"],
@@ -1075,6 +1088,20 @@ impl Reader {
                 }
             },
         };
+        let on_failure = match f.get("on_solver_failure") {
+            None => Some(OnFailure::Abort),
+            Some((_, v)) => match self.string(v)?.as_str() {
+                "abort" => Some(OnFailure::Abort),
+                "infeasible" => Some(OnFailure::Infeasible),
+                other => {
+                    let span = self.span(v.span());
+                    let help = suggest(other, &["abort", "infeasible"])
+                        .unwrap_or_else(|| "use \"abort\" or \"infeasible\"".into());
+                    self.invalid(format!("unknown solver-failure rule `{other}`"), span, help);
+                    None
+                }
+            },
+        };
         let states = self.required(f, "states", ctx, |r, v| r.grid_specs(v));
         if let (Some(b), Some(st)) = (&bounds_from, &states) {
             if b.is_empty() && st.iter().any(|g| g.lo_C.is_none() || g.hi_C.is_none()) {
@@ -1100,6 +1127,7 @@ impl Reader {
             weights: weights?,
             sample_s: sample_s?,
             reinit: reinit?,
+            on_failure: on_failure?,
         })
     }
 
