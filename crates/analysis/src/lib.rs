@@ -28,6 +28,8 @@
 pub mod alias;
 pub mod cexpr;
 pub mod matching;
+// Test support (a panicking equation parser) only for the tests that enable it.
+#[cfg(feature = "testing")]
 pub mod testing;
 mod text;
 

@@ -34,7 +34,7 @@
 //!
 //! Architecture Invariant: this crate knows nothing about the modelling
 //! language; it sees only the `System` trait. Hand-written systems in
-//! [`testing`] exercise it without the compiler.
+//! `testing` (behind the `testing` feature) exercise it without the compiler.
 //!
 //! Architecture Invariant: no panic escapes `run`: model errors, diffsol
 //! errors and (as a last resort) panics inside diffsol become [`SimError`]s.
@@ -43,6 +43,8 @@ mod adapter;
 mod consistent;
 mod error;
 mod sim;
+// Hand-written test systems only for the tests and benchmarks that enable them.
+#[cfg(feature = "testing")]
 pub mod testing;
 mod types;
 
