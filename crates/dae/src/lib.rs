@@ -234,6 +234,19 @@ pub struct Table {
     pub span: Span,
 }
 
+/// A structural parameter (a count, a range, a choice): its value was used
+/// while the model was built, so it is not in the parameter vector and
+/// changing it needs a recompile. Kept so that tools can say so by name.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StructuralParameter {
+    pub name: String,
+    pub value: f64,
+    pub unit: Unit,
+    pub doc: String,
+    /// The declaration of the parameter.
+    pub span: Span,
+}
+
 /// The flat model: everything needed to analyse and compile, nothing of the
 /// hierarchy except names and origins.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -247,6 +260,9 @@ pub struct FlatDae {
     /// Names of the external (Rust-provided) functions the equations call,
     /// indexed by [`ExternalId`]. They are bound through a [`FunctionRegistry`].
     pub externals: Vec<String>,
+    /// Structural parameters with the values the model was built with.
+    #[serde(default)]
+    pub structural: Vec<StructuralParameter>,
 }
 
 impl FlatDae {

@@ -4,8 +4,8 @@
 use crate::codes;
 use crate::types::{fmt_dim, CompType, ForT, Hop, Item, OverTarget, RefT, TExpr, WhenT, MAX_FOR_DEPTH};
 use kirchhoff_dae::{
-    BinOp, Diagnostic, Equation, EquationKind, Expr, ExternalId, FlatDae, Origin, ParamId, Parameter, Span, Table,
-    TableId, UnOp, VarId, VarKind, Variable, WhenAction, WhenClause,
+    BinOp, Diagnostic, Equation, EquationKind, Expr, ExternalId, FlatDae, Origin, ParamId, Parameter, Span,
+    StructuralParameter, Table, TableId, UnOp, VarId, VarKind, Variable, WhenAction, WhenClause,
 };
 use kirchhoff_syntax::doc::ConnVarKind;
 use kirchhoff_syntax::SourceMap;
@@ -237,7 +237,16 @@ impl<'a> Flattener<'a> {
                     },
                 };
                 match value {
-                    Ok(v) => PVal::Structural(v),
+                    Ok(v) => {
+                        self.dae.structural.push(StructuralParameter {
+                            name: join(&prefix, &p.name),
+                            value: v,
+                            unit: p.dunit.clone(),
+                            doc: p.doc.clone(),
+                            span: p.span,
+                        });
+                        PVal::Structural(v)
+                    }
                     Err(Some(d)) => {
                         self.push_at(d, id);
                         PVal::Missing

@@ -20,6 +20,7 @@
 #![allow(clippy::result_large_err)]
 
 pub mod codes;
+pub mod csv;
 mod flatten;
 mod library;
 mod types;

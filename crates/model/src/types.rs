@@ -3,6 +3,7 @@
 //! and every dimension checked. Flattening only substitutes.
 
 use crate::codes;
+use crate::csv::{read_csv, Csv, CsvError};
 use crate::library::{FileCache, Library};
 use kirchhoff_dae::{
     BinOp, Builtin, Diagnostic, Dimension, Extrapolation, FunctionRegistry, Interpolation, Span, TableData, UnOp, Unit,
@@ -340,50 +341,7 @@ pub(crate) struct Env<'a> {
     pub types: Vec<CompType>,
     pub by_name: HashMap<String, usize>,
     in_progress: Vec<String>,
-    csv: HashMap<PathBuf, Result<Csv, String>>,
-}
-
-/// A parsed CSV file: header and numeric columns.
-struct Csv {
-    header: Vec<String>,
-    columns: Vec<Vec<f64>>,
-}
-
-fn read_csv(path: &Path) -> Result<Csv, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| e.to_string())?;
-    let mut header: Option<Vec<String>> = None;
-    let mut columns: Vec<Vec<f64>> = Vec::new();
-    for (ln, line) in text.lines().enumerate() {
-        let l = line.trim();
-        if l.is_empty() || l.starts_with('#') {
-            continue;
-        }
-        let cells: Vec<&str> = l.split(',').map(str::trim).collect();
-        match &header {
-            None => {
-                columns = vec![Vec::new(); cells.len()];
-                header = Some(cells.iter().map(|s| s.trim_matches('"').to_string()).collect());
-            }
-            Some(h) => {
-                if cells.len() != h.len() {
-                    return Err(format!(
-                        "line {} has {} cells, the header has {}",
-                        ln + 1,
-                        cells.len(),
-                        h.len()
-                    ));
-                }
-                for (i, c) in cells.iter().enumerate() {
-                    let v: f64 = c
-                        .parse()
-                        .map_err(|_| format!("line {}: `{c}` is not a number", ln + 1))?;
-                    columns[i].push(v);
-                }
-            }
-        }
-    }
-    let header = header.ok_or_else(|| "the file has no header line".to_string())?;
-    Ok(Csv { header, columns })
+    csv: HashMap<PathBuf, Result<Csv, CsvError>>,
 }
 
 /// How deep `for` blocks may nest (the index values travel in a fixed array).
