@@ -250,7 +250,13 @@ struct Reader<'a> {
 fn close_match<'a>(name: &str, options: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {
     let mut best: Option<(&str, usize)> = None;
     for o in options {
-        let d = edit_distance(name, o);
+        // A difference only in case (`batt.t` for `batt.T`) beats any other
+        // option at the same edit distance.
+        let d = if o.eq_ignore_ascii_case(name) {
+            0
+        } else {
+            edit_distance(name, o)
+        };
         if d <= 2.max(name.len() / 3) && best.is_none_or(|(_, bd)| d < bd) {
             best = Some((o, d));
         }
