@@ -40,8 +40,11 @@ pub use kirchhoff_codegen::{CompiledModel, ParamError, ParamSet};
 pub use kirchhoff_dae::{Diagnostic, FlatDae, FunctionRegistry};
 pub use kirchhoff_sim::{Method, SimError, StartState, Stats};
 
+pub mod codes;
 mod io;
 pub use io::atomic_write;
+mod settings;
+pub use settings::{VarInfo, VarKindInfo};
 pub mod reference;
 pub use reference::{library_reference, library_reference_files};
 
@@ -51,7 +54,8 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Everything that can go wrong in the facade.
+/// Everything that can go wrong in the facade. Every variant carries a
+/// stable code ([`Error::codes`]) and shows it first in its message.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// The model has errors; `rendered` shows them with file, line and column.
@@ -62,22 +66,66 @@ pub enum Error {
     },
     #[error(transparent)]
     Sim(#[from] SimError),
-    #[error(transparent)]
+    #[error("{}: {}", param_code(.0), .0)]
     Param(#[from] ParamError),
-    /// A name asked for in outputs or settings that the model does not have.
-    #[error("no variable named `{name}` in the model{hint}")]
-    UnknownVariable { name: String, hint: String },
-    #[error("{0}")]
+    /// A name asked for in outputs that the model does not have.
+    #[error("{}: no variable named `{name}` in the {place}{}", codes::UNKNOWN_VARIABLE, help_line(.help))]
+    UnknownVariable {
+        name: String,
+        /// `model` or `outputs`.
+        place: &'static str,
+        help: Option<String>,
+    },
+    /// An experiment failed while running (its code is `experiment::E1nn`).
+    #[error(transparent)]
+    Experiment(#[from] kirchhoff_experiment::ExperimentError),
+    /// A bad name, value or file from the caller (see [`codes`]).
+    #[error("{code}: {message}{}", help_line(.help))]
+    Input {
+        code: &'static str,
+        message: String,
+        help: Option<String>,
+    },
+    /// A file could not be read or written.
+    #[error("{}: {}", codes::IO, .0)]
     Io(String),
 }
 
+fn help_line(help: &Option<String>) -> String {
+    match help {
+        Some(h) => format!("\n  help: {h}"),
+        None => String::new(),
+    }
+}
+
+fn param_code(e: &ParamError) -> &'static str {
+    match e {
+        ParamError::UnknownParameter(_) => codes::UNKNOWN_PARAMETER,
+        ParamError::UnknownTable(_) => codes::UNKNOWN_TABLE,
+        ParamError::TableShape { .. } | ParamError::TableBreakpoints(_) => codes::BAD_TABLE_DATA,
+    }
+}
+
 impl Error {
-    /// Stable codes of the diagnostics or the simulation error carried, for tests and tools.
+    /// A caller error with a code from [`codes`] and an optional help line.
+    pub fn input(code: &'static str, message: impl Into<String>, help: Option<String>) -> Self {
+        Error::Input {
+            code,
+            message: message.into(),
+            help,
+        }
+    }
+
+    /// Stable codes of the error (several for a model with several diagnostics), for tests and tools.
     pub fn codes(&self) -> Vec<&str> {
         match self {
             Error::Diagnostics { diagnostics, .. } => diagnostics.iter().map(|d| d.code.as_str()).collect(),
             Error::Sim(e) => vec![e.code()],
-            _ => Vec::new(),
+            Error::Param(e) => vec![param_code(e)],
+            Error::UnknownVariable { .. } => vec![codes::UNKNOWN_VARIABLE],
+            Error::Experiment(e) => vec![e.code()],
+            Error::Input { code, .. } => vec![code],
+            Error::Io(_) => vec![codes::IO],
         }
     }
 }
@@ -145,6 +193,16 @@ impl Session {
         self.frontend.warnings()
     }
 
+    /// `path:line:column` of a span in the sources this session has read
+    /// (empty for generated items).
+    pub fn locate(&self, span: kirchhoff_dae::Span) -> String {
+        if span.is_dummy() || span.source as usize >= self.frontend.sources().len() {
+            return String::new();
+        }
+        let (line, col) = self.frontend.sources().line_col(span);
+        format!("{}:{line}:{col}", self.frontend.sources().path(span.source).display())
+    }
+
     fn diag_error(&self, diagnostics: Vec<Diagnostic>) -> Error {
         let rendered = self.render(&diagnostics);
         Error::Diagnostics { diagnostics, rendered }
@@ -193,10 +251,12 @@ impl Session {
         let r = kirchhoff_codegen::compile(&dae, &causal, &self.registry);
         self.last_times.codegen = t.elapsed();
         let compiled = r.map_err(|d| self.diag_error(d))?;
+        let structural_at = dae.structural.iter().map(|p| self.locate(p.span)).collect();
         Ok(Model {
             dae: Arc::new(dae),
             causal: Arc::new(causal),
             compiled: Arc::new(compiled),
+            structural_at: Arc::new(structural_at),
         })
     }
 
@@ -225,6 +285,8 @@ pub struct Model {
     dae: Arc<FlatDae>,
     causal: Arc<CausalModel>,
     compiled: Arc<CompiledModel>,
+    /// Where each of `dae.structural` is declared (`path:line:column`).
+    structural_at: Arc<Vec<String>>,
 }
 
 /// What to simulate: the interval, output sampling, tolerances and method.
@@ -294,10 +356,8 @@ impl Model {
             .map(|n| {
                 all.iter().position(|o| o == n).ok_or_else(|| Error::UnknownVariable {
                     name: n.clone(),
-                    hint: match kirchhoff_syntax::doc::suggest(n, all.iter().map(|s| s.as_str())) {
-                        Some(s) => format!("; did you mean `{s}`?"),
-                        None => String::new(),
-                    },
+                    place: "model",
+                    help: kirchhoff_syntax::doc::suggest(n, all.iter().map(|s| s.as_str())),
                 })
             })
             .collect()
@@ -397,10 +457,8 @@ impl SimOutput {
             Some(j) => Ok(&self.columns[j]),
             None => Err(Error::UnknownVariable {
                 name: name.to_string(),
-                hint: match kirchhoff_syntax::doc::suggest(name, self.names.iter().map(|s| s.as_str())) {
-                    Some(s) => format!(" outputs; did you mean `{s}`?"),
-                    None => " outputs".to_string(),
-                },
+                place: "outputs",
+                help: kirchhoff_syntax::doc::suggest(name, self.names.iter().map(|s| s.as_str())),
             }),
         }
     }
@@ -410,7 +468,7 @@ impl SimOutput {
         let s = self.series(name)?;
         s.last()
             .copied()
-            .ok_or_else(|| Error::Io("the run recorded no output".into()))
+            .ok_or_else(|| Error::input(codes::NO_OUTPUT, format!("the run recorded no value of `{name}`"), None))
     }
 
     /// The results as CSV: a header of names (with units from `model`), one row per time.

@@ -2,7 +2,7 @@
 //! library returns values and diagnostics.
 
 use clap::{Parser, Subcommand, ValueEnum};
-use kirchhoff::{Error, Method, Session, SimSpec};
+use kirchhoff::{codes, Error, Method, Session, SimSpec};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -52,28 +52,39 @@ enum Command {
         emit: Emit,
     },
     /// Simulate a system and write the results as CSV.
+    // Numbers may be negative (`--start -10`, `--rtol -1e-6` reaches the range check).
+    #[command(allow_negative_numbers = true)]
     Simulate {
         file: PathBuf,
-        /// End time in seconds.
-        #[arg(long)]
-        stop: f64,
+        /// End time in seconds (after `--start`).
+        #[arg(long, required_unless_present = "list_vars", allow_hyphen_values = true)]
+        stop: Option<f64>,
         /// Start time in seconds.
-        #[arg(long, default_value_t = 0.0)]
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
         start: f64,
-        /// Parameter values, `name=value` in SI units (repeatable).
-        #[arg(long = "set", value_name = "NAME=VALUE")]
+        /// Parameter values, `name=value`: a bare number is in SI units, a unit suffix is
+        /// converted (`T_amb=-7degC`, `P_aux=0.4kW`) (repeatable).
+        #[arg(long = "set", value_name = "NAME=VALUE", allow_hyphen_values = true)]
         set: Vec<String>,
-        /// Comma-separated variables to record (default: all).
+        /// Replace a 1-D table's data from a CSV file with two columns, argument and value;
+        /// header units in brackets (`time [min]`) are converted (repeatable).
+        #[arg(long = "set-table", value_name = "NAME=FILE.csv")]
+        set_table: Vec<String>,
+        /// Comma-separated variables or glob patterns to record, e.g. `batt.*` (default: all).
         #[arg(long, value_delimiter = ',')]
         vars: Option<Vec<String>>,
+        /// List the model's variables, parameters and tables (name, kind, unit, doc),
+        /// optionally only those matching a glob pattern, and do not simulate.
+        #[arg(long, value_name = "GLOB", num_args = 0..=1)]
+        list_vars: Option<Option<String>>,
         /// Output interval in seconds (default: every solver step).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         interval: Option<f64>,
         /// Relative tolerance.
-        #[arg(long, default_value_t = 1e-6)]
+        #[arg(long, default_value_t = 1e-6, allow_hyphen_values = true)]
         rtol: f64,
         /// Absolute tolerance as a fraction of each variable's nominal value.
-        #[arg(long, default_value_t = 1e-6)]
+        #[arg(long, default_value_t = 1e-6, allow_hyphen_values = true)]
         atol: f64,
         #[arg(long, value_enum, default_value = "bdf")]
         method: MethodArg,
@@ -82,6 +93,7 @@ enum Command {
         output: Option<PathBuf>,
     },
     /// Run an experiment (baselines, schedules, dynamic programming) and write its report.
+    #[command(allow_negative_numbers = true)]
     Run {
         file: PathBuf,
         /// Output directory; results appear there only when complete.
@@ -91,7 +103,7 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
         /// Relative tolerance of every simulation (default: the experiment's `[solver]`).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         rtol: Option<f64>,
         /// Integration method (default: the experiment's `[solver]`, else BDF).
         #[arg(long, value_enum)]
@@ -205,33 +217,52 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             stop,
             start,
             set,
+            set_table,
             vars,
+            list_vars,
             interval,
             rtol,
             atol,
             method,
             output,
         } => {
+            // Clap makes `--stop` required unless `--list-vars` is given. The
+            // settings are checked before compiling, so a typo fails at once.
+            let stop = stop.unwrap_or(f64::NAN);
+            if list_vars.is_none() {
+                check_time_range(*start, stop)?;
+                if let Some(dt) = interval {
+                    check_positive("--interval", *dt)?;
+                }
+                check_positive("--rtol", *rtol)?;
+                check_positive("--atol", *atol)?;
+            }
             let model = session.compile_file(file)?;
             print_warnings(session);
+            if let Some(pattern) = list_vars {
+                print!("{}", list_variables(&model, pattern.as_deref())?);
+                return Ok(());
+            }
             let mut p = model.params();
             for s in set {
-                let (name, value) = s
-                    .split_once('=')
-                    .ok_or_else(|| Error::Io(format!("--set expects NAME=VALUE, got `{s}`")))?;
-                let value: f64 = value
-                    .trim()
-                    .parse()
-                    .map_err(|_| Error::Io(format!("--set {name}: `{value}` is not a number")))?;
-                p.set(name.trim(), value)?;
+                let (name, value) = split_assignment("--set", s, "NAME=VALUE")?;
+                model.set_param_text(&mut p, name, value)?;
             }
+            for s in set_table {
+                let (name, path) = split_assignment("--set-table", s, "NAME=FILE.csv")?;
+                model.set_table_csv(&mut p, name, std::path::Path::new(path))?;
+            }
+            let vars = match vars {
+                Some(v) => Some(model.expand_vars(v)?),
+                None => None,
+            };
             let spec = SimSpec {
                 t0: *start,
-                t_end: *stop,
+                t_end: stop,
                 interval: *interval,
                 rtol: *rtol,
                 atol_scale: *atol,
-                vars: vars.clone(),
+                vars,
                 method: match method {
                     MethodArg::Bdf => Method::Bdf,
                     MethodArg::Esdirk34 => Method::Esdirk34,
@@ -268,6 +299,83 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
     }
 }
 
+/// Splits `NAME=VALUE` (the value may contain `=`).
+fn split_assignment<'a>(flag: &str, s: &'a str, form: &str) -> Result<(&'a str, &'a str), Error> {
+    match s.split_once('=') {
+        Some((name, value)) if !name.trim().is_empty() => Ok((name.trim(), value.trim())),
+        _ => Err(Error::input(
+            codes::BAD_ASSIGNMENT,
+            format!("{flag} expects {form}, got `{s}`"),
+            Some(format!("for example `{flag} {}`", form.replace("NAME", "batt.T_start"))),
+        )),
+    }
+}
+
+/// The interval must be finite and not empty: a reversed range would
+/// otherwise reach the solver as a run that records nothing useful.
+fn check_time_range(start: f64, stop: f64) -> Result<(), Error> {
+    if !start.is_finite() || !stop.is_finite() {
+        return Err(Error::input(
+            codes::BAD_TIME_RANGE,
+            format!("--start {start} --stop {stop}: times must be finite numbers of seconds"),
+            None,
+        ));
+    }
+    if stop <= start {
+        return Err(Error::input(
+            codes::BAD_TIME_RANGE,
+            format!("--stop {stop} is not after --start {start}"),
+            Some("give a stop time greater than the start time (both in seconds)".into()),
+        ));
+    }
+    Ok(())
+}
+
+fn check_positive(flag: &str, v: f64) -> Result<(), Error> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::input(
+            codes::BAD_SETTING,
+            format!("{flag} {v}: must be a positive finite number"),
+            None,
+        ))
+    }
+}
+
+/// The `--list-vars` table: name, kind, unit and doc in aligned columns.
+fn list_variables(model: &kirchhoff::Model, pattern: Option<&str>) -> Result<String, Error> {
+    let mut rows = model.variables();
+    if let Some(pat) = pattern {
+        let g = glob::Pattern::new(pat)
+            .map_err(|e| Error::input(codes::NO_MATCH, format!("`{pat}` is not a valid pattern: {e}"), None))?;
+        rows.retain(|r| g.matches(&r.name));
+        if rows.is_empty() {
+            return Err(Error::input(
+                codes::NO_MATCH,
+                format!("the pattern `{pat}` matches no name of the model"),
+                Some("run --list-vars without a pattern to see every name".into()),
+            ));
+        }
+    }
+    let w_name = rows.iter().map(|r| r.name.len()).max().unwrap_or(0).max(4);
+    let w_unit = rows.iter().map(|r| r.unit.chars().count()).max().unwrap_or(0).max(4);
+    let mut s = format!("{:w_name$}  {:10}  {:w_unit$}  doc\n", "name", "kind", "unit");
+    for r in &rows {
+        let unit = if r.unit.is_empty() { "1" } else { r.unit.as_str() };
+        let line = format!(
+            "{:w_name$}  {:10}  {:w_unit$}  {}",
+            r.name,
+            r.kind.as_str(),
+            unit,
+            r.doc
+        );
+        s.push_str(line.trim_end());
+        s.push('\n');
+    }
+    Ok(s)
+}
+
 fn write_reference(session: &Session, files: &[PathBuf], output: Option<&std::path::Path>) -> Result<(), Error> {
     let text = kirchhoff::library_reference_files(files, session.registry())?;
     match output {
@@ -290,6 +398,17 @@ fn run_experiment(
     method: Option<MethodArg>,
 ) -> Result<(), Error> {
     use kirchhoff::experiment::{parse_experiment, run_experiment, ModelBackend, ProgressEvent, RunOptions};
+    // Settings are checked before the model is compiled, so a typo fails at once.
+    if let Some(r) = rtol {
+        check_positive("--rtol", r)?;
+    }
+    if threads == Some(0) {
+        return Err(Error::input(
+            codes::BAD_SETTING,
+            "--threads 0: give at least one thread",
+            None,
+        ));
+    }
     let text =
         std::fs::read_to_string(file).map_err(|e| Error::Io(format!("cannot read `{}`: {e}", file.display())))?;
     let mut sources = kirchhoff::syntax::SourceMap::new();
@@ -317,7 +436,17 @@ fn run_experiment(
         Some(MethodArg::Bdf) => opts.method = Method::Bdf,
         None => {}
     }
-    let backend = ModelBackend::new(model.compiled(), &exp.model, opts).map_err(|e| Error::Io(e.to_string()))?;
+    let backend = ModelBackend::new(model.compiled(), &exp.model, opts).map_err(|e| {
+        Error::input(
+            codes::BAD_BINDING,
+            format!(
+                "{}: the experiment's [model] bindings do not fit `{}`: {e}",
+                file.display(),
+                system.display()
+            ),
+            None,
+        )
+    })?;
     let bar = indicatif::ProgressBar::hidden();
     if !cli.quiet && std::io::stderr().is_terminal() {
         bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
@@ -361,7 +490,7 @@ fn run_experiment(
         ("system.toml".into(), system_text),
     ];
     let t = Instant::now();
-    let results = run_experiment(&exp, &backend, &options).map_err(|e| Error::Io(e.to_string()))?;
+    let results = run_experiment(&exp, &backend, &options)?;
     bar.finish_and_clear();
     eprintln!(
         "{}: {} runs, {} DP solutions in {:.1} s; results in {}",

@@ -1,0 +1,41 @@
+//! Stable codes of the errors the facade and the `kirchhoff` command line
+//! report themselves (model, analysis, simulation and experiment errors keep
+//! the codes of their stage). Each code is defined here and nowhere else;
+//! `docs/language.md` lists them.
+
+/// A `--set`/`--set-table` argument without `NAME=VALUE`.
+pub const BAD_ASSIGNMENT: &str = "cli::E001";
+/// A `--set` value that is not a number (with an optional unit).
+pub const NOT_A_NUMBER: &str = "cli::E002";
+/// A unit suffix (in `--set` or a CSV header) that is not valid unit text.
+pub const UNKNOWN_UNIT: &str = "cli::E003";
+/// A unit whose dimension differs from the target's declared unit.
+pub const UNIT_MISMATCH: &str = "cli::E004";
+/// No runtime parameter of that name (the help names a close one).
+pub const UNKNOWN_PARAMETER: &str = "cli::E005";
+/// A structural parameter: its value shaped the model, so it needs a recompile.
+pub const STRUCTURAL_PARAMETER: &str = "cli::E006";
+/// An absolute temperature below 0 K.
+pub const BELOW_ABSOLUTE_ZERO: &str = "cli::E007";
+/// A bare number below 200 for an absolute temperature in K: probably °C.
+pub const AMBIGUOUS_TEMPERATURE: &str = "cli::E008";
+/// An offset unit (`degC`) for a temperature difference.
+pub const OFFSET_UNIT: &str = "cli::E009";
+/// A time range that is empty, reversed or not finite (`--stop` before `--start`).
+pub const BAD_TIME_RANGE: &str = "cli::E010";
+/// A solver or output setting that must be positive and finite.
+pub const BAD_SETTING: &str = "cli::E011";
+/// No variable of that name among the model's outputs.
+pub const UNKNOWN_VARIABLE: &str = "cli::E012";
+/// A glob pattern that is malformed or matches nothing.
+pub const NO_MATCH: &str = "cli::E013";
+/// No table of that name.
+pub const UNKNOWN_TABLE: &str = "cli::E014";
+/// Table data that cannot replace the table (unreadable CSV, columns, size, breakpoints).
+pub const BAD_TABLE_DATA: &str = "cli::E015";
+/// A file that cannot be read or written.
+pub const IO: &str = "cli::E016";
+/// An experiment's `[model]` bindings that do not fit the compiled model.
+pub const BAD_BINDING: &str = "cli::E017";
+/// A run that recorded no output where a value was asked for.
+pub const NO_OUTPUT: &str = "cli::E018";
