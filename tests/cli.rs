@@ -1,0 +1,439 @@
+//! The command line gives no silent wrong answers: every value given on it
+//! is converted or refused with a stable code (`cli::Ennn`) and a hint, and
+//! the successful forms give the same results as their SI equivalents. The
+//! tests run the real `kirchhoff` binary.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+const EV: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/systems/ev_heat_pump/model.toml");
+const THERMOSTAT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/systems/examples/thermostat.toml");
+const TWO_MASSES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/systems/examples/two_masses.toml");
+const CHAIN: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/systems/examples/chain.toml");
+const FEATURES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/systems/examples/features.toml");
+
+/// Runs the CLI; returns (success, stdout, stderr).
+fn run(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_kirchhoff"))
+        .args(args)
+        .env_remove("KIRCHHOFF_LOG")
+        .output()
+        .expect("the binary runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn ok(args: &[&str]) -> String {
+    let (success, stdout, stderr) = run(args);
+    assert!(success, "{args:?} failed:\n{stderr}");
+    stdout
+}
+
+/// Runs a command that must fail with `code`; returns its stderr.
+fn fails(args: &[&str], code: &str) -> String {
+    let (success, stdout, stderr) = run(args);
+    assert!(!success, "{args:?} succeeded:\n{stdout}");
+    assert!(
+        stderr.contains(&format!("{code}: ")),
+        "{args:?}: expected {code}, got:\n{stderr}"
+    );
+    stderr
+}
+
+/// A fresh directory for one test's files.
+fn temp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("kirchhoff-cli-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+/// The CSV column `name` (header cell `name [unit]` or `name`) as numbers.
+fn column(csv: &str, name: &str) -> Vec<f64> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
+    let j = header
+        .iter()
+        .position(|h| h.split(" [").next() == Some(name))
+        .unwrap_or_else(|| panic!("no column `{name}` in {header:?}"));
+    lines
+        .map(|l| l.split(',').nth(j).expect("a cell").parse().expect("a number"))
+        .collect()
+}
+
+// --set with units, on the EV model (T_amb and P_aux are declared in K and W).
+
+#[test]
+fn set_with_degc_gives_the_same_run_as_kelvin() {
+    let base = [
+        "simulate",
+        EV,
+        "--stop",
+        "20",
+        "--interval",
+        "10",
+        "--vars",
+        "batt.T,winding.T",
+    ];
+    let with = |v: &str| {
+        let mut a = base.to_vec();
+        a.extend(["--set", v]);
+        ok(&a)
+    };
+    let degc = with("T_amb=-15degC");
+    let kelvin = with("T_amb=258.15");
+    assert_eq!(degc, kelvin);
+    // The bodies start at the ambient temperature (cold soak), so the setting took effect.
+    assert!((column(&degc, "batt.T")[0] - 258.15).abs() < 1e-9, "{degc}");
+    assert!((column(&degc, "winding.T")[0] - 258.15).abs() < 1e-9, "{degc}");
+    let default = ok(&base);
+    assert!((column(&default, "batt.T")[0] - 266.15).abs() < 1e-9, "{default}");
+}
+
+#[test]
+fn set_with_kw_gives_the_same_run_as_watts() {
+    let base = [
+        "simulate",
+        THERMOSTAT,
+        "--stop",
+        "600",
+        "--interval",
+        "300",
+        "--vars",
+        "room.T",
+    ];
+    let with = |v: &str| {
+        let mut a = base.to_vec();
+        a.extend(["--set", v]);
+        ok(&a)
+    };
+    // `heater.P` is declared in kW in the component, so in the flat model it is in W.
+    let kw = with("heater.P=0.4kW");
+    assert_eq!(kw, with("heater.P=400"));
+    assert_eq!(kw, with("heater.P=400W"));
+    assert_ne!(kw, ok(&base), "a 0.4 kW heater must differ from the default 1.5 kW");
+}
+
+#[test]
+fn set_rejects_a_unit_of_the_wrong_dimension() {
+    let e = fails(&["simulate", EV, "--stop", "1", "--set", "P_aux=0.4kJ"], "cli::E004");
+    assert!(e.contains("`kJ` is J but `P_aux` is in W"), "{e}");
+}
+
+#[test]
+fn set_rejects_unknown_unit_text() {
+    let e = fails(
+        &["simulate", THERMOSTAT, "--stop", "1", "--set", "heater.P=2kWatt"],
+        "cli::E003",
+    );
+    assert!(e.contains("`kWatt` is not a unit"), "{e}");
+}
+
+#[test]
+fn set_rejects_a_temperature_below_absolute_zero_and_suggests_degc() {
+    let e = fails(&["simulate", EV, "--stop", "1", "--set", "T_amb=-7"], "cli::E007");
+    assert!(e.contains("-7 K is below absolute zero"), "{e}");
+    assert!(e.contains("help: did you mean `T_amb=-7degC` (266.15 K)?"), "{e}");
+    let e = fails(
+        &["simulate", THERMOSTAT, "--stop", "1", "--set", "T_out=-300degC"],
+        "cli::E007",
+    );
+    assert!(e.contains("below absolute zero"), "{e}");
+}
+
+#[test]
+fn set_refuses_an_implausibly_cold_bare_kelvin_value() {
+    let e = fails(
+        &["simulate", THERMOSTAT, "--stop", "1", "--set", "T_out=20"],
+        "cli::E008",
+    );
+    assert!(e.contains("did you mean `T_out=20degC` (293.15 K)?"), "{e}");
+    assert!(e.contains("Write `T_out=20K` if you mean kelvin"), "{e}");
+    // With the unit written out the value is taken as given.
+    ok(&["simulate", THERMOSTAT, "--stop", "1", "--set", "T_out=150K"]);
+}
+
+#[test]
+fn set_refuses_degc_for_a_temperature_difference() {
+    // `bms.dT_hyst` style parameters (default 1 K) are differences: 1 degC would be 274.15 K.
+    let e = fails(&["simulate", EV, "--stop", "1", "--set", "K1=1degC"], "cli::E009");
+    assert!(e.contains("`K1` is a temperature difference (default 1 K)"), "{e}");
+    assert!(e.contains("help: give the difference in K: `K1=1K`"), "{e}");
+}
+
+#[test]
+fn set_of_an_unknown_name_suggests_the_close_one() {
+    let e = fails(&["simulate", EV, "--stop", "1", "--set", "batt.ns=100"], "cli::E005");
+    assert!(e.contains("no parameter named `batt.ns` in the model"), "{e}");
+    assert!(e.contains("help: did you mean `batt.nS`?"), "{e}");
+}
+
+#[test]
+fn set_of_a_structural_parameter_says_it_needs_a_recompile() {
+    let e = fails(&["simulate", CHAIN, "--stop", "1", "--set", "rod.N=5"], "cli::E006");
+    assert!(e.contains("`rod.N` is a structural parameter"), "{e}");
+    assert!(
+        e.contains("components/examples/thermal.toml:32:"),
+        "declaration location: {e}"
+    );
+    assert!(
+        e.contains("need a recompile: change the value in the model file"),
+        "{e}"
+    );
+}
+
+#[test]
+fn set_of_a_table_or_a_variable_says_what_it_is() {
+    let e = fails(&["simulate", FEATURES, "--stop", "1", "--set", "power=3"], "cli::E005");
+    assert!(
+        e.contains("`power` is a table") && e.contains("--set-table power=FILE.csv"),
+        "{e}"
+    );
+    let e = fails(
+        &["simulate", TWO_MASSES, "--stop", "1", "--set", "hot.T=300"],
+        "cli::E005",
+    );
+    assert!(e.contains("`hot.T` is a variable, not a parameter"), "{e}");
+}
+
+#[test]
+fn set_rejects_malformed_assignments_and_numbers() {
+    let e = fails(&["simulate", TWO_MASSES, "--stop", "1", "--set", "wall.G"], "cli::E001");
+    assert!(e.contains("--set expects NAME=VALUE, got `wall.G`"), "{e}");
+    let e = fails(
+        &["simulate", TWO_MASSES, "--stop", "1", "--set", "wall.G=fast"],
+        "cli::E002",
+    );
+    assert!(e.contains("`fast` is not a number"), "{e}");
+}
+
+// --vars
+
+#[test]
+fn vars_with_a_typo_gives_one_did_you_mean() {
+    let (success, _, stderr) = run(&["simulate", EV, "--stop", "1", "--vars", "batt.t"]);
+    assert!(!success);
+    assert!(
+        stderr.ends_with("cli::E012: no variable named `batt.t` in the model\n  help: did you mean `batt.T`?\n"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("did you mean `did you mean"), "{stderr}");
+}
+
+#[test]
+fn vars_accept_glob_patterns() {
+    let csv = ok(&[
+        "simulate",
+        TWO_MASSES,
+        "--stop",
+        "10",
+        "--interval",
+        "5",
+        "--vars",
+        "hot.*,wall.a.Q_flow",
+    ]);
+    let header = csv.lines().next().expect("header");
+    assert!(header.starts_with("time [s],hot.T [K],"), "{header}");
+    assert!(
+        header
+            .split(',')
+            .skip(1)
+            .all(|h| h.starts_with("hot.") || h == "wall.a.Q_flow [W]"),
+        "{header}"
+    );
+    let e = fails(
+        &["simulate", TWO_MASSES, "--stop", "10", "--vars", "hto.*"],
+        "cli::E013",
+    );
+    assert!(e.contains("the pattern `hto.*` matches no variable"), "{e}");
+    assert!(e.contains("did you mean `hot`?"), "{e}");
+}
+
+#[test]
+fn list_vars_names_kind_unit_and_doc() {
+    let out = ok(&["simulate", FEATURES, "--list-vars"]);
+    let row = |name: &str| -> Vec<String> {
+        out.lines()
+            .find(|l| l.split_whitespace().next() == Some(name))
+            .unwrap_or_else(|| panic!("no row `{name}` in\n{out}"))
+            .split_whitespace()
+            .map(str::to_string)
+            .collect()
+    };
+    assert_eq!(
+        out.lines().next().map(|l| l.split_whitespace().collect::<Vec<_>>()),
+        Some(vec!["name", "kind", "unit", "doc"])
+    );
+    assert_eq!(row("body.T")[1..3], ["state", "K"]);
+    assert_eq!(row("Q_amb")[1..3], ["algebraic", "W"]);
+    assert_eq!(row("P_req")[1..3], ["input", "W"]);
+    assert_eq!(row("body.resets")[1], "discrete");
+    assert_eq!(row("G_amb")[1..3], ["parameter", "W/K"]);
+    assert_eq!(row("tau")[1..3], ["parameter", "s"]);
+    assert_eq!(row("rod.N")[1], "structural");
+    assert_eq!(row("power")[1..3], ["table", "W"]);
+    let docs = ok(&["simulate", FEATURES, "--list-vars", "src.*"]);
+    assert!(docs.lines().skip(1).all(|l| l.starts_with("src.")), "{docs}");
+    assert!(docs.contains("src.eff"), "{docs}");
+    fails(&["simulate", FEATURES, "--list-vars", "nothing.*"], "cli::E013");
+}
+
+// Negative numbers and time ranges.
+
+#[test]
+fn negative_times_parse_and_a_stop_before_start_is_refused() {
+    let e = fails(&["simulate", TWO_MASSES, "--stop", "-10"], "cli::E010");
+    assert!(e.contains("--stop -10 is not after --start 0"), "{e}");
+    let e = fails(&["simulate", TWO_MASSES, "--start", "5", "--stop", "5"], "cli::E010");
+    assert!(e.contains("--stop 5 is not after --start 5"), "{e}");
+    let csv = ok(&[
+        "simulate",
+        TWO_MASSES,
+        "--start",
+        "-10",
+        "--stop",
+        "10",
+        "--interval",
+        "10",
+        "--vars",
+        "hot.T",
+    ]);
+    assert_eq!(column(&csv, "time"), vec![-10.0, 0.0, 10.0]);
+    let e = fails(
+        &["simulate", TWO_MASSES, "--stop", "1", "--interval", "-1"],
+        "cli::E011",
+    );
+    assert!(e.contains("--interval -1: must be a positive finite number"), "{e}");
+    fails(&["simulate", TWO_MASSES, "--stop", "1", "--rtol", "-1e-6"], "cli::E011");
+    fails(&["simulate", TWO_MASSES, "--stop", "1e-3", "--atol", "0"], "cli::E011");
+}
+
+// --set-table
+
+const TABLE_MODEL: &str = r#"
+[kirchhoff]
+version = 1
+
+[system]
+name = "tabled"
+tables.q = { x = [0.0, 30.0, 60.0], values = [100.0, 200.0, 300.0], arg_units = ["s"], unit = "W" }
+variables.E = { unit = "J", start = 0.0, fixed = true }
+equations = ['der(E) = q(time)']
+"#;
+
+#[test]
+fn set_table_reads_csv_with_header_units() {
+    let dir = temp_dir("table");
+    let model = dir.join("tabled.toml");
+    std::fs::write(&model, TABLE_MODEL).expect("write model");
+    let si = dir.join("si.csv");
+    std::fs::write(&si, "# heat request\nt, P\n0, 250\n30, 500\n60, 125\n").expect("write");
+    let scaled = dir.join("scaled.csv");
+    std::fs::write(&scaled, "t [min], P [kW]\n0, 0.25\n0.5, 0.5\n1, 0.125\n").expect("write");
+    let m = model.to_str().unwrap();
+    let base = ["simulate", m, "--stop", "60", "--interval", "30"];
+    let with = |f: &PathBuf| {
+        let mut a = base.to_vec();
+        let s = format!("q={}", f.display());
+        a.extend(["--set-table", &s]);
+        ok(&a)
+    };
+    let a = with(&si);
+    assert_eq!(a, with(&scaled));
+    // The integral of the new piecewise-linear profile: 30 (250+500)/2 + 30 (500+125)/2.
+    let e = column(&a, "E");
+    assert!((e[2] - 20625.0).abs() < 0.1, "{a}");
+    assert_ne!(a, ok(&base));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn set_table_refuses_bad_data_with_the_place() {
+    let dir = temp_dir("badtable");
+    let model = dir.join("tabled.toml");
+    std::fs::write(&model, TABLE_MODEL).expect("write model");
+    let m = model.to_str().unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).expect("write");
+        p.display().to_string()
+    };
+    let sim = |arg: String, code: &str| fails(&["simulate", m, "--stop", "1", "--set-table", &arg], code);
+    let short = write("short.csv", "t,P\n0,1\n60,2\n");
+    let e = sim(format!("q={short}"), "cli::E015");
+    assert!(e.contains("2 rows, but table `q` has 3 points"), "{e}");
+    let unsorted = write("unsorted.csv", "t,P\n0,1\n60,2\n30,3\n");
+    let e = sim(format!("q={unsorted}"), "cli::E015");
+    assert!(
+        e.contains(&format!(
+            "{unsorted}:4:1: breakpoint 30 is not above the one before (60)"
+        )),
+        "{e}"
+    );
+    let cell = write("cell.csv", "t,P\n0,1\n30,x\n60,3\n");
+    let e = sim(format!("q={cell}"), "cli::E015");
+    assert!(e.contains(&format!("{cell}:3:4: `x` is not a number")), "{e}");
+    let wrong_unit = write("unit.csv", "t [K],P\n0,1\n30,2\n60,3\n");
+    let e = sim(format!("q={wrong_unit}"), "cli::E004");
+    assert!(e.contains("column `t [K]` is K but table `q` needs s"), "{e}");
+    let e = sim(format!("qq={short}"), "cli::E014");
+    assert!(
+        e.contains("no table named `qq`") && e.contains("did you mean `q`?"),
+        "{e}"
+    );
+    let e = sim(format!("q={}", dir.join("missing.csv").display()), "cli::E016");
+    assert!(e.contains("missing.csv"), "{e}");
+    let e = fails(
+        &[
+            "simulate",
+            FEATURES,
+            "--stop",
+            "1",
+            "--set-table",
+            &format!("src.eff={short}"),
+        ],
+        "cli::E015",
+    );
+    assert!(e.contains("`src.eff` is a 2-D table"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+// `kirchhoff run`: settings and bindings are coded errors, not I/O errors.
+
+#[test]
+fn run_reports_bad_settings_and_bindings_with_their_codes() {
+    let dir = temp_dir("run");
+    let validation = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/systems/ev_heat_pump/experiments/validation.toml"
+    );
+    let text = std::fs::read_to_string(validation).expect("the validation experiment");
+    let exp = dir.join("bad_binding.toml");
+    let text = text
+        .replace("system = \"../model.toml\"", &format!("system = \"{EV}\""))
+        .replace("ambient = \"T_amb\"", "ambient = \"T_ambient\"");
+    std::fs::write(&exp, text).expect("write");
+    let out = dir.join("out");
+    let (e, o) = (exp.to_str().unwrap(), out.to_str().unwrap());
+    let err = fails(&["run", e, "--out", o], "cli::E017");
+    assert!(
+        err.contains("[model] ambient = \"T_ambient\": the system has no parameter of that name"),
+        "{err}"
+    );
+    assert!(!out.join("manifest.json").exists());
+    let err = fails(&["run", e, "--out", o, "--rtol", "-1e-4"], "cli::E011");
+    assert!(
+        err.contains("--rtol -0.0001: must be a positive finite number"),
+        "{err}"
+    );
+    fails(&["run", e, "--out", o, "--threads", "0"], "cli::E011");
+    let err = fails(
+        &["run", dir.join("missing.toml").to_str().unwrap(), "--out", o],
+        "cli::E016",
+    );
+    assert!(err.contains("missing.toml"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
