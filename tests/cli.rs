@@ -51,6 +51,13 @@ fn temp_dir(tag: &str) -> PathBuf {
     d
 }
 
+/// `target` (absolute) as a path relative to the absolute directory `dir`,
+/// since an experiment names its system by a relative path.
+fn relative_to(dir: &std::path::Path, target: &str) -> String {
+    let up = dir.components().count().saturating_sub(1);
+    format!("{}{}", "../".repeat(up), target.trim_start_matches('/'))
+}
+
 /// The CSV column `name` (header cell `name [unit]` or `name`) as numbers.
 fn column(csv: &str, name: &str) -> Vec<f64> {
     let mut lines = csv.lines();
@@ -413,7 +420,10 @@ fn run_reports_bad_settings_and_bindings_with_their_codes() {
     let text = std::fs::read_to_string(validation).expect("the validation experiment");
     let exp = dir.join("bad_binding.toml");
     let text = text
-        .replace("system = \"../model.toml\"", &format!("system = \"{EV}\""))
+        .replace(
+            "system = \"../model.toml\"",
+            &format!("system = \"{}\"", relative_to(&dir, EV)),
+        )
         .replace("ambient = \"T_amb\"", "ambient = \"T_ambient\"");
     std::fs::write(&exp, text).expect("write");
     let out = dir.join("out");
