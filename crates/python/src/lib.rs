@@ -564,16 +564,12 @@ impl PyRun {
         match self.names.iter().position(|n| n == name) {
             Some(j) => Ok(&self.columns[j]),
             None => {
-                let hint = match kirchhoff::syntax::doc::suggest(name, self.names.iter().map(|s| s.as_str())) {
-                    Some(s) => format!(" outputs; {s}"),
-                    None => " outputs".to_string(),
-                };
                 let e = Error::UnknownVariable {
                     name: name.to_string(),
-                    hint,
+                    place: "outputs",
+                    help: kirchhoff::syntax::doc::suggest(name, self.names.iter().map(|s| s.as_str())),
                 };
-                let mut f = Failure::from_error(&e, None);
-                f.message = format!("kirchhoff::E001: {}", f.message);
+                let f = Failure::from_error(&e, None);
                 Err(f.into_pyerr(py))
             }
         }

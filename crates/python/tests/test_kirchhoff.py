@@ -168,10 +168,10 @@ def test_vars_start_and_every_step(decay):
     assert abs(r["x"][-1] - math.exp(-0.5 * 0.5)) < 1e-6
     with pytest.raises(kirchhoff.KirchhoffError) as e:
         decay.simulate(1.0, vars=["nope"])
-    assert e.value.code == "kirchhoff::E001"
+    assert e.value.code == "cli::E012"
     with pytest.raises(kirchhoff.KirchhoffError) as e:
         r["xx"]
-    assert e.value.code == "kirchhoff::E001"
+    assert e.value.code == "cli::E012"
     assert "did you mean `x`?" in str(e.value) and "`did" not in str(e.value)
     with pytest.raises(ValueError):
         decay.simulate(1.0, method="euler")
