@@ -115,7 +115,7 @@ impl Model {
     /// model order: variables, then parameters, structural parameters and tables.
     pub fn variables(&self) -> Vec<VarInfo> {
         use kirchhoff_codegen::System;
-        let dae = &*self.dae;
+        let dae = self.dae();
         let mut out = Vec::new();
         for name in self.compiled.output_names() {
             let (kind, unit, doc) = match dae.var_by_name(name) {
@@ -125,7 +125,7 @@ impl Model {
                         VarKindInfo::Input
                     } else if v.kind == VarKind::Discrete {
                         VarKindInfo::Discrete
-                    } else if self.causal.is_state(id) {
+                    } else if self.causal().is_state(id) {
                         VarKindInfo::State
                     } else {
                         VarKindInfo::Algebraic
@@ -246,7 +246,7 @@ impl Model {
     /// bare number is in SI units; a unit suffix is converted like a value in
     /// a model file and must have the parameter's dimension. Returns the SI value.
     pub fn set_param_text(&self, p: &mut ParamSet, name: &str, text: &str) -> Result<f64, Error> {
-        let dae = &*self.dae;
+        let dae = self.dae();
         let Some(param) = dae.parameters.iter().find(|q| q.name == name) else {
             return Err(self.not_a_parameter(name));
         };
@@ -348,7 +348,7 @@ impl Model {
     /// The error for a name that is not a runtime parameter: structural,
     /// a table, a variable, or unknown with a close match.
     fn not_a_parameter(&self, name: &str) -> Error {
-        let dae = &*self.dae;
+        let dae = self.dae();
         if let Some(i) = dae.structural.iter().position(|s| s.name == name) {
             let s = &dae.structural[i];
             let at = &self.structural_at[i];
@@ -401,7 +401,7 @@ impl Model {
     /// without one the column is in SI units. The number of points is fixed
     /// when the model is compiled.
     pub fn set_table_csv(&self, p: &mut ParamSet, name: &str, path: &Path) -> Result<(), Error> {
-        let dae = &*self.dae;
+        let dae = self.dae();
         let Some(table) = dae.tables.iter().find(|t| t.name == name) else {
             let help = if dae.param_by_name(name).is_some() {
                 format!("`{name}` is a parameter: set it with `--set {name}=VALUE`")
