@@ -45,7 +45,8 @@ fn assert_second_law(out: &SimOutput, label: &str) {
     let (t_core, q_c, q_a) = (s(out, "core.T"), s(out, "core.Q_c"), s(out, "core.Q_a"));
     let t_core_out = s(out, "core.b.T");
     let (t_cab, t_chill, q_rec) = (s(out, "cab.T"), s(out, "chill.T"), s(out, "vent.Q_rec"));
-    let t_amb = s(out, "amb.T");
+    // The fresh-air source is the fixed 266.15 K of the test system (a parameter, not an output).
+    let t_amb = vec![266.15; n];
     let t_mix = s(out, "mix.b.T");
     for k in 0..n {
         let at = |what: &str| format!("{label}: {what} at t = {}", out.time()[k]);

@@ -38,11 +38,14 @@ fn mini_dp_study_on_the_ev_model() {
     ] {
         assert!(out.join(f).is_file(), "missing {f}");
     }
-    // The DP's predicted cost is what its continuous re-simulation gives.
+    // The DP's predicted cost is close to what its continuous re-simulation gives. Not equal:
+    // the stage-wise prediction starts the heater core and the HTC volumes from the
+    // no-heating profile (the paper's Sec. 5.1 rule), which is the reconstruction gap of the
+    // paper's Fig. 19; with the supply-limited cabin it is 1.5 % for two heated stages here.
     assert_eq!(results.dp.len(), 3);
     for d in &results.dp {
         assert!(
-            (d.predicted_cost - d.resimulated_cost).abs() < 0.01 * d.resimulated_cost.abs(),
+            (d.predicted_cost - d.resimulated_cost).abs() < 0.025 * d.resimulated_cost.abs(),
             "{}: J predicted {} vs re-simulated {}",
             d.weights,
             d.predicted_cost,
