@@ -129,7 +129,11 @@ impl Error {
             Error::UnknownVariable { .. } => vec![codes::UNKNOWN_VARIABLE],
             Error::Experiment(e) => vec![e.code()],
             Error::Input { code, .. } => vec![code],
-            Error::Io(text) => code_prefix(text).into_iter().chain(std::iter::once(codes::IO)).take(1).collect(),
+            Error::Io(text) => code_prefix(text)
+                .into_iter()
+                .chain(std::iter::once(codes::IO))
+                .take(1)
+                .collect(),
         }
     }
 }

@@ -43,6 +43,6 @@ pub use runner::{
     RunRecord, Samples,
 };
 pub use schema::{
-    parse_experiment, Case, DpSpec, ExhaustiveSpec, Experiment, GridSpec, KpiSettings, OnFailure, Outputs, ReinitRule, Scenario,
-    SolverSettings, Strategy, WeightSet,
+    parse_experiment, Case, DpSpec, ExhaustiveSpec, Experiment, GridSpec, KpiSettings, OnFailure, Outputs, ReinitRule,
+    Scenario, SolverSettings, Strategy, WeightSet,
 };
