@@ -242,13 +242,23 @@ impl Session {
         (line > 0 && !path.as_os_str().is_empty()).then(|| (path.to_path_buf(), line, col))
     }
 
-    /// Runs an experiment file as `kirchhoff run` does (without its progress
-    /// bar) and writes the results to `out`.
+    /// Runs an experiment file as `kirchhoff run` does and writes the results to `out`.
     pub fn run_experiment(
         &mut self,
         file: impl AsRef<Path>,
         out: impl AsRef<Path>,
         settings: &ExperimentSettings,
+    ) -> Result<ExperimentSummary, Error> {
+        self.run_experiment_with(file, out, settings, None)
+    }
+
+    /// [`Session::run_experiment`] with a progress callback (called from worker threads).
+    pub fn run_experiment_with(
+        &mut self,
+        file: impl AsRef<Path>,
+        out: impl AsRef<Path>,
+        settings: &ExperimentSettings,
+        progress: Option<&(dyn Fn(&kirchhoff_experiment::ProgressEvent) + Sync)>,
     ) -> Result<ExperimentSummary, Error> {
         use kirchhoff_experiment::{parse_experiment, ModelBackend, RunOptions};
         let file = file.as_ref();
@@ -263,7 +273,14 @@ impl Session {
             Error::Diagnostics { diagnostics, rendered }
         })?;
         let system = exp.system_path(file);
+        let t = Instant::now();
         let model = self.compile_file(&system)?;
+        tracing::info!(
+            "compiled {} in {:.1} ms",
+            system.display(),
+            t.elapsed().as_secs_f64() * 1e3
+        );
+        // The caller's settings override the experiment's `[solver]`.
         let mut opts = exp.solver.sim_options();
         if let Some(r) = settings.rtol {
             opts.rtol = r;
@@ -271,9 +288,20 @@ impl Session {
         if let Some(m) = settings.method {
             opts.method = m;
         }
-        let backend = ModelBackend::new(model.compiled(), &exp.model, opts).map_err(|e| Error::Io(e.to_string()))?;
+        let backend = ModelBackend::new(model.compiled(), &exp.model, opts).map_err(|e| {
+            Error::input(
+                codes::BAD_BINDING,
+                format!(
+                    "{}: the experiment's [model] bindings do not fit `{}`: {e}",
+                    file.display(),
+                    system.display()
+                ),
+                None,
+            )
+        })?;
         let mut options = RunOptions::new(out.as_ref());
         options.threads = settings.threads;
+        options.progress = progress;
         let system_text = std::fs::read_to_string(&system).unwrap_or_default();
         options.inputs = vec![
             (
@@ -285,8 +313,7 @@ impl Session {
             ("system.toml".into(), system_text),
         ];
         let t = Instant::now();
-        let results =
-            kirchhoff_experiment::run_experiment(&exp, &backend, &options).map_err(|e| Error::Io(e.to_string()))?;
+        let results = kirchhoff_experiment::run_experiment(&exp, &backend, &options)?;
         Ok(ExperimentSummary {
             name: exp.name.clone(),
             runs: results.runs.len(),

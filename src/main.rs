@@ -397,7 +397,7 @@ fn run_experiment(
     rtol: Option<f64>,
     method: Option<MethodArg>,
 ) -> Result<(), Error> {
-    use kirchhoff::experiment::{parse_experiment, run_experiment, ModelBackend, ProgressEvent, RunOptions};
+    use kirchhoff::experiment::ProgressEvent;
     // Settings are checked before the model is compiled, so a typo fails at once.
     if let Some(r) = rtol {
         check_positive("--rtol", r)?;
@@ -409,44 +409,6 @@ fn run_experiment(
             None,
         ));
     }
-    let text =
-        std::fs::read_to_string(file).map_err(|e| Error::Io(format!("cannot read `{}`: {e}", file.display())))?;
-    let mut sources = kirchhoff::syntax::SourceMap::new();
-    let id = sources.add(file.to_path_buf(), text.clone());
-    let exp = parse_experiment(id, &text).map_err(|diagnostics| {
-        let rendered = kirchhoff::syntax::render(&diagnostics, &sources, std::io::stderr().is_terminal());
-        Error::Diagnostics { diagnostics, rendered }
-    })?;
-    let system = exp.system_path(file);
-    let t = Instant::now();
-    let model = session.compile_file(&system)?;
-    print_warnings(session);
-    tracing::info!(
-        "compiled {} in {:.1} ms",
-        system.display(),
-        t.elapsed().as_secs_f64() * 1e3
-    );
-    // Command-line settings override the experiment's `[solver]`.
-    let mut opts = exp.solver.sim_options();
-    if let Some(r) = rtol {
-        opts.rtol = r;
-    }
-    match method {
-        Some(MethodArg::Esdirk34) => opts.method = Method::Esdirk34,
-        Some(MethodArg::Bdf) => opts.method = Method::Bdf,
-        None => {}
-    }
-    let backend = ModelBackend::new(model.compiled(), &exp.model, opts).map_err(|e| {
-        Error::input(
-            codes::BAD_BINDING,
-            format!(
-                "{}: the experiment's [model] bindings do not fit `{}`: {e}",
-                file.display(),
-                system.display()
-            ),
-            None,
-        )
-    })?;
     let bar = indicatif::ProgressBar::hidden();
     if !cli.quiet && std::io::stderr().is_terminal() {
         bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
@@ -476,28 +438,24 @@ fn run_experiment(
             bar.set_message(format!("{phase} {case} at {ambient_C} °C"));
         }
     };
-    let mut options = RunOptions::new(out);
-    options.threads = threads;
-    options.progress = Some(&progress);
-    let system_text = std::fs::read_to_string(&system).unwrap_or_default();
-    options.inputs = vec![
-        (
-            file.file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "experiment.toml".into()),
-            text,
-        ),
-        ("system.toml".into(), system_text),
-    ];
-    let t = Instant::now();
-    let results = run_experiment(&exp, &backend, &options)?;
+    let settings = kirchhoff::ExperimentSettings {
+        threads,
+        rtol,
+        method: method.map(|m| match m {
+            MethodArg::Esdirk34 => Method::Esdirk34,
+            MethodArg::Bdf => Method::Bdf,
+        }),
+    };
+    let run = session.run_experiment_with(file, out, &settings, Some(&progress));
+    print_warnings(session);
+    let summary = run?;
     bar.finish_and_clear();
     eprintln!(
         "{}: {} runs, {} DP solutions in {:.1} s; results in {}",
-        exp.name,
-        results.runs.len(),
-        results.dp.len(),
-        t.elapsed().as_secs_f64(),
+        summary.name,
+        summary.runs,
+        summary.dp_solutions,
+        summary.wall.as_secs_f64(),
         out.display()
     );
     Ok(())

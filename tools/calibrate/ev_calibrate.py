@@ -106,8 +106,6 @@ def main():
     lo = np.array([f[1] for f in FREE])
     hi = np.array([f[2] for f in FREE])
     scale = hi - lo
-    # Start from the committed model's values.
-    base = m.kpis({}, ["none_m7"])  # checks the server runs
     # Start inside the box (a start on a bound stalls the trust region there).
     x0 = np.array([1.10, 3.8e4, 3.6e5, 0.11, 2.2, 0.57, 0.25])
     x0 = np.clip(x0, lo, hi)
@@ -198,7 +196,6 @@ def main():
         print(f"wrote the generated section of {REPORT}", file=sys.stderr)
     else:
         print(text)
-    del base
 
 
 if __name__ == "__main__":

@@ -438,6 +438,26 @@ impl Reader {
         );
     }
 
+    /// A keyword option: one of `options` (the first is the default when `key` is absent); an
+    /// unknown word is `experiment::E006` with a suggestion or the list of words.
+    fn choice<T: Copy>(&mut self, f: &Fields, key: &str, what: &str, options: &[(&str, T)]) -> Option<T> {
+        let Some((_, v)) = f.get(key) else {
+            return Some(options[0].1);
+        };
+        let word = self.string(v)?;
+        if let Some((_, t)) = options.iter().find(|(w, _)| *w == word) {
+            return Some(*t);
+        }
+        let words: Vec<&str> = options.iter().map(|(w, _)| *w).collect();
+        let span = self.span(v.span());
+        let help = suggest(&word, &words).unwrap_or_else(|| {
+            let quoted: Vec<String> = words.iter().map(|w| format!("\"{w}\"")).collect();
+            format!("use {}", quoted.join(" or "))
+        });
+        self.invalid(format!("unknown {what} `{word}`"), span, help);
+        None
+    }
+
     /// Checks the keys of a table against `allowed` and returns a lookup helper.
     fn fields<'t, 'i>(&mut self, v: &'t V<'i>, ctx: &str, allowed: &[&str]) -> Option<Fields<'t, 'i>> {
         let DeValue::Table(t) = v.get_ref() else {
@@ -1046,62 +1066,33 @@ impl Reader {
             Some((_, v)) => self.strings(v),
             None => Some(vec!["none".to_string(), "full".to_string()]),
         };
-        let forward = match f.get("forward") {
-            None => Some(ForwardMode::Reevaluate),
-            Some((_, v)) => match self.string(v)?.as_str() {
-                "reevaluate" => Some(ForwardMode::Reevaluate),
-                "nearest" => Some(ForwardMode::NearestPolicy),
-                other => {
-                    let span = self.span(v.span());
-                    let help = suggest(other, &["reevaluate", "nearest"])
-                        .unwrap_or_else(|| "use \"reevaluate\" or \"nearest\"".into());
-                    self.invalid(format!("unknown forward mode `{other}`"), span, help);
-                    None
-                }
-            },
-        };
-        let out_of_grid = match f.get("out_of_grid") {
-            None => Some(OutOfGrid::Infeasible),
-            Some((_, v)) => match self.string(v)?.as_str() {
-                "infeasible" => Some(OutOfGrid::Infeasible),
-                "clamp" => Some(OutOfGrid::Clamp),
-                other => {
-                    let span = self.span(v.span());
-                    let help = suggest(other, &["infeasible", "clamp"])
-                        .unwrap_or_else(|| "use \"infeasible\" or \"clamp\"".into());
-                    self.invalid(format!("unknown out-of-grid rule `{other}`"), span, help);
-                    None
-                }
-            },
-        };
-        let reinit = match f.get("reinit") {
-            None => Some(ReinitRule::Profile),
-            Some((_, v)) => match self.string(v)?.as_str() {
-                "profile" => Some(ReinitRule::Profile),
-                "follow" => Some(ReinitRule::Follow),
-                other => {
-                    let span = self.span(v.span());
-                    let help = suggest(other, &["profile", "follow"])
-                        .unwrap_or_else(|| "use \"profile\" or \"follow\"".into());
-                    self.invalid(format!("unknown re-initialisation rule `{other}`"), span, help);
-                    None
-                }
-            },
-        };
-        let on_failure = match f.get("on_solver_failure") {
-            None => Some(OnFailure::Abort),
-            Some((_, v)) => match self.string(v)?.as_str() {
-                "abort" => Some(OnFailure::Abort),
-                "infeasible" => Some(OnFailure::Infeasible),
-                other => {
-                    let span = self.span(v.span());
-                    let help = suggest(other, &["abort", "infeasible"])
-                        .unwrap_or_else(|| "use \"abort\" or \"infeasible\"".into());
-                    self.invalid(format!("unknown solver-failure rule `{other}`"), span, help);
-                    None
-                }
-            },
-        };
+        let forward = self.choice(
+            f,
+            "forward",
+            "forward mode",
+            &[
+                ("reevaluate", ForwardMode::Reevaluate),
+                ("nearest", ForwardMode::NearestPolicy),
+            ],
+        );
+        let out_of_grid = self.choice(
+            f,
+            "out_of_grid",
+            "out-of-grid rule",
+            &[("infeasible", OutOfGrid::Infeasible), ("clamp", OutOfGrid::Clamp)],
+        );
+        let reinit = self.choice(
+            f,
+            "reinit",
+            "re-initialisation rule",
+            &[("profile", ReinitRule::Profile), ("follow", ReinitRule::Follow)],
+        );
+        let on_failure = self.choice(
+            f,
+            "on_solver_failure",
+            "solver-failure rule",
+            &[("abort", OnFailure::Abort), ("infeasible", OnFailure::Infeasible)],
+        );
         let states = self.required(f, "states", ctx, |r, v| r.grid_specs(v));
         if let (Some(b), Some(st)) = (&bounds_from, &states) {
             if b.is_empty() && st.iter().any(|g| g.lo_C.is_none() || g.hi_C.is_none()) {
