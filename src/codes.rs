@@ -39,3 +39,9 @@ pub const IO: &str = "cli::E016";
 pub const BAD_BINDING: &str = "cli::E017";
 /// A run that recorded no output where a value was asked for.
 pub const NO_OUTPUT: &str = "cli::E018";
+/// An FMI version whose export is not implemented (`--fmi 3`).
+pub const FMU_VERSION: &str = "fmu::E001";
+/// The FMU runtime library (`crates/fmu`, a cdylib) is not built or not found.
+pub const FMU_RUNTIME_MISSING: &str = "fmu::E002";
+/// A model that cannot be described as an FMU (loaded without its source, or a state without a name).
+pub const FMU_NO_SOURCE: &str = "fmu::E003";

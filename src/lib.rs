@@ -41,6 +41,7 @@ pub use kirchhoff_dae::{Diagnostic, FlatDae, FunctionRegistry};
 pub use kirchhoff_sim::{Method, SimError, StartState, Stats};
 
 pub mod codes;
+pub mod fmu;
 mod io;
 pub use io::atomic_write;
 pub mod saved;

@@ -36,6 +36,15 @@ enum Emit {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+enum FmuKindArg {
+    /// Model Exchange: the importer integrates.
+    Me,
+    /// Co-Simulation: Kirchhoff's integrator inside each step.
+    Cs,
+    Both,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
 enum MethodArg {
     Bdf,
     Esdirk34,
@@ -108,6 +117,29 @@ enum Command {
         /// Integration method (default: the experiment's `[solver]`, else BDF).
         #[arg(long, value_enum)]
         method: Option<MethodArg>,
+    },
+    /// Export a system as an FMI 2.0 FMU (Model Exchange and/or Co-Simulation).
+    #[command(name = "export-fmu")]
+    ExportFmu {
+        file: PathBuf,
+        /// The FMU file to write.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// FMI version (only 2 is implemented).
+        #[arg(long, default_value_t = 2)]
+        fmi: u32,
+        /// Interfaces the FMU provides.
+        #[arg(long, value_enum, default_value = "both")]
+        kind: FmuKindArg,
+        /// The runtime library to pack (default: the one built beside this executable).
+        #[arg(long)]
+        runtime: Option<PathBuf>,
+        /// Relative tolerance of the default experiment (used by Co-Simulation steps).
+        #[arg(long, default_value_t = 1e-6)]
+        rtol: f64,
+        /// Stop time of the default experiment, in seconds.
+        #[arg(long)]
+        stop: Option<f64>,
     },
     /// Write the Markdown reference of library files (connectors, components, external functions).
     Doc {
@@ -193,6 +225,42 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
                     ph.codegen.as_secs_f64() * 1e3
                 );
                 eprintln!("  total                       {:>9.3} ms", total.as_secs_f64() * 1e3);
+            }
+            Ok(())
+        }
+        Command::ExportFmu {
+            file,
+            output,
+            fmi,
+            kind,
+            runtime,
+            rtol,
+            stop,
+        } => {
+            check_positive("--rtol", *rtol)?;
+            let model = session.compile_file(file)?;
+            print_warnings(session);
+            let opts = kirchhoff::fmu::FmuOptions {
+                kind: match kind {
+                    FmuKindArg::Me => kirchhoff::fmu::FmuKind::ModelExchange,
+                    FmuKindArg::Cs => kirchhoff::fmu::FmuKind::CoSimulation,
+                    FmuKindArg::Both => kirchhoff::fmu::FmuKind::Both,
+                },
+                fmi_version: *fmi,
+                runtime: runtime.clone(),
+                rtol: *rtol,
+                stop_time: *stop,
+            };
+            let s = kirchhoff::fmu::export_fmu(&model, output, &opts)?;
+            if !cli.quiet {
+                eprintln!(
+                    "wrote {} ({} variables, {} states, {} event indicators, {} bytes)",
+                    output.display(),
+                    s.variables,
+                    s.states,
+                    s.event_indicators,
+                    s.bytes
+                );
             }
             Ok(())
         }

@@ -22,5 +22,5 @@ mod tables;
 mod tape;
 
 pub use compile::{compile, compile_dae};
-pub use model::{CompiledModel, ParamError, ParamSet, Stats, Workspace, HYSTERESIS};
+pub use model::{CompiledModel, Dependencies, ParamError, ParamSet, Stats, Workspace, HYSTERESIS};
 pub use system::{CscPattern, EvalError, EventMode, System};

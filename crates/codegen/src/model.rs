@@ -2,7 +2,7 @@
 
 use crate::jac::JacProgram;
 use crate::system::{CscPattern, EvalError, EventMode, System};
-use crate::tape::{self, Ctx, TableMeta, Tape};
+use crate::tape::{self, Ctx, Op, TableMeta, Tape};
 use kirchhoff_dae::{Diagnostic, ExternalFunction, FunctionRegistry, Span};
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -328,6 +328,50 @@ impl ParamSet {
     }
 }
 
+/// Structural dependencies of a compiled model's `f` rows and outputs on the
+/// unknowns `y` and on chosen parameter slots, read off the tape (what an
+/// expression reads, not whether its derivative happens to vanish).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Dependencies {
+    /// Per `f` row: the `y` entries it reads, ascending.
+    pub rows_y: Vec<Vec<usize>>,
+    /// Per `f` row: positions in the requested parameter list it reads.
+    pub rows_p: Vec<Vec<usize>>,
+    /// Per output: the `y` entries it reads, ascending.
+    pub outputs_y: Vec<Vec<usize>>,
+    /// Per output: positions in the requested parameter list it reads.
+    pub outputs_p: Vec<Vec<usize>>,
+}
+
+impl ParamSet {
+    /// Per parameter: whether its value is computed from other parameters
+    /// (an expression default) rather than a constant.
+    pub fn computed(&self) -> Vec<bool> {
+        let mut c = vec![false; self.program.names.len()];
+        for &(param, ..) in &self.program.segments {
+            c[param as usize] = true;
+        }
+        c
+    }
+
+    /// Whether the parameter at `index` was set explicitly, so it no longer
+    /// follows its expression.
+    pub fn is_overridden(&self, index: usize) -> bool {
+        self.overridden.get(index).copied().unwrap_or(false)
+    }
+
+    /// Sets the parameter at `index` (see [`ParamSet::set`]).
+    pub fn set_index(&mut self, index: usize, value: f64) -> Result<(), ParamError> {
+        let name = self
+            .program
+            .names
+            .get(index)
+            .ok_or_else(|| ParamError::UnknownParameter(format!("#{index}")))?
+            .clone();
+        self.set(&name, value)
+    }
+}
+
 impl CompiledModel {
     pub fn stats(&self) -> Stats {
         self.stats
@@ -348,6 +392,90 @@ impl CompiledModel {
     /// (fixed state starts); algebraic entries are always guesses.
     pub fn fixed(&self) -> &[bool] {
         &self.fixed
+    }
+
+    /// Which `y` entries and which of `p_slots` each `f` row and each output
+    /// reads, directly or through intermediate values (tables read their
+    /// data from `p`, which is not reported). Used for FMI's
+    /// `ModelStructure`.
+    pub fn dependencies(&self, p_slots: &[usize]) -> Dependencies {
+        let n = self.rows.len();
+        let width = n + p_slots.len();
+        let words = width.div_ceil(64).max(1);
+        let mut p_pos = std::collections::HashMap::new();
+        for (k, &s) in p_slots.iter().enumerate() {
+            p_pos.insert(s as u32, k);
+        }
+        let ops = &self.tape.ops;
+        let end = (self.outputs_end as usize).min(ops.len());
+        let mut bits = vec![0u64; end * words];
+        for i in 0..end {
+            let mut set = vec![0u64; words];
+            let mut mark = |b: usize| set[b / 64] |= 1u64 << (b % 64);
+            let mut operands: Vec<u32> = Vec::new();
+            match ops[i] {
+                Op::Y(k) => mark(k as usize),
+                Op::P(k) => {
+                    if let Some(&pos) = p_pos.get(&k) {
+                        mark(n + pos);
+                    }
+                }
+                Op::Const(_) | Op::D(_) | Op::Pre(_) | Op::Time | Op::Initial => {}
+                Op::Neg(a) | Op::Not(a) | Op::F1(_, a) => operands.push(a),
+                Op::Add(a, b)
+                | Op::Sub(a, b)
+                | Op::Mul(a, b)
+                | Op::Div(a, b)
+                | Op::Pow(a, b)
+                | Op::Cmp(_, a, b)
+                | Op::And(a, b)
+                | Op::Or(a, b)
+                | Op::F2(_, a, b) => operands.extend([a, b]),
+                Op::Select(c, a, b) => operands.extend([c, a, b]),
+                Op::Table(_, x, y) => {
+                    operands.push(x);
+                    if y != u32::MAX {
+                        operands.push(y);
+                    }
+                }
+                Op::Ext(_, start, len) => {
+                    operands.extend_from_slice(&self.tape.ext_args[start as usize..(start + len) as usize])
+                }
+            }
+            for a in operands {
+                let a = a as usize;
+                if a < i {
+                    for w in 0..words {
+                        set[w] |= bits[a * words + w];
+                    }
+                }
+            }
+            bits[i * words..(i + 1) * words].copy_from_slice(&set);
+        }
+        let read = |slot: u32| -> (Vec<usize>, Vec<usize>) {
+            let s = slot as usize;
+            let (mut ys, mut ps) = (Vec::new(), Vec::new());
+            if s < end {
+                for b in 0..width {
+                    if bits[s * words + b / 64] >> (b % 64) & 1 == 1 {
+                        if b < n {
+                            ys.push(b);
+                        } else {
+                            ps.push(b - n);
+                        }
+                    }
+                }
+            }
+            (ys, ps)
+        };
+        let (rows_y, rows_p) = self.rows.iter().map(|&s| read(s)).unzip();
+        let (outputs_y, outputs_p) = self.output_slots.iter().map(|&s| read(s)).unzip();
+        Dependencies {
+            rows_y,
+            rows_p,
+            outputs_y,
+            outputs_p,
+        }
     }
 
     /// Default parameters with names, for changing values at runtime.

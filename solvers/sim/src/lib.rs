@@ -42,6 +42,7 @@
 mod adapter;
 mod consistent;
 mod error;
+mod exchange;
 mod sim;
 // Hand-written test systems only for the tests and benchmarks that enable them.
 #[cfg(feature = "testing")]
@@ -49,6 +50,7 @@ pub mod testing;
 mod types;
 
 pub use error::SimError;
+pub use exchange::Exchange;
 pub use kirchhoff_codegen::{EvalError, EventMode, System};
 pub use sim::{simulate, Simulator};
 pub use types::{Method, OutputSpec, OutputTimes, SimOptions, SimResult, StartState, Stats};

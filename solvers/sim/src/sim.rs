@@ -54,9 +54,7 @@ struct Work {
     rtol: f64,
     y: Vec<f64>,
     dy: Vec<f64>,
-    d_pre: Vec<f64>,
-    d_before: Vec<f64>,
-    y_before: Vec<f64>,
+    ev: EventScratch,
     outs: Vec<f64>,
     interp: V,
     n_states: usize,
@@ -137,9 +135,7 @@ impl<'m, S: System> Simulator<'m, S> {
             rtol: opts.rtol,
             y: vec![0.0; n],
             dy: vec![0.0; n],
-            d_pre: vec![0.0; model.n_discrete()],
-            d_before: vec![0.0; model.n_discrete()],
-            y_before: vec![0.0; n],
+            ev: EventScratch::new(model),
             outs: vec![0.0; model.output_names().len()],
             interp: V::zeros(n, Default::default()),
             n_states: state_idx.len(),
@@ -417,9 +413,8 @@ fn init_state<St: OdeSolverState<V>, S: System>(
     }
 }
 
-/// Runs event iteration at `(t, w.y)` with `d` in the adapter: makes the
-/// algebraics consistent, calls `update_discrete` until nothing changes.
-/// Returns whether anything changed.
+/// Runs event iteration at `(t, w.y)` with `d` in the adapter (see
+/// [`iterate_events`]). Returns whether anything changed.
 fn event_iteration<S: System>(
     a: &Adapter<'_, S>,
     w: &mut Work,
@@ -427,37 +422,81 @@ fn event_iteration<S: System>(
     mode: EventMode,
     t: f64,
 ) -> Result<bool, SimError> {
-    w.d_pre.copy_from_slice(&a.d.borrow());
-    w.cons.make_consistent(a, t, &mut w.y, &w.atol, w.rtol)?;
+    iterate_events(
+        a,
+        &mut w.cons,
+        &mut w.ev,
+        &mut w.y,
+        (&w.atol, w.rtol),
+        opts.max_event_iterations,
+        mode,
+        t,
+    )
+}
+
+/// The scratch vectors of event iteration.
+pub(crate) struct EventScratch {
+    d_pre: Vec<f64>,
+    d_before: Vec<f64>,
+    y_before: Vec<f64>,
+}
+
+impl EventScratch {
+    pub(crate) fn new<S: System>(model: &S) -> Self {
+        EventScratch {
+            d_pre: vec![0.0; model.n_discrete()],
+            d_before: vec![0.0; model.n_discrete()],
+            y_before: vec![0.0; model.n()],
+        }
+    }
+}
+
+/// Event iteration at `(t, y)` with `d` in the adapter: makes the algebraics
+/// consistent, then calls `update_discrete` (with `pre` the values on entry)
+/// and re-solves the algebraics until nothing changes. Returns whether
+/// anything changed; a loop that never settles is `SimError::Chattering`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn iterate_events<S: System>(
+    a: &Adapter<'_, S>,
+    cons: &mut Consistency,
+    ev: &mut EventScratch,
+    y: &mut [f64],
+    (atol, rtol): (&[f64], f64),
+    max_iterations: usize,
+    mode: EventMode,
+    t: f64,
+) -> Result<bool, SimError> {
+    ev.d_pre.copy_from_slice(&a.d.borrow());
+    cons.make_consistent(a, t, y, atol, rtol)?;
     let mut any = false;
-    for _ in 0..opts.max_event_iterations {
-        w.d_before.copy_from_slice(&a.d.borrow());
-        w.y_before.copy_from_slice(&w.y);
+    for _ in 0..max_iterations {
+        ev.d_before.copy_from_slice(&a.d.borrow());
+        ev.y_before.copy_from_slice(y);
         let changed = {
             let mut d = a.d.borrow_mut();
             a.model
-                .update_discrete(mode, t, &mut w.y, &w.d_pre, &mut d, &a.p, &mut a.ws.borrow_mut())?
+                .update_discrete(mode, t, y, &ev.d_pre, &mut d, &a.p, &mut a.ws.borrow_mut())?
         };
         if !changed {
             return Ok(any);
         }
         any = true;
-        w.cons.make_consistent(a, t, &mut w.y, &w.atol, w.rtol)?;
+        cons.make_consistent(a, t, y, atol, rtol)?;
     }
     let d = a.d.borrow();
     let d_names = a.model.d_names();
     let mut changing: Vec<String> = (0..d.len())
-        .filter(|&i| d[i] != w.d_before[i])
+        .filter(|&i| d[i] != ev.d_before[i])
         .map(|i| d_names.get(i).cloned().unwrap_or_else(|| format!("d[{i}]")))
         .collect();
     changing.extend(
-        (0..w.y.len())
-            .filter(|&i| a.model.differential()[i] && w.y[i] != w.y_before[i])
+        (0..y.len())
+            .filter(|&i| a.model.differential()[i] && y[i] != ev.y_before[i])
             .map(|i| a.model.y_names()[i].clone()),
     );
     Err(SimError::Chattering {
         time: t,
-        iterations: opts.max_event_iterations,
+        iterations: max_iterations,
         changing,
     })
 }
