@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Builds the `kirchhoff` Python package (crates/python) into a fresh virtual
-# environment and runs its pytest suite. Needs only the Rust toolchain and
+# environment and runs its pytest suite, then exports FMUs with the CLI and
+# checks them with FMPy (tests/fmu). Needs only the Rust toolchain and
 # Python >= 3.11 (with venv); maturin, numpy, pandas and pytest come from PyPI.
 #
 # KIRCHHOFF_VENV=DIR reuses (or creates) the environment in DIR instead of a
@@ -24,7 +25,7 @@ fi
 # shellcheck disable=SC1091
 . "$venv/bin/activate"
 python -m pip install --quiet --disable-pip-version-check --upgrade pip
-python -m pip install --quiet --disable-pip-version-check "maturin>=1.9,<2" numpy pandas pytest
+python -m pip install --quiet --disable-pip-version-check "maturin>=1.9,<2" numpy pandas pytest "fmpy>=0.3.20,<0.4"
 
 # The workspace target directory is shared with `cargo test`, so the Rust
 # crates are not rebuilt from scratch.
@@ -36,6 +37,13 @@ case ${KIRCHHOFF_PY_PROFILE:-release} in
 esac
 (cd crates/python && maturin develop "${profile[@]}" --locked --quiet)
 
+# The CLI and the FMU runtime for the FMU tests (tests/fmu, checked by FMPy),
+# in the profile the Python package was built with.
+case ${KIRCHHOFF_PY_PROFILE:-release} in
+    release) cargo build --release --locked -p kirchhoff -p kirchhoff-fmu; export KIRCHHOFF_PROFILE=release ;;
+    dev) cargo build --locked -p kirchhoff -p kirchhoff-fmu; export KIRCHHOFF_PROFILE=debug ;;
+esac
+
 # -p no:cacheprovider keeps the work tree clean.
-python -m pytest -p no:cacheprovider -q crates/python/tests
+python -m pytest -p no:cacheprovider -q crates/python/tests tests/fmu
 echo "python.sh: $(( $(date +%s) - start )) s"

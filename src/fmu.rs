@@ -251,8 +251,13 @@ pub fn export_fmu(model: &Model, path: &Path, opts: &FmuOptions) -> Result<FmuSu
         Some(p) => p.clone(),
         None => find_runtime()?,
     };
-    let binary = std::fs::read(&runtime)
-        .map_err(|e| Error::Io(format!("cannot read the FMU runtime `{}`: {e}", runtime.display())))?;
+    let binary = std::fs::read(&runtime).map_err(|e| {
+        Error::input(
+            codes::FMU_RUNTIME_MISSING,
+            format!("cannot read the FMU runtime `{}`: {e}", runtime.display()),
+            Some("build it with `cargo build --release -p kirchhoff-fmu`, or pass `--runtime PATH`".into()),
+        )
+    })?;
 
     let dae = model.dae();
     let compiled = model.compiled();
@@ -372,10 +377,17 @@ pub fn export_fmu(model: &Model, path: &Path, opts: &FmuOptions) -> Result<FmuSu
             ));
         };
         state_var.push(sv);
-        let unit = var_of.get(name.as_str()).and_then(|v| {
+        let unit = var_of.get(name.as_str()).map(|v| {
             let mut d = v.unit.dimension;
             d.0[2] -= 1;
-            (!d.is_none()).then(|| (kirchhoff_syntax::units::si_text(d), d))
+            let text = if v.unit.text.is_empty() {
+                "1/s".to_string()
+            } else if v.unit.text.contains('/') {
+                format!("({})/s", v.unit.text)
+            } else {
+                format!("{}/s", v.unit.text)
+            };
+            (text, d)
         });
         // The model may name the derivative among its outputs already.
         let der_name = format!("der({name})");
@@ -654,8 +666,15 @@ pub fn export_fmu(model: &Model, path: &Path, opts: &FmuOptions) -> Result<FmuSu
         (format!("resources/{MODEL_FILE}"), &saved_bytes),
         (format!("resources/{LAYOUT_FILE}"), &layout_json),
     ];
-    for (name, bytes) in entries {
-        zip.start_file(name, deflate)
+    for (k, (name, bytes)) in entries.into_iter().enumerate() {
+        // The runtime library is large (debug information) and compresses well
+        // enough at the fastest level; the small files get the default one.
+        let options = if k == 1 {
+            deflate.compression_level(Some(1))
+        } else {
+            deflate
+        };
+        zip.start_file(name, options)
             .and_then(|_| zip.write_all(bytes).map_err(Into::into))
             .map_err(|e| Error::Io(format!("cannot write the FMU archive: {e}")))?;
     }

@@ -68,7 +68,7 @@ def fmus(tmp_path_factory):
 def reference(path, stop, dt, tmp_path, sets=()):
     """`kirchhoff simulate` sampled every dt: {name: array}."""
     csv = tmp_path / f"{path.stem}.csv"
-    args = ["simulate", path, "--stop", stop, "--interval", dt, "--rtol", "1e-9", "-o", csv, "-q"]
+    args = ["simulate", path, "--stop", stop, "--interval", dt, "--rtol", "1e-9", "--atol", "1e-9", "-o", csv, "-q"]
     for s in sets:
         args += ["--set", s]
     run(*args)
@@ -120,19 +120,20 @@ def test_fmpy_agrees_with_kirchhoff_simulate(fmus, name, kind, tmp_path):
         output=names,
         record_events=False,
     )
-    got = {n: res[n] for n in names}
-    # FMPy may stop one sample short or add the end point twice; compare on the common grid.
-    t = res["time"]
-    keep = np.isin(np.round(want["time"], 9), np.round(t, 9))
+    # Compare at the reference's sample times; where FMPy recorded an
+    # instant twice (an event), take the last row: Kirchhoff's outputs at an
+    # event instant show the post-event values.
+    t = np.asarray(res["time"])
+    rows, keep = [], []
+    for j, s in enumerate(want["time"]):
+        hit = np.nonzero(np.abs(t - s) <= 1e-9 * max(1.0, abs(s)))[0]
+        if len(hit):
+            rows.append(hit[-1])
+            keep.append(j)
+    assert len(keep) >= len(want["time"]) - 1, "FMPy missed sample times"
+    got = {n: np.asarray(res[n])[rows] for n in names}
     want = {n: want[n][keep] for n in names}
-    idx = [int(np.argmin(np.abs(t - s))) for s in np.asarray(reference_times(stop, dt))[keep]]
-    got = {n: got[n][idx] for n in names}
     assert_close(got, want, names, f"{name} {kind}")
-
-
-def reference_times(stop, dt):
-    n = int(round(stop / dt))
-    return np.arange(n + 1) * dt
 
 
 def test_thermostat_switching_times_agree(fmus, tmp_path):
@@ -223,11 +224,16 @@ def test_me_directional_derivative_matches_finite_differences(fmus, tmp_path):
     m.enterContinuousTimeMode()
     buf = (c_double * nx)()
     m.getContinuousStates(buf, nx)
+    # Away from the start, where every temperature equals the ambient one and
+    # the heat paths' max(0, ΔT) kinks all sit at the evaluation point.
+    rng = np.random.default_rng(3)
     x = np.array(buf[:])
+    x = x * (1 + 0.01 * rng.normal(size=nx)) + 0.01 * rng.normal(size=nx)
     unknown = [d.variable.valueReference for d in md.derivatives]
     known = [d.variable.derivative.valueReference for d in md.derivatives]
-    rng = np.random.default_rng(7)
-    seed = rng.normal(size=nx)
+    # A direction scaled to each state's magnitude (energies in J, temperatures in K).
+    seed = rng.normal(size=nx) * np.maximum(np.abs(x), 1.0)
+    m.setContinuousStates((c_double * nx)(*x), nx)
     dd = np.array(m.getDirectionalDerivative(unknown, known, list(seed)))
 
     def f(xv):
@@ -236,9 +242,9 @@ def test_me_directional_derivative_matches_finite_differences(fmus, tmp_path):
         m.getDerivatives(out, nx)
         return np.array(out[:])
 
-    h = 1e-6 * max(1.0, float(np.max(np.abs(x))))
+    # Large enough that the algebraic unknowns' Newton tolerance does not show.
+    h = 1e-5
     fd = (f(x + h * seed) - f(x - h * seed)) / (2 * h)
-    f(x)
     scale = np.max(np.abs(fd))
     assert scale > 0
     assert np.max(np.abs(dd - fd)) <= 1e-4 * scale, np.max(np.abs(dd - fd)) / scale

@@ -132,6 +132,16 @@ fn compiled_static(model: &Model) -> &'static CompiledModel {
     unsafe { &*(model.compiled() as *const CompiledModel) }
 }
 
+/// FMI gives one tolerance: it is the relative tolerance, and the absolute
+/// tolerance of each unknown is that fraction of its nominal value.
+fn options(rtol: f64) -> SimOptions {
+    SimOptions {
+        rtol,
+        atol_scale: rtol,
+        ..SimOptions::default()
+    }
+}
+
 fn sim_error(e: impl std::fmt::Display) -> String {
     format!("{}: {e}", codes::EVALUATION)
 }
@@ -194,10 +204,7 @@ impl Instance {
             ));
         }
         let rtol = layout.rtol;
-        let opts = SimOptions {
-            rtol,
-            ..SimOptions::default()
-        };
+        let opts = options(rtol);
         let mut ex = Exchange::new(cm, &opts).map_err(sim_error)?;
         let sim = if cs {
             Some(Simulator::new(cm, &opts).map_err(sim_error)?)
@@ -275,10 +282,7 @@ impl Instance {
             }
             if tol != self.rtol {
                 self.rtol = tol;
-                let opts = SimOptions {
-                    rtol: tol,
-                    ..SimOptions::default()
-                };
+                let opts = options(tol);
                 let cm = self.cm();
                 let d = self.ex.discrete();
                 self.ex = Exchange::new(cm, &opts).map_err(sim_error)?;
@@ -674,7 +678,24 @@ impl Instance {
                 }
             });
         }
-        let refs: Vec<RealRef> = unknown.iter().map(|&r| self.reference(r)).collect::<Result<_, _>>()?;
+        // A derivative the model names among its outputs (`der(x)`) is a derivative unknown too.
+        let der_of_output: std::collections::HashMap<usize, usize> = states
+            .iter()
+            .enumerate()
+            .filter_map(|(k, &i)| {
+                let name = format!("der({})", cm.y_names()[i]);
+                outputs.iter().position(|o| *o == name).map(|o| (o, k))
+            })
+            .collect();
+        let refs: Vec<RealRef> = unknown
+            .iter()
+            .map(|&r| {
+                self.reference(r).map(|x| match x {
+                    RealRef::Output(o) if der_of_output.contains_key(&o) => RealRef::Derivative(der_of_output[&o]),
+                    other => other,
+                })
+            })
+            .collect::<Result<_, _>>()?;
         let symbolic = knowns.iter().all(|k| matches!(k, Known::State(_)))
             && refs.iter().all(|r| matches!(r, RealRef::Derivative(_)));
         if symbolic {
@@ -735,21 +756,21 @@ impl Instance {
         // Central differences: perturb the knowns along the direction, re-solve, evaluate.
         let (y0, p0) = (self.y.clone(), self.params.clone());
         let nominal = cm.nominal();
-        let mut scale: f64 = 0.0;
-        let mut dmax: f64 = 0.0;
+        // The step moves no known by more than cbrt(eps) of its own magnitude.
+        let mut h = f64::INFINITY;
         for (k, &dv) in knowns.iter().zip(dv_known) {
-            let x = match k {
-                Known::State(s) => y0[states[*s]].abs().max(nominal[states[*s]].abs()),
-                Known::Param(i) => p0.as_slice()[*i].abs(),
-            };
-            scale = scale.max(x);
-            dmax = dmax.max(dv.abs());
+            if dv != 0.0 {
+                let x = match k {
+                    Known::State(s) => y0[states[*s]].abs().max(nominal[states[*s]].abs()),
+                    Known::Param(i) => p0.as_slice()[*i].abs(),
+                };
+                h = h.min(f64::EPSILON.cbrt() * x.max(1.0) / dv.abs());
+            }
         }
-        if dmax == 0.0 {
+        if !h.is_finite() {
             dv_unknown.iter_mut().for_each(|o| *o = 0.0);
             return Ok(OK);
         }
-        let h = f64::EPSILON.cbrt() * scale.max(1.0) / dmax;
         let eval = |this: &mut Instance, sign: f64| -> Result<Vec<f64>, String> {
             this.y.copy_from_slice(&y0);
             this.params = p0.clone();
