@@ -45,3 +45,11 @@ pub const FMU_VERSION: &str = "fmu::E001";
 pub const FMU_RUNTIME_MISSING: &str = "fmu::E002";
 /// A model that cannot be described as an FMU (loaded without its source, or a state without a name).
 pub const FMU_NO_SOURCE: &str = "fmu::E003";
+/// A drive cycle that is neither a shipped cycle nor a readable CSV file.
+pub const CYCLE_UNKNOWN: &str = "cycle::E001";
+/// A drive-cycle CSV without time and speed columns with units, or with bad values.
+pub const CYCLE_DATA: &str = "cycle::E002";
+/// `[model] cycle` that names no 1-D speed-over-time table, or a scenario cycle with no table to feed.
+pub const CYCLE_BINDING: &str = "cycle::E003";
+/// A scenario `duration_s` longer than its drive cycle.
+pub const CYCLE_DURATION: &str = "cycle::E004";

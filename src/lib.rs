@@ -41,6 +41,7 @@ pub use kirchhoff_dae::{Diagnostic, FlatDae, FunctionRegistry};
 pub use kirchhoff_sim::{Method, SimError, StartState, Stats};
 
 pub mod codes;
+pub mod cycles;
 pub mod fmu;
 mod io;
 pub use io::atomic_write;
@@ -136,6 +137,18 @@ impl Error {
                 .take(1)
                 .collect(),
         }
+    }
+}
+
+/// An input error with the place (file, section) put in front of its message.
+fn prefix_error(e: Error, place: &str) -> Error {
+    match e {
+        Error::Input { code, message, help } => Error::Input {
+            code,
+            message: format!("{place}: {message}"),
+            help,
+        },
+        other => other,
     }
 }
 
@@ -269,13 +282,13 @@ impl Session {
         // diagnostics render with its lines.
         let mut sources = kirchhoff_syntax::SourceMap::new();
         let id = sources.add(file.to_path_buf(), text.clone());
-        let exp = parse_experiment(id, &text).map_err(|diagnostics| {
+        let mut exp = parse_experiment(id, &text).map_err(|diagnostics| {
             let rendered = kirchhoff_syntax::render(&diagnostics, &sources, self.color);
             Error::Diagnostics { diagnostics, rendered }
         })?;
         let system = exp.system_path(file);
         let t = Instant::now();
-        let model = self.compile_file(&system)?;
+        let model = self.compile_for_scenario(&system, file, &mut exp)?;
         tracing::info!(
             "compiled {} in {:.1} ms",
             system.display(),
@@ -322,6 +335,65 @@ impl Session {
             wall: t.elapsed(),
             results,
         })
+    }
+
+    /// Compiles an experiment's system with the scenario's drive cycle in the
+    /// table `[model] cycle` binds (its first `duration_s`, `repeat` times; the
+    /// number of points is fixed at compilation, so the cycle goes in before).
+    /// Without that binding the model keeps its own cycle, which must then be
+    /// the default one, so a scenario never names a cycle it does not drive.
+    fn compile_for_scenario(
+        &mut self,
+        system: &Path,
+        file: &Path,
+        exp: &mut kirchhoff_experiment::Experiment,
+    ) -> Result<Model, Error> {
+        let base = file.parent().unwrap_or(Path::new("."));
+        let cycle = cycles::load(&exp.scenario.cycle, base)
+            .map_err(|e| prefix_error(e, &format!("{}: [scenario] cycle", file.display())))?;
+        let Some(table) = exp.model.iter().find(|(r, _)| r == "cycle").map(|(_, n)| n.clone()) else {
+            if cycle.name != "wltc_class3b" {
+                return Err(Error::input(
+                    codes::CYCLE_BINDING,
+                    format!(
+                        "{}: [scenario] cycle = \"{}\", but [model] binds no cycle table to drive it",
+                        file.display(),
+                        exp.scenario.cycle
+                    ),
+                    Some("bind the speed table of the system's drive cycle: `[model] cycle = \"cycle.speed\"`".into()),
+                ));
+            }
+            return self.compile_file(system);
+        };
+        let length = cycle.duration_s();
+        let duration = if exp.scenario.duration_declared {
+            exp.scenario.duration_s
+        } else {
+            length
+        };
+        if duration > length * (1.0 + 1e-12) {
+            return Err(Error::input(
+                codes::CYCLE_DURATION,
+                format!(
+                    "{}: [scenario] duration_s = {duration} is longer than the cycle `{}` ({length} s)",
+                    file.display(),
+                    cycle.name
+                ),
+                Some(format!(
+                    "drop duration_s (the run then covers the whole cycle) or use repeat for longer drives; \
+                     {duration} s would leave the car standing for the last {} s",
+                    duration - length
+                )),
+            ));
+        }
+        exp.scenario.duration_s = duration;
+        let section = cycle.section_repeated(duration, exp.scenario.repeat);
+        let mut dae = self.flatten_file(system)?;
+        cycles::install(&mut dae, &table, &section).map_err(|e| prefix_error(e, &format!("{}", file.display())))?;
+        let front = self.last_times.frontend;
+        let m = self.compile_dae(dae)?;
+        self.last_times.frontend = front;
+        Ok(m)
     }
 
     /// `path:line:column` of a span in the sources this session has read

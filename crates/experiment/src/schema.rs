@@ -113,6 +113,7 @@ pub const MODEL_ROLES: &[&str] = &[
     "heat_cutoff",
     "hvac_mode",
     "discharge_current",
+    "cycle",
     "ocv_energy",
     "soc",
     "cabin_T_integral",
@@ -126,7 +127,7 @@ pub const MODEL_ROLES: &[&str] = &[
 ];
 
 /// How many of [`MODEL_ROLES`] bind parameters or tables.
-pub const N_PARAM_ROLES: usize = 5;
+pub const N_PARAM_ROLES: usize = 6;
 
 /// The roles of [`MODEL_ROLES`] whose binding is a model variable (read from outputs).
 pub const VAR_ROLES: &[&str] = MODEL_ROLES.split_at(N_PARAM_ROLES).1;
@@ -148,8 +149,11 @@ pub struct Scenario {
     pub ambient_C: Vec<f64>,
     /// Drive cycle name, passed to the back end.
     pub cycle: String,
-    /// Duration of one cycle in s.
+    /// Duration of one cycle in s (the run covers the first `duration_s` of the cycle).
     pub duration_s: f64,
+    /// Whether `duration_s` was written in the file (else it is the cycle's length).
+    #[serde(default)]
+    pub duration_declared: bool,
     /// Cycle repetitions.
     pub repeat: u32,
     /// Parameter overrides for every case, in SI units.
@@ -801,6 +805,7 @@ impl Reader {
         let f = self.fields(v, ctx, &["ambient_C", "cycle", "duration_s", "repeat", "overrides"])?;
         let ambient_C = self.required(&f, "ambient_C", ctx, |r, v| r.number_list(v, "ambient_C"));
         let cycle = self.required(&f, "cycle", ctx, |r, v| r.string(v));
+        let duration_declared = f.get("duration_s").is_some();
         let duration_s = match f.get("duration_s") {
             Some((_, v)) => self.positive(v, "duration_s"),
             None => Some(1800.0),
@@ -814,6 +819,7 @@ impl Reader {
             ambient_C: ambient_C?,
             cycle: cycle?,
             duration_s: duration_s?,
+            duration_declared,
             repeat: repeat?,
             overrides,
         })
