@@ -31,7 +31,11 @@ fn trace_distance_m(file: &str, speed_column: &str, to_mps: f64, up_to_s: f64) -
 /// `to` relative to the directory `from` (experiment files name their system relatively).
 fn relative(from: &Path, to: &Path) -> PathBuf {
     let (from, to) = (from.canonicalize().unwrap(), to.canonicalize().unwrap());
-    let common = from.components().zip(to.components()).take_while(|(a, b)| a == b).count();
+    let common = from
+        .components()
+        .zip(to.components())
+        .take_while(|(a, b)| a == b)
+        .count();
     let mut r = PathBuf::new();
     for _ in from.components().skip(common) {
         r.push("..");
@@ -181,7 +185,12 @@ fn a_cycle_from_a_csv_file_with_units_in_its_header() {
     // 10 s ramps up to and down from 36 km/h with 90 s at that speed between, in
     // minutes and km/h; it ends standing, as real cycles do.
     let mut csv = String::from("# a test trace\ntime [min],speed [km/h]\n0,0\n");
-    csv.push_str(&format!("{},36\n{},36\n{},0\n", 10.0 / 60.0, 100.0 / 60.0, 110.0 / 60.0));
+    csv.push_str(&format!(
+        "{},36\n{},36\n{},0\n",
+        10.0 / 60.0,
+        100.0 / 60.0,
+        110.0 / 60.0
+    ));
     std::fs::write(dir.join("flat.csv"), csv).unwrap();
     let file = experiment(&dir, "flat", "cycle = \"flat.csv\"", true);
     let got = distance_of(&file, &dir.join("out"));

@@ -11,9 +11,9 @@
 //!
 //! [scenario]
 //! ambient_C = [-7.0]                # a list runs every case at every temperature
-//! cycle = "wltc_class3b"
-//! duration_s = 1800.0
-//! repeat = 1
+//! cycle = "wltc_class3b"           # or "udds", "hwfet", "us06", or "path/to/cycle.csv"
+//! duration_s = 1800.0               # optional: the first part of the cycle (default: all of it)
+//! repeat = 1                        # the (part of the) cycle driven this many times in a row
 //! overrides = { "battery.SOC_init" = 0.9 }
 //!
 //! [kpi]
@@ -35,7 +35,17 @@
 //! [outputs]
 //! series = ["cabin.T", "battery.T"]
 //! interval = 10.0
+//!
+//! [model]                           # roles of the system's names (see model_backend)
+//! ambient = "T_amb"
+//! cycle = "cycle.speed"             # the speed table the scenario's cycle fills
+//! # ...
 //! ```
+//!
+//! The facade resolves `cycle` before compiling (`kirchhoff::cycles`): the table bound
+//! as `[model] cycle` gets the cycle's first `duration_s`, `repeat` times, so the
+//! simulated car drives what the scenario names; without that binding only the
+//! model's own (WLTC) cycle is accepted.
 //!
 //! Unknown keys are errors with a close-match suggestion. Every diagnostic has a code
 //! `experiment::E0nn`, the span of the offending key or value and, where useful, a help line.
