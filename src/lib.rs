@@ -165,6 +165,48 @@ fn code_prefix(text: &str) -> Option<&str> {
     valid.then(|| &text[..stage.len() + 2 + n])
 }
 
+/// What [`Session::check_experiment`] found valid.
+#[derive(Clone, Debug)]
+#[allow(non_snake_case)]
+pub struct ExperimentCheck {
+    pub name: String,
+    pub system: std::path::PathBuf,
+    pub cases: Vec<String>,
+    pub ambient_C: Vec<f64>,
+    pub cycle: String,
+    pub duration_s: f64,
+    pub repeat: u32,
+    pub stats: kirchhoff_codegen::Stats,
+}
+
+/// An experiment parsed with its system compiled, before its bindings are checked.
+struct PreparedExperiment {
+    exp: kirchhoff_experiment::Experiment,
+    model: Model,
+    system: std::path::PathBuf,
+    text: String,
+    opts: kirchhoff_sim::SimOptions,
+}
+
+impl PreparedExperiment {
+    /// The experiment's `[model]` bindings resolved against the compiled system.
+    fn backend(&self, file: &Path) -> Result<kirchhoff_experiment::ModelBackend<'_>, Error> {
+        kirchhoff_experiment::ModelBackend::new(self.model.compiled(), &self.exp.model, self.opts.clone()).map_err(
+            |e| {
+                Error::input(
+                    codes::BAD_BINDING,
+                    format!(
+                        "{}: the experiment's [model] bindings do not fit `{}`: {e}",
+                        file.display(),
+                        self.system.display()
+                    ),
+                    None,
+                )
+            },
+        )
+    }
+}
+
 /// Settings of [`Session::run_experiment`] that override the experiment's
 /// `[solver]` table (the CLI's `--threads`, `--rtol` and `--method`).
 #[derive(Clone, Debug, Default)]
@@ -274,15 +316,63 @@ impl Session {
         settings: &ExperimentSettings,
         progress: Option<&(dyn Fn(&kirchhoff_experiment::ProgressEvent) + Sync)>,
     ) -> Result<ExperimentSummary, Error> {
-        use kirchhoff_experiment::{parse_experiment, ModelBackend, RunOptions};
+        use kirchhoff_experiment::RunOptions;
         let file = file.as_ref();
+        let p = self.prepare_experiment(file, settings)?;
+        let backend = p.backend(file)?;
+        let mut options = RunOptions::new(out.as_ref());
+        options.threads = settings.threads;
+        options.progress = progress;
+        let system_text = std::fs::read_to_string(&p.system).unwrap_or_default();
+        options.inputs = vec![
+            (
+                file.file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| "experiment.toml".into()),
+                p.text.clone(),
+            ),
+            ("system.toml".into(), system_text),
+        ];
+        let t = Instant::now();
+        let results = kirchhoff_experiment::run_experiment(&p.exp, &backend, &options)?;
+        Ok(ExperimentSummary {
+            name: p.exp.name.clone(),
+            runs: results.runs.len(),
+            dp_solutions: results.dp.len(),
+            wall: t.elapsed(),
+            results,
+        })
+    }
+
+    /// Validates an experiment without running anything: the file itself, its
+    /// system (compiled with the scenario's drive cycle) and its `[model]`
+    /// bindings against that system.
+    pub fn check_experiment(&mut self, file: impl AsRef<Path>) -> Result<ExperimentCheck, Error> {
+        let file = file.as_ref();
+        let p = self.prepare_experiment(file, &ExperimentSettings::default())?;
+        p.backend(file)?;
+        Ok(ExperimentCheck {
+            name: p.exp.name.clone(),
+            system: p.system.clone(),
+            cases: p.exp.cases.iter().map(|c| c.name.clone()).collect(),
+            ambient_C: p.exp.scenario.ambient_C.clone(),
+            cycle: p.exp.scenario.cycle.clone(),
+            duration_s: p.exp.scenario.duration_s,
+            repeat: p.exp.scenario.repeat,
+            stats: p.model.compiled().stats(),
+        })
+    }
+
+    /// Parses an experiment and compiles its system for the scenario; the
+    /// caller's settings override the experiment's `[solver]`.
+    fn prepare_experiment(&mut self, file: &Path, settings: &ExperimentSettings) -> Result<PreparedExperiment, Error> {
         let text =
             std::fs::read_to_string(file).map_err(|e| Error::Io(format!("cannot read `{}`: {e}", file.display())))?;
         // The experiment file is parsed against its own source map, so its
         // diagnostics render with its lines.
         let mut sources = kirchhoff_syntax::SourceMap::new();
         let id = sources.add(file.to_path_buf(), text.clone());
-        let mut exp = parse_experiment(id, &text).map_err(|diagnostics| {
+        let mut exp = kirchhoff_experiment::parse_experiment(id, &text).map_err(|diagnostics| {
             let rendered = kirchhoff_syntax::render(&diagnostics, &sources, self.color);
             Error::Diagnostics { diagnostics, rendered }
         })?;
@@ -294,7 +384,6 @@ impl Session {
             system.display(),
             t.elapsed().as_secs_f64() * 1e3
         );
-        // The caller's settings override the experiment's `[solver]`.
         let mut opts = exp.solver.sim_options();
         if let Some(r) = settings.rtol {
             opts.rtol = r;
@@ -302,38 +391,12 @@ impl Session {
         if let Some(m) = settings.method {
             opts.method = m;
         }
-        let backend = ModelBackend::new(model.compiled(), &exp.model, opts).map_err(|e| {
-            Error::input(
-                codes::BAD_BINDING,
-                format!(
-                    "{}: the experiment's [model] bindings do not fit `{}`: {e}",
-                    file.display(),
-                    system.display()
-                ),
-                None,
-            )
-        })?;
-        let mut options = RunOptions::new(out.as_ref());
-        options.threads = settings.threads;
-        options.progress = progress;
-        let system_text = std::fs::read_to_string(&system).unwrap_or_default();
-        options.inputs = vec![
-            (
-                file.file_name()
-                    .map(|n| n.to_string_lossy().into_owned())
-                    .unwrap_or_else(|| "experiment.toml".into()),
-                text,
-            ),
-            ("system.toml".into(), system_text),
-        ];
-        let t = Instant::now();
-        let results = kirchhoff_experiment::run_experiment(&exp, &backend, &options)?;
-        Ok(ExperimentSummary {
-            name: exp.name.clone(),
-            runs: results.runs.len(),
-            dp_solutions: results.dp.len(),
-            wall: t.elapsed(),
-            results,
+        Ok(PreparedExperiment {
+            exp,
+            model,
+            system,
+            text,
+            opts,
         })
     }
 

@@ -52,7 +52,8 @@ enum MethodArg {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Validate a system: counts of equations, states, algebraics and events.
+    /// Validate a system (counts of equations, states, algebraics and events), or an
+    /// experiment with its system, drive cycle and bindings, without running anything.
     Check { file: PathBuf },
     /// Print a stage of the compiled system as text.
     Flatten {
@@ -191,6 +192,26 @@ fn print_warnings(session: &Session) {
 
 fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
     match &cli.command {
+        Command::Check { file } if is_experiment(file) => {
+            let c = session.check_experiment(file)?;
+            print_warnings(session);
+            println!("{}: ok (experiment `{}`)", file.display(), c.name);
+            println!("  system              {}", c.system.display());
+            println!("  cases               {}", c.cases.join(", "));
+            let amb: Vec<String> = c.ambient_C.iter().map(|a| format!("{a} degC")).collect();
+            println!("  ambient             {}", amb.join(", "));
+            println!(
+                "  drive               {} ({} s) x {} = {} s",
+                c.cycle,
+                c.duration_s,
+                c.repeat,
+                c.duration_s * c.repeat as f64
+            );
+            println!("  states              {}", c.stats.n_states);
+            println!("  algebraic unknowns  {}", c.stats.n_algebraic);
+            println!("  bindings            ok");
+            Ok(())
+        }
         Command::Check { file } => {
             let t = Instant::now();
             let model = session.compile_file(file)?;
@@ -397,6 +418,14 @@ fn check_time_range(start: f64, stop: f64) -> Result<(), Error> {
         ));
     }
     Ok(())
+}
+
+/// Whether a TOML file is an experiment (it has an `[experiment]` table).
+fn is_experiment(file: &std::path::Path) -> bool {
+    std::fs::read_to_string(file)
+        .ok()
+        .and_then(|t| t.parse::<toml::Table>().ok())
+        .is_some_and(|t| t.contains_key("experiment"))
 }
 
 fn check_positive(flag: &str, v: f64) -> Result<(), Error> {

@@ -442,8 +442,43 @@ fn run_reports_bad_settings_and_bindings_with_their_codes() {
     fails(&["run", e, "--out", o, "--threads", "0"], "cli::E011");
     let err = fails(
         &["run", dir.join("missing.toml").to_str().unwrap(), "--out", o],
-        "cli::E016",
+        "model::E025",
     );
     assert!(err.contains("missing.toml"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `kirchhoff check` on an experiment compiles its system with the scenario's
+/// cycle and resolves its bindings, and runs nothing: a misspelt binding is
+/// `cli::E017` and no output directory appears.
+#[test]
+fn check_validates_an_experiment_without_running_it() {
+    let exp = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/experiments/mini_dp.toml");
+    let out = ok(&["check", exp]);
+    assert!(out.contains("ok (experiment `mini_dp`)"), "{out}");
+    assert!(
+        out.contains("wltc_class3b (600 s) x 1 = 600 s") && out.contains("bindings            ok"),
+        "{out}"
+    );
+    let dir = temp_dir("check-exp");
+    let text = std::fs::read_to_string(exp)
+        .unwrap()
+        .replace(
+            "../../systems",
+            &relative_to(&dir, concat!(env!("CARGO_MANIFEST_DIR"), "/systems")),
+        )
+        .replace("heat_to_cabin = \"Q_cab_in\"", "heat_to_cabin = \"Q_cab_inn\"");
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, text).unwrap();
+    let err = fails(&["check", bad.to_str().unwrap()], "cli::E017");
+    assert!(err.contains("Q_cab_inn"), "{err}");
+    let err = fails(
+        &[
+            "check",
+            bad.to_str().unwrap().replace("bad.toml", "missing.toml").as_str(),
+        ],
+        "model::E025",
+    );
+    assert!(err.contains("missing.toml"), "{err}");
+    assert!(std::fs::read_dir(&dir).unwrap().count() == 1, "check wrote files");
 }
