@@ -472,13 +472,11 @@ fn check_validates_an_experiment_without_running_it() {
     std::fs::write(&bad, text).unwrap();
     let err = fails(&["check", bad.to_str().unwrap()], "cli::E017");
     assert!(err.contains("Q_cab_inn"), "{err}");
-    let err = fails(
-        &[
-            "check",
-            bad.to_str().unwrap().replace("bad.toml", "missing.toml").as_str(),
-        ],
-        "model::E025",
+    let missing = bad.to_str().unwrap().replace("bad.toml", "missing.toml");
+    let (success, _, err) = run(&["check", &missing]);
+    assert!(
+        !success && err.contains("error[model::E025]") && err.contains("missing.toml"),
+        "{err}"
     );
-    assert!(err.contains("missing.toml"), "{err}");
     assert!(std::fs::read_dir(&dir).unwrap().count() == 1, "check wrote files");
 }
