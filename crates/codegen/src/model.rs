@@ -420,18 +420,6 @@ impl CompiledModel {
                         mark(n + pos);
                     }
                 }
-                Op::Const(_) | Op::D(_) | Op::Pre(_) | Op::Time | Op::Initial => {}
-                Op::Neg(a) | Op::Not(a) | Op::F1(_, a) => operands.push(a),
-                Op::Add(a, b)
-                | Op::Sub(a, b)
-                | Op::Mul(a, b)
-                | Op::Div(a, b)
-                | Op::Pow(a, b)
-                | Op::Cmp(_, a, b)
-                | Op::And(a, b)
-                | Op::Or(a, b)
-                | Op::F2(_, a, b) => operands.extend([a, b]),
-                Op::Select(c, a, b) => operands.extend([c, a, b]),
                 Op::Table(_, x, y) => {
                     operands.push(x);
                     if y != u32::MAX {
@@ -440,6 +428,11 @@ impl CompiledModel {
                 }
                 Op::Ext(_, start, len) => {
                     operands.extend_from_slice(&self.tape.ext_args[start as usize..(start + len) as usize])
+                }
+                // Leaves read nothing; the arithmetic ops read their operands.
+                op => {
+                    let (args, k) = tape::pure_operands(op);
+                    operands.extend_from_slice(&args[..k]);
                 }
             }
             for a in operands {

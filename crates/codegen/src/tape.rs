@@ -429,7 +429,7 @@ fn operands(op: Op, tape: &Tape, out: &mut Vec<u32>) {
 
 /// The operand slots of a pure arithmetic op (none for leaves, tables and
 /// external calls), without allocating.
-fn pure_operands(op: Op) -> ([u32; 3], usize) {
+pub(crate) fn pure_operands(op: Op) -> ([u32; 3], usize) {
     match op {
         Op::Neg(a) | Op::Not(a) | Op::F1(_, a) => ([a, 0, 0], 1),
         Op::Add(a, b)

@@ -90,11 +90,7 @@ where
             ERROR
         }
         Err(panic) => {
-            let what = panic
-                .downcast_ref::<String>()
-                .cloned()
-                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
-                .unwrap_or_else(|| "panic".into());
+            let what = kirchhoff_sim::panic_message(&*panic);
             inst.phase = Phase::Failed;
             inst.log(
                 FATAL,

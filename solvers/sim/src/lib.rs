@@ -52,5 +52,5 @@ mod types;
 pub use error::SimError;
 pub use exchange::Exchange;
 pub use kirchhoff_codegen::{EvalError, EventMode, System};
-pub use sim::{simulate, Simulator};
+pub use sim::{panic_message, simulate, Simulator};
 pub use types::{Method, OutputSpec, OutputTimes, SimOptions, SimResult, StartState, Stats};

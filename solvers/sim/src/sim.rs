@@ -189,11 +189,7 @@ impl<'m, S: System> Simulator<'m, S> {
         let rec = match r {
             Ok(r) => r?,
             Err(panic) => {
-                let message = panic
-                    .downcast_ref::<String>()
-                    .cloned()
-                    .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
-                    .unwrap_or_else(|| "panic".into());
+                let message = panic_message(&*panic);
                 // The adapter's RefCells may be mid-borrow; a fresh one keeps the simulator usable.
                 self.reset_after_panic();
                 return Err(SimError::Solver {
@@ -411,6 +407,15 @@ fn init_state<St: OdeSolverState<V>, S: System>(
         Some(h) => *s.h = h,
         None => s.set_step_size(1.0, &problem.atol, problem.rtol, &problem.eqn, 1),
     }
+}
+
+/// The text a panic carried (`panic!` with a message or a format string).
+pub fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    panic
+        .downcast_ref::<String>()
+        .cloned()
+        .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_else(|| "panic".into())
 }
 
 /// Runs event iteration at `(t, w.y)` with `d` in the adapter (see
