@@ -152,12 +152,15 @@ fn code_prefix(text: &str) -> Option<&str> {
 }
 
 /// Settings of [`Session::run_experiment`] that override the experiment's
-/// `[solver]` table (the CLI's `--threads`, `--rtol` and `--method`).
+/// `[solver]` table (the CLI's `--threads`, `--rtol` and `--method`) and the checkpoint
+/// interval (`--checkpoint-every`).
 #[derive(Clone, Debug, Default)]
 pub struct ExperimentSettings {
     pub threads: Option<usize>,
     pub rtol: Option<f64>,
     pub method: Option<Method>,
+    /// Cost-matrix entries between two checkpoint writes (default 256).
+    pub checkpoint_every: Option<usize>,
 }
 
 /// What an experiment run produced (the files are in the output directory).
@@ -301,6 +304,9 @@ impl Session {
         })?;
         let mut options = RunOptions::new(out.as_ref());
         options.threads = settings.threads;
+        if let Some(n) = settings.checkpoint_every {
+            options.checkpoint_every = n;
+        }
         options.progress = progress;
         let system_text = std::fs::read_to_string(&system).unwrap_or_default();
         options.inputs = vec![

@@ -108,6 +108,10 @@ enum Command {
         /// Integration method (default: the experiment's `[solver]`, else BDF).
         #[arg(long, value_enum)]
         method: Option<MethodArg>,
+        /// Cost-matrix entries between two checkpoint writes (default 256); a killed run
+        /// resumes from the last checkpoint.
+        #[arg(long, value_name = "N")]
+        checkpoint_every: Option<usize>,
     },
     /// Write the Markdown reference of library files (connectors, components, external functions).
     Doc {
@@ -271,8 +275,7 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             let out = model.simulate(&p, &spec)?;
             let csv = out.to_csv(&model);
             match output {
-                Some(path) => kirchhoff::atomic_write(path, csv.as_bytes())
-                    .map_err(|e| Error::Io(format!("cannot write `{}`: {e}", path.display())))?,
+                Some(path) => kirchhoff::atomic_write(path, csv.as_bytes()).map_err(|e| write_error(path, e))?,
                 None => print!("{csv}"),
             }
             if cli.verbose {
@@ -294,9 +297,37 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             threads,
             rtol,
             method,
-        } => run_experiment(cli, session, file, out, *threads, *rtol, *method),
+            checkpoint_every,
+        } => {
+            let settings = kirchhoff::ExperimentSettings {
+                threads: *threads,
+                rtol: *rtol,
+                method: method.map(|m| match m {
+                    MethodArg::Esdirk34 => Method::Esdirk34,
+                    MethodArg::Bdf => Method::Bdf,
+                }),
+                checkpoint_every: *checkpoint_every,
+            };
+            run_experiment(cli, session, file, out, &settings)
+        }
         Command::Doc { files, output } => write_reference(session, files, output.as_deref()),
     }
+}
+
+/// A failed output write, with a help line where the user can fix the cause. The file is
+/// either untouched or complete (`atomic_write`), never half-written.
+fn write_error(path: &std::path::Path, e: std::io::Error) -> Error {
+    use std::io::ErrorKind;
+    let help = match e.kind() {
+        ErrorKind::StorageFull | ErrorKind::FileTooLarge | ErrorKind::QuotaExceeded => {
+            "\n  help: free space on that file system or write elsewhere; no partial file was left"
+        }
+        ErrorKind::PermissionDenied | ErrorKind::ReadOnlyFilesystem => {
+            "\n  help: the directory is not writable; give another output path"
+        }
+        _ => "",
+    };
+    Error::Io(format!("cannot write `{}`: {e}{help}", path.display()))
 }
 
 /// Splits `NAME=VALUE` (the value may contain `=`).
@@ -379,8 +410,7 @@ fn list_variables(model: &kirchhoff::Model, pattern: Option<&str>) -> Result<Str
 fn write_reference(session: &Session, files: &[PathBuf], output: Option<&std::path::Path>) -> Result<(), Error> {
     let text = kirchhoff::library_reference_files(files, session.registry())?;
     match output {
-        Some(path) => kirchhoff::atomic_write(path, text.as_bytes())
-            .map_err(|e| Error::Io(format!("cannot write `{}`: {e}", path.display()))),
+        Some(path) => kirchhoff::atomic_write(path, text.as_bytes()).map_err(|e| write_error(path, e)),
         None => {
             print!("{text}");
             Ok(())
@@ -393,19 +423,24 @@ fn run_experiment(
     session: &mut Session,
     file: &std::path::Path,
     out: &std::path::Path,
-    threads: Option<usize>,
-    rtol: Option<f64>,
-    method: Option<MethodArg>,
+    settings: &kirchhoff::ExperimentSettings,
 ) -> Result<(), Error> {
     use kirchhoff::experiment::ProgressEvent;
     // Settings are checked before the model is compiled, so a typo fails at once.
-    if let Some(r) = rtol {
+    if let Some(r) = settings.rtol {
         check_positive("--rtol", r)?;
     }
-    if threads == Some(0) {
+    if settings.threads == Some(0) {
         return Err(Error::input(
             codes::BAD_SETTING,
             "--threads 0: give at least one thread",
+            None,
+        ));
+    }
+    if settings.checkpoint_every == Some(0) {
+        return Err(Error::input(
+            codes::BAD_SETTING,
+            "--checkpoint-every 0: give at least one entry",
             None,
         ));
     }
@@ -438,15 +473,7 @@ fn run_experiment(
             bar.set_message(format!("{phase} {case} at {ambient_C} °C"));
         }
     };
-    let settings = kirchhoff::ExperimentSettings {
-        threads,
-        rtol,
-        method: method.map(|m| match m {
-            MethodArg::Esdirk34 => Method::Esdirk34,
-            MethodArg::Bdf => Method::Bdf,
-        }),
-    };
-    let run = session.run_experiment_with(file, out, &settings, Some(&progress));
+    let run = session.run_experiment_with(file, out, settings, Some(&progress));
     print_warnings(session);
     let summary = run?;
     bar.finish_and_clear();

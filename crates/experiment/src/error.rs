@@ -29,6 +29,11 @@ pub enum ExperimentError {
     /// The thread pool could not be built.
     #[error("experiment::E104: cannot build a thread pool of {threads} threads: {reason}")]
     ThreadPool { threads: usize, reason: String },
+    /// Another run holds the output directory's lock.
+    #[error(
+        "experiment::E106: the output directory {dir} is in use by another run{holder}\n  help: wait for that run to finish, or write to another output directory"
+    )]
+    Locked { dir: PathBuf, holder: String },
     /// The back end's data do not fit the experiment (for example a baseline without snapshots,
     /// or grid bounds that cannot be derived).
     #[error("experiment::E105: case `{case}` at {ambient_C} °C: {reason}")]
@@ -48,6 +53,7 @@ impl ExperimentError {
             ExperimentError::Io { .. } => "experiment::E103",
             ExperimentError::ThreadPool { .. } => "experiment::E104",
             ExperimentError::Inconsistent { .. } => "experiment::E105",
+            ExperimentError::Locked { .. } => "experiment::E106",
         }
     }
 }

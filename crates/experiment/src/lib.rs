@@ -22,6 +22,7 @@
 #![allow(non_snake_case)]
 
 pub mod backend;
+mod crashpoint;
 mod error;
 mod kpi;
 pub mod model_backend;

@@ -6,10 +6,15 @@
 //! - `.tmp-<pid>/`: staging area of the running process;
 //! - result files (`kpis.csv`, `kpis.md`, `schedules.csv`, `reconstruction.csv`, `exhaustive.csv`, `report.md`,
 //!   `series/`, `plots/`, `inputs/`), moved from the staging area only after all were written;
-//! - `manifest.json`, written last (temporary file + rename): its presence marks a complete run.
+//! - `manifest.json`, written last (temporary file + rename): its presence marks a complete run;
+//! - `.lock`: the advisory lock (`flock`) a run holds on the directory from start to finish, with
+//!   the holder's process id as its text. A second run into the same directory refuses with
+//!   `experiment::E106` instead of interleaving; the operating system releases the lock when the
+//!   holder exits, however it dies, so a killed run leaves no stale lock.
 //!
-//! A new run first deletes the previous `manifest.json` and the files it lists, so that stale
-//! results never sit next to a missing manifest.
+//! A new run first takes the lock, then deletes the previous `manifest.json` and the files it
+//! lists, so that stale results never sit next to a missing manifest, and the staging areas of
+//! killed runs (under the lock no other run can own them).
 
 use std::fs;
 use std::io::Write;
@@ -17,6 +22,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::crashpoint::{self, Phase};
 use crate::error::ExperimentError;
 use crate::report;
 use crate::runner::{amb_tag, file_stem, Results};
@@ -37,11 +43,80 @@ pub struct Manifest {
     pub files: Vec<(String, u64, String)>,
 }
 
+/// Name of the lock file.
+pub const LOCK: &str = ".lock";
+
 fn io_err(path: &Path) -> impl Fn(std::io::Error) -> ExperimentError + '_ {
     move |e| ExperimentError::Io {
         path: path.to_path_buf(),
-        reason: e.to_string(),
+        reason: with_hint(&e),
     }
+}
+
+/// The error text with a help line for the failures a user can fix (full disk, permissions).
+fn with_hint(e: &std::io::Error) -> String {
+    use std::io::ErrorKind;
+    let hint = match e.kind() {
+        ErrorKind::StorageFull | ErrorKind::FileTooLarge | ErrorKind::QuotaExceeded => {
+            "free space on that file system or write to another directory; no result was completed"
+        }
+        ErrorKind::PermissionDenied | ErrorKind::ReadOnlyFilesystem => {
+            "the directory is not writable; choose another output directory"
+        }
+        _ => return e.to_string(),
+    };
+    format!("{e}\n  help: {hint}")
+}
+
+/// Takes the directory's lock without waiting, or reports who holds it.
+fn lock(root: &Path) -> Result<fs::File, ExperimentError> {
+    let path = root.join(LOCK);
+    // Not truncated on open: the holder's pid stays readable for the error message.
+    let mut f = fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .map_err(io_err(&path))?;
+    if !try_lock(&f).map_err(io_err(&path))? {
+        let holder = fs::read_to_string(&path).unwrap_or_default().trim().to_string();
+        return Err(ExperimentError::Locked {
+            dir: root.to_path_buf(),
+            holder: if holder.is_empty() {
+                String::new()
+            } else {
+                format!(" (process {holder})")
+            },
+        });
+    }
+    f.set_len(0).map_err(io_err(&path))?;
+    f.write_all(format!("{}\n", std::process::id()).as_bytes())
+        .map_err(io_err(&path))?;
+    Ok(f)
+}
+
+#[cfg(unix)]
+fn try_lock(f: &fs::File) -> std::io::Result<bool> {
+    use std::os::unix::io::AsRawFd;
+    // SAFETY: flock(2) on a descriptor that `f` keeps open.
+    let r = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+    if r == 0 {
+        return Ok(true);
+    }
+    let e = std::io::Error::last_os_error();
+    if e.raw_os_error() == Some(libc::EWOULDBLOCK) {
+        Ok(false)
+    } else {
+        Err(e)
+    }
+}
+
+/// Without `flock` the directory is not locked (the workspace's minimum Rust has no portable
+/// file lock in `std`).
+#[cfg(not(unix))]
+fn try_lock(_: &fs::File) -> std::io::Result<bool> {
+    Ok(true)
 }
 
 /// FNV-1a 64-bit hash.
@@ -61,13 +136,17 @@ pub struct OutputDir {
     checkpoints: PathBuf,
     files: Vec<(String, Vec<u8>)>,
     finished: bool,
+    /// Held until the output directory is dropped; closing it releases the lock.
+    _lock: fs::File,
 }
 
 impl OutputDir {
-    /// Prepares `root`: creates it and `checkpoints/`, removes a previous complete result and
-    /// creates the staging directory.
+    /// Prepares `root`: creates it, takes its lock (`experiment::E106` if another run holds
+    /// it), removes a previous complete result and killed runs' staging areas, and creates
+    /// `checkpoints/` and the staging directory.
     pub fn begin(root: &Path) -> Result<OutputDir, ExperimentError> {
         fs::create_dir_all(root).map_err(io_err(root))?;
+        let lock = lock(root)?;
         let manifest = root.join(MANIFEST);
         if manifest.exists() {
             let old: Option<Manifest> = fs::read(&manifest).ok().and_then(|b| serde_json::from_slice(&b).ok());
@@ -82,12 +161,16 @@ impl OutputDir {
                 }
             }
         }
+        // Staging areas left by killed runs: the lock says no live run owns them.
+        for entry in fs::read_dir(root).map_err(io_err(root))?.flatten() {
+            if entry.file_name().to_string_lossy().starts_with(".tmp-") && entry.path().is_dir() {
+                let p = entry.path();
+                fs::remove_dir_all(&p).map_err(io_err(&p))?;
+            }
+        }
         let checkpoints = root.join("checkpoints");
         fs::create_dir_all(&checkpoints).map_err(io_err(&checkpoints))?;
         let staging = root.join(format!(".tmp-{}", std::process::id()));
-        if staging.exists() {
-            fs::remove_dir_all(&staging).map_err(io_err(&staging))?;
-        }
         fs::create_dir_all(&staging).map_err(io_err(&staging))?;
         Ok(OutputDir {
             root: root.to_path_buf(),
@@ -95,6 +178,7 @@ impl OutputDir {
             checkpoints,
             files: Vec::new(),
             finished: false,
+            _lock: lock,
         })
     }
 
@@ -113,6 +197,7 @@ impl OutputDir {
         f.write_all(&bytes).map_err(io_err(&path))?;
         f.sync_all().map_err(io_err(&path))?;
         self.files.push((rel.to_string(), bytes));
+        crashpoint::reached(Phase::Output);
         Ok(())
     }
 
@@ -126,6 +211,7 @@ impl OutputDir {
                 fs::create_dir_all(parent).map_err(io_err(parent))?;
             }
             fs::rename(&from, &to).map_err(io_err(&to))?;
+            crashpoint::reached(Phase::Output);
             entries.push((rel.clone(), bytes.len() as u64, format!("{:016x}", fnv1a(bytes))));
         }
         entries.sort();
@@ -139,7 +225,12 @@ impl OutputDir {
             reason: e.to_string(),
         })?;
         let tmp = self.staging.join(MANIFEST);
-        fs::write(&tmp, &json).map_err(io_err(&tmp))?;
+        {
+            let mut f = fs::File::create(&tmp).map_err(io_err(&tmp))?;
+            f.write_all(&json).map_err(io_err(&tmp))?;
+            f.sync_all().map_err(io_err(&tmp))?;
+        }
+        crashpoint::reached(Phase::Output);
         let dst = self.root.join(MANIFEST);
         fs::rename(&tmp, &dst).map_err(io_err(&dst))?;
         let _ = fs::remove_dir_all(&self.staging);
@@ -368,5 +459,37 @@ fn safe_name(name: &str) -> String {
         format!("input_{}", file_stem(name))
     } else {
         base
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_held_directory_refuses_a_second_run_until_released() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let first = OutputDir::begin(dir.path()).expect("first run");
+        let e = OutputDir::begin(dir.path()).err().expect("the second run must refuse");
+        assert_eq!(e.code(), "experiment::E106");
+        let text = e.to_string();
+        assert!(
+            text.contains(&format!("in use by another run (process {})", std::process::id())),
+            "{text}"
+        );
+        assert!(text.contains("help: wait for that run to finish"), "{text}");
+        drop(first);
+        OutputDir::begin(dir.path()).expect("free again once the first run is gone");
+    }
+
+    #[test]
+    fn killed_runs_staging_areas_are_removed() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let dead = dir.path().join(".tmp-999999999");
+        fs::create_dir_all(dead.join("series")).expect("staging");
+        fs::write(dead.join("kpis.csv"), b"half").expect("file");
+        let out = OutputDir::begin(dir.path()).expect("begins");
+        assert!(!dead.exists(), "a dead run's staging area was kept");
+        drop(out);
     }
 }

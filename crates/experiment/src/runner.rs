@@ -825,9 +825,15 @@ impl<B: Backend> Runner<'_, B> {
         self.progress(ProgressEvent::Step(format!(
             "cost matrix `{name}` at {a} °C: {total} stage runs"
         )));
+        // Each finished entry is a crash point of the matrix phase (not the forward pass's calls).
+        let matrix_fn = |q: &StageQuery<'_>| -> Result<StageOutcome, String> {
+            let r = stage_fn(q);
+            crate::crashpoint::reached(crate::crashpoint::Phase::Matrix);
+            r
+        };
         let matrix = compute_cost_matrix(
             &problem,
-            &stage_fn,
+            &matrix_fn,
             &ComputeOptions {
                 checkpoint: Some(&ckpt),
                 checkpoint_every: self.options.checkpoint_every,
@@ -874,6 +880,7 @@ impl<B: Backend> Runner<'_, B> {
                         self.pool.run(&r)
                     })
                     .map_err(|e| inconsistent(format!("reconstruction of stage {k}: {e}")))?;
+                crate::crashpoint::reached(crate::crashpoint::Phase::Reconstruction);
                 let s = self.samples(&o.snapshots, &vars, dp.sample_s).map_err(&berr)?;
                 // The last sample of a stage is the next stage's first; keep the later stage's.
                 for (t, x) in s.t.into_iter().zip(s.x) {
@@ -888,6 +895,7 @@ impl<B: Backend> Runner<'_, B> {
             // Step 5: continuous re-simulation of the schedule; the reported KPIs.
             let req = self.resimulation_request(case, dp, a, &heat_kW);
             let o = self.pool.run(&req).map_err(&berr)?;
+            crate::crashpoint::reached(crate::crashpoint::Phase::Reconstruction);
             let resimulated = self.samples(&o.snapshots, &vars, dp.sample_s).map_err(&berr)?;
             let (max_gap_K, mean_gap_K) = gaps(&reconstructed, &resimulated, vars.len());
             let resimulated_cost = self.continuous_cost(&weighting, &o.integrals);

@@ -218,6 +218,7 @@ fn run_experiment<'py>(
         threads,
         rtol,
         method: self::method(method)?,
+        ..ExperimentSettings::default()
     };
     let out2 = out.clone();
     let (summary, runs_json) = detached(py, move || {
