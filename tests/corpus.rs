@@ -49,3 +49,96 @@ fn every_corpus_file_gives_its_error_at_its_line() {
     );
     assert!(ran >= 60, "the corpus has only {ran} files");
 }
+
+/// The broken experiment files (`tests/corpus/experiments/`), each with its code and line.
+#[test]
+fn every_broken_experiment_gives_its_error_at_its_line() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/corpus/experiments");
+    let ran = expect::run_corpus(
+        &dir,
+        |_| true,
+        |path| {
+            let text = std::fs::read_to_string(path).expect("readable");
+            let mut sources = kirchhoff::syntax::SourceMap::new();
+            let id = sources.add(path.to_path_buf(), text.clone());
+            match kirchhoff::experiment::parse_experiment(id, &text) {
+                Ok(_) => Ok(()),
+                Err(diagnostics) => {
+                    let found = diagnostics
+                        .iter()
+                        .map(|d| {
+                            let (line, col) = sources.line_col(d.span);
+                            expect::Found {
+                                code: d.code.clone(),
+                                file: path.to_path_buf(),
+                                line,
+                                col,
+                            }
+                        })
+                        .collect();
+                    Err((found, kirchhoff::syntax::render(&diagnostics, &sources, false)))
+                }
+            }
+        },
+    );
+    assert!(ran >= 14, "the experiment corpus has only {ran} files");
+}
+
+/// Every code of the form `stage::Ennn` or `stage::Wnnn` in the libraries' and the CLI's source
+/// is listed in `docs/language.md`, so a new code cannot ship undocumented.
+#[test]
+fn every_code_in_the_source_is_documented() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let docs = std::fs::read_to_string(root.join("docs/language.md")).expect("docs/language.md");
+    let mut dirs = vec![root.join("src")];
+    for group in ["crates", "solvers"] {
+        for e in std::fs::read_dir(root.join(group)).expect("readable").flatten() {
+            dirs.push(e.path().join("src"));
+        }
+    }
+    let mut missing = std::collections::BTreeSet::new();
+    let mut seen = 0;
+    while let Some(d) = dirs.pop() {
+        let Ok(entries) = std::fs::read_dir(&d) else { continue };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                dirs.push(p);
+            } else if p.extension().is_some_and(|x| x == "rs") {
+                let text = std::fs::read_to_string(&p).expect("readable");
+                for code in codes_in(&text) {
+                    seen += 1;
+                    if !docs.contains(&format!("`{code}`")) {
+                        missing.insert(format!("{code} ({})", p.strip_prefix(&root).unwrap().display()));
+                    }
+                }
+            }
+        }
+    }
+    assert!(seen > 100, "only {seen} codes found: the scan is broken");
+    assert!(missing.is_empty(), "codes missing from docs/language.md: {missing:#?}");
+}
+
+/// The `stage::Ennn`/`stage::Wnnn` strings in a text.
+fn codes_in(text: &str) -> Vec<String> {
+    let b = text.as_bytes();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while let Some(k) = text[i..].find("::") {
+        let at = i + k;
+        let mut s = at;
+        while s > 0 && (b[s - 1].is_ascii_lowercase() || b[s - 1] == b'_') {
+            s -= 1;
+        }
+        let rest = &b[at + 2..];
+        let is_code = rest.len() >= 4
+            && (rest[0] == b'E' || rest[0] == b'W')
+            && rest[1..4].iter().all(u8::is_ascii_digit)
+            && rest.get(4).is_none_or(|c| !c.is_ascii_alphanumeric());
+        if s < at && is_code && (s == 0 || !(b[s - 1].is_ascii_alphanumeric())) {
+            out.push(text[s..at + 6].to_string());
+        }
+        i = at + 2;
+    }
+    out
+}

@@ -22,7 +22,7 @@ pub struct Label {
 /// One problem found in a model.
 ///
 /// `code` is stable across releases (tests and users match on it), of the
-/// form `<stage>::E<nnn>`, for example `flatten::E003`.
+/// form `<stage>::E<nnn>`, for example `model::E003`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Diagnostic {
     pub code: String,
