@@ -41,6 +41,8 @@ pub use kirchhoff_dae::{Diagnostic, FlatDae, FunctionRegistry};
 pub use kirchhoff_sim::{Method, SimError, StartState, Stats};
 
 pub mod codes;
+#[doc(hidden)]
+pub mod fuzz;
 mod io;
 pub use io::atomic_write;
 pub mod saved;

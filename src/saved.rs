@@ -151,14 +151,20 @@ pub(crate) fn encode(model: &CompiledModel, units: &[String], format: CompiledFo
                 model,
             })
             .map_err(|e| io_error(format!("cannot encode the model: {e}")))?;
-            let mut out = Vec::with_capacity(BIN_HEADER + body.len());
-            out.extend_from_slice(MAGIC);
-            out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-            out.extend_from_slice(&fnv1a(&body).to_le_bytes());
-            out.extend_from_slice(&body);
-            Ok(out)
+            Ok(with_binary_header(&body))
         }
     }
+}
+
+/// A binary saved model around a postcard `body` with a valid header and checksum (also used
+/// by the fuzz target that reaches the decoder behind the checksum).
+pub(crate) fn with_binary_header(body: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(BIN_HEADER + body.len());
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&fnv1a(body).to_le_bytes());
+    out.extend_from_slice(body);
+    out
 }
 
 /// Decodes either encoding (told apart by the binary magic). The external

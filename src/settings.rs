@@ -401,6 +401,16 @@ impl Model {
     /// without one the column is in SI units. The number of points is fixed
     /// when the model is compiled.
     pub fn set_table_csv(&self, p: &mut ParamSet, name: &str, path: &Path) -> Result<(), Error> {
+        // The table is checked first, so a wrong name is reported before a missing file.
+        self.csv_table(name)?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| Error::Io(format!("cannot read `{}`: {e}", path.display())))?;
+        self.set_table_csv_text(p, name, &text, &path.display().to_string())
+    }
+
+    /// The 1-D table `name` with its number of points, or why its data cannot come from a CSV
+    /// file.
+    fn csv_table(&self, name: &str) -> Result<(&kirchhoff_dae::Table, usize), Error> {
         let dae = self.dae();
         let Some(table) = dae.tables.iter().find(|t| t.name == name) else {
             let help = if dae.param_by_name(name).is_some() {
@@ -415,20 +425,24 @@ impl Model {
                 Some(help),
             ));
         };
-        let file = path.display();
-        let bad = |message: String, help: Option<String>| Error::input(codes::BAD_TABLE_DATA, message, help);
-        let TableData::OneD { x: old_x, .. } = &table.data else {
-            return Err(bad(
+        match &table.data {
+            TableData::OneD { x, .. } => Ok((table, x.len())),
+            _ => Err(Error::input(
+                codes::BAD_TABLE_DATA,
                 format!("`{name}` is a 2-D table; only 1-D tables can be read from CSV"),
                 Some("change a 2-D table in the model file".into()),
-            ));
-        };
-        let csv = kirchhoff_model::csv::read_csv(path).map_err(|e| {
-            if e.line == 0 {
-                Error::Io(format!("cannot read `{file}`: {}", e.message))
-            } else {
-                bad(format!("{file}:{}:{}: {}", e.line, e.column, e.message), None)
-            }
+            )),
+        }
+    }
+
+    /// [`Model::set_table_csv`] for CSV text; `file` names it in messages.
+    pub fn set_table_csv_text(&self, p: &mut ParamSet, name: &str, text: &str, file: &str) -> Result<(), Error> {
+        let (table, n_points) = self.csv_table(name)?;
+        let bad = |message: String, help: Option<String>| Error::input(codes::BAD_TABLE_DATA, message, help);
+        let csv = kirchhoff_model::csv::parse_csv(text).map_err(|e| match e.line {
+            // Line 0: about the file as a whole (no header line).
+            0 => bad(format!("{file}: {}", e.message), None),
+            _ => bad(format!("{file}:{}:{}: {}", e.line, e.column, e.message), None),
         })?;
         if csv.header.len() != 2 {
             return Err(bad(
@@ -474,13 +488,9 @@ impl Model {
             cols.push(csv.columns[k].iter().map(|v| u.to_si(*v)).collect::<Vec<f64>>());
         }
         let (x, values) = (&cols[0], &cols[1]);
-        if x.len() != old_x.len() {
+        if x.len() != n_points {
             return Err(bad(
-                format!(
-                    "{file}: {} rows, but table `{name}` has {} points",
-                    x.len(),
-                    old_x.len()
-                ),
+                format!("{file}: {} rows, but table `{name}` has {n_points} points", x.len()),
                 Some("the number of points is fixed when the model is compiled; change it in the model file".into()),
             ));
         }

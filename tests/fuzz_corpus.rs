@@ -1,0 +1,76 @@
+//! Replays the committed fuzz corpora (`fuzz/corpus/<target>/`) through the entry functions
+//! the cargo-fuzz targets call (`kirchhoff::fuzz`), so that every input the fuzzers kept, and
+//! every regression input of a fixed bug, runs in CI on the stable toolchain without a panic.
+
+use std::path::{Path, PathBuf};
+
+fn corpus(target: &str) -> Vec<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus").join(target);
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.is_file())
+        .collect();
+    files.sort();
+    assert!(!files.is_empty(), "{}: empty corpus", dir.display());
+    files
+}
+
+/// Runs `entry` on every file of the target's corpus; a panic names the file.
+fn replay(target: &str, entry: fn(&[u8])) {
+    for path in corpus(target) {
+        let data = std::fs::read(&path).expect("readable");
+        let r = std::panic::catch_unwind(|| entry(&data));
+        assert!(r.is_ok(), "{target}: {} panicked", path.display());
+    }
+}
+
+#[test]
+fn expression_corpus() {
+    replay("expr", kirchhoff::fuzz::expression);
+}
+
+#[test]
+fn model_corpus() {
+    replay("model", kirchhoff::fuzz::model_toml);
+}
+
+#[test]
+fn experiment_corpus() {
+    replay("experiment", kirchhoff::fuzz::experiment_toml);
+}
+
+#[test]
+fn csv_corpus() {
+    replay("csv", kirchhoff::fuzz::csv_table);
+}
+
+#[test]
+fn saved_model_corpus() {
+    replay("saved", kirchhoff::fuzz::saved_model);
+}
+
+#[test]
+fn saved_binary_body_corpus() {
+    replay("saved_binary", kirchhoff::fuzz::saved_binary_body);
+}
+
+/// Writes the seeds of the saved-model targets (small models saved in both encodings); run
+/// with `cargo test --locked --test fuzz_corpus -- --ignored` after a format change.
+#[test]
+#[ignore]
+fn write_saved_model_seeds() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut session = kirchhoff::Session::new();
+    for name in ["thermostat", "two_masses", "features"] {
+        let model = session
+            .compile_file(root.join(format!("systems/examples/{name}.toml")))
+            .expect("compiles");
+        let json = model.to_saved_bytes(kirchhoff::CompiledFormat::Json).expect("json");
+        let bin = model.to_saved_bytes(kirchhoff::CompiledFormat::Binary).expect("binary");
+        std::fs::write(root.join(format!("fuzz/corpus/saved/{name}.json")), &json).expect("write");
+        std::fs::write(root.join(format!("fuzz/corpus/saved/{name}.bin")), &bin).expect("write");
+        std::fs::write(root.join(format!("fuzz/corpus/saved_binary/{name}.body")), &bin[20..]).expect("write");
+    }
+}
