@@ -170,11 +170,18 @@ pub(crate) fn with_binary_header(body: &[u8]) -> Vec<u8> {
 /// Decodes either encoding (told apart by the binary magic). The external
 /// functions are not bound yet.
 pub(crate) fn decode(bytes: &[u8]) -> Result<(CompiledModel, Vec<String>, SavedInfo), LoadError> {
-    if bytes.starts_with(MAGIC) {
-        decode_binary(bytes)
+    let decoded = if bytes.starts_with(MAGIC) {
+        decode_binary(bytes)?
     } else {
-        decode_json(bytes)
-    }
+        decode_json(bytes)?
+    };
+    // A decoded model is evaluated without index checks, so one that is inconsistent (a
+    // hand-edited JSON file, a binary whose checksum was recomputed) is refused here.
+    decoded
+        .0
+        .check_consistency()
+        .map_err(|e| err("compiled::E003", format!("the model is inconsistent: {e}"), RECOMPILE))?;
+    Ok(decoded)
 }
 
 fn stale(found: u32, by: &str) -> LoadError {

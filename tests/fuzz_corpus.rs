@@ -74,3 +74,26 @@ fn write_saved_model_seeds() {
         std::fs::write(root.join(format!("fuzz/corpus/saved_binary/{name}.body")), &bin[20..]).expect("write");
     }
 }
+
+/// Found by the `saved_binary` target: a binary model whose checksum matches but whose tape
+/// reads a parameter that does not exist panicked in `params()` (index out of bounds). It is
+/// now refused on load as corrupt.
+#[test]
+fn an_inconsistent_model_behind_a_valid_checksum_is_refused_on_load() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus/saved_binary/regression-index-out-of-range");
+    let body = std::fs::read(path).expect("regression input");
+    let mut bytes = b"KHCMODEL".to_vec();
+    bytes.extend_from_slice(&1u32.to_le_bytes());
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in &body {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    bytes.extend_from_slice(&h.to_le_bytes());
+    bytes.extend_from_slice(&body);
+    let e = kirchhoff::Model::from_saved_bytes(&bytes, &kirchhoff::media::registry())
+        .err()
+        .expect("refused");
+    assert_eq!(e.codes(), vec!["compiled::E003"], "{e}");
+    assert!(e.to_string().contains("the model is inconsistent"), "{e}");
+}

@@ -14,6 +14,7 @@
 //! switches without an event (as if wrapped in `noEvent`), so use it only
 //! where the solver may see a jump, or express the switch with a relation.
 //! `floor`/`ceil` likewise do not create events.
+mod check;
 pub mod compile;
 mod jac;
 pub mod model;
