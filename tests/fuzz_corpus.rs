@@ -75,25 +75,43 @@ fn write_saved_model_seeds() {
     }
 }
 
-/// Found by the `saved_binary` target: a binary model whose checksum matches but whose tape
-/// reads a parameter that does not exist panicked in `params()` (index out of bounds). It is
-/// now refused on load as corrupt.
-#[test]
-fn an_inconsistent_model_behind_a_valid_checksum_is_refused_on_load() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus/saved_binary/regression-index-out-of-range");
-    let body = std::fs::read(path).expect("regression input");
+/// A binary saved model around a postcard body, with the header and checksum the format wants.
+fn with_binary_header(body: &[u8]) -> Vec<u8> {
     let mut bytes = b"KHCMODEL".to_vec();
     bytes.extend_from_slice(&1u32.to_le_bytes());
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in &body {
+    for &b in body {
         h ^= b as u64;
         h = h.wrapping_mul(0x0000_0100_0000_01b3);
     }
     bytes.extend_from_slice(&h.to_le_bytes());
-    bytes.extend_from_slice(&body);
-    let e = kirchhoff::Model::from_saved_bytes(&bytes, &kirchhoff::media::registry())
+    bytes.extend_from_slice(body);
+    bytes
+}
+
+/// Loads a regression input of the `saved_binary` target; it must be refused as corrupt.
+fn assert_refused(name: &str) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fuzz/corpus/saved_binary")
+        .join(name);
+    let body = std::fs::read(path).expect("regression input");
+    let e = kirchhoff::Model::from_saved_bytes(&with_binary_header(&body), &kirchhoff::media::registry())
         .err()
         .expect("refused");
     assert_eq!(e.codes(), vec!["compiled::E003"], "{e}");
     assert!(e.to_string().contains("the model is inconsistent"), "{e}");
+}
+
+/// Found by the `saved_binary` target: a binary model whose checksum matches but whose tape
+/// reads a parameter that does not exist panicked in `params()` (index out of bounds).
+#[test]
+fn an_inconsistent_model_behind_a_valid_checksum_is_refused_on_load() {
+    assert_refused("regression-index-out-of-range");
+}
+
+/// Found by the `saved_binary` target after the consistency check existed: a 1-D table op
+/// with a second argument slot past the tape made the Jacobian builder index out of bounds.
+#[test]
+fn a_one_d_table_with_a_bad_second_argument_is_refused_on_load() {
+    assert_refused("regression-1d-table-second-argument");
 }

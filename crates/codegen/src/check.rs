@@ -64,7 +64,8 @@ fn check_tape(name: &str, tape: &Tape, b: &Bounds, tables: &[TableMeta]) -> Resu
             Op::Table(t, x, y) => {
                 index("table", t, b.n_tables.min(tables.len()))?;
                 slot(x)?;
-                if tables[t as usize].two_d {
+                // The Jacobian builder follows `y` whenever it is set, even for a 1-D table.
+                if tables[t as usize].two_d || y != u32::MAX {
                     slot(y)?;
                 }
             }
