@@ -115,3 +115,29 @@ fn an_inconsistent_model_behind_a_valid_checksum_is_refused_on_load() {
 fn a_one_d_table_with_a_bad_second_argument_is_refused_on_load() {
     assert_refused("regression-1d-table-second-argument");
 }
+
+/// Found by the `experiment` target as a timeout: a TOML syntax error early in a file made every
+/// later line an error, and rendering all of them took over a second. At most ten are reported,
+/// the last with a note on how many more there were.
+#[test]
+fn a_cascade_of_toml_syntax_errors_is_cut_at_ten() {
+    let mut text = String::from("[kirchhoff]\nversion = 1\nxs = [1.0\n");
+    for i in 0..200 {
+        text.push_str(&format!("key{i} = {i}\n"));
+    }
+    let diags = kirchhoff::experiment::parse_experiment(0, &text)
+        .err()
+        .expect("refused");
+    assert_eq!(diags.len(), 10, "{diags:#?}");
+    assert!(diags.iter().all(|d| d.code == "experiment::E001"));
+    assert!(diags[9]
+        .notes
+        .iter()
+        .any(|n| n.contains("further TOML syntax errors not shown")));
+    let mut session = kirchhoff::Session::new();
+    let Err(kirchhoff::Error::Diagnostics { diagnostics, .. }) = session.compile_str("cascade.toml", &text) else {
+        panic!("the model must not load");
+    };
+    assert_eq!(diagnostics.len(), 10);
+    assert!(diagnostics.iter().all(|d| d.code == "syntax::E001"));
+}

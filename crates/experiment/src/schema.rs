@@ -610,10 +610,15 @@ impl Reader {
     fn document(&mut self, text: &str) -> Option<Experiment> {
         let (doc, errors) = DeTable::parse_recoverable(text);
         if !errors.is_empty() {
-            for e in errors {
+            use kirchhoff_syntax::doc::{more_toml_errors, MAX_TOML_ERRORS};
+            let n = errors.len();
+            for e in errors.into_iter().take(MAX_TOML_ERRORS) {
                 let span = e.span().map(|s| self.span(s)).unwrap_or(Span::new(self.source, 0, 0));
                 let msg = e.message().lines().next().unwrap_or("invalid TOML").to_string();
                 self.err("experiment::E001", format!("TOML syntax error: {msg}"), span, None);
+            }
+            if let (true, Some(last)) = (n > MAX_TOML_ERRORS, self.diags.last_mut()) {
+                last.notes.push(more_toml_errors(n - MAX_TOML_ERRORS));
             }
             return None;
         }

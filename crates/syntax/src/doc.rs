@@ -1117,6 +1117,16 @@ impl<'a> Reader<'a> {
     }
 }
 
+/// TOML syntax errors reported per file. After the first few they are mostly consequences of
+/// the first (an unclosed bracket makes every later line an error), and rendering hundreds of
+/// them costs more than it tells.
+pub const MAX_TOML_ERRORS: usize = 10;
+
+/// The note on the last shown TOML syntax error when `more` were left out.
+pub fn more_toml_errors(more: usize) -> String {
+    format!("{more} further TOML syntax errors not shown; fix the first ones, the rest often follow from them")
+}
+
 /// Parses a file. Always returns what could be read, plus diagnostics; the
 /// caller should treat the AST as unreliable if any diagnostic is an error.
 pub fn parse_file(source: u32, text: &str) -> (FileAst, Vec<Diagnostic>) {
@@ -1131,10 +1141,14 @@ pub fn parse_file(source: u32, text: &str) -> (FileAst, Vec<Diagnostic>) {
     };
     let (doc, errors) = DeTable::parse_recoverable(text);
     if !errors.is_empty() {
-        for e in errors {
+        let n = errors.len();
+        for e in errors.into_iter().take(MAX_TOML_ERRORS) {
             let span = e.span().map(|s| r.span(s)).unwrap_or(Span::new(source, 0, 0));
             let msg = e.message().lines().next().unwrap_or("invalid TOML").to_string();
             r.err("syntax::E001", format!("TOML syntax error: {msg}"), span);
+        }
+        if let (true, Some(last)) = (n > MAX_TOML_ERRORS, r.diags.last_mut()) {
+            last.notes.push(more_toml_errors(n - MAX_TOML_ERRORS));
         }
         return (file, r.diags);
     }
