@@ -442,7 +442,7 @@ fn run_reports_bad_settings_and_bindings_with_their_codes() {
     fails(&["run", e, "--out", o, "--threads", "0"], "cli::E011");
     let err = fails(
         &["run", dir.join("missing.toml").to_str().unwrap(), "--out", o],
-        "model::E025",
+        "cli::E016",
     );
     assert!(err.contains("missing.toml"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
