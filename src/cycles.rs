@@ -117,8 +117,18 @@ pub fn load(spec: &str, base: &Path) -> Result<Cycle, Error> {
     }
     let names = builtin_names();
     let help = suggest(&key, names.iter().copied())
-        .map(|s| format!("{s}; shipped cycles: {}; or a CSV file `path.csv`", names.join(", ")))
-        .unwrap_or_else(|| format!("shipped cycles: {}; or a CSV file `path.csv`", names.join(", ")));
+        .map(|s| {
+            format!(
+                "{s}; shipped cycles: {}; or a CSV file `path.csv`; or `none`",
+                names.join(", ")
+            )
+        })
+        .unwrap_or_else(|| {
+            format!(
+                "shipped cycles: {}; or a CSV file `path.csv`; or `none`",
+                names.join(", ")
+            )
+        });
     Err(cycle_error(
         codes::CYCLE_UNKNOWN,
         format!("no drive cycle named `{spec}`"),

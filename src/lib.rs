@@ -412,17 +412,33 @@ impl Session {
     /// table `[model] cycle` binds (its first `duration_s`, `repeat` times; the
     /// number of points is fixed at compilation, so the cycle goes in before).
     /// Without that binding the model keeps its own cycle, which must then be
-    /// the default one, so a scenario never names a cycle it does not drive.
+    /// the default one, so a scenario never names a cycle it does not drive;
+    /// `cycle = "none"` is a system that drives no cycle.
     fn compile_for_scenario(
         &mut self,
         system: &Path,
         file: &Path,
         exp: &mut kirchhoff_experiment::Experiment,
     ) -> Result<Model, Error> {
+        let binding = exp.model.iter().find(|(r, _)| r == "cycle").map(|(_, n)| n.clone());
+        // A system that drives no cycle (a bench test, a toy) says so.
+        if exp.scenario.cycle.trim() == "none" {
+            if let Some(table) = binding {
+                return Err(Error::input(
+                    codes::CYCLE_BINDING,
+                    format!(
+                        "{}: [scenario] cycle = \"none\", but [model] cycle = \"{table}\" asks for one",
+                        file.display()
+                    ),
+                    Some("name the cycle to drive, or drop the [model] cycle binding".into()),
+                ));
+            }
+            return self.compile_file(system);
+        }
         let base = file.parent().unwrap_or(Path::new("."));
         let cycle = cycles::load(&exp.scenario.cycle, base)
             .map_err(|e| prefix_error(e, &format!("{}: [scenario] cycle", file.display())))?;
-        let Some(table) = exp.model.iter().find(|(r, _)| r == "cycle").map(|(_, n)| n.clone()) else {
+        let Some(table) = binding else {
             if cycle.name != "wltc_class3b" {
                 return Err(Error::input(
                     codes::CYCLE_BINDING,

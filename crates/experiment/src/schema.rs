@@ -11,7 +11,7 @@
 //!
 //! [scenario]
 //! ambient_C = [-7.0]                # a list runs every case at every temperature
-//! cycle = "wltc_class3b"           # or "udds", "hwfet", "us06", or "path/to/cycle.csv"
+//! cycle = "wltc_class3b"           # or "udds", "hwfet", "us06", "path/to/cycle.csv", or "none"
 //! duration_s = 1800.0               # optional: the first part of the cycle (default: all of it)
 //! repeat = 1                        # the (part of the) cycle driven this many times in a row
 //! overrides = { "battery.SOC_init" = 0.9 }
