@@ -294,7 +294,7 @@ fn main() {
         None => [1, 2].iter().map(|&n| run_study(&exp, &backend, n, "")).collect(),
     };
     for (r, n) in runs.iter().zip([1, 2]) {
-        let entries: usize = r.results.matrix_entries.iter().map(|e| e.2).sum();
+        let entries: usize = r.results.matrix_entries.iter().map(|e| e.entries).sum();
         println!(
             "{n} thread(s): wall {:.1} s; {} stage simulations ({} cost-matrix entries), summed {:.1} s, \
              mean {:.1} ms each; {} whole-cycle runs, summed {:.1} s",

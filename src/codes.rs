@@ -39,6 +39,8 @@ pub const IO: &str = "cli::E016";
 pub const BAD_BINDING: &str = "cli::E017";
 /// A run that recorded no output where a value was asked for.
 pub const NO_OUTPUT: &str = "cli::E018";
+/// A `--shard` that is not `I/N`, `auto` or `auto/N`, or names a shard that does not exist.
+pub const BAD_SHARD: &str = "cli::E019";
 /// An FMI version whose export is not implemented (`--fmi 3`).
 pub const FMU_VERSION: &str = "fmu::E001";
 /// The FMU runtime library (`crates/fmu`, a cdylib) is not built or not found.

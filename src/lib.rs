@@ -56,7 +56,7 @@ pub use reference::{library_reference, library_reference_files};
 
 use kirchhoff_analysis::CausalModel;
 use kirchhoff_sim::{OutputSpec, OutputTimes, SimOptions, Simulator};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -188,11 +188,42 @@ struct PreparedExperiment {
     system: std::path::PathBuf,
     text: String,
     opts: kirchhoff_sim::SimOptions,
+    /// The experiment file alone, for rendering diagnostics about its bindings.
+    sources: kirchhoff_syntax::SourceMap,
+    source: u32,
+    color: bool,
 }
 
 impl PreparedExperiment {
     /// The experiment's `[model]` bindings resolved against the compiled system.
+    /// The back end over the compiled system, after every `[model]` binding has been checked
+    /// at once: each unresolved name is a diagnostic at its place in the experiment file, with
+    /// a close name of the right kind where there is one.
     fn backend(&self, file: &Path) -> Result<kirchhoff_experiment::ModelBackend<'_>, Error> {
+        let problems = kirchhoff_experiment::model_backend::check_bindings(self.model.compiled(), &self.exp.model);
+        if !problems.is_empty() {
+            let start = kirchhoff_dae::Span::new(self.source, 0, 0);
+            let diagnostics: Vec<Diagnostic> = problems
+                .iter()
+                .map(|p| {
+                    let span = p
+                        .binding
+                        .and_then(|i| self.exp.model_spans.get(i).copied())
+                        .or(self.exp.model_table)
+                        .unwrap_or(start);
+                    let mut d = Diagnostic::error(codes::BAD_BINDING, p.message.clone(), span).with_note(format!(
+                        "the bindings are checked against the system `{}`",
+                        self.exp.system
+                    ));
+                    if let Some(h) = &p.help {
+                        d = d.with_help(h.clone());
+                    }
+                    d
+                })
+                .collect();
+            let rendered = kirchhoff_syntax::render(&diagnostics, &self.sources, self.color);
+            return Err(Error::Diagnostics { diagnostics, rendered });
+        }
         kirchhoff_experiment::ModelBackend::new(self.model.compiled(), &self.exp.model, self.opts.clone()).map_err(
             |e| {
                 Error::input(
@@ -219,6 +250,38 @@ pub struct ExperimentSettings {
     pub method: Option<Method>,
     /// Cost-matrix entries between two checkpoint writes (default 256).
     pub checkpoint_every: Option<usize>,
+    /// Compute only this share of the cost matrices (`kirchhoff run --shard I/N`).
+    pub shard: Option<kirchhoff_experiment::Shard>,
+}
+
+/// The runner's options for an experiment file: threads, checkpoints, shard and the input
+/// files recorded with the results (the experiment and its system, as read).
+fn run_options<'a>(
+    p: &PreparedExperiment,
+    file: &Path,
+    out: &Path,
+    settings: &ExperimentSettings,
+    progress: Option<&'a (dyn Fn(&kirchhoff_experiment::ProgressEvent) + Sync)>,
+) -> kirchhoff_experiment::RunOptions<'a> {
+    let mut options = kirchhoff_experiment::RunOptions::new(out);
+    options.threads = settings.threads;
+    if let Some(n) = settings.checkpoint_every {
+        options.checkpoint_every = n;
+    }
+    options.progress = progress;
+    options.shard = settings.shard;
+    options.experiment_file = Some(std::fs::canonicalize(file).unwrap_or_else(|_| file.to_path_buf()));
+    let system_text = std::fs::read_to_string(&p.system).unwrap_or_default();
+    options.inputs = vec![
+        (
+            file.file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "experiment.toml".into()),
+            p.text.clone(),
+        ),
+        ("system.toml".into(), system_text),
+    ];
+    options
 }
 
 /// What an experiment run produced (the files are in the output directory).
@@ -321,26 +384,10 @@ impl Session {
         settings: &ExperimentSettings,
         progress: Option<&(dyn Fn(&kirchhoff_experiment::ProgressEvent) + Sync)>,
     ) -> Result<ExperimentSummary, Error> {
-        use kirchhoff_experiment::RunOptions;
         let file = file.as_ref();
         let p = self.prepare_experiment(file, settings)?;
         let backend = p.backend(file)?;
-        let mut options = RunOptions::new(out.as_ref());
-        options.threads = settings.threads;
-        if let Some(n) = settings.checkpoint_every {
-            options.checkpoint_every = n;
-        }
-        options.progress = progress;
-        let system_text = std::fs::read_to_string(&p.system).unwrap_or_default();
-        options.inputs = vec![
-            (
-                file.file_name()
-                    .map(|n| n.to_string_lossy().into_owned())
-                    .unwrap_or_else(|| "experiment.toml".into()),
-                p.text.clone(),
-            ),
-            ("system.toml".into(), system_text),
-        ];
+        let options = run_options(&p, file, out.as_ref(), settings, progress);
         let t = Instant::now();
         let results = kirchhoff_experiment::run_experiment(&p.exp, &backend, &options)?;
         Ok(ExperimentSummary {
@@ -350,6 +397,58 @@ impl Session {
             wall: t.elapsed(),
             results,
         })
+    }
+
+    /// Merges the finished shards of a study (the output directories of `kirchhoff run
+    /// --shard I/N`) into `out`: checks that they are every shard of one experiment with the
+    /// same inputs, joins their cost matrices and runs the rest there. The outputs are
+    /// byte-identical to those of the unsharded run. The experiment file is the one the shards
+    /// recorded.
+    pub fn merge_shards(
+        &mut self,
+        shards: &[PathBuf],
+        out: impl AsRef<Path>,
+        settings: &ExperimentSettings,
+        progress: Option<&(dyn Fn(&kirchhoff_experiment::ProgressEvent) + Sync)>,
+    ) -> Result<ExperimentSummary, Error> {
+        let first = shards
+            .first()
+            .ok_or_else(|| Error::input(codes::BAD_SETTING, "`merge` needs the shards' output directories", None))?;
+        let record = kirchhoff_experiment::shard::read_shard(first)?;
+        let file = record.experiment_file.ok_or_else(|| {
+            Error::input(
+                codes::IO,
+                format!("{} does not record its experiment file", first.display()),
+                Some("run the shards with `kirchhoff run EXP --shard I/N`".into()),
+            )
+        })?;
+        let p = self.prepare_experiment(&file, settings)?;
+        let backend = p.backend(&file)?;
+        let mut whole = settings.clone();
+        whole.shard = None;
+        let options = run_options(&p, &file, out.as_ref(), &whole, progress);
+        let t = Instant::now();
+        let results = kirchhoff_experiment::merge_shards(&p.exp, &backend, shards, &options)?;
+        Ok(ExperimentSummary {
+            name: p.exp.name.clone(),
+            runs: results.runs.len(),
+            dp_solutions: results.dp.len(),
+            wall: t.elapsed(),
+            results,
+        })
+    }
+
+    /// Checks a library file (connectors and components, no `[system]`): every
+    /// component in isolation, for names, units and local balance; see
+    /// [`kirchhoff_model::Frontend::check_library`].
+    pub fn check_library(&mut self, file: impl AsRef<Path>) -> Result<kirchhoff_model::LibraryCheck, Error> {
+        let t = Instant::now();
+        let r = self.frontend.check_library(file.as_ref());
+        self.last_times = PhaseTimes {
+            frontend: t.elapsed(),
+            ..PhaseTimes::default()
+        };
+        r.map_err(|d| self.diag_error(d))
     }
 
     /// Validates an experiment without running anything: the file itself, its
@@ -405,6 +504,9 @@ impl Session {
             system,
             text,
             opts,
+            sources,
+            source: id,
+            color: self.color,
         })
     }
 

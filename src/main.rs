@@ -52,8 +52,9 @@ enum MethodArg {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Validate a system (counts of equations, states, algebraics and events), or an
-    /// experiment with its system, drive cycle and bindings, without running anything.
+    /// Validate a system (counts of equations, states, algebraics and events), an
+    /// experiment with its system, drive cycle and bindings, or a library file (every
+    /// component alone: names, units, local balance), without running anything.
     Check { file: PathBuf },
     /// Print a stage of the compiled system as text.
     Flatten {
@@ -122,6 +123,24 @@ enum Command {
         /// resumes from the last checkpoint.
         #[arg(long, value_name = "N")]
         checkpoint_every: Option<usize>,
+        /// Compute only one share of the DP cost matrices, for a cluster: `I/N` (1 to N),
+        /// `auto` (a Slurm array task) or `auto/N` (a Kubernetes Indexed Job, or Slurm).
+        /// Assemble the shards with `kirchhoff merge`.
+        #[arg(long, value_name = "I/N")]
+        shard: Option<String>,
+    },
+    /// Merge the output directories of `run --shard` into the study's results, byte-identical
+    /// to an unsharded run.
+    Merge {
+        /// The shards' output directories (every shard from 1 to N, once).
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+        /// Output directory of the merged study.
+        #[arg(long)]
+        out: PathBuf,
+        /// Worker threads (default: all CPUs).
+        #[arg(long)]
+        threads: Option<usize>,
     },
     /// Export a system as an FMI 2.0 FMU (Model Exchange and/or Co-Simulation).
     #[command(name = "export-fmu")]
@@ -214,6 +233,34 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             println!("  states              {}", c.stats.n_states);
             println!("  algebraic unknowns  {}", c.stats.n_algebraic);
             println!("  bindings            ok");
+            Ok(())
+        }
+        Command::Check { file } if is_library(file) => {
+            let c = session.check_library(file)?;
+            print_warnings(session);
+            println!(
+                "{}: ok ({} component{}, {} connector{})",
+                file.display(),
+                c.components.len(),
+                if c.components.len() == 1 { "" } else { "s" },
+                c.n_connectors,
+                if c.n_connectors == 1 { "" } else { "s" }
+            );
+            let width = c.components.iter().map(|k| k.name.len()).max().unwrap_or(0);
+            for k in &c.components {
+                if k.partial {
+                    println!(
+                        "  {:<width$}  partial (checked in the components that extend it)",
+                        k.name
+                    );
+                    continue;
+                }
+                let mut line = format!("  {:<width$}  locally balanced, units consistent", k.name);
+                if !k.placeholders.is_empty() {
+                    line += &format!(" (checked with {} = 1)", k.placeholders.join(" = 1, "));
+                }
+                println!("{line}");
+            }
             Ok(())
         }
         Command::Check { file } => {
@@ -387,7 +434,20 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             rtol,
             method,
             checkpoint_every,
+            shard,
         } => {
+            let shard = shard
+                .as_deref()
+                .map(|s| {
+                    kirchhoff::experiment::Shard::parse(s, |k| std::env::var(k).ok()).map_err(|m| {
+                        Error::input(
+                            codes::BAD_SHARD,
+                            format!("--shard {s}: {m}"),
+                            Some("use `--shard 2/3` for the second of three shards, or `auto` in a Slurm array".into()),
+                        )
+                    })
+                })
+                .transpose()?;
             let settings = kirchhoff::ExperimentSettings {
                 threads: *threads,
                 rtol: *rtol,
@@ -396,8 +456,16 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
                     MethodArg::Bdf => Method::Bdf,
                 }),
                 checkpoint_every: *checkpoint_every,
+                shard,
             };
-            run_experiment(cli, session, file, out, &settings)
+            run_experiment(cli, session, Job::Run(file), out, &settings)
+        }
+        Command::Merge { shards, out, threads } => {
+            let settings = kirchhoff::ExperimentSettings {
+                threads: *threads,
+                ..Default::default()
+            };
+            run_experiment(cli, session, Job::Merge(shards), out, &settings)
         }
         Command::Doc { files, output } => write_reference(session, files, output.as_deref()),
     }
@@ -459,6 +527,14 @@ fn is_experiment(file: &std::path::Path) -> bool {
         .is_some_and(|t| t.contains_key("experiment"))
 }
 
+/// A library file: connectors or components and no `[system]` (nor `[experiment]`).
+fn is_library(file: &std::path::Path) -> bool {
+    std::fs::read_to_string(file)
+        .ok()
+        .and_then(|t| t.parse::<toml::Table>().ok())
+        .is_some_and(|t| !t.contains_key("system") && (t.contains_key("components") || t.contains_key("connectors")))
+}
+
 fn check_positive(flag: &str, v: f64) -> Result<(), Error> {
     if v.is_finite() && v > 0.0 {
         Ok(())
@@ -515,10 +591,16 @@ fn write_reference(session: &Session, files: &[PathBuf], output: Option<&std::pa
     }
 }
 
+/// What `run_experiment` does: run an experiment file (whole or one shard), or merge shards.
+enum Job<'a> {
+    Run(&'a std::path::Path),
+    Merge(&'a [PathBuf]),
+}
+
 fn run_experiment(
     cli: &Cli,
     session: &mut Session,
-    file: &std::path::Path,
+    job: Job<'_>,
     out: &std::path::Path,
     settings: &kirchhoff::ExperimentSettings,
 ) -> Result<(), Error> {
@@ -570,10 +652,23 @@ fn run_experiment(
             bar.set_message(format!("{phase} {case} at {ambient_C} °C"));
         }
     };
-    let run = session.run_experiment_with(file, out, settings, Some(&progress));
+    let run = match job {
+        Job::Run(file) => session.run_experiment_with(file, out, settings, Some(&progress)),
+        Job::Merge(shards) => session.merge_shards(shards, out, settings, Some(&progress)),
+    };
     print_warnings(session);
     let summary = run?;
     bar.finish_and_clear();
+    if let Some(shard) = settings.shard {
+        let entries: usize = summary.results.matrix_entries.iter().map(|m| m.entries).sum();
+        eprintln!(
+            "{}: shard {shard}, {entries} cost-matrix entries in {:.1} s, in {}; assemble all shards with `kirchhoff merge DIR... --out OUT`",
+            summary.name,
+            summary.wall.as_secs_f64(),
+            out.display()
+        );
+        return Ok(());
+    }
     eprintln!(
         "{}: {} runs, {} DP solutions in {:.1} s; results in {}",
         summary.name,

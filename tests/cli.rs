@@ -37,7 +37,7 @@ fn fails(args: &[&str], code: &str) -> String {
     let (success, stdout, stderr) = run(args);
     assert!(!success, "{args:?} succeeded:\n{stdout}");
     assert!(
-        stderr.contains(&format!("{code}: ")),
+        stderr.contains(&format!("{code}: ")) || stderr.contains(&format!("error[{code}]: ")),
         "{args:?}: expected {code}, got:\n{stderr}"
     );
     stderr
@@ -479,4 +479,178 @@ fn check_validates_an_experiment_without_running_it() {
         "{err}"
     );
     assert!(std::fs::read_dir(&dir).unwrap().count() == 1, "check wrote files");
+}
+
+/// Broken command lines, each with the whole message it gives (code, place and hint), run from
+/// the checkout with relative paths so the transcript is the same on every machine. A hint that
+/// regresses, or a new error without a code, shows up in review of this snapshot.
+#[test]
+fn broken_command_lines_transcript() {
+    let cases: &[&[&str]] = &[
+        &[
+            "simulate",
+            "systems/examples/two_masses.toml",
+            "--stop",
+            "1",
+            "--set",
+            "wall.G",
+        ],
+        &[
+            "simulate",
+            "systems/examples/two_masses.toml",
+            "--stop",
+            "1",
+            "--set",
+            "wall.G=ten",
+        ],
+        &[
+            "simulate",
+            "systems/examples/two_masses.toml",
+            "--stop",
+            "1",
+            "--set",
+            "wall.G=10 W/Kelvin",
+        ],
+        &[
+            "simulate",
+            "systems/ev_heat_pump/model.toml",
+            "--stop",
+            "1",
+            "--set",
+            "P_aux=0.4kJ",
+        ],
+        &[
+            "simulate",
+            "systems/ev_heat_pump/model.toml",
+            "--stop",
+            "1",
+            "--set",
+            "batt.ns=100",
+        ],
+        &[
+            "simulate",
+            "systems/examples/chain.toml",
+            "--stop",
+            "1",
+            "--set",
+            "rod.N=5",
+        ],
+        &[
+            "simulate",
+            "systems/ev_heat_pump/model.toml",
+            "--stop",
+            "1",
+            "--set",
+            "T_amb=-7",
+        ],
+        &[
+            "simulate",
+            "systems/ev_heat_pump/model.toml",
+            "--stop",
+            "1",
+            "--set",
+            "T_amb=20",
+        ],
+        &[
+            "simulate",
+            "systems/ev_heat_pump/model.toml",
+            "--stop",
+            "1",
+            "--set",
+            "K1=1degC",
+        ],
+        &["simulate", "systems/examples/two_masses.toml", "--stop", "-10"],
+        &[
+            "simulate",
+            "systems/examples/two_masses.toml",
+            "--stop",
+            "1",
+            "--rtol",
+            "-1e-6",
+        ],
+        &[
+            "simulate",
+            "systems/ev_heat_pump/model.toml",
+            "--stop",
+            "1",
+            "--vars",
+            "batt.t",
+        ],
+        &[
+            "simulate",
+            "systems/examples/features.toml",
+            "--stop",
+            "1",
+            "--vars",
+            "nothing.*",
+        ],
+        &[
+            "simulate",
+            "systems/examples/features.toml",
+            "--stop",
+            "1",
+            "--set-table",
+            "qq=missing.csv",
+        ],
+        &[
+            "simulate",
+            "systems/examples/features.toml",
+            "--stop",
+            "1",
+            "--set-table",
+            "power=missing.csv",
+        ],
+        &["simulate", "systems/examples/nothing.toml", "--stop", "1"],
+        &["check", "tests/corpus/unbalanced_too_few.toml"],
+        &["check", "tests/corpus/libraries/unbalanced_leaf.toml"],
+        &["check", "tests/corpus/experiments/unknown_key.toml"],
+        &[
+            "run",
+            "systems/ev_heat_pump/experiments/nothing.toml",
+            "--out",
+            "/tmp/kirchhoff-never-written",
+        ],
+        &[
+            "run",
+            "tests/corpus/bindings/misspelt_ambient.toml",
+            "--out",
+            "/tmp/kirchhoff-never-written",
+        ],
+        &[
+            "run",
+            "tests/experiments/toy_dp.toml",
+            "--out",
+            "/tmp/kirchhoff-never-written",
+            "--shard",
+            "0/3",
+        ],
+        &["merge", "tests/experiments", "--out", "/tmp/kirchhoff-never-written"],
+        &[
+            "export-fmu",
+            "systems/examples/two_masses.toml",
+            "-o",
+            "/nonexistent-dir/x.fmu",
+            "--fmi",
+            "3",
+        ],
+    ];
+    let mut transcript = String::new();
+    for args in cases {
+        let out = Command::new(env!("CARGO_BIN_EXE_kirchhoff"))
+            .args(*args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .env_remove("KIRCHHOFF_LOG")
+            .output()
+            .expect("the binary runs");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(stderr.contains("::E"), "{args:?}: no code in\n{stderr}");
+        transcript += &format!(
+            "$ kirchhoff {}\n{}\n(exit {})\n\n",
+            args.join(" "),
+            stderr.trim_end(),
+            out.status.code().unwrap_or(-1)
+        );
+    }
+    insta::assert_snapshot!("broken_command_lines", transcript);
 }

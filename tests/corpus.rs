@@ -17,10 +17,15 @@ fn location(rendered: &str) -> Option<(PathBuf, usize, usize)> {
     Some((PathBuf::from(parts.next()?), line, col))
 }
 
+/// A transcript with the machine's checkout path removed, so snapshots are the same everywhere.
+fn relative(transcript: &str) -> String {
+    transcript.replace(concat!(env!("CARGO_MANIFEST_DIR"), "/"), "")
+}
+
 #[test]
 fn every_corpus_file_gives_its_error_at_its_line() {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/corpus");
-    let ran = expect::run_corpus(
+    let (ran, transcript) = expect::run_corpus_rendered(
         &dir,
         |_| true,
         |path| {
@@ -48,13 +53,84 @@ fn every_corpus_file_gives_its_error_at_its_line() {
         },
     );
     assert!(ran >= 60, "the corpus has only {ran} files");
+    // The rendered messages (code, place, notes, help), so a hint that regresses shows in review.
+    insta::assert_snapshot!("corpus_models_rendered", relative(&transcript));
+}
+
+/// The broken library files (`tests/corpus/libraries/`) through `check` of a library: every
+/// component alone, each file with its code and line.
+#[test]
+fn every_broken_library_gives_its_error_at_its_line() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/corpus/libraries");
+    let (ran, transcript) = expect::run_corpus_rendered(
+        &dir,
+        |_| true,
+        |path| {
+            let mut session = Session::new();
+            match session.check_library(path) {
+                Ok(_) => Ok(()),
+                Err(Error::Diagnostics { diagnostics, rendered }) => {
+                    let found = diagnostics
+                        .iter()
+                        .map(|d| {
+                            let (file, line, col) =
+                                location(&session.render(std::slice::from_ref(d))).unwrap_or_default();
+                            expect::Found {
+                                code: d.code.clone(),
+                                file,
+                                line,
+                                col,
+                            }
+                        })
+                        .collect();
+                    Err((found, rendered))
+                }
+                Err(e) => Err((Vec::new(), format!("not a diagnostic: {e}"))),
+            }
+        },
+    );
+    assert!(ran >= 8, "the library corpus has only {ran} files");
+    insta::assert_snapshot!("corpus_libraries_rendered", relative(&transcript));
+}
+
+/// Every shipped library passes `check`: each component alone is locally balanced and its
+/// units are consistent.
+#[test]
+fn every_shipped_library_passes_check() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("components");
+    let mut files: Vec<PathBuf> = Vec::new();
+    for dir in [root.clone(), root.join("examples")] {
+        for e in std::fs::read_dir(&dir).unwrap().flatten() {
+            if e.path().extension().is_some_and(|x| x == "toml") {
+                files.push(e.path());
+            }
+        }
+    }
+    files.sort();
+    let mut summary = String::new();
+    for f in &files {
+        let mut session = Session::new();
+        let c = session
+            .check_library(f)
+            .unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        assert!(c.components.iter().all(|k| k.ok), "{}: {c:?}", f.display());
+        let partial = c.components.iter().filter(|k| k.partial).count();
+        summary += &format!(
+            "{}: components {} ({partial} partial), connectors {}\n",
+            f.strip_prefix(&root).unwrap().display(),
+            c.components.len(),
+            c.n_connectors
+        );
+    }
+    assert!(files.len() >= 10, "{files:?}");
+    insta::assert_snapshot!("shipped_libraries_checked", summary);
 }
 
 /// The broken experiment files (`tests/corpus/experiments/`), each with its code and line.
 #[test]
 fn every_broken_experiment_gives_its_error_at_its_line() {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/corpus/experiments");
-    let ran = expect::run_corpus(
+    let (ran, transcript) = expect::run_corpus_rendered(
         &dir,
         |_| true,
         |path| {
@@ -82,6 +158,45 @@ fn every_broken_experiment_gives_its_error_at_its_line() {
         },
     );
     assert!(ran >= 14, "the experiment corpus has only {ran} files");
+    insta::assert_snapshot!("corpus_experiments_rendered", relative(&transcript));
+}
+
+/// Experiment files whose `[model]` bindings do not fit their system (`tests/corpus/bindings/`):
+/// every unresolved name at its place in the file, with a close name where there is one.
+#[test]
+fn every_broken_binding_gives_its_error_at_its_place() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/corpus/bindings");
+    let (ran, transcript) = expect::run_corpus_rendered(
+        &dir,
+        |_| true,
+        |path| {
+            let mut session = Session::new();
+            match session.check_experiment(path) {
+                Ok(_) => Ok(()),
+                Err(Error::Diagnostics { diagnostics, rendered }) => {
+                    // One `┌─ path:line:col` header per diagnostic, in order.
+                    let places: Vec<&str> = rendered.lines().filter(|l| l.trim_start().starts_with("┌─ ")).collect();
+                    let found = diagnostics
+                        .iter()
+                        .zip(places)
+                        .map(|(d, l)| {
+                            let (file, line, col) = location(l).unwrap_or_default();
+                            expect::Found {
+                                code: d.code.clone(),
+                                file,
+                                line,
+                                col,
+                            }
+                        })
+                        .collect();
+                    Err((found, rendered))
+                }
+                Err(e) => Err((Vec::new(), format!("not a diagnostic: {e}"))),
+            }
+        },
+    );
+    assert!(ran >= 5, "the binding corpus has only {ran} files");
+    insta::assert_snapshot!("corpus_bindings_rendered", relative(&transcript));
 }
 
 /// Every code of the form `stage::Ennn` or `stage::Wnnn` in the libraries' and the CLI's source

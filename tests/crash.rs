@@ -327,3 +327,68 @@ fn run_into_an_unwritable_directory_is_a_coded_error() {
     std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o755)).expect("chmod");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `run --shard` (from the flag, a Slurm array task and a Kubernetes completion index) and
+/// `merge` on the real binary: five shards of 864 entries (an uneven split) merge into a
+/// directory byte-identical to the unsharded run; an incomplete set and an impossible shard
+/// are refused with their codes.
+#[test]
+fn sharded_runs_merge_byte_identically() {
+    let root = temp_dir("shard");
+    let whole = root.join("whole");
+    let o = run(&whole, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let reference = tree(&whole);
+    let mut dirs = Vec::new();
+    for i in 1..=5 {
+        let d = root.join(format!("s{i}"));
+        let mut c = run_cmd(&d, &[]);
+        c.env_remove("SLURM_ARRAY_TASK_ID").env_remove("JOB_COMPLETION_INDEX");
+        match i {
+            2 => {
+                c.args(["--shard", "auto"])
+                    .env("SLURM_ARRAY_TASK_ID", "1")
+                    .env("SLURM_ARRAY_TASK_MIN", "0")
+                    .env("SLURM_ARRAY_TASK_COUNT", "5");
+            }
+            3 => {
+                c.args(["--shard", "auto/5"]).env("JOB_COMPLETION_INDEX", "2");
+            }
+            _ => {
+                c.args(["--shard", &format!("{i}/5")]);
+            }
+        }
+        let o = c.output().expect("the binary runs");
+        assert!(o.status.success(), "shard {i}: {}", stderr(&o));
+        assert!(d.join("shard.json").exists() && !d.join("kpis.csv").exists());
+        dirs.push(d);
+    }
+    let merge = |dirs: &[PathBuf], out: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_kirchhoff"))
+            .args(["-q", "merge"])
+            .args(dirs)
+            .arg("--out")
+            .arg(out)
+            .args(["--threads", "1"])
+            .env_remove("KIRCHHOFF_LOG")
+            .output()
+            .expect("the binary runs")
+    };
+    let merged = root.join("merged");
+    let o = merge(&dirs, &merged);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_same_tree(&reference, &merged, "merged shards");
+
+    let o = merge(&dirs[..4], &root.join("incomplete"));
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("experiment::E107") && stderr(&o).contains("missing shard 5/5"),
+        "{}",
+        stderr(&o)
+    );
+    let mut c = run_cmd(&root.join("bad"), &[]);
+    let o = c.args(["--shard", "6/5"]).output().expect("the binary runs");
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("cli::E019"), "{}", stderr(&o));
+    let _ = std::fs::remove_dir_all(&root);
+}

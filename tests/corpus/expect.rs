@@ -79,7 +79,19 @@ fn check(path: &Path, exp: &Expect, outcome: Outcome) -> Result<(), String> {
 
 /// Runs every corpus file whose expected code satisfies `wanted` through
 /// `load` and panics with all failures at once; returns how many files ran.
-pub fn run_corpus(dir: &Path, wanted: impl Fn(&str) -> bool, mut load: impl FnMut(&Path) -> Outcome) -> usize {
+#[allow(dead_code)]
+pub fn run_corpus(dir: &Path, wanted: impl Fn(&str) -> bool, load: impl FnMut(&Path) -> Outcome) -> usize {
+    run_corpus_rendered(dir, wanted, load).0
+}
+
+/// Like [`run_corpus`], and also returns the transcript of every rendered
+/// diagnostic (file name, then its rendering), for a snapshot a person reviews.
+pub fn run_corpus_rendered(
+    dir: &Path,
+    wanted: impl Fn(&str) -> bool,
+    mut load: impl FnMut(&Path) -> Outcome,
+) -> (usize, String) {
+    let mut transcript = String::new();
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -99,7 +111,11 @@ pub fn run_corpus(dir: &Path, wanted: impl Fn(&str) -> bool, mut load: impl FnMu
             continue;
         }
         ran += 1;
-        if let Err(e) = check(f, &exp, load(f)) {
+        let outcome = load(f);
+        if let Err((_, rendered)) = &outcome {
+            transcript += &format!("── {name}\n{}\n", rendered.trim_end());
+        }
+        if let Err(e) = check(f, &exp, outcome) {
             failures.push(format!("{name}: {e}"));
         }
     }
@@ -110,5 +126,5 @@ pub fn run_corpus(dir: &Path, wanted: impl Fn(&str) -> bool, mut load: impl FnMu
         ran,
         failures.join("\n\n")
     );
-    ran
+    (ran, transcript)
 }

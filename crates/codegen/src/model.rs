@@ -282,6 +282,11 @@ impl ParamSet {
         Ok(())
     }
 
+    /// The names of the tables, in declaration order.
+    pub fn table_names(&self) -> impl Iterator<Item = &str> + '_ {
+        self.program.tables.iter().map(|t| t.name.as_str())
+    }
+
     /// The first breakpoint vector of a table (its `x`), if the table exists.
     pub fn table_x(&self, name: &str) -> Option<&[f64]> {
         let m = self.program.tables.iter().find(|t| t.name == name)?;

@@ -34,6 +34,9 @@ pub enum ExperimentError {
         "experiment::E106: the output directory {dir} is in use by another run{holder}\n  help: wait for that run to finish, or write to another output directory"
     )]
     Locked { dir: PathBuf, holder: String },
+    /// Shards that cannot be merged: missing, duplicated, incomplete or from another study.
+    #[error("experiment::E107: {reason}\n  help: {help}")]
+    Shard { reason: String, help: String },
     /// The back end's data do not fit the experiment (for example a baseline without snapshots,
     /// or grid bounds that cannot be derived).
     #[error("experiment::E105: case `{case}` at {ambient_C} °C: {reason}")]
@@ -54,6 +57,7 @@ impl ExperimentError {
             ExperimentError::ThreadPool { .. } => "experiment::E104",
             ExperimentError::Inconsistent { .. } => "experiment::E105",
             ExperimentError::Locked { .. } => "experiment::E106",
+            ExperimentError::Shard { .. } => "experiment::E107",
         }
     }
 }

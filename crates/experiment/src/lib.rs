@@ -32,6 +32,7 @@ pub mod plot;
 pub mod report;
 mod runner;
 pub mod schema;
+pub mod shard;
 
 pub use backend::{Backend, BackendError, Hvac, Integrals, RunOutcome, RunRequest, Series, StateSnapshot, Test};
 pub use error::ExperimentError;
@@ -40,10 +41,11 @@ pub use kirchhoff_dp::{ForwardMode, OutOfGrid};
 pub use kpi::{cost_terms, kpis, Kpis, ZERO_C};
 pub use model_backend::ModelBackend;
 pub use runner::{
-    amb_tag, file_stem, run_experiment, DpRecord, ExhaustiveRecord, ProfileRecord, ProgressEvent, Results, RunOptions,
-    RunRecord, Samples,
+    amb_tag, file_stem, run_experiment, DpRecord, ExhaustiveRecord, MatrixRecord, ProfileRecord, ProgressEvent,
+    Results, RunOptions, RunRecord, Samples,
 };
 pub use schema::{
     parse_experiment, Case, DpSpec, ExhaustiveSpec, Experiment, GridSpec, KpiSettings, OnFailure, Outputs, ReinitRule,
     Scenario, SolverSettings, Strategy, WeightSet,
 };
+pub use shard::{merge_shards, Shard, ShardManifest};

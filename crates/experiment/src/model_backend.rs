@@ -29,6 +29,64 @@ pub struct ModelBackend<'m> {
     schedule_len: usize,
 }
 
+/// One `[model]` binding that does not fit the compiled model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BindingProblem {
+    /// Index of the binding in the experiment's `[model]` list; `None` for a missing one.
+    pub binding: Option<usize>,
+    pub message: String,
+    /// A close name of the right kind ("did you mean"), or what to do.
+    pub help: Option<String>,
+}
+
+/// Every `[model]` binding checked against the model at once: parameter roles name runtime
+/// parameters, `heat_request` a table, variable roles outputs; `ambient` must be bound. The
+/// drive-cycle role (`cycle`) is checked where the cycle is installed, before compilation.
+pub fn check_bindings(model: &CompiledModel, roles: &[(String, String)]) -> Vec<BindingProblem> {
+    let base = model.params();
+    let outputs = model.output_names();
+    let mut problems = Vec::new();
+    for (i, (role, name)) in roles.iter().enumerate() {
+        let (kind, known, candidates): (&str, bool, Vec<&str>) = match role.as_str() {
+            "ambient" | "heat_cutoff" | "hvac_mode" | "discharge_current" => (
+                "parameter",
+                base.get(name).is_some(),
+                base.names().iter().map(|s| s.as_str()).collect(),
+            ),
+            "heat_request" => ("time table", base.table_x(name).is_some(), base.table_names().collect()),
+            "cycle" => continue,
+            r if VAR_ROLES.contains(&r) => (
+                "variable",
+                outputs.iter().any(|n| n == name),
+                outputs.iter().map(|s| s.as_str()).collect(),
+            ),
+            // Unknown roles are refused by the schema with their own code.
+            _ => continue,
+        };
+        if known {
+            continue;
+        }
+        let help = kirchhoff_syntax::doc::suggest(name, candidates.iter().copied()).or_else(|| {
+            Some(format!(
+                "`{role}` binds a {kind}; `kirchhoff simulate SYSTEM --list-vars` lists the system's names"
+            ))
+        });
+        problems.push(BindingProblem {
+            binding: Some(i),
+            message: format!("[model] {role} = \"{name}\": the system has no {kind} of that name"),
+            help,
+        });
+    }
+    if !roles.iter().any(|(r, _)| r == "ambient") {
+        problems.push(BindingProblem {
+            binding: None,
+            message: "[model] must bind `ambient` to the ambient-temperature parameter (K)".into(),
+            help: Some("add `ambient = \"NAME\"` to [model]".into()),
+        });
+    }
+    problems
+}
+
 fn failed(msg: impl Into<String>) -> BackendError {
     BackendError::Failed(msg.into())
 }
@@ -37,37 +95,19 @@ impl<'m> ModelBackend<'m> {
     /// Binds `roles` (from the experiment's `[model]` table) to `model`.
     /// Every name is checked here, so a typo fails before any simulation.
     pub fn new(model: &'m CompiledModel, roles: &[(String, String)], opts: SimOptions) -> Result<Self, BackendError> {
+        if let Some(p) = check_bindings(model, roles).into_iter().next() {
+            return Err(failed(match p.help {
+                Some(h) => format!("{} ({h})", p.message),
+                None => p.message,
+            }));
+        }
         let roles: HashMap<String, String> = roles.iter().cloned().collect();
         let base = model.params();
-        for r in ["ambient", "heat_cutoff", "hvac_mode", "discharge_current"] {
-            if let Some(name) = roles.get(r) {
-                if base.get(name).is_none() {
-                    return Err(failed(format!(
-                        "[model] {r} = \"{name}\": the system has no parameter of that name"
-                    )));
-                }
-            }
-        }
-        if !roles.contains_key("ambient") {
-            return Err(failed(
-                "[model] must bind `ambient` to the ambient-temperature parameter (K)",
-            ));
-        }
         let names = model.output_names();
-        let mut role_outputs = Vec::new();
-        for r in VAR_ROLES {
-            match roles.get(*r) {
-                Some(name) => match names.iter().position(|n| n == name) {
-                    Some(i) => role_outputs.push(Some(i)),
-                    None => {
-                        return Err(failed(format!(
-                            "[model] {r} = \"{name}\": the system has no variable of that name"
-                        )))
-                    }
-                },
-                None => role_outputs.push(None),
-            }
-        }
+        let role_outputs: Vec<Option<usize>> = VAR_ROLES
+            .iter()
+            .map(|r| roles.get(*r).and_then(|name| names.iter().position(|n| n == name)))
+            .collect();
         let schedule_len = match roles.get("heat_request") {
             Some(t) => {
                 let x = base.table_x(t).ok_or_else(|| {

@@ -280,8 +280,18 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
                 gaps.join("; ")
             );
         }
-        for (case, _, n) in results.matrix_entries.iter().filter(|m| (m.1 - a).abs() < 1e-9) {
-            let _ = writeln!(s, "\nCost matrix of `{case}`: {n} stage simulations.");
+        for m in results.matrix_entries.iter().filter(|m| (m.ambient_C - a).abs() < 1e-9) {
+            let (case, n) = (&m.case, m.entries);
+            let _ = write!(s, "\nCost matrix of `{case}`: {n} stage simulations");
+            // Shown only when there are any, so a clean study's report stays as it was.
+            if m.infeasible > 0 {
+                let _ = write!(
+                    s,
+                    ", {} infeasible (out of range, or failed and counted as infeasible by `on_solver_failure`)",
+                    m.infeasible
+                );
+            }
+            s += ".\n";
         }
         s += "\n";
         exhaustive_md(&mut s, results, a);

@@ -52,6 +52,11 @@ pub struct RunOptions<'a> {
     pub inputs: Vec<(String, String)>,
     /// Cost-matrix entries between two checkpoint writes.
     pub checkpoint_every: usize,
+    /// Compute only this shard's share of the cost matrices and write it (no results); see
+    /// [`crate::shard`].
+    pub shard: Option<crate::shard::Shard>,
+    /// The experiment file, recorded in a shard's `shard.json` so that a merge can find it.
+    pub experiment_file: Option<PathBuf>,
 }
 
 impl<'a> RunOptions<'a> {
@@ -63,6 +68,8 @@ impl<'a> RunOptions<'a> {
             progress: None,
             inputs: Vec::new(),
             checkpoint_every: 256,
+            shard: None,
+            experiment_file: None,
         }
     }
 }
@@ -135,6 +142,20 @@ pub struct DpRecord {
     pub max_gap_K: Vec<f64>,
     /// Mean |reconstructed − re-simulated| per state in K.
     pub mean_gap_K: Vec<f64>,
+}
+
+/// The size of one DP case's cost matrix and how many of its entries are infeasible.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MatrixRecord {
+    /// Case name.
+    pub case: String,
+    /// Ambient temperature in °C.
+    pub ambient_C: f64,
+    /// Stage simulations (entries), including those loaded from a checkpoint.
+    pub entries: usize,
+    /// Entries that are infeasible: the back end said so, or its simulation failed and the
+    /// DP's `on_solver_failure = "infeasible"` counted the failure as infeasible.
+    pub infeasible: usize,
 }
 
 /// One schedule of an exhaustive search with its cost.
@@ -231,7 +252,7 @@ pub struct Results {
     /// Baseline profiles used by DP cases.
     pub profiles: Vec<ProfileRecord>,
     /// Cost-matrix entries evaluated per DP case and ambient (including loaded ones).
-    pub matrix_entries: Vec<(String, f64, usize)>,
+    pub matrix_entries: Vec<MatrixRecord>,
     /// Exhaustive searches, in case order, then ambient order, then weighting order.
     #[serde(default)]
     pub exhaustive: Vec<ExhaustiveRecord>,
@@ -272,7 +293,10 @@ pub fn run_experiment<B: Backend>(
         None => work()?,
     };
     let model_id = backend.model_id();
-    crate::output::write_all(&mut out, exp, &model_id, &results, &options.inputs)?;
+    match options.shard {
+        Some(shard) => crate::shard::write_shard(&mut out, exp, &model_id, shard, &results, options)?,
+        None => crate::output::write_all(&mut out, exp, &model_id, &results, &options.inputs)?,
+    }
     out.finish(&model_id)?;
     Ok(results)
 }
@@ -495,7 +519,8 @@ impl<B: Backend> Runner<'_, B> {
                 }
             }
         }
-        for c in &exp.cases {
+        // The exhaustive search is not divided among shards: the merge runs it whole.
+        for c in exp.cases.iter().filter(|_| self.options.shard.is_none()) {
             if let Strategy::Exhaustive(ex) = &c.strategy {
                 for &a in self.ambients(c) {
                     self.run_exhaustive(c, ex, a, &singles, &mut results)?;
@@ -805,9 +830,7 @@ impl<B: Backend> Runner<'_, B> {
             self.stage(&template, &profiles[q.stage], &vars, dp, q, |r| self.pool.run(r))
                 .map(|(o, _)| o)
         };
-        let ckpt = self
-            .checkpoint_dir
-            .join(format!("{}_{}.json", file_stem(name), amb_tag(a)));
+        let ckpt = self.checkpoint_dir.join(crate::shard::checkpoint_name(name, a));
         let total = problem.n_entries();
         let step = (total / 100).max(1);
         let progress_cb = |p: kirchhoff_dp::Progress| {
@@ -838,10 +861,26 @@ impl<B: Backend> Runner<'_, B> {
                 checkpoint: Some(&ckpt),
                 checkpoint_every: self.options.checkpoint_every,
                 progress: Some(&progress_cb),
+                shard: self.options.shard.map(|s| (s.index, s.count)),
             },
         )
         .map_err(dp_err)?;
-        results.matrix_entries.push((name.to_string(), a, total));
+        if self.options.shard.is_some() {
+            // A shard stops at its share of the matrix; the merge runs the rest.
+            results.matrix_entries.push(MatrixRecord {
+                case: name.to_string(),
+                ambient_C: a,
+                entries: matrix.n_computed(),
+                infeasible: matrix.n_infeasible(),
+            });
+            return Ok(());
+        }
+        results.matrix_entries.push(MatrixRecord {
+            case: name.to_string(),
+            ambient_C: a,
+            entries: total,
+            infeasible: matrix.n_infeasible(),
+        });
 
         let x0: Vec<f64> = self
             .backend

@@ -82,6 +82,12 @@ pub struct Experiment {
     /// `[model]`: which parameters, tables and variables of the system play
     /// the roles the back end needs, as `(role, name)` pairs.
     pub model: Vec<(String, String)>,
+    /// Where each of `model`'s names is written, for diagnostics about the binding.
+    #[serde(default)]
+    pub model_spans: Vec<Span>,
+    /// The `[model]` table's header, if there is one.
+    #[serde(default)]
+    pub model_table: Option<Span>,
     /// `[solver]`: integration settings for every run of the experiment.
     pub solver: SolverSettings,
 }
@@ -731,11 +737,15 @@ impl Reader {
             }
         }
         let mut model = Vec::new();
-        if let Some((_, v)) = top.get("model") {
+        let mut model_spans = Vec::new();
+        let mut model_table = None;
+        if let Some((k, v)) = top.get("model") {
+            model_table = Some(self.span(k.span()));
             if let Some(f) = self.fields(v, "[model]", MODEL_ROLES) {
                 for (k, v) in f.table.iter() {
                     if let Some(name) = self.string(v) {
                         model.push((k.get_ref().to_string(), name));
+                        model_spans.push(self.span(v.span()));
                     }
                 }
             }
@@ -791,6 +801,8 @@ impl Reader {
             cases,
             outputs,
             model,
+            model_spans,
+            model_table,
             solver,
         })
     }

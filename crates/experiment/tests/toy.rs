@@ -281,6 +281,43 @@ fn failure_before_the_dp_has_code_e101() {
     assert!(!dir.path().join("kpis.csv").exists());
 }
 
+/// A solver failure inside one DP stage (stage 1, the 10 kW control) under the declared
+/// `on_failure`: counted as infeasible and avoided, or the whole experiment aborts with a code.
+#[test]
+fn solver_failure_in_one_dp_stage_follows_on_failure() {
+    let mut failing = Toy::new(false);
+    failing.fail_stage = Some((600.0, 10.0));
+
+    let exp = parse(&TOY_DP.replace(
+        "forward = \"reevaluate\"",
+        "forward = \"reevaluate\"\non_solver_failure = \"infeasible\"",
+    ));
+    let dir = tempfile::tempdir().unwrap();
+    let r = run(&exp, &failing, dir.path(), 2).expect("failures counted as infeasible do not abort");
+    let m = &r.matrix_entries[0];
+    // Every grid point of stage 1 with the 10 kW control failed, and nothing else.
+    let points: usize = r.dp[0].grid_C.iter().map(|g| g.len()).product();
+    assert_eq!(m.infeasible, points, "{m:?}");
+    assert_eq!(m.entries, 3 * points * 4);
+    for d in &r.dp {
+        assert_eq!(d.heat_kW.len(), 3);
+        assert_ne!(d.heat_kW[1], 10.0, "{}: the DP chose the failed control", d.weights);
+        assert!(d.resimulated_cost.is_finite());
+    }
+    let report = fs::read_to_string(dir.path().join("report.md")).unwrap();
+    assert!(report.contains(&format!("{points} infeasible")), "{report}");
+    assert!(dir.path().join("kpis.csv").exists());
+
+    // The default is to abort: a coded error and no result that looks complete.
+    let exp = parse(TOY_DP);
+    let dir = tempfile::tempdir().unwrap();
+    let err = run(&exp, &failing, dir.path(), 2).unwrap_err();
+    assert_eq!(err.code(), "experiment::E102", "{err}");
+    assert!(err.to_string().contains("injected step-size failure"), "{err}");
+    assert!(!dir.path().join("kpis.csv").exists());
+    assert!(!dir.path().join("report.md").exists());
+}
+
 #[test]
 fn staged_output_is_invisible_until_finished() {
     let dir = tempfile::tempdir().unwrap();
@@ -698,4 +735,102 @@ fn follow_rule_shifts_the_listed_bodies_and_is_the_profile_rule_without_them() {
     let costs = |r: &Results| r.dp.iter().map(|d| d.predicted_cost).collect::<Vec<_>>();
     assert_eq!(costs(&r_base), costs(&r_empty), "no followers: the paper's rule");
     assert_ne!(costs(&r_base), costs(&r_heater), "a follower changes the cost matrix");
+}
+
+/// A shard's run options: the toy's inputs and `shard` of `count`.
+fn shard_options(dir: &Path, shard: Option<Shard>) -> RunOptions<'static> {
+    let mut o = RunOptions::new(dir);
+    o.threads = Some(2);
+    o.checkpoint_every = 50;
+    o.inputs = vec![("experiment.toml".into(), TOY_DP.into())];
+    o.shard = shard;
+    o
+}
+
+/// Three shards of a cost matrix whose size is not a multiple of three, merged: outputs
+/// byte-identical to the unsharded run, each shard about a third of the work, and every way of
+/// merging the wrong set of shards refused with `experiment::E107`.
+#[test]
+fn merged_shards_are_byte_identical_to_the_unsharded_run() {
+    // Five stages of 360 s, so the matrix (5 stages x points x 4 controls) splits unevenly.
+    let text = TOY_DP.replace("stage_s = 600.0", "stage_s = 360.0").replace(
+        "{ var = \"battery.T\", step_K = 2.0 }",
+        "{ var = \"battery.T\", step_K = 3.5 }",
+    );
+    let exp = parse(&text);
+    let toy = Toy::new(false);
+    let whole = tempfile::tempdir().unwrap();
+    let mut o = shard_options(whole.path(), None);
+    o.inputs = vec![("experiment.toml".into(), text.clone())];
+    let r = run_experiment(&exp, &toy, &o).unwrap();
+    let total = r.matrix_entries[0].entries;
+    assert_ne!(total % 3, 0, "the split must be uneven: {total} entries");
+
+    let root = tempfile::tempdir().unwrap();
+    let mut dirs = Vec::new();
+    for i in 0..3 {
+        let d = root.path().join(format!("shard{i}"));
+        let mut o = shard_options(&d, Some(Shard { index: i, count: 3 }));
+        o.inputs = vec![("experiment.toml".into(), text.clone())];
+        let r = run_experiment(&exp, &toy, &o).unwrap();
+        let share = r.matrix_entries[0].entries;
+        assert!(
+            share == total / 3 || share == total / 3 + 1,
+            "shard {i}: {share} of {total}"
+        );
+        assert!(d.join("shard.json").exists() && !d.join("kpis.csv").exists());
+        dirs.push(d);
+    }
+    let merged = root.path().join("merged");
+    let mut o = shard_options(&merged, None);
+    o.inputs = vec![("experiment.toml".into(), text.clone())];
+    merge_shards(&exp, &toy, &dirs, &o).unwrap();
+    let (a, b) = (files(whole.path()), files(&merged));
+    assert_eq!(a.len(), b.len());
+    for ((na, ba), (nb, bb)) in a.iter().zip(&b) {
+        assert_eq!(na, nb);
+        assert!(ba == bb, "{na} differs between the unsharded and the merged run");
+    }
+
+    let code = |dirs: &[std::path::PathBuf], inputs: &str| {
+        let out = root.path().join("bad");
+        let mut o = shard_options(&out, None);
+        o.inputs = vec![("experiment.toml".into(), inputs.to_string())];
+        let e = merge_shards(&exp, &toy, dirs, &o).unwrap_err();
+        (e.code(), e.to_string())
+    };
+    let (c, m) = code(&dirs[..2], &text);
+    assert_eq!(c, "experiment::E107");
+    assert!(m.contains("missing shard 3/3"), "{m}");
+    let (c, m) = code(&[dirs[0].clone(), dirs[1].clone(), dirs[1].clone()], &text);
+    assert_eq!(c, "experiment::E107");
+    assert!(m.contains("given twice"), "{m}");
+    let (c, m) = code(&dirs, &format!("{text}\n# edited"));
+    assert_eq!(c, "experiment::E107");
+    assert!(m.contains("other inputs"), "{m}");
+    let (c, _) = code(&[whole.path().to_path_buf()], &text);
+    assert_eq!(c, "experiment::E107");
+}
+
+#[test]
+fn shard_specifications_parse_from_the_flag_slurm_and_kubernetes() {
+    let none = |_: &str| None;
+    assert_eq!(Shard::parse("2/3", none), Ok(Shard { index: 1, count: 3 }));
+    assert!(Shard::parse("0/3", none).unwrap_err().contains("numbered from 1"));
+    assert!(Shard::parse("4/3", none).unwrap_err().contains("does not exist"));
+    assert!(Shard::parse("2", none).is_err());
+    assert!(Shard::parse("auto", none).is_err());
+    let slurm = |k: &str| match k {
+        "SLURM_ARRAY_TASK_ID" => Some("5".to_string()),
+        "SLURM_ARRAY_TASK_MIN" => Some("4".to_string()),
+        "SLURM_ARRAY_TASK_COUNT" => Some("3".to_string()),
+        _ => None,
+    };
+    assert_eq!(Shard::parse("auto", slurm), Ok(Shard { index: 1, count: 3 }));
+    assert!(Shard::parse("auto/4", slurm)
+        .unwrap_err()
+        .contains("SLURM_ARRAY_TASK_COUNT is 3"));
+    let k8s = |k: &str| (k == "JOB_COMPLETION_INDEX").then(|| "0".to_string());
+    assert_eq!(Shard::parse("auto/3", k8s), Ok(Shard { index: 0, count: 3 }));
+    assert!(Shard::parse("auto", k8s).unwrap_err().contains("auto/N"));
 }

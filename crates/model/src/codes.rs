@@ -38,4 +38,6 @@ pub const INDEX_MISUSE: &str = "model::E036";
 pub const BAD_CAUSALITY: &str = "model::E037";
 pub const PARAM_CYCLE: &str = "model::E038";
 pub const FOR_DEPTH: &str = "model::E039";
+pub const NOT_A_LIBRARY: &str = "model::E040";
+pub const PARTIAL_INSTANCE: &str = "model::E041";
 pub const FIXED_WITHOUT_START: &str = "model::W001";

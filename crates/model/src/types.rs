@@ -470,6 +470,17 @@ impl<'a> Env<'a> {
             diags.push(d);
             return None;
         };
+        if ast.partial {
+            diags.push(
+                Diagnostic::error(
+                    codes::PARTIAL_INSTANCE,
+                    format!("component `{name}` is partial: a base to extend, not to instantiate"),
+                    use_span,
+                )
+                .with_help(format!("instantiate a component that has `extends = [\"{name}\"]`")),
+            );
+            return None;
+        }
         self.in_progress.push(name.to_string());
         let t = self.compile(ast, name.to_string(), diags);
         self.in_progress.pop();

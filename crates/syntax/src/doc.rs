@@ -191,6 +191,8 @@ pub struct InputAst {
 pub struct ComponentAst {
     pub name: Option<Ident>,
     pub doc: String,
+    /// A base to extend, never instantiated itself (nor balanced on its own).
+    pub partial: bool,
     pub extends: Vec<Ident>,
     pub ports: Vec<PortAst>,
     pub parameters: Vec<ParamAst>,
@@ -212,6 +214,7 @@ impl Default for ComponentAst {
         ComponentAst {
             name: None,
             doc: String::new(),
+            partial: false,
             extends: Vec::new(),
             ports: Vec::new(),
             parameters: Vec::new(),
@@ -1041,6 +1044,7 @@ impl<'a> Reader<'a> {
         } else {
             &[
                 "doc",
+                "partial",
                 "extends",
                 "ports",
                 "parameters",
@@ -1067,6 +1071,7 @@ impl<'a> Reader<'a> {
                     }
                 }
                 "doc" => c.doc = self.string(x).map(|s| s.value).unwrap_or_default(),
+                "partial" => c.partial = self.bool(x).unwrap_or(false),
                 "extends" => {
                     c.extends = self
                         .str_array(x)

@@ -39,6 +39,9 @@ pub enum DpError {
     /// A state vector passed to a pass has the wrong length or non-finite entries.
     #[error("dp::E008: invalid state: {reason}")]
     InvalidState { reason: String },
+    /// Two shards' matrices of one problem disagree (another problem, or an entry that differs).
+    #[error("dp::E011: cannot merge cost-matrix shards: {reason}")]
+    MergeMismatch { reason: String },
     /// The cost matrix passed to the backward pass was not fully computed or belongs to another problem.
     #[error("dp::E009: cost matrix unusable: {reason}")]
     IncompleteMatrix { reason: String },
@@ -61,6 +64,7 @@ impl DpError {
             DpError::InvalidState { .. } => "dp::E008",
             DpError::IncompleteMatrix { .. } => "dp::E009",
             DpError::TooLarge { .. } => "dp::E010",
+            DpError::MergeMismatch { .. } => "dp::E011",
         }
     }
 }

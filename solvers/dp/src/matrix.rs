@@ -63,6 +63,10 @@ pub struct ComputeOptions<'a> {
     pub checkpoint_every: usize,
     /// Called from worker threads after every computed entry, and once at the start.
     pub progress: Option<&'a (dyn Fn(Progress) + Sync)>,
+    /// `(index, count)`: compute only the entries whose index is `index` modulo `count`, one
+    /// deterministic share of the matrix for a sharded run (merged with [`CostMatrix::merge`]).
+    /// Interleaving spreads every stage over all shards, so their work is about equal.
+    pub shard: Option<(usize, usize)>,
 }
 
 impl Default for ComputeOptions<'_> {
@@ -71,6 +75,7 @@ impl Default for ComputeOptions<'_> {
             checkpoint: None,
             checkpoint_every: 256,
             progress: None,
+            shard: None,
         }
     }
 }
@@ -81,6 +86,7 @@ impl std::fmt::Debug for ComputeOptions<'_> {
             .field("checkpoint", &self.checkpoint)
             .field("checkpoint_every", &self.checkpoint_every)
             .field("progress", &self.progress.is_some())
+            .field("shard", &self.shard)
             .finish()
     }
 }
@@ -106,6 +112,54 @@ impl CostMatrix {
     /// Number of computed entries.
     pub fn n_computed(&self) -> usize {
         self.computed.iter().filter(|c| **c).count()
+    }
+
+    /// How many computed entries are infeasible (the stage function said so, or it failed and
+    /// the caller chose to count the failure as infeasible).
+    pub fn n_infeasible(&self) -> usize {
+        self.computed
+            .iter()
+            .zip(&self.feasible)
+            .filter(|(c, f)| **c && !**f)
+            .count()
+    }
+
+    /// Adds the computed entries of `other` (a share of the same problem, from another shard)
+    /// to this matrix. An entry computed in both must be bit-identical, since every entry is a
+    /// deterministic function of its stage, state and control.
+    pub fn merge(&mut self, other: &CostMatrix) -> Result<(), DpError> {
+        if let Some(reason) = mismatch(&other.problem, &self.problem) {
+            return Err(DpError::MergeMismatch { reason });
+        }
+        for e in 0..other.computed.len() {
+            if !other.computed[e] {
+                continue;
+            }
+            let theirs = other.entry_unchecked(e);
+            if self.computed[e] {
+                let mine = self.entry_unchecked(e);
+                let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+                if mine.feasible != theirs.feasible
+                    || !same(mine.next_x, theirs.next_x)
+                    || !same(mine.cost_terms, theirs.cost_terms)
+                {
+                    let (stage, point, control) = self.problem.entry_parts(e);
+                    return Err(DpError::MergeMismatch {
+                        reason: format!(
+                            "entry (stage {stage}, point {point}, control {control}) differs between shards"
+                        ),
+                    });
+                }
+                continue;
+            }
+            let out = StageOutcome {
+                next_x: theirs.next_x.to_vec(),
+                cost_terms: theirs.cost_terms.to_vec(),
+                feasible: theirs.feasible,
+            };
+            self.store(e, &out);
+        }
+        Ok(())
     }
 
     /// Whether every entry has been computed.
@@ -211,7 +265,8 @@ pub fn compute_cost_matrix<F: StageFn + ?Sized>(
         _ => CostMatrix::new(problem),
     };
     let total = problem.n_entries();
-    let pending: Vec<usize> = (0..total).filter(|&e| !matrix.computed[e]).collect();
+    let mine = |e: usize| options.shard.is_none_or(|(i, n)| e % n.max(1) == i);
+    let pending: Vec<usize> = (0..total).filter(|&e| !matrix.computed[e] && mine(e)).collect();
     let done = AtomicUsize::new(total - pending.len());
     if let Some(cb) = options.progress {
         cb(Progress {

@@ -96,6 +96,7 @@ fn checkpoint_resume_is_bit_identical_and_skips_saved_entries() {
         checkpoint: Some(&path),
         checkpoint_every: 16,
         progress: None,
+        ..Default::default()
     };
     let err = compute_cost_matrix(&problem, &failing, &options).unwrap_err();
     assert_eq!(err.code(), "dp::E004");
@@ -158,6 +159,51 @@ fn checkpoint_of_another_problem_is_rejected() {
     std::fs::write(&path, b"{ not json").unwrap();
     let err = compute_cost_matrix(&wavy_problem(), &wavy, &options).unwrap_err();
     assert_eq!(err.code(), "dp::E006");
+}
+
+/// Three shards (an uneven split) merged give the matrix of one unsharded computation, bit for
+/// bit; merging a shard twice is harmless, a shard of another problem is `dp::E011`.
+#[test]
+fn merged_shards_equal_the_whole_matrix() {
+    let problem = Problem::new(
+        vec![
+            Grid::uniform(-2.0, 2.0, 7).unwrap(),
+            Grid::uniform(-1.5, 2.0, 5).unwrap(),
+        ],
+        scalar_controls(&[0.0, 0.33, 0.66, 1.0]),
+        5,
+        3,
+    )
+    .unwrap()
+    .with_tag("wavy shards");
+    let whole = compute_cost_matrix(&problem, &wavy, &ComputeOptions::default()).unwrap();
+    let total = problem.n_entries();
+    assert_ne!(total % 3, 0, "{total} entries split evenly");
+    let shards: Vec<CostMatrix> = (0..3)
+        .map(|i| {
+            let o = ComputeOptions {
+                shard: Some((i, 3)),
+                ..Default::default()
+            };
+            compute_cost_matrix(&problem, &wavy, &o).unwrap()
+        })
+        .collect();
+    for (i, s) in shards.iter().enumerate() {
+        assert!(!s.is_complete());
+        let share = s.n_computed();
+        assert!(
+            share == total / 3 || share == total / 3 + 1,
+            "shard {i}: {share} of {total}"
+        );
+    }
+    let mut merged = shards[0].clone();
+    merged.merge(&shards[2]).unwrap();
+    merged.merge(&shards[1]).unwrap();
+    merged.merge(&shards[1]).unwrap();
+    assert!(merged.is_complete());
+    assert_eq!(json(&merged), json(&whole));
+    let other = compute_cost_matrix(&wavy_problem().with_tag("other"), &wavy, &ComputeOptions::default()).unwrap();
+    assert_eq!(merged.merge(&other).unwrap_err().code(), "dp::E011");
 }
 
 #[test]

@@ -13,6 +13,9 @@ pub struct Toy {
     pub coupled: bool,
     /// Fail with `BackendError::Failed` once this many runs have started.
     pub fail_after: Option<usize>,
+    /// Fail with `BackendError::Failed` every run that starts at this time (s) with this
+    /// control (kW): a solver failure confined to one DP stage and one control level.
+    pub fail_stage: Option<(f64, f64)>,
     pub runs: AtomicUsize,
 }
 
@@ -21,6 +24,7 @@ impl Toy {
         Toy {
             coupled,
             fail_after: None,
+            fail_stage: None,
             runs: AtomicUsize::new(0),
         }
     }
@@ -102,6 +106,14 @@ impl Backend for Toy {
         let n = self.runs.fetch_add(1, Ordering::SeqCst);
         if self.fail_after.is_some_and(|f| n >= f) {
             return Err(BackendError::Failed(format!("injected failure at run {n}")));
+        }
+        if let Some((t0, kw)) = self.fail_stage {
+            let first = req.schedule.first().map_or(0.0, |s| s.1);
+            if (req.t0 - t0).abs() < 1e-9 && (first - kw).abs() < 1e-9 {
+                return Err(BackendError::Failed(format!(
+                    "injected step-size failure at t = {t0} s with {kw} kW"
+                )));
+            }
         }
         let amb = req.ambient_K;
         let mode = match req.test {
