@@ -6,7 +6,7 @@
 //! Run with `cargo bench --bench soak`. Environment: `SOAK_EXPERIMENT` (default the ambient
 //! sweep, `systems/ev_heat_pump/experiments/paper_sweep.toml`), `SOAK_REPS` (default 3),
 //! `SOAK_THREADS` (default 2). It fails (exit 1) when a later repetition's peak exceeds the
-//! first's by more than 5 % plus 16 MiB: memory that grows from run to run is a leak.
+//! first's by more than 5 % plus 4 MiB: memory that grows from run to run is a leak.
 
 use kirchhoff::{ExperimentSettings, Session};
 use std::path::PathBuf;
@@ -89,7 +89,7 @@ fn main() {
     let _ = std::fs::remove_dir_all(&out);
     let first = peaks[0] as f64;
     let worst = peaks.iter().skip(1).copied().max().unwrap_or(peaks[0]) as f64;
-    let limit = first * 1.05 + 16.0 * 1024.0;
+    let limit = first * 1.05 + 4.0 * 1024.0;
     println!(
         "peak of repetitions 2..{reps} / repetition 1: {:.3} (limit {:.3})",
         worst / first,

@@ -201,9 +201,30 @@ impl PreparedExperiment {
     /// a close name of the right kind where there is one.
     fn backend(&self, file: &Path) -> Result<kirchhoff_experiment::ModelBackend<'_>, Error> {
         let problems = kirchhoff_experiment::model_backend::check_bindings(self.model.compiled(), &self.exp.model);
-        if !problems.is_empty() {
+        let params = self.model.params();
+        let mut diagnostics: Vec<Diagnostic> = self
+            .exp
+            .override_spans
+            .iter()
+            .filter(|(name, _)| params.get(name).is_none())
+            .map(|(name, span)| {
+                let help = kirchhoff_syntax::doc::suggest(name, params.names().iter().map(|s| s.as_str()))
+                    .unwrap_or_else(|| "`kirchhoff simulate SYSTEM --list-vars` lists the system's parameters".into());
+                Diagnostic::error(
+                    codes::UNKNOWN_PARAMETER,
+                    format!("override `{name}`: the system has no runtime parameter of that name"),
+                    *span,
+                )
+                .with_note(format!(
+                    "overrides are checked against the system `{}`",
+                    self.exp.system
+                ))
+                .with_help(help)
+            })
+            .collect();
+        if !problems.is_empty() || !diagnostics.is_empty() {
             let start = kirchhoff_dae::Span::new(self.source, 0, 0);
-            let diagnostics: Vec<Diagnostic> = problems
+            let bindings: Vec<Diagnostic> = problems
                 .iter()
                 .map(|p| {
                     let span = p
@@ -221,6 +242,7 @@ impl PreparedExperiment {
                     d
                 })
                 .collect();
+            diagnostics.splice(0..0, bindings);
             let rendered = kirchhoff_syntax::render(&diagnostics, &self.sources, self.color);
             return Err(Error::Diagnostics { diagnostics, rendered });
         }

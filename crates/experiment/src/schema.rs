@@ -88,6 +88,10 @@ pub struct Experiment {
     /// The `[model]` table's header, if there is one.
     #[serde(default)]
     pub model_table: Option<Span>,
+    /// Every override's parameter name (scenario and cases) where it is written, so that a
+    /// misspelt one is found before anything runs.
+    #[serde(default)]
+    pub override_spans: Vec<(String, Span)>,
     /// `[solver]`: integration settings for every run of the experiment.
     pub solver: SolverSettings,
 }
@@ -382,10 +386,14 @@ pub fn parse_experiment(source: u32, text: &str) -> Result<Experiment, Vec<Diagn
     let mut r = Reader {
         source,
         diags: Vec::new(),
+        override_spans: Vec::new(),
     };
     let exp = r.document(text);
     match exp {
-        Some(e) if r.diags.is_empty() => Ok(e),
+        Some(mut e) if r.diags.is_empty() => {
+            e.override_spans = std::mem::take(&mut r.override_spans);
+            Ok(e)
+        }
         _ => {
             if r.diags.is_empty() {
                 r.diags.push(Diagnostic::error(
@@ -405,6 +413,8 @@ type K<'i> = Spanned<Cow<'i, str>>;
 struct Reader {
     source: u32,
     diags: Vec<Diagnostic>,
+    /// Every override's parameter name with its place, for checking against the system.
+    override_spans: Vec<(String, Span)>,
 }
 
 /// The Table 7 weight names (accepted as given; listed for suggestions only).
@@ -622,6 +632,7 @@ impl Reader {
         for (k, x) in t.iter() {
             if let Some(x) = self.number(x) {
                 out.push((k.get_ref().to_string(), x));
+                self.override_spans.push((k.get_ref().to_string(), self.span(k.span())));
             }
         }
         out
@@ -803,6 +814,7 @@ impl Reader {
             model,
             model_spans,
             model_table,
+            override_spans: Vec::new(),
             solver,
         })
     }
