@@ -41,6 +41,8 @@ pub const BAD_BINDING: &str = "cli::E017";
 pub const NO_OUTPUT: &str = "cli::E018";
 /// A `--shard` that is not `I/N`, `auto` or `auto/N`, or names a shard that does not exist.
 pub const BAD_SHARD: &str = "cli::E019";
+/// A file given to `kirchhoff plot` that is not a simulation CSV (header, cells, numbers).
+pub const BAD_PLOT_DATA: &str = "cli::E020";
 /// An FMI version whose export is not implemented (`--fmi 3`).
 pub const FMU_VERSION: &str = "fmu::E001";
 /// The FMU runtime library (`crates/fmu`, a cdylib) is not built or not found.

@@ -47,6 +47,7 @@ pub mod fmu;
 pub mod fuzz;
 mod io;
 pub use io::atomic_write;
+pub mod plotcsv;
 pub mod saved;
 pub use saved::{CompiledFormat, LoadError, SavedInfo};
 mod settings;

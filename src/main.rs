@@ -129,6 +129,19 @@ enum Command {
         #[arg(long, value_name = "I/N")]
         shard: Option<String>,
     },
+    /// Plot a simulation's CSV (`simulate -o FILE.csv`) to SVG, one chart per unit.
+    Plot {
+        file: PathBuf,
+        /// Variables to plot: names or globs, comma-separated (default: all).
+        #[arg(long, value_delimiter = ',')]
+        vars: Vec<String>,
+        /// The SVG to write (default: the CSV's path with `.svg`).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Chart title (default: the file name).
+        #[arg(long)]
+        title: Option<String>,
+    },
     /// Merge the output directories of `run --shard` into the study's results, byte-identical
     /// to an unsharded run.
     Merge {
@@ -468,6 +481,26 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             run_experiment(cli, session, Job::Merge(shards), out, &settings)
         }
         Command::Doc { files, output } => write_reference(session, files, output.as_deref()),
+        Command::Plot {
+            file,
+            vars,
+            output,
+            title,
+        } => {
+            let text = std::fs::read_to_string(file)
+                .map_err(|e| Error::input(codes::IO, format!("cannot read `{}`: {e}", file.display()), None))?;
+            let name = file.display().to_string();
+            let title = title.clone().unwrap_or_else(|| {
+                file.file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default()
+            });
+            let svg = kirchhoff::plotcsv::plot_csv(&text, &name, vars, &title)?;
+            let out = output.clone().unwrap_or_else(|| file.with_extension("svg"));
+            kirchhoff::atomic_write(&out, svg.as_bytes()).map_err(|e| write_error(&out, e))?;
+            eprintln!("{}", out.display());
+            Ok(())
+        }
     }
 }
 

@@ -654,3 +654,33 @@ fn broken_command_lines_transcript() {
     }
     insta::assert_snapshot!("broken_command_lines", transcript);
 }
+
+/// `kirchhoff plot` of a simulation's CSV writes an SVG with one chart per unit; a misspelt
+/// column has a did-you-mean, a file that is not a simulation CSV a code.
+#[test]
+fn plot_draws_a_simulation_csv_and_refuses_other_files() {
+    let dir = temp_dir("plot");
+    let csv = dir.join("th.csv");
+    ok(&[
+        "simulate",
+        THERMOSTAT,
+        "--stop",
+        "600",
+        "--interval",
+        "10",
+        "-o",
+        csv.to_str().unwrap(),
+    ]);
+    let svg = dir.join("th.svg");
+    ok(&["plot", csv.to_str().unwrap(), "--vars", "room.T,heater.*"]);
+    let text = std::fs::read_to_string(&svg).expect("the SVG is written beside the CSV");
+    assert!(
+        text.contains("room.T") && text.contains("[K]") && text.contains("[W]"),
+        "{text}"
+    );
+    let e = fails(&["plot", csv.to_str().unwrap(), "--vars", "room.t"], "cli::E012");
+    assert!(e.contains("did you mean `room.T`?"), "{e}");
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "a,b\n1,2\n").unwrap();
+    fails(&["plot", bad.to_str().unwrap()], "cli::E020");
+}

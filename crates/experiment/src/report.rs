@@ -450,7 +450,13 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
     let mut out = Vec::new();
     for (case, a, recs) in dp_groups(results) {
         let tag = format!("{}_{}", file_stem(&case), amb_tag(a));
-        let (stage_s, _) = dp_settings(exp, &case);
+        let (stage_s, controls) = dp_settings(exp, &case);
+        // The axis spans the control levels (and zero), whatever the schedules use.
+        let control_range = Some(
+            controls
+                .iter()
+                .fold((0.0f64, 0.0f64), |(lo, hi), u| (lo.min(*u), hi.max(*u))),
+        );
         let lines: Vec<Line> = recs
             .iter()
             .map(|d| Line {
@@ -470,7 +476,7 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
         let title = format!("Battery heat request, {case} at {} °C", r1(a));
         out.push((
             format!("schedules_{tag}.svg"),
-            panels(&title, "time (s)", "heat request (kW)", &lines).map_err(err)?,
+            panels(&title, "time (s)", "heat request (kW)", &lines, control_range).map_err(err)?,
         ));
 
         let vars = &recs[0].vars;
