@@ -26,7 +26,7 @@ mod library;
 mod types;
 
 use kirchhoff_dae::{Diagnostic, FlatDae, FunctionRegistry, Span};
-use kirchhoff_syntax::SourceMap;
+use kirchhoff_syntax::{codes as syntax_codes, SourceMap};
 use library::{FileCache, Library};
 use std::path::Path;
 
@@ -68,9 +68,14 @@ impl Frontend {
         let root = self.cache.add_text(&mut self.sources, virtual_path, text);
         let mut diags = Vec::new();
         let lib = Library::collect(&mut self.cache, &mut self.sources, root, &mut diags);
-        let syntax_failed = diags
-            .iter()
-            .any(|d| d.code == "syntax::E001" || d.code == "syntax::E005" || d.code == "syntax::E006");
+        let syntax_failed = diags.iter().any(|d| {
+            [
+                syntax_codes::TOML,
+                syntax_codes::MISSING_VERSION,
+                syntax_codes::UNSUPPORTED_VERSION,
+            ]
+            .contains(&d.code.as_str())
+        });
         let Some(system) = self.cache.files[root].ast.system.as_ref() else {
             if !syntax_failed {
                 diags.push(

@@ -1,6 +1,7 @@
 //! The TOML schema: a library or system file read into a typed AST that keeps
 //! the span of every key and value.
 
+use crate::codes;
 use crate::expr::{self, Ast, EquationAst, Ident, Name, RangeAst, StatementAst, StrPos};
 use kirchhoff_dae::{Diagnostic, Span};
 use toml::de::{DeTable, DeValue};
@@ -301,7 +302,7 @@ impl<'a> Reader<'a> {
     fn type_err(&mut self, what: &str, v: &V) {
         let span = self.span(v.span());
         self.err(
-            "syntax::E002",
+            codes::WRONG_TYPE,
             format!("expected {what}, found {}", v.get_ref().type_str()),
             span,
         );
@@ -310,7 +311,7 @@ impl<'a> Reader<'a> {
     fn unknown_key(&mut self, key: &Spanned<std::borrow::Cow<str>>, allowed: &[&str], ctx: &str) {
         let span = self.span(key.span());
         let mut d = Diagnostic::error(
-            "syntax::E003",
+            codes::UNKNOWN_KEY,
             format!("unknown key `{}` in {ctx}", key.get_ref()),
             span,
         );
@@ -483,7 +484,7 @@ impl<'a> Reader<'a> {
                     }),
                     _ => {
                         self.err(
-                            "syntax::E004",
+                            codes::MISSING_KEY,
                             "a value with unit needs `value` (a number) and `unit` (a string)",
                             span,
                         );
@@ -552,7 +553,7 @@ impl<'a> Reader<'a> {
                 }
             }
             if ends.len() < 2 {
-                self.err("syntax::E004", "a connection needs at least two ports", span);
+                self.err(codes::MISSING_KEY, "a connection needs at least two ports", span);
                 continue;
             }
             if names.len() == ends.len() {
@@ -675,7 +676,11 @@ impl<'a> Reader<'a> {
                         Some(p)
                     }
                     None => {
-                        self.err("syntax::E004", format!("port `{}` needs a `type`", p.name.name), span);
+                        self.err(
+                            codes::MISSING_KEY,
+                            format!("port `{}` needs a `type`", p.name.name),
+                            span,
+                        );
                         None
                     }
                 }
@@ -887,7 +892,7 @@ impl<'a> Reader<'a> {
             }
             None => {
                 self.err(
-                    "syntax::E004",
+                    codes::MISSING_KEY,
                     format!("instance `{}` needs a `type`", inst.name.name),
                     span,
                 );
@@ -932,7 +937,7 @@ impl<'a> Reader<'a> {
             }),
             None => {
                 if !t.contains_key("range") {
-                    self.err("syntax::E004", "a `for` block needs `range = 'i in 1:N'`", span);
+                    self.err(codes::MISSING_KEY, "a `for` block needs `range = 'i in 1:N'`", span);
                 }
                 None
             }
@@ -985,7 +990,7 @@ impl<'a> Reader<'a> {
             }),
             None => {
                 if ok {
-                    self.err("syntax::E004", "a `when` block needs a `condition`", span);
+                    self.err(codes::MISSING_KEY, "a `when` block needs a `condition`", span);
                 }
                 None
             }
@@ -1150,7 +1155,7 @@ pub fn parse_file(source: u32, text: &str) -> (FileAst, Vec<Diagnostic>) {
         for e in errors.into_iter().take(MAX_TOML_ERRORS) {
             let span = e.span().map(|s| r.span(s)).unwrap_or(Span::new(source, 0, 0));
             let msg = e.message().lines().next().unwrap_or("invalid TOML").to_string();
-            r.err("syntax::E001", format!("TOML syntax error: {msg}"), span);
+            r.err(codes::TOML, format!("TOML syntax error: {msg}"), span);
         }
         if let (true, Some(last)) = (n > MAX_TOML_ERRORS, r.diags.last_mut()) {
             last.notes.push(more_toml_errors(n - MAX_TOML_ERRORS));
@@ -1173,7 +1178,7 @@ pub fn parse_file(source: u32, text: &str) -> (FileAst, Vec<Diagnostic>) {
                                 if !SUPPORTED_VERSIONS.contains(&(n.value as i64)) || n.value.fract() != 0.0 {
                                     r.diags.push(
                                         Diagnostic::error(
-                                            "syntax::E006",
+                                            codes::UNSUPPORTED_VERSION,
                                             format!("unsupported file format version {}", n.value),
                                             n.span,
                                         )
@@ -1208,8 +1213,12 @@ pub fn parse_file(source: u32, text: &str) -> (FileAst, Vec<Diagnostic>) {
     }
     if !version_seen {
         r.diags.push(
-            Diagnostic::error("syntax::E005", "missing file format version", Span::new(source, 0, 0))
-                .with_help("start the file with\n[kirchhoff]\nversion = 1"),
+            Diagnostic::error(
+                codes::MISSING_VERSION,
+                "missing file format version",
+                Span::new(source, 0, 0),
+            )
+            .with_help("start the file with\n[kirchhoff]\nversion = 1"),
         );
     }
     (file, r.diags)
@@ -1249,16 +1258,16 @@ equations = ['T = port.T', 'C * der(T) = port.Q_flow']
     #[test]
     fn missing_version_and_unknown_key() {
         let (_, d) = parse_file(0, "[components.X]\nequationz = []\n");
-        let codes: Vec<&str> = d.iter().map(|d| d.code.as_str()).collect();
-        assert!(codes.contains(&"syntax::E003"));
-        assert!(codes.contains(&"syntax::E005"));
+        let found: Vec<&str> = d.iter().map(|d| d.code.as_str()).collect();
+        assert!(found.contains(&codes::UNKNOWN_KEY));
+        assert!(found.contains(&codes::MISSING_VERSION));
         assert_eq!(d[0].help.as_deref(), Some("did you mean `equations`?"));
     }
 
     #[test]
     fn toml_errors_are_reported() {
         let (_, d) = parse_file(0, "[kirchhoff\nversion = 1\n");
-        assert_eq!(d[0].code, "syntax::E001");
+        assert_eq!(d[0].code, codes::TOML);
     }
 
     #[test]
@@ -1288,7 +1297,8 @@ equations = ['T = port.T', 'C * der(T) = port.Q_flow']
         assert_eq!(sm.line_col(Span::new(1, 8, 9)), (2, 5));
         assert_eq!(sm.line_col(Span::DUMMY), (0, 0));
         assert_eq!(sm.path(1), std::path::Path::new("b.toml"));
-        let d = kirchhoff_dae::Diagnostic::error("syntax::E101", "boom", Span::new(1, 3, 5)).with_help("fix it");
+        let d =
+            kirchhoff_dae::Diagnostic::error(codes::UNEXPECTED_TOKEN, "boom", Span::new(1, 3, 5)).with_help("fix it");
         let r = crate::render_plain(&[d], &sm);
         assert!(r.contains("b.toml:2:1") && r.contains("help: fix it"), "{r}");
     }

@@ -1,6 +1,7 @@
 //! Equation strings: a hand-written lexer and a Pratt parser producing an AST
 //! whose every node carries its byte span in the file.
 
+use crate::codes;
 use kirchhoff_dae::{BinOp, Diagnostic, Span, UnOp};
 
 /// An expression node with its span.
@@ -218,7 +219,7 @@ fn lex(text: &str, pos: &StrPos) -> Result<Lexed, Diagnostic> {
                 Ok(v) => toks.push((Tok::Num(v), start, i)),
                 Err(_) => {
                     return Err(Diagnostic::error(
-                        "syntax::E105",
+                        codes::BAD_NUMBER,
                         format!("invalid number `{s}`"),
                         pos.span(start, i),
                     ))
@@ -259,7 +260,7 @@ fn lex(text: &str, pos: &StrPos) -> Result<Lexed, Diagnostic> {
                 let ch = text[i..].chars().next().unwrap_or('?');
                 let end = i + ch.len_utf8();
                 return Err(Diagnostic::error(
-                    "syntax::E104",
+                    codes::BAD_CHARACTER,
                     format!("unexpected character `{ch}`"),
                     pos.span(i, end),
                 ));
@@ -309,18 +310,22 @@ impl<'a> Parser<'a> {
         let tok = self.peek();
         if *tok == Tok::Eof {
             if let Some(&open) = self.open.last() {
-                return Diagnostic::error("syntax::E102", "unclosed parenthesis", self.pos.span(open, open + 1))
-                    .with_help("add the matching `)`");
+                return Diagnostic::error(
+                    codes::UNCLOSED_PAREN,
+                    "unclosed parenthesis",
+                    self.pos.span(open, open + 1),
+                )
+                .with_help("add the matching `)`");
             }
             return Diagnostic::error(
-                "syntax::E103",
+                codes::UNEXPECTED_END,
                 format!("unexpected end of expression, expected {what}"),
                 self.pos.span(s, e),
             )
             .with_help("an operator is missing its right operand");
         }
         Diagnostic::error(
-            "syntax::E101",
+            codes::UNEXPECTED_TOKEN,
             format!("expected {what}, found {}", tok_text(tok)),
             self.pos.span(s, e),
         )
@@ -344,7 +349,7 @@ impl<'a> Parser<'a> {
         if self.depth > MAX_DEPTH {
             let (s, e) = self.here();
             return Err(Diagnostic::error(
-                "syntax::E101",
+                codes::UNEXPECTED_TOKEN,
                 "expression nested too deeply",
                 self.span(s, e),
             ));
@@ -577,7 +582,11 @@ impl<'a> Parser<'a> {
             Ok(())
         } else if *self.peek() == Tok::RParen {
             let (s, e) = self.here();
-            Err(Diagnostic::error("syntax::E101", "unmatched `)`", self.span(s, e)))
+            Err(Diagnostic::error(
+                codes::UNEXPECTED_TOKEN,
+                "unmatched `)`",
+                self.span(s, e),
+            ))
         } else {
             Err(self.err_here("an operator or the end of the expression"))
         }
@@ -598,7 +607,7 @@ fn parser<'a>(text: &str, pos: &'a StrPos) -> PResult<Parser<'a>> {
 fn empty_check(text: &str, pos: &StrPos, what: &str) -> PResult<()> {
     if text.trim().is_empty() {
         Err(Diagnostic::error(
-            "syntax::E103",
+            codes::UNEXPECTED_END,
             format!("empty {what}"),
             pos.span(0, text.len()),
         ))
@@ -624,7 +633,7 @@ pub fn parse_equation(text: &str, pos: &StrPos) -> PResult<EquationAst> {
     if *p.peek() != Tok::Assign {
         if *p.peek() == Tok::Eof && p.open.is_empty() {
             return Err(
-                Diagnostic::error("syntax::E106", "an equation needs `=`", pos.span(0, text.len()))
+                Diagnostic::error(codes::NO_EQUALS, "an equation needs `=`", pos.span(0, text.len()))
                     .with_help("write `lhs = rhs`; `==` is the comparison operator"),
             );
         }
@@ -653,7 +662,7 @@ pub fn parse_statement(text: &str, pos: &StrPos) -> PResult<StatementAst> {
         return match lhs.kind {
             AstKind::Name(target) => Ok(StatementAst::Assign { target, value, span }),
             _ => Err(Diagnostic::error(
-                "syntax::E107",
+                codes::BAD_WHEN_STATEMENT,
                 "the left side of an assignment must be a variable name",
                 lhs.span,
             )),
@@ -664,7 +673,7 @@ pub fn parse_statement(text: &str, pos: &StrPos) -> PResult<StatementAst> {
         if f.name == "reinit" {
             if args.len() != 2 {
                 return Err(Diagnostic::error(
-                    "syntax::E107",
+                    codes::BAD_WHEN_STATEMENT,
                     "`reinit` takes two arguments: reinit(x, value)",
                     lhs.span,
                 ));
@@ -674,7 +683,7 @@ pub fn parse_statement(text: &str, pos: &StrPos) -> PResult<StatementAst> {
             return match target.kind {
                 AstKind::Name(target) => Ok(StatementAst::Reinit { target, value, span }),
                 _ => Err(Diagnostic::error(
-                    "syntax::E107",
+                    codes::BAD_WHEN_STATEMENT,
                     "the first argument of `reinit` must be a variable",
                     target.span,
                 )),
@@ -682,7 +691,7 @@ pub fn parse_statement(text: &str, pos: &StrPos) -> PResult<StatementAst> {
         }
     }
     Err(Diagnostic::error(
-        "syntax::E107",
+        codes::BAD_WHEN_STATEMENT,
         "a `when` statement is `variable = value` or `reinit(x, value)`",
         span,
     ))
@@ -770,11 +779,11 @@ mod tests {
 
     #[test]
     fn errors() {
-        assert_eq!(parse_expr("(a + b", &pos()).unwrap_err().code, "syntax::E102");
-        assert_eq!(parse_expr("a +", &pos()).unwrap_err().code, "syntax::E103");
-        assert_eq!(parse_expr("a b", &pos()).unwrap_err().code, "syntax::E101");
-        assert_eq!(parse_expr("a $ b", &pos()).unwrap_err().code, "syntax::E104");
-        assert_eq!(parse_equation("a + b", &pos()).unwrap_err().code, "syntax::E106");
+        assert_eq!(parse_expr("(a + b", &pos()).unwrap_err().code, codes::UNCLOSED_PAREN);
+        assert_eq!(parse_expr("a +", &pos()).unwrap_err().code, codes::UNEXPECTED_END);
+        assert_eq!(parse_expr("a b", &pos()).unwrap_err().code, codes::UNEXPECTED_TOKEN);
+        assert_eq!(parse_expr("a $ b", &pos()).unwrap_err().code, codes::BAD_CHARACTER);
+        assert_eq!(parse_equation("a + b", &pos()).unwrap_err().code, codes::NO_EQUALS);
         let d = parse_expr("a * * b", &pos()).unwrap_err();
         assert_eq!((d.span.start, d.span.end), (104, 105));
     }
