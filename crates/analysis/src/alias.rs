@@ -8,6 +8,7 @@
 //! stays for the index check.
 
 use crate::cexpr::{self, CExpr};
+use crate::codes;
 use kirchhoff_dae::{Diagnostic, Expr, FlatDae, UnOp, VarId, VarKind};
 use serde::{Deserialize, Serialize};
 
@@ -180,7 +181,7 @@ pub(crate) fn eliminate(dae: &FlatDae, is_state: &[bool], to_c: &dyn Fn(&Expr) -
                         let (va, vb) = (&dae.variables[start_src[root]], &dae.variables[start_src[child]]);
                         warnings.push(
                             Diagnostic::warning(
-                                "analysis::W001",
+                                codes::CONFLICTING_STARTS,
                                 format!(
                                     "conflicting start values for aliases `{}` and `{}`; the start of `{}` is used",
                                     va.name, vb.name, dae.variables[root].name

@@ -6,16 +6,7 @@
 //! ordering of the matched dependency graph, explicit solving of scalar
 //! linear blocks and tearing of the rest.
 //!
-//! Diagnostic codes:
-//! - `analysis::E001` under-determined (names the variables no equation determines),
-//! - `analysis::E002` over-determined (names the equations),
-//! - `analysis::E003` high index (an equation constrains states algebraically),
-//! - `analysis::E004` `der()` of a discrete variable,
-//! - `analysis::E005` `when` assigns a continuous variable,
-//! - `analysis::E006` `reinit` of a variable that is not a state,
-//! - `analysis::E007` invalid id or arity in an expression,
-//! - `analysis::W001` conflicting start values of aliased variables (warning),
-//! - `analysis::W002` start value of a dummy state is ignored (warning).
+//! Diagnostic codes are in [`codes`].
 //!
 //! Index reduction is the first step of Pantelides' algorithm with dummy
 //! derivatives, for the common case of a constraint between states only
@@ -23,10 +14,11 @@
 //! constraint is differentiated once and one of its states becomes a dummy
 //! (algebraic) variable. Constraints that read algebraic variables, tables
 //! or external functions, or that need a second differentiation, are
-//! reported as `analysis::E003`.
+//! reported as [`codes::HIGH_INDEX`].
 
 pub mod alias;
 pub mod cexpr;
+pub mod codes;
 pub mod matching;
 // Test support (a panicking equation parser) only for the tests that enable it.
 #[cfg(feature = "testing")]
@@ -268,7 +260,7 @@ fn validate(dae: &FlatDae) -> Vec<Diagnostic> {
         });
         if let Some(m) = bad {
             diags.push(Diagnostic::error(
-                "analysis::E007",
+                codes::INVALID_DAE,
                 format!("invalid {what}: {m}"),
                 span,
             ));
@@ -332,7 +324,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                     if dae.var(*v).kind == VarKind::Discrete && !is_state[v.index()] {
                         errors.push(
                             Diagnostic::error(
-                                "analysis::E004",
+                                codes::DER_OF_DISCRETE,
                                 format!("`der({})` of a discrete variable", dae.var(*v).name),
                                 eq.span,
                             )
@@ -396,7 +388,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                     if dae.var(*var).kind != VarKind::Discrete {
                         errors.push(
                             Diagnostic::error(
-                                "analysis::E005",
+                                codes::WHEN_ASSIGNS_CONTINUOUS,
                                 format!("`when` assigns the continuous variable `{}`", dae.var(*var).name),
                                 *span,
                             )
@@ -418,7 +410,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                     if !is_state[target.index()] || ar.map[target.index()].is_some() {
                         errors.push(
                             Diagnostic::error(
-                                "analysis::E006",
+                                codes::REINIT_NOT_STATE,
                                 format!("`reinit` of `{}`, which is not a state", dae.var(*var).name),
                                 *span,
                             )
@@ -585,7 +577,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
         if conflicting {
             ar.warnings.push(
                 Diagnostic::warning(
-                    "analysis::W002",
+                    codes::UNUSED_START,
                     format!(
                         "the start value of `{}` is not used: index reduction made it an algebraic variable, \
                          determined by the states it is constrained to, whose start differs",
@@ -614,7 +606,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                     };
                     errors.push(
                         Diagnostic::error(
-                            "analysis::E006",
+                            codes::REINIT_NOT_STATE,
                             format!("`reinit` of {name}, which index reduction made an algebraic variable"),
                             *span,
                         )
@@ -672,7 +664,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                             list(&names, 8)
                         )
                     };
-                    let mut d = Diagnostic::error("analysis::E003", message, eq_span(r as usize));
+                    let mut d = Diagnostic::error(codes::HIGH_INDEX, message, eq_span(r as usize));
                     for v in st.iter().take(8) {
                         d = d.with_label(dae.var(*v).span, format!("state `{}`", dae.var(*v).name));
                     }
@@ -706,7 +698,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                 }
             }
             let mut d = Diagnostic::error(
-                "analysis::E002",
+                codes::OVER_DETERMINED,
                 format!(
                     "the model is over-determined: {} equation(s) too many among {}",
                     over_rows.len(),
@@ -734,7 +726,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                 .map(|&r| eq_span(r as usize))
                 .unwrap_or_else(|| dae.var(var_of(unknowns[ucols[0] as usize])).span);
             let mut d = Diagnostic::error(
-                "analysis::E001",
+                codes::UNDER_DETERMINED,
                 format!(
                     "the model is under-determined: {} equation(s) missing; no equation can determine {}",
                     free_cols,
