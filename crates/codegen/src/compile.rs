@@ -13,6 +13,7 @@
 //! depends on a variable, `E006` invalid table data, `E099` internal
 //! inconsistency between analysis and code generation.
 
+use crate::codes;
 use crate::model::{ActionTarget, CompiledModel, ParamProgram, RelInfo, StartProgram, Stats, WhenInfo};
 use crate::tape::{Builder, Cmp, Op, TableMeta};
 use kirchhoff_analysis::{plain, AliasTarget, Block, CAction, CExpr, CausalModel, Unknown};
@@ -193,7 +194,7 @@ impl<'a> Cg<'a> {
 
 fn internal(msg: String) -> Vec<Diagnostic> {
     vec![
-        Diagnostic::error("codegen::E099", format!("internal error: {msg}"), Span::DUMMY)
+        Diagnostic::error(codes::INTERNAL, format!("internal error: {msg}"), Span::DUMMY)
             .with_help("this is a bug in Kirchhoff; please report it with the model"),
     ]
 }
@@ -238,7 +239,7 @@ fn param_order(dae: &FlatDae) -> Result<Vec<usize>, Vec<Diagnostic>> {
                         .map(|&(x, _)| format!("`{}`", dae.parameters[x].name))
                         .collect();
                     let mut d = Diagnostic::error(
-                        "codegen::E001",
+                        codes::PARAMETER_CYCLE,
                         format!(
                             "parameter defaults form a cycle: {} -> `{}`",
                             names.join(" -> "),
@@ -288,7 +289,7 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
             TableData::OneD { x, values } => {
                 if !increasing(x) || values.len() != x.len() {
                     errs.push(Diagnostic::error(
-                        "codegen::E006",
+                        codes::BAD_TABLE,
                         format!(
                             "table `{}`: breakpoints must be strictly increasing, one value per breakpoint",
                             t.name
@@ -314,7 +315,7 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
             TableData::TwoD { x, y, values } => {
                 if !increasing(x) || !increasing(y) || values.len() != x.len() * y.len() {
                     errs.push(Diagnostic::error(
-                        "codegen::E006",
+                        codes::BAD_TABLE,
                         format!(
                             "table `{}`: breakpoints must be strictly increasing, with {}x{} values",
                             t.name,
@@ -368,7 +369,7 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
             }
             Err(m) => errs.push(
                 Diagnostic::error(
-                    "codegen::E004",
+                    codes::BAD_PARAMETER_VALUE,
                     format!("the value of parameter `{}` {m}", par.name),
                     par.span,
                 )
@@ -618,7 +619,7 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
                 let var = dae.var(v.unwrap_or(VarId(0)));
                 errs.push(
                     Diagnostic::error(
-                        "codegen::E005",
+                        codes::BAD_START_VALUE,
                         format!("the start value of `{}` {m}", var.name),
                         var.span,
                     )

@@ -15,6 +15,7 @@
 //! where the solver may see a jump, or express the switch with a relation.
 //! `floor`/`ceil` likewise do not create events.
 mod check;
+pub mod codes;
 pub mod compile;
 mod jac;
 pub mod model;

@@ -1,5 +1,6 @@
 //! The compiled model: plain serde data implementing [`System`].
 
+use crate::codes;
 use crate::jac::JacProgram;
 use crate::system::{CscPattern, EvalError, EventMode, System};
 use crate::tape::{self, Ctx, Op, TableMeta, Tape};
@@ -193,10 +194,10 @@ impl ParamError {
     /// A stable code, for tools that bind Kirchhoff (the Python package).
     pub fn code(&self) -> &'static str {
         match self {
-            ParamError::UnknownParameter(_) => "param::E001",
-            ParamError::UnknownTable(_) => "param::E002",
-            ParamError::TableShape { .. } => "param::E003",
-            ParamError::TableBreakpoints(_) => "param::E004",
+            ParamError::UnknownParameter(_) => codes::UNKNOWN_PARAMETER,
+            ParamError::UnknownTable(_) => codes::UNKNOWN_TABLE,
+            ParamError::TableShape { .. } => codes::TABLE_SHAPE,
+            ParamError::TableBreakpoints(_) => codes::TABLE_BREAKPOINTS,
         }
     }
 }
@@ -493,7 +494,7 @@ impl CompiledModel {
                     let known: Vec<&str> = registry.names().collect();
                     errs.push(
                         Diagnostic::error(
-                            "codegen::E002",
+                            codes::UNREGISTERED_FUNCTION,
                             format!("external function `{name}` is not registered"),
                             Span::DUMMY,
                         )
@@ -507,7 +508,7 @@ impl CompiledModel {
             if let Some(Some(f)) = ext.get(e as usize) {
                 if f.arg_dims().len() != n as usize {
                     errs.push(Diagnostic::error(
-                        "codegen::E003",
+                        codes::EXTERNAL_ARITY,
                         format!(
                             "external function `{}` takes {} arguments, called with {n}",
                             self.ext_names[e as usize],
