@@ -1,14 +1,16 @@
-//! Errors of running an experiment. Every variant has a stable code `experiment::E1nn`.
+//! Errors of running an experiment. Every variant has a stable code `experiment::E1nn` from
+//! [`codes`].
 
 use std::path::PathBuf;
 
 use crate::backend::BackendError;
+use crate::codes;
 
 /// A failure while running an experiment or writing its outputs.
 #[derive(Debug, thiserror::Error)]
 pub enum ExperimentError {
     /// The back end failed (not an infeasible DP stage, which is handled by the DP).
-    #[error("experiment::E101: case `{case}` at {ambient_C} °C: back end failed: {source}")]
+    #[error("{code}: case `{case}` at {ambient_C} °C: back end failed: {source}", code = codes::BACKEND)]
     Backend {
         case: String,
         ambient_C: f64,
@@ -16,7 +18,7 @@ pub enum ExperimentError {
         source: BackendError,
     },
     /// The DP engine reported an error.
-    #[error("experiment::E102: case `{case}` at {ambient_C} °C: {source}")]
+    #[error("{code}: case `{case}` at {ambient_C} °C: {source}", code = codes::DP)]
     Dp {
         case: String,
         ambient_C: f64,
@@ -24,22 +26,23 @@ pub enum ExperimentError {
         source: kirchhoff_dp::DpError,
     },
     /// Reading or writing a file failed.
-    #[error("experiment::E103: {path}: {reason}")]
+    #[error("{code}: {path}: {reason}", code = codes::IO)]
     Io { path: PathBuf, reason: String },
     /// The thread pool could not be built.
-    #[error("experiment::E104: cannot build a thread pool of {threads} threads: {reason}")]
+    #[error("{code}: cannot build a thread pool of {threads} threads: {reason}", code = codes::THREAD_POOL)]
     ThreadPool { threads: usize, reason: String },
     /// Another run holds the output directory's lock.
     #[error(
-        "experiment::E106: the output directory {dir} is in use by another run{holder}\n  help: wait for that run to finish, or write to another output directory"
+        "{code}: the output directory {dir} is in use by another run{holder}\n  help: wait for that run to finish, or write to another output directory",
+        code = codes::LOCKED
     )]
     Locked { dir: PathBuf, holder: String },
     /// Shards that cannot be merged: missing, duplicated, incomplete or from another study.
-    #[error("experiment::E107: {reason}\n  help: {help}")]
+    #[error("{code}: {reason}\n  help: {help}", code = codes::SHARD)]
     Shard { reason: String, help: String },
     /// The back end's data do not fit the experiment (for example a baseline without snapshots,
     /// or grid bounds that cannot be derived).
-    #[error("experiment::E105: case `{case}` at {ambient_C} °C: {reason}")]
+    #[error("{code}: case `{case}` at {ambient_C} °C: {reason}", code = codes::INCONSISTENT)]
     Inconsistent {
         case: String,
         ambient_C: f64,
@@ -48,16 +51,16 @@ pub enum ExperimentError {
 }
 
 impl ExperimentError {
-    /// The stable code, e.g. `"experiment::E101"`.
+    /// The stable code, one of the `E1nn` constants of [`codes`].
     pub fn code(&self) -> &'static str {
         match self {
-            ExperimentError::Backend { .. } => "experiment::E101",
-            ExperimentError::Dp { .. } => "experiment::E102",
-            ExperimentError::Io { .. } => "experiment::E103",
-            ExperimentError::ThreadPool { .. } => "experiment::E104",
-            ExperimentError::Inconsistent { .. } => "experiment::E105",
-            ExperimentError::Locked { .. } => "experiment::E106",
-            ExperimentError::Shard { .. } => "experiment::E107",
+            ExperimentError::Backend { .. } => codes::BACKEND,
+            ExperimentError::Dp { .. } => codes::DP,
+            ExperimentError::Io { .. } => codes::IO,
+            ExperimentError::ThreadPool { .. } => codes::THREAD_POOL,
+            ExperimentError::Inconsistent { .. } => codes::INCONSISTENT,
+            ExperimentError::Locked { .. } => codes::LOCKED,
+            ExperimentError::Shard { .. } => codes::SHARD,
         }
     }
 }

@@ -22,6 +22,7 @@
 #![allow(non_snake_case)]
 
 pub mod backend;
+pub mod codes;
 mod crashpoint;
 mod error;
 mod kpi;

@@ -465,13 +465,14 @@ fn safe_name(name: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::codes;
 
     #[test]
     fn a_held_directory_refuses_a_second_run_until_released() {
         let dir = tempfile::tempdir().expect("temp dir");
         let first = OutputDir::begin(dir.path()).expect("first run");
         let e = OutputDir::begin(dir.path()).err().expect("the second run must refuse");
-        assert_eq!(e.code(), "experiment::E106");
+        assert_eq!(e.code(), codes::LOCKED);
         let text = e.to_string();
         assert!(
             text.contains(&format!("in use by another run (process {})", std::process::id())),

@@ -59,6 +59,8 @@ use serde::{Deserialize, Serialize};
 use toml::de::{DeTable, DeValue};
 use toml::Spanned;
 
+use crate::codes;
+
 /// File format versions this crate reads.
 pub const SUPPORTED_VERSION: i64 = 1;
 
@@ -389,7 +391,7 @@ pub fn parse_experiment(source: u32, text: &str) -> Result<Experiment, Vec<Diagn
         _ => {
             if r.diags.is_empty() {
                 r.diags.push(Diagnostic::error(
-                    "experiment::E001",
+                    codes::TOML,
                     "the experiment file could not be read",
                     Span::new(source, 0, 0),
                 ));
@@ -451,7 +453,7 @@ impl Reader {
     fn type_err(&mut self, what: &str, v: &V) {
         let span = self.span(v.span());
         self.err(
-            "experiment::E002",
+            codes::WRONG_TYPE,
             format!("expected {what}, found {}", v.get_ref().type_str()),
             span,
             None,
@@ -490,7 +492,7 @@ impl Reader {
                 let help =
                     suggest(k.get_ref(), allowed).unwrap_or_else(|| format!("allowed keys: {}", allowed.join(", ")));
                 self.err(
-                    "experiment::E003",
+                    codes::UNKNOWN_KEY,
                     format!("unknown key `{}` in {ctx}", k.get_ref()),
                     span,
                     Some(help),
@@ -505,7 +507,7 @@ impl Reader {
 
     fn missing(&mut self, key: &str, ctx: &str, span: Span) {
         self.err(
-            "experiment::E004",
+            codes::MISSING_KEY,
             format!("missing key `{key}` in {ctx}"),
             span,
             Some(format!("add `{key} = ...` to {ctx}")),
@@ -513,7 +515,7 @@ impl Reader {
     }
 
     fn invalid(&mut self, msg: impl Into<String>, span: Span, help: impl Into<String>) {
-        self.err("experiment::E006", msg, span, Some(help.into()));
+        self.err(codes::INVALID_VALUE, msg, span, Some(help.into()));
     }
 
     fn string(&mut self, v: &V) -> Option<String> {
@@ -635,7 +637,7 @@ impl Reader {
             for e in errors.into_iter().take(MAX_TOML_ERRORS) {
                 let span = e.span().map(|s| self.span(s)).unwrap_or(Span::new(self.source, 0, 0));
                 let msg = e.message().lines().next().unwrap_or("invalid TOML").to_string();
-                self.err("experiment::E001", format!("TOML syntax error: {msg}"), span, None);
+                self.err(codes::TOML, format!("TOML syntax error: {msg}"), span, None);
             }
             if let (true, Some(last)) = (n > MAX_TOML_ERRORS, self.diags.last_mut()) {
                 last.notes.push(more_toml_errors(n - MAX_TOML_ERRORS));
@@ -663,7 +665,7 @@ impl Reader {
 
         match top.get("kirchhoff") {
             None => self.err(
-                "experiment::E005",
+                codes::MISSING_VERSION,
                 "missing `[kirchhoff]` table with the format version",
                 file_start,
                 Some("start the file with `[kirchhoff]` and `version = 1`".into()),
@@ -677,7 +679,7 @@ impl Reader {
                                 if n != SUPPORTED_VERSION as f64 {
                                     let span = self.span(v.span());
                                     self.err(
-                                        "experiment::E005",
+                                        codes::MISSING_VERSION,
                                         format!("unsupported experiment format version {n}"),
                                         span,
                                         Some("this build reads `version = 1`".into()),
@@ -784,7 +786,7 @@ impl Reader {
         }
         if cases.is_empty() && self.diags.is_empty() {
             self.err(
-                "experiment::E004",
+                codes::MISSING_KEY,
                 "the experiment has no cases",
                 root_span,
                 Some("add `[strategy.none]` or a `[[case]]` entry".into()),
@@ -921,7 +923,7 @@ impl Reader {
                         let help = suggest(&keyword, STRATEGIES)
                             .unwrap_or_else(|| format!("strategies: {}", STRATEGIES.join(", ")));
                         self.err(
-                            "experiment::E007",
+                            codes::UNKNOWN_STRATEGY,
                             format!("unknown strategy `{keyword}`"),
                             vspan,
                             Some(help),
@@ -1208,7 +1210,7 @@ impl Reader {
             let w = self.numbers(wv)?;
             if w.len() != 3 {
                 self.err(
-                    "experiment::E010",
+                    codes::BAD_WEIGHTS,
                     format!("weight set `{}` has {} weights, expected 3", k.get_ref(), w.len()),
                     span,
                     Some("give [w1 energy, w2 SOC drop, w3 discomfort]".into()),
@@ -1217,7 +1219,7 @@ impl Reader {
             }
             if w.iter().any(|x| *x < 0.0) || w.iter().sum::<f64>() <= 0.0 {
                 self.err(
-                    "experiment::E010",
+                    codes::BAD_WEIGHTS,
                     format!("weight set `{}` must be non-negative and not all zero", k.get_ref()),
                     span,
                     Some("Table 7 weights are fractions summing to 1".into()),
@@ -1232,7 +1234,7 @@ impl Reader {
         if out.is_empty() && self.diags.is_empty() {
             let span = self.span(v.span());
             self.err(
-                "experiment::E010",
+                codes::BAD_WEIGHTS,
                 "no weight sets",
                 span,
                 Some("add e.g. `\"Neutral N\" = [0.25, 0.25, 0.5]`".into()),
@@ -1245,9 +1247,13 @@ impl Reader {
     fn check_cases(&mut self, cases: &[Case], scenario: &Option<Scenario>) {
         for (i, c) in cases.iter().enumerate() {
             if let Some(first) = cases[..i].iter().find(|o| o.name == c.name) {
-                let d = Diagnostic::error("experiment::E008", format!("duplicate case name `{}`", c.name), c.span)
-                    .with_label(first.span, "first defined here")
-                    .with_help("give every case a unique name");
+                let d = Diagnostic::error(
+                    codes::DUPLICATE_CASE,
+                    format!("duplicate case name `{}`", c.name),
+                    c.span,
+                )
+                .with_label(first.span, "first defined here")
+                .with_help("give every case a unique name");
                 self.diags.push(d);
             }
         }
@@ -1257,7 +1263,7 @@ impl Reader {
             match &c.strategy {
                 Strategy::Schedule { stage_s, heat_kW } if heat_kW.len() as f64 * stage_s < t_end - 1e-9 => {
                     self.err(
-                        "experiment::E011",
+                        codes::SCHEDULE_GAP,
                         format!(
                             "schedule `{}` covers {} s of the {} s run",
                             c.name,
@@ -1272,7 +1278,7 @@ impl Reader {
                     let n = t_end / dp.stage_s;
                     if (n - n.round()).abs() > 1e-9 || n.round() < 1.0 {
                         self.err(
-                            "experiment::E011",
+                            codes::SCHEDULE_GAP,
                             format!("stage_s {} does not divide the {} s run", dp.stage_s, t_end),
                             c.span,
                             Some("choose a stage length that divides duration_s × repeat".into()),
@@ -1287,7 +1293,7 @@ impl Reader {
                                 let help = suggest(r, &names)
                                     .unwrap_or_else(|| format!("add a case named `{r}` (e.g. `[strategy.{r}]`)"));
                                 self.err(
-                                    "experiment::E009",
+                                    codes::UNKNOWN_CASE,
                                     format!("DP case `{}` refers to unknown case `{r}`", c.name),
                                     c.span,
                                     Some(help),
@@ -1295,7 +1301,7 @@ impl Reader {
                             }
                             Some(o) if !want.is_empty() && o.strategy.keyword() != want => {
                                 self.err(
-                                    "experiment::E009",
+                                    codes::UNKNOWN_CASE,
                                     format!(
                                         "DP baseline `{r}` must have strategy `{want}`, it has `{}`",
                                         o.strategy.keyword()
@@ -1311,7 +1317,7 @@ impl Reader {
                                 ) =>
                             {
                                 self.err(
-                                    "experiment::E009",
+                                    codes::UNKNOWN_CASE,
                                     format!(
                                         "case `{r}` cannot serve as a DP baseline, profile or bound (strategy `{}`)",
                                         o.strategy.keyword()
@@ -1340,7 +1346,7 @@ impl Reader {
             }) => dp,
             Some(o) => {
                 self.err(
-                    "experiment::E009",
+                    codes::UNKNOWN_CASE,
                     format!(
                         "exhaustive case `{}` refers to `{}`, which has strategy `{}`, not `dp`",
                         c.name,
@@ -1356,7 +1362,7 @@ impl Reader {
                 let names: Vec<&str> = cases.iter().map(|o| o.name.as_str()).collect();
                 let help = suggest(&ex.of, &names).unwrap_or_else(|| "set `of` to the name of a DP case".into());
                 self.err(
-                    "experiment::E009",
+                    codes::UNKNOWN_CASE,
                     format!("exhaustive case `{}` refers to unknown case `{}`", c.name, ex.of),
                     c.span,
                     Some(help),
@@ -1370,7 +1376,7 @@ impl Reader {
                 let help =
                     suggest(w, &names).unwrap_or_else(|| format!("weightings of `{}`: {}", ex.of, names.join(", ")));
                 self.err(
-                    "experiment::E010",
+                    codes::BAD_WEIGHTS,
                     format!("DP case `{}` has no weighting `{w}`", ex.of),
                     c.span,
                     Some(help),

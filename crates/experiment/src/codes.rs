@@ -1,0 +1,40 @@
+//! Stable codes of experiment files (`E0nn`, checked before anything runs)
+//! and of running an experiment (`E1nn`). Each code is defined here and
+//! nowhere else; `docs/language.md` lists them.
+
+/// An experiment file that cannot be read or is not valid TOML.
+pub const TOML: &str = "experiment::E001";
+/// A value of the wrong type.
+pub const WRONG_TYPE: &str = "experiment::E002";
+/// A key that is not allowed in its table (the help names a close one or the allowed keys).
+pub const UNKNOWN_KEY: &str = "experiment::E003";
+/// A required key that is missing.
+pub const MISSING_KEY: &str = "experiment::E004";
+/// A file without its `[kirchhoff]` table or version.
+pub const MISSING_VERSION: &str = "experiment::E005";
+/// A value out of its range, an empty list or an option that does not exist.
+pub const INVALID_VALUE: &str = "experiment::E006";
+/// A strategy that is not known.
+pub const UNKNOWN_STRATEGY: &str = "experiment::E007";
+/// Two cases of the same name.
+pub const DUPLICATE_CASE: &str = "experiment::E008";
+/// A DP or exhaustive case that refers to a case that does not exist or has the wrong strategy.
+pub const UNKNOWN_CASE: &str = "experiment::E009";
+/// A weight set without three finite weights.
+pub const BAD_WEIGHTS: &str = "experiment::E010";
+/// A schedule that does not cover the run, or a DP stage length that does not divide it.
+pub const SCHEDULE_GAP: &str = "experiment::E011";
+/// The back end (a simulation) failed in a case.
+pub const BACKEND: &str = "experiment::E101";
+/// The DP engine failed in a case (its own code follows in the message).
+pub const DP: &str = "experiment::E102";
+/// A file of the output directory that cannot be read or written.
+pub const IO: &str = "experiment::E103";
+/// The thread pool cannot be built.
+pub const THREAD_POOL: &str = "experiment::E104";
+/// The back end's data do not fit the experiment (a baseline without snapshots, underivable grid bounds).
+pub const INCONSISTENT: &str = "experiment::E105";
+/// The output directory is locked by another run.
+pub const LOCKED: &str = "experiment::E106";
+/// Shards that cannot be merged: missing, duplicated, unfinished or from another study.
+pub const SHARD: &str = "experiment::E107";
