@@ -50,6 +50,7 @@
 //! ```
 
 mod backward;
+pub mod codes;
 mod error;
 mod forward;
 mod grid;
