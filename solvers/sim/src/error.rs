@@ -2,13 +2,16 @@
 
 use kirchhoff_codegen::EvalError;
 
+use crate::codes;
+
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum SimError {
     /// The step size fell below the minimum at `time`; `worst` lists the
     /// variables with the largest weighted error contribution there.
     #[error(
-        "sim::E001: step size too small at t = {time} (h = {step:e}); worst variables: {}",
-        fmt_worst(worst)
+        "{code}: step size too small at t = {time} (h = {step:e}); worst variables: {}",
+        fmt_worst(worst),
+        code = codes::STEP_SIZE_TOO_SMALL
     )]
     StepSizeTooSmall {
         time: f64,
@@ -18,8 +21,9 @@ pub enum SimError {
     /// Newton's method (or the error test) kept failing at `time`; `worst`
     /// lists the variables with the largest weighted residual contribution.
     #[error(
-        "sim::E002: Newton iteration failed at t = {time} (h = {step:e}); worst variables: {}",
-        fmt_worst(worst)
+        "{code}: Newton iteration failed at t = {time} (h = {step:e}); worst variables: {}",
+        fmt_worst(worst),
+        code = codes::NEWTON_FAILURE
     )]
     NewtonFailure {
         time: f64,
@@ -29,8 +33,9 @@ pub enum SimError {
     /// More than `steps` steps in one run; `step` is the last step size and
     /// `worst` the variables that kept it small.
     #[error(
-        "sim::E003: too many steps ({steps}) before t = {time} (h = {step:e}); worst variables: {}",
-        fmt_worst(worst)
+        "{code}: too many steps ({steps}) before t = {time} (h = {step:e}); worst variables: {}",
+        fmt_worst(worst),
+        code = codes::TOO_MANY_STEPS
     )]
     TooManySteps {
         time: f64,
@@ -41,47 +46,48 @@ pub enum SimError {
     /// The algebraic equations could not be satisfied at the start or after
     /// an event; `residuals` names the worst rows.
     #[error(
-        "sim::E004: initialisation failed ({reason}); unsatisfied residuals: {}",
-        fmt_worst(residuals)
+        "{code}: initialisation failed ({reason}); unsatisfied residuals: {}",
+        fmt_worst(residuals),
+        code = codes::INITIALISATION
     )]
     Initialisation {
         reason: String,
         residuals: Vec<(String, f64)>,
     },
     /// The model could not be evaluated.
-    #[error("sim::E005: {0}")]
+    #[error("{code}: {0}", code = codes::EVAL)]
     Eval(#[from] EvalError),
     /// Event iteration did not settle.
-    #[error("sim::E006: event iteration at t = {time} did not settle after {iterations} iterations (chattering); still changing: {}", changing.join(", "))]
+    #[error("{code}: event iteration at t = {time} did not settle after {iterations} iterations (chattering); still changing: {}", changing.join(", "), code = codes::CHATTERING)]
     Chattering {
         time: f64,
         iterations: usize,
         changing: Vec<String>,
     },
     /// Bad input: sizes, times or options.
-    #[error("sim::E007: invalid input: {message}")]
+    #[error("{code}: invalid input: {message}", code = codes::INVALID_INPUT)]
     InvalidInput { message: String },
     /// The model's structure could not be prepared for the solver.
-    #[error("sim::E008: setup failed: {message}")]
+    #[error("{code}: setup failed: {message}", code = codes::SETUP)]
     Setup { message: String },
     /// Any other solver failure (diffsol error text, or a caught panic).
-    #[error("sim::E009: solver failure at t = {time}: {message}")]
+    #[error("{code}: solver failure at t = {time}: {message}", code = codes::SOLVER)]
     Solver { time: f64, message: String },
 }
 
 impl SimError {
-    /// The stable code (`sim::E00x`) of this error.
+    /// The stable code (`sim::E00x`, one of [`codes`]) of this error.
     pub fn code(&self) -> &'static str {
         match self {
-            SimError::StepSizeTooSmall { .. } => "sim::E001",
-            SimError::NewtonFailure { .. } => "sim::E002",
-            SimError::TooManySteps { .. } => "sim::E003",
-            SimError::Initialisation { .. } => "sim::E004",
-            SimError::Eval(_) => "sim::E005",
-            SimError::Chattering { .. } => "sim::E006",
-            SimError::InvalidInput { .. } => "sim::E007",
-            SimError::Setup { .. } => "sim::E008",
-            SimError::Solver { .. } => "sim::E009",
+            SimError::StepSizeTooSmall { .. } => codes::STEP_SIZE_TOO_SMALL,
+            SimError::NewtonFailure { .. } => codes::NEWTON_FAILURE,
+            SimError::TooManySteps { .. } => codes::TOO_MANY_STEPS,
+            SimError::Initialisation { .. } => codes::INITIALISATION,
+            SimError::Eval(_) => codes::EVAL,
+            SimError::Chattering { .. } => codes::CHATTERING,
+            SimError::InvalidInput { .. } => codes::INVALID_INPUT,
+            SimError::Setup { .. } => codes::SETUP,
+            SimError::Solver { .. } => codes::SOLVER,
         }
     }
 }

@@ -40,6 +40,7 @@
 //! errors and (as a last resort) panics inside diffsol become [`SimError`]s.
 
 mod adapter;
+pub mod codes;
 mod consistent;
 mod error;
 mod exchange;
