@@ -6,6 +6,8 @@
 //! the file, line and column. Work that can panic runs under
 //! `catch_unwind`, so no panic crosses into the interpreter.
 
+mod codes;
+
 use kirchhoff::dae::Severity;
 use kirchhoff::StartState;
 use kirchhoff::{CompiledFormat, Error, ExperimentSettings, Method, Model, ParamSet, Session, SimOutput, SimSpec};
@@ -20,8 +22,8 @@ pyo3::create_exception!(
     kirchhoff,
     KirchhoffError,
     PyException,
-    "A Kirchhoff diagnostic or simulation error. `code` is its stable code (for example \
-     `model::E012` or `sim::E004`), `codes` all codes carried, and `file`, `line` and `column` \
+    "A Kirchhoff diagnostic or simulation error. `code` is its stable code (`stage::Ennn`, \
+     such as a `model::` or `sim::` code), `codes` all codes carried, and `file`, `line` and `column` \
      locate model diagnostics (None otherwise); str() is the rendered report."
 );
 
@@ -105,14 +107,15 @@ fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
     }
 }
 
-/// Runs `f` without the GIL and with panics turned into `python::E001`.
+/// Runs `f` without the GIL and with panics turned into [`codes::INTERNAL`].
 fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> Result<T, Failure> + Send) -> PyResult<T> {
     let r = py.detach(|| match catch_unwind(AssertUnwindSafe(f)) {
         Ok(r) => r,
         Err(payload) => Err(Failure::new(
-            "python::E001",
+            codes::INTERNAL,
             format!(
-                "python::E001: internal error (a bug in Kirchhoff, please report it): {}",
+                "{}: internal error (a bug in Kirchhoff, please report it): {}",
+                codes::INTERNAL,
                 panic_text(&*payload)
             ),
         )),
@@ -243,7 +246,7 @@ fn run_experiment<'py>(
 }
 
 fn serde_json_runs(runs: &[kirchhoff::experiment::RunRecord]) -> Result<String, Failure> {
-    serde_json::to_string(runs).map_err(|e| Failure::new("python::E002", format!("python::E002: {e}")))
+    serde_json::to_string(runs).map_err(|e| Failure::new(codes::ENCODE, format!("{}: {e}", codes::ENCODE)))
 }
 
 /// A compiled model. Parameter changes never recompile it.
