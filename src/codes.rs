@@ -55,3 +55,11 @@ pub const CYCLE_DATA: &str = "cycle::E002";
 pub const CYCLE_BINDING: &str = "cycle::E003";
 /// A scenario `duration_s` longer than its drive cycle.
 pub const CYCLE_DURATION: &str = "cycle::E004";
+/// A file that is not a saved compiled model (a foreign file).
+pub const COMPILED_FOREIGN: &str = "compiled::E001";
+/// A saved model written in an incompatible format version (recompile and save again).
+pub const COMPILED_STALE: &str = "compiled::E002";
+/// A corrupt saved model (checksum, truncation, inconsistency or decoding failed).
+pub const COMPILED_CORRUPT: &str = "compiled::E003";
+/// A saved model that cannot be read or written.
+pub const COMPILED_IO: &str = "compiled::E004";

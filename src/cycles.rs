@@ -295,14 +295,14 @@ mod tests {
     #[test]
     fn unknown_names_and_bad_files_are_coded() {
         let e = load("nedc", Path::new(".")).unwrap_err();
-        assert_eq!(e.codes(), ["cycle::E001"]);
+        assert_eq!(e.codes(), [codes::CYCLE_UNKNOWN]);
         assert!(e.to_string().contains("udds"), "{e}");
         let e = load("udd", Path::new(".")).unwrap_err();
         assert!(e.to_string().contains("did you mean `udds`"), "{e}");
         let e = parse("x", "time,speed\n0,0\n1,2\n", "x.csv").unwrap_err();
-        assert_eq!(e.codes(), ["cycle::E002"]);
+        assert_eq!(e.codes(), [codes::CYCLE_DATA]);
         let e = parse("x", "time [s],speed [km/h]\n0,0\n0,2\n", "x.csv").unwrap_err();
-        assert_eq!(e.codes(), ["cycle::E002"]);
+        assert_eq!(e.codes(), [codes::CYCLE_DATA]);
         let ok = parse("x", "time [min],speed [km/h]\n0,0\n1,36\n", "x.csv").unwrap();
         assert_eq!((ok.time_s[1], ok.speed_mps[1]), (60.0, 10.0));
     }

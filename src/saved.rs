@@ -11,6 +11,7 @@
 //! catches corruption that would still decode (a flipped index), which
 //! would otherwise surface as a wrong result or a panic during evaluation.
 
+use crate::codes;
 use kirchhoff_codegen::CompiledModel;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -75,7 +76,7 @@ fn err(code: &'static str, message: impl Into<String>, help: impl Into<String>) 
 const RECOMPILE: &str = "recompile the model from its TOML source and save it again";
 
 pub(crate) fn io_error(message: String) -> LoadError {
-    err("compiled::E004", message, "")
+    err(codes::COMPILED_IO, message, "")
 }
 
 /// The envelope fields besides the model, as read from a file.
@@ -177,16 +178,19 @@ pub(crate) fn decode(bytes: &[u8]) -> Result<(CompiledModel, Vec<String>, SavedI
     };
     // A decoded model is evaluated without index checks, so one that is inconsistent (a
     // hand-edited JSON file, a binary whose checksum was recomputed) is refused here.
-    decoded
-        .0
-        .check_consistency()
-        .map_err(|e| err("compiled::E003", format!("the model is inconsistent: {e}"), RECOMPILE))?;
+    decoded.0.check_consistency().map_err(|e| {
+        err(
+            codes::COMPILED_CORRUPT,
+            format!("the model is inconsistent: {e}"),
+            RECOMPILE,
+        )
+    })?;
     Ok(decoded)
 }
 
 fn stale(found: u32, by: &str) -> LoadError {
     err(
-        "compiled::E002",
+        codes::COMPILED_STALE,
         format!(
             "the model was saved in format version {found}{by}; this Kirchhoff ({KIRCHHOFF_VERSION}) reads version {FORMAT_VERSION}"
         ),
@@ -197,7 +201,7 @@ fn stale(found: u32, by: &str) -> LoadError {
 fn decode_binary(bytes: &[u8]) -> Result<(CompiledModel, Vec<String>, SavedInfo), LoadError> {
     if bytes.len() < BIN_HEADER {
         return Err(err(
-            "compiled::E003",
+            codes::COMPILED_CORRUPT,
             format!("the file is truncated ({} bytes, shorter than the header)", bytes.len()),
             RECOMPILE,
         ));
@@ -210,7 +214,7 @@ fn decode_binary(bytes: &[u8]) -> Result<(CompiledModel, Vec<String>, SavedInfo)
     let body = &bytes[BIN_HEADER..];
     if fnv1a(body) != sum {
         return Err(err(
-            "compiled::E003",
+            codes::COMPILED_CORRUPT,
             "the file is corrupt (checksum mismatch)",
             RECOMPILE,
         ));
@@ -225,7 +229,7 @@ fn decode_binary(bytes: &[u8]) -> Result<(CompiledModel, Vec<String>, SavedInfo)
             },
         )),
         Ok((_, rest)) => Err(err(
-            "compiled::E003",
+            codes::COMPILED_CORRUPT,
             format!("the file has {} bytes after the model", rest.len()),
             RECOMPILE,
         )),
@@ -237,7 +241,7 @@ fn decode_binary(bytes: &[u8]) -> Result<(CompiledModel, Vec<String>, SavedInfo)
             match by {
                 Some(v) if v != KIRCHHOFF_VERSION => Err(stale(version, &format!(" by Kirchhoff {v}"))),
                 _ => Err(err(
-                    "compiled::E003",
+                    codes::COMPILED_CORRUPT,
                     format!("the model cannot be decoded: {e}"),
                     RECOMPILE,
                 )),
@@ -249,7 +253,7 @@ fn decode_binary(bytes: &[u8]) -> Result<(CompiledModel, Vec<String>, SavedInfo)
 fn decode_json(bytes: &[u8]) -> Result<(CompiledModel, Vec<String>, SavedInfo), LoadError> {
     let foreign = |why: String| {
         err(
-            "compiled::E001",
+            codes::COMPILED_FOREIGN,
             format!("not a saved Kirchhoff model: {why}"),
             "load a file written by `Model::save_compiled` (JSON) or `save_compiled_as` (binary); files saved before the versioned envelope need recompiling",
         )
@@ -258,7 +262,11 @@ fn decode_json(bytes: &[u8]) -> Result<(CompiledModel, Vec<String>, SavedInfo), 
     // envelope's fields is foreign, and only then is the model decoded.
     let h: JsonHeader = serde_json::from_slice(bytes).map_err(|e| match e.classify() {
         serde_json::error::Category::Data => foreign(format!("the JSON has no envelope header ({e})")),
-        _ if looks_like_json(bytes) => err("compiled::E003", format!("the JSON is malformed: {e}"), RECOMPILE),
+        _ if looks_like_json(bytes) => err(
+            codes::COMPILED_CORRUPT,
+            format!("the JSON is malformed: {e}"),
+            RECOMPILE,
+        ),
         _ => foreign("neither the binary magic nor JSON".into()),
     })?;
     if h.format != FORMAT_NAME {
@@ -270,8 +278,13 @@ fn decode_json(bytes: &[u8]) -> Result<(CompiledModel, Vec<String>, SavedInfo), 
             &format!(" by Kirchhoff {}", h.kirchhoff_version),
         ));
     }
-    let b: JsonIn = serde_json::from_slice(bytes)
-        .map_err(|e| err("compiled::E003", format!("the model cannot be decoded: {e}"), RECOMPILE))?;
+    let b: JsonIn = serde_json::from_slice(bytes).map_err(|e| {
+        err(
+            codes::COMPILED_CORRUPT,
+            format!("the model cannot be decoded: {e}"),
+            RECOMPILE,
+        )
+    })?;
     Ok((
         b.model,
         b.units,
