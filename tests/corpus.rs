@@ -205,14 +205,71 @@ fn every_broken_binding_gives_its_error_at_its_place() {
 fn every_code_in_the_source_is_documented() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let docs = std::fs::read_to_string(root.join("docs/language.md")).expect("docs/language.md");
+    let mut missing = std::collections::BTreeSet::new();
+    let mut seen = 0;
+    for p in source_files(&root) {
+        let text = std::fs::read_to_string(&p).expect("readable");
+        for code in codes_in(&text) {
+            seen += 1;
+            if !docs.contains(&format!("`{code}`")) {
+                missing.insert(format!("{code} ({})", p.strip_prefix(&root).unwrap().display()));
+            }
+        }
+    }
+    assert!(seen > 100, "only {seen} codes found: the scan is broken");
+    assert!(missing.is_empty(), "codes missing from docs/language.md: {missing:#?}");
+}
+
+/// Every code is a constant of its crate's `codes.rs` (`src/codes.rs` of a crate, where it is
+/// documented) and defined exactly once across the workspace, so a code cannot drift between
+/// the places that raise it and the places that match on it. Outside the `codes.rs` modules the
+/// libraries' and the CLI's source may name a code only in comments and doc comments, which
+/// explain codes rather than raise them; the tests under `tests/` are not scanned, because they
+/// spell codes out on purpose to pin their stable values.
+#[test]
+fn every_code_is_defined_once_in_a_codes_module() {
+    // The comment stripper is what lets comments name codes, so it is checked first.
+    let sample = "// \"a::E001\"\nlet s = \"b::E002 // c::E003\"; /* /* d::E004 */ */ let q = '\"'; // e::E005\n";
+    assert_eq!(codes_in(&without_comments(sample)), ["b::E002", "c::E003"]);
+
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let mut defined = std::collections::BTreeMap::<String, Vec<String>>::new();
+    let mut stray = std::collections::BTreeSet::new();
+    for p in source_files(&root) {
+        let text = std::fs::read_to_string(&p).expect("readable");
+        let rel = p.strip_prefix(&root).unwrap().display().to_string();
+        let is_codes_module = p.file_name().is_some_and(|n| n == "codes.rs")
+            && p.parent().and_then(|d| d.file_name()).is_some_and(|n| n == "src");
+        for code in codes_in(&without_comments(&text)) {
+            if is_codes_module {
+                defined.entry(code).or_default().push(rel.clone());
+            } else {
+                stray.insert(format!("{code} ({rel})"));
+            }
+        }
+    }
+    assert!(
+        defined.len() > 100,
+        "only {} codes defined: the scan is broken",
+        defined.len()
+    );
+    assert!(
+        stray.is_empty(),
+        "codes written outside a crate's codes.rs (use its constant): {stray:#?}"
+    );
+    let twice: Vec<_> = defined.iter().filter(|(_, places)| places.len() > 1).collect();
+    assert!(twice.is_empty(), "codes defined more than once: {twice:#?}");
+}
+
+/// The `.rs` files under `src/` of the root package and of every crate in `crates/` and `solvers/`.
+fn source_files(root: &std::path::Path) -> Vec<PathBuf> {
     let mut dirs = vec![root.join("src")];
     for group in ["crates", "solvers"] {
         for e in std::fs::read_dir(root.join(group)).expect("readable").flatten() {
             dirs.push(e.path().join("src"));
         }
     }
-    let mut missing = std::collections::BTreeSet::new();
-    let mut seen = 0;
+    let mut files = Vec::new();
     while let Some(d) = dirs.pop() {
         let Ok(entries) = std::fs::read_dir(&d) else { continue };
         for e in entries.flatten() {
@@ -220,18 +277,90 @@ fn every_code_in_the_source_is_documented() {
             if p.is_dir() {
                 dirs.push(p);
             } else if p.extension().is_some_and(|x| x == "rs") {
-                let text = std::fs::read_to_string(&p).expect("readable");
-                for code in codes_in(&text) {
-                    seen += 1;
-                    if !docs.contains(&format!("`{code}`")) {
-                        missing.insert(format!("{code} ({})", p.strip_prefix(&root).unwrap().display()));
-                    }
-                }
+                files.push(p);
             }
         }
     }
-    assert!(seen > 100, "only {seen} codes found: the scan is broken");
-    assert!(missing.is_empty(), "codes missing from docs/language.md: {missing:#?}");
+    files.sort();
+    files
+}
+
+/// Rust source with its comments (line, block and doc comments) blanked out, strings and
+/// everything else kept. A small lexer rather than a line filter, because a `//` inside a
+/// string or a `"` inside a character literal must not start or end anything.
+fn without_comments(text: &str) -> String {
+    let c: Vec<char> = text.chars().collect();
+    let ident = |k: usize| c[k].is_alphanumeric() || c[k] == '_';
+    let mut out = String::with_capacity(text.len());
+    let mut i = 0;
+    while i < c.len() {
+        let next = c.get(i + 1).copied();
+        if c[i] == '/' && next == Some('/') {
+            while i < c.len() && c[i] != '\n' {
+                i += 1;
+            }
+        } else if c[i] == '/' && next == Some('*') {
+            let mut depth = 0;
+            while i < c.len() {
+                if c[i] == '/' && c.get(i + 1) == Some(&'*') {
+                    depth += 1;
+                    i += 2;
+                } else if c[i] == '*' && c.get(i + 1) == Some(&'/') {
+                    depth -= 1;
+                    i += 2;
+                    if depth == 0 {
+                        break;
+                    }
+                } else {
+                    // Newlines stay, so nothing after the comment moves to another line.
+                    out.push(if c[i] == '\n' { '\n' } else { ' ' });
+                    i += 1;
+                }
+            }
+        } else if c[i] == 'r' && (i == 0 || !ident(i - 1) || (c[i - 1] == 'b' && (i < 2 || !ident(i - 2)))) && {
+            let mut k = i + 1;
+            while c.get(k) == Some(&'#') {
+                k += 1;
+            }
+            c.get(k) == Some(&'"')
+        } {
+            // A raw string: it ends at a `"` followed by as many `#` as it opened with.
+            let mut k = i + 1;
+            while c[k] == '#' {
+                k += 1;
+            }
+            let hashes = k - i - 1;
+            let mut end = k + 1;
+            while end < c.len() && !(c[end] == '"' && (1..=hashes).all(|h| c.get(end + h) == Some(&'#'))) {
+                end += 1;
+            }
+            let end = (end + 1 + hashes).min(c.len());
+            out.extend(&c[i..end]);
+            i = end;
+        } else if c[i] == '"' {
+            let mut k = i + 1;
+            while k < c.len() && c[k] != '"' {
+                k += if c[k] == '\\' { 2 } else { 1 };
+            }
+            let end = (k + 1).min(c.len());
+            out.extend(&c[i..end]);
+            i = end;
+        } else if c[i] == '\'' && (next == Some('\\') || c.get(i + 2) == Some(&'\'')) {
+            // A character literal (a lone `'` is a lifetime and falls through); an escaped
+            // character is skipped, so `'\''` ends at its last quote.
+            let mut k = if next == Some('\\') { i + 3 } else { i + 2 };
+            while k < c.len() && c[k] != '\'' {
+                k += 1;
+            }
+            let end = (k + 1).min(c.len());
+            out.extend(&c[i..end]);
+            i = end;
+        } else {
+            out.push(c[i]);
+            i += 1;
+        }
+    }
+    out
 }
 
 /// The `stage::Ennn`/`stage::Wnnn` strings in a text.
