@@ -465,13 +465,7 @@ impl Session {
     /// component in isolation, for names, units and local balance; see
     /// [`kirchhoff_model::Frontend::check_library`].
     pub fn check_library(&mut self, file: impl AsRef<Path>) -> Result<kirchhoff_model::LibraryCheck, Error> {
-        let t = Instant::now();
-        let r = self.frontend.check_library(file.as_ref());
-        self.last_times = PhaseTimes {
-            frontend: t.elapsed(),
-            ..PhaseTimes::default()
-        };
-        r.map_err(|d| self.diag_error(d))
+        self.front_end(|fe| fe.check_library(file.as_ref()))
     }
 
     /// Validates an experiment without running anything: the file itself, its
@@ -625,8 +619,16 @@ impl Session {
 
     /// Loads and flattens a system file.
     pub fn flatten_file(&mut self, path: impl AsRef<Path>) -> Result<FlatDae, Error> {
+        self.front_end(|fe| fe.load_file(path.as_ref()))
+    }
+
+    /// Runs one front-end job, timed as the phase `frontend` of [`Session::last_times`].
+    fn front_end<T>(
+        &mut self,
+        job: impl FnOnce(&mut kirchhoff_model::Frontend) -> Result<T, Vec<Diagnostic>>,
+    ) -> Result<T, Error> {
         let t = Instant::now();
-        let r = self.frontend.load_file(path.as_ref());
+        let r = job(&mut self.frontend);
         self.last_times = PhaseTimes {
             frontend: t.elapsed(),
             ..PhaseTimes::default()
@@ -637,13 +639,7 @@ impl Session {
     /// Loads and flattens a system given as text; `uses` paths are resolved
     /// relative to `virtual_path`'s directory.
     pub fn flatten_str(&mut self, virtual_path: impl AsRef<Path>, text: &str) -> Result<FlatDae, Error> {
-        let t = Instant::now();
-        let r = self.frontend.load_str(virtual_path.as_ref(), text);
-        self.last_times = PhaseTimes {
-            frontend: t.elapsed(),
-            ..PhaseTimes::default()
-        };
-        r.map_err(|d| self.diag_error(d))
+        self.front_end(|fe| fe.load_str(virtual_path.as_ref(), text))
     }
 
     /// The flattened model as text (the `--emit flat` dump).

@@ -93,13 +93,7 @@ fn select(t: &Table, patterns: &[String]) -> Result<Vec<usize>, Error> {
             }
             continue;
         }
-        let g = glob::Pattern::new(pat).map_err(|e| {
-            Error::input(
-                codes::NO_MATCH,
-                format!("`{pat}` is not a valid pattern: {e}"),
-                Some("patterns use `*` (any text), `?` (one character) and `[abc]`".into()),
-            )
-        })?;
+        let g = crate::settings::pattern(pat)?;
         let hits: Vec<usize> = (0..t.names.len()).filter(|i| g.matches(&t.names[*i])).collect();
         if hits.is_empty() {
             return Err(Error::input(

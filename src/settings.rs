@@ -54,6 +54,17 @@ pub struct VarInfo {
     pub doc: String,
 }
 
+/// A glob pattern of variable names (`batt.*`), or `cli::E013` naming what is wrong with it.
+pub(crate) fn pattern(pat: &str) -> Result<glob::Pattern, Error> {
+    glob::Pattern::new(pat).map_err(|e| {
+        Error::input(
+            codes::NO_MATCH,
+            format!("`{pat}` is not a valid pattern: {e}"),
+            Some("patterns use `*` (any text), `?` (one character) and `[abc]`".into()),
+        )
+    })
+}
+
 fn kelvin() -> Dimension {
     parse_unit("K").map(|u| u.dimension).unwrap_or(Dimension::NONE)
 }
@@ -199,13 +210,7 @@ impl Model {
                 }
                 continue;
             }
-            let g = glob::Pattern::new(pat).map_err(|e| {
-                Error::input(
-                    codes::NO_MATCH,
-                    format!("`{pat}` is not a valid pattern: {e}"),
-                    Some("patterns use `*` (any text), `?` (one character) and `[abc]`".into()),
-                )
-            })?;
+            let g = pattern(pat)?;
             let before = out.len();
             for n in all.iter().filter(|n| g.matches(n)) {
                 if !out.contains(n) {

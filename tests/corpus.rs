@@ -22,6 +22,30 @@ fn relative(transcript: &str) -> String {
     transcript.replace(concat!(env!("CARGO_MANIFEST_DIR"), "/"), "")
 }
 
+/// What a facade call on a corpus file gave, each diagnostic located as a user sees it
+/// rendered alone.
+fn outcome(session: &Session, r: Result<(), Error>) -> expect::Outcome {
+    match r {
+        Ok(()) => Ok(()),
+        Err(Error::Diagnostics { diagnostics, rendered }) => {
+            let found = diagnostics
+                .iter()
+                .map(|d| {
+                    let (file, line, col) = location(&session.render(std::slice::from_ref(d))).unwrap_or_default();
+                    expect::Found {
+                        code: d.code.clone(),
+                        file,
+                        line,
+                        col,
+                    }
+                })
+                .collect();
+            Err((found, rendered))
+        }
+        Err(e) => Err((Vec::new(), format!("not a diagnostic: {e}"))),
+    }
+}
+
 #[test]
 fn every_corpus_file_gives_its_error_at_its_line() {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/corpus");
@@ -30,26 +54,8 @@ fn every_corpus_file_gives_its_error_at_its_line() {
         |_| true,
         |path| {
             let mut session = Session::new();
-            match session.compile_file(path) {
-                Ok(_) => Ok(()),
-                Err(Error::Diagnostics { diagnostics, rendered }) => {
-                    let found = diagnostics
-                        .iter()
-                        .map(|d| {
-                            let (file, line, col) =
-                                location(&session.render(std::slice::from_ref(d))).unwrap_or_default();
-                            expect::Found {
-                                code: d.code.clone(),
-                                file,
-                                line,
-                                col,
-                            }
-                        })
-                        .collect();
-                    Err((found, rendered))
-                }
-                Err(e) => Err((Vec::new(), format!("not a diagnostic: {e}"))),
-            }
+            let r = session.compile_file(path).map(|_| ());
+            outcome(&session, r)
         },
     );
     assert!(ran >= 60, "the corpus has only {ran} files");
@@ -67,26 +73,8 @@ fn every_broken_library_gives_its_error_at_its_line() {
         |_| true,
         |path| {
             let mut session = Session::new();
-            match session.check_library(path) {
-                Ok(_) => Ok(()),
-                Err(Error::Diagnostics { diagnostics, rendered }) => {
-                    let found = diagnostics
-                        .iter()
-                        .map(|d| {
-                            let (file, line, col) =
-                                location(&session.render(std::slice::from_ref(d))).unwrap_or_default();
-                            expect::Found {
-                                code: d.code.clone(),
-                                file,
-                                line,
-                                col,
-                            }
-                        })
-                        .collect();
-                    Err((found, rendered))
-                }
-                Err(e) => Err((Vec::new(), format!("not a diagnostic: {e}"))),
-            }
+            let r = session.check_library(path).map(|_| ());
+            outcome(&session, r)
         },
     );
     assert!(ran >= 8, "the library corpus has only {ran} files");
