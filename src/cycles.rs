@@ -15,6 +15,9 @@ use kirchhoff_syntax::doc::suggest;
 use kirchhoff_syntax::units::{parse_unit, UnitDef};
 use std::path::Path;
 
+/// m/s, the dimension of a cycle's speed.
+const SPEED: Dimension = Dimension([1, 0, -1, 0, 0, 0, 0]);
+
 /// A speed trace in SI units, starting at t = 0.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Cycle {
@@ -194,7 +197,7 @@ fn parse(name: &str, text: &str, place: &str) -> Result<Cycle, Error> {
         ));
     };
     let tu = column_unit(&csv.header[ti], Dimension::TIME, "time", place)?;
-    let vu = column_unit(&csv.header[vi], Dimension::LENGTH.div(Dimension::TIME), "speed", place)?;
+    let vu = column_unit(&csv.header[vi], SPEED, "speed", place)?;
     let time_s: Vec<f64> = csv.columns[ti].iter().map(|&v| tu.to_si(v)).collect();
     let speed_mps: Vec<f64> = csv.columns[vi].iter().map(|&v| vu.to_si(v)).collect();
     if time_s.len() < 2 || time_s[0] != 0.0 {
@@ -234,10 +237,9 @@ pub fn install(dae: &mut FlatDae, table: &str, cycle: &Cycle) -> Result<(), Erro
             help,
         ));
     };
-    let speed = Dimension::LENGTH.div(Dimension::TIME);
     let fits = matches!(t.data, TableData::OneD { .. })
         && t.arg_units.first().map(|u| u.dimension) == Some(Dimension::TIME)
-        && t.unit.dimension == speed;
+        && t.unit.dimension == SPEED;
     if !fits {
         return Err(cycle_error(
             codes::CYCLE_BINDING,

@@ -116,6 +116,36 @@ fn a_one_d_table_with_a_bad_second_argument_is_refused_on_load() {
     assert_refused("regression-1d-table-second-argument");
 }
 
+/// Found by the `csv` target: a header unit multiplying 64 henries (`[H*H^5*…]`) saturated the
+/// current exponent at -128, and printing that dimension in the mismatch message overflowed
+/// when negated. Units whose base-unit exponents leave ±127 are now refused as not a unit.
+#[test]
+fn a_header_unit_with_an_exponent_beyond_the_range_is_refused() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("fuzz/corpus/csv/regression-unit-exponent-overflow")).expect("input");
+    let model = kirchhoff::Session::new()
+        .compile_str(
+            "tables.toml",
+            r#"
+[kirchhoff]
+version = 1
+[system]
+name = "tables"
+tables.sched = { x = [0.0, 60.0], values = [0.0, 1.0], arg_units = ["s"], unit = "kW" }
+variables.P = { unit = "W" }
+equations = ['P = sched(time)']
+"#,
+        )
+        .expect("compiles");
+    let mut p = model.params();
+    let e = model
+        .set_table_csv_text(&mut p, "sched", &text, "fuzz.csv")
+        .err()
+        .expect("refused");
+    assert_eq!(e.codes(), vec!["cli::E003"], "{e}");
+    assert!(e.to_string().contains("exponent beyond ±127"), "{e}");
+}
+
 /// Found by the `experiment` target as a timeout: a TOML syntax error early in a file made every
 /// later line an error, and rendering all of them took over a second. At most ten are reported,
 /// the last with a note on how many more there were.

@@ -25,38 +25,49 @@ impl Dimension {
         *self == Dimension::NONE
     }
 
-    pub fn mul(self, o: Dimension) -> Dimension {
+    /// The largest exponent magnitude of a base unit; arithmetic that would leave the range
+    /// returns `None` (a unit such as `m^200` is a typing mistake, not a quantity), so that no
+    /// dimension ever wraps or saturates into a wrong one.
+    pub const MAX_EXPONENT: i32 = 127;
+
+    fn from_exponents(e: [i32; 7]) -> Option<Dimension> {
         let mut r = [0i8; 7];
-        for (i, x) in r.iter_mut().enumerate() {
-            *x = self.0[i].saturating_add(o.0[i]);
+        for (x, &v) in r.iter_mut().zip(&e) {
+            if !(-Self::MAX_EXPONENT..=Self::MAX_EXPONENT).contains(&v) {
+                return None;
+            }
+            *x = v as i8;
         }
-        Dimension(r)
+        Some(Dimension(r))
     }
 
-    pub fn div(self, o: Dimension) -> Dimension {
-        self.mul(o.powi(-1))
+    /// The product's dimension; `None` if an exponent leaves ±[`Self::MAX_EXPONENT`].
+    pub fn checked_mul(self, o: Dimension) -> Option<Dimension> {
+        Self::from_exponents(std::array::from_fn(|i| self.0[i] as i32 + o.0[i] as i32))
     }
 
-    pub fn powi(self, n: i32) -> Dimension {
-        let mut r = [0i8; 7];
-        for (i, x) in r.iter_mut().enumerate() {
-            *x = (self.0[i] as i32 * n).clamp(-127, 127) as i8;
-        }
-        Dimension(r)
+    /// The quotient's dimension; `None` if an exponent leaves ±[`Self::MAX_EXPONENT`].
+    pub fn checked_div(self, o: Dimension) -> Option<Dimension> {
+        Self::from_exponents(std::array::from_fn(|i| self.0[i] as i32 - o.0[i] as i32))
+    }
+
+    /// `self^n`; `None` if an exponent leaves ±[`Self::MAX_EXPONENT`].
+    pub fn checked_powi(self, n: i32) -> Option<Dimension> {
+        Self::from_exponents(std::array::from_fn(|i| (self.0[i] as i32).saturating_mul(n)))
     }
 
     /// `self^(num/den)` when every exponent divides exactly (a square root of
-    /// m² is m); `None` otherwise.
+    /// m² is m) and stays within ±[`Self::MAX_EXPONENT`]; `None` otherwise.
     pub fn pow_ratio(self, num: i32, den: i32) -> Option<Dimension> {
-        let mut r = [0i8; 7];
-        for (i, x) in r.iter_mut().enumerate() {
-            let e = self.0[i] as i32 * num;
-            if e % den != 0 {
+        let mut e = [0i32; 7];
+        for (x, &v) in e.iter_mut().zip(&self.0) {
+            let p = (v as i32).checked_mul(num)?;
+            if p.checked_rem(den)? != 0 {
                 return None;
             }
-            *x = (e / den) as i8;
+            *x = p / den;
         }
-        Some(Dimension(r))
+        Self::from_exponents(e)
     }
 }
 
@@ -72,8 +83,10 @@ impl fmt::Display for Dimension {
         let mut num = Vec::new();
         let mut den = Vec::new();
         for &i in &order {
-            let e = self.0[i];
-            let term = |e: i8| {
+            // Widened: the field is public and deserialized, so -128 can arrive here and
+            // must print rather than overflow when negated.
+            let e = self.0[i] as i16;
+            let term = |e: i16| {
                 if e == 1 {
                     BASE[i].to_string()
                 } else {
@@ -92,5 +105,34 @@ impl fmt::Display for Dimension {
         } else {
             write!(f, "{n}/{}", den.join("/"))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn arithmetic_out_of_range_is_none() {
+        let m = Dimension::LENGTH;
+        assert_eq!(m.checked_powi(127), Some(Dimension([127, 0, 0, 0, 0, 0, 0])));
+        assert_eq!(m.checked_powi(128), None);
+        assert_eq!(m.checked_powi(-128), None);
+        assert_eq!(m.checked_powi(i32::MIN), None);
+        let big = m.checked_powi(-100).unwrap();
+        assert_eq!(big.checked_mul(big), None);
+        assert_eq!(big.checked_div(m.checked_powi(100).unwrap()), None);
+        assert_eq!(big.checked_div(big), Some(Dimension::NONE));
+        // No wrapping: m^256 was once taken for dimensionless.
+        assert_eq!(m.pow_ratio(256, 1), None);
+        assert_eq!(m.checked_powi(2).unwrap().pow_ratio(1, 2), Some(m));
+        assert_eq!(m.pow_ratio(1, 2), None);
+        assert_eq!(m.pow_ratio(1, 0), None);
+    }
+
+    #[test]
+    fn every_exponent_prints() {
+        assert_eq!(Dimension([-128, 0, 0, 0, 0, 0, 0]).to_string(), "1/m^128");
+        assert_eq!(Dimension([0, 127, -2, 0, 0, 0, 0]).to_string(), "kg^127/s^2");
     }
 }

@@ -1656,6 +1656,24 @@ impl<'a> Env<'a> {
         }
     }
 
+    /// The dimension of a product, quotient or derivative `a`, or, when a base-unit exponent
+    /// left the range a dimension holds (`x^100*x^100` with `x` in metres), an error; the
+    /// expression then counts as a pure number, so that no mismatch follows from it.
+    fn in_range(&self, d: Option<Dimension>, a: &Ast, diags: &mut Vec<Diagnostic>) -> Dim {
+        if d.is_none() {
+            diags.push(Diagnostic::error(
+                codes::UNIT_MISMATCH,
+                format!(
+                    "the unit of `{}` has a base-unit exponent beyond ±{}",
+                    a.text(),
+                    Dimension::MAX_EXPONENT
+                ),
+                a.span,
+            ));
+        }
+        d
+    }
+
     fn dimensionless_arg(&self, f: &str, d: Dim, a: &Ast, diags: &mut Vec<Diagnostic>) {
         if let Some(d) = d {
             if !d.is_none() {
@@ -1698,6 +1716,19 @@ impl<'a> Env<'a> {
                 if let Some(d) = bd.pow_ratio(num.round() as i32, den) {
                     return Some(d);
                 }
+                if den == 1 {
+                    // An integer power always divides: the exponents left the range.
+                    diags.push(Diagnostic::error(
+                        codes::UNIT_MISMATCH,
+                        format!(
+                            "{} to the power {p} has a base-unit exponent beyond ±{}",
+                            fmt_dim(bd),
+                            Dimension::MAX_EXPONENT
+                        ),
+                        ea.span,
+                    ));
+                    return None;
+                }
             }
         }
         diags.push(Diagnostic::error(
@@ -1730,11 +1761,19 @@ impl<'a> Env<'a> {
                     BinOp::Add | BinOp::Sub => self.unify(ld, rd, x, y, a.span, diags),
                     BinOp::Mul => match (ld, rd) {
                         (None, None) => None,
-                        (l, r) => Some(l.unwrap_or(Dimension::NONE).mul(r.unwrap_or(Dimension::NONE))),
+                        (l, r) => self.in_range(
+                            l.unwrap_or(Dimension::NONE).checked_mul(r.unwrap_or(Dimension::NONE)),
+                            a,
+                            diags,
+                        ),
                     },
                     BinOp::Div => match (ld, rd) {
                         (None, None) => None,
-                        (l, r) => Some(l.unwrap_or(Dimension::NONE).div(r.unwrap_or(Dimension::NONE))),
+                        (l, r) => self.in_range(
+                            l.unwrap_or(Dimension::NONE).checked_div(r.unwrap_or(Dimension::NONE)),
+                            a,
+                            diags,
+                        ),
                     },
                     BinOp::Pow => {
                         self.dimensionless_arg("^ (exponent)", rd, y, diags);
@@ -1838,7 +1877,11 @@ impl<'a> Env<'a> {
                     );
                     return None;
                 }
-                return Some((TExpr::Der(Box::new(r)), d.map(|d| d.div(Dimension::TIME))));
+                let d = match d {
+                    None => None,
+                    Some(d) => self.in_range(d.checked_div(Dimension::TIME), a, diags),
+                };
+                return Some((TExpr::Der(Box::new(r)), d));
             }
             "pre" => {
                 if !self.arity(f, a, args, 1, diags) {

@@ -24,20 +24,22 @@ impl UnitDef {
         v * self.scale + self.offset
     }
 
-    fn mul(self, o: UnitDef) -> UnitDef {
-        UnitDef {
-            dimension: self.dimension.mul(o.dimension),
+    /// `None` if a base-unit exponent leaves ±[`Dimension::MAX_EXPONENT`].
+    fn mul(self, o: UnitDef) -> Option<UnitDef> {
+        Some(UnitDef {
+            dimension: self.dimension.checked_mul(o.dimension)?,
             scale: self.scale * o.scale,
             offset: 0.0,
-        }
+        })
     }
 
-    fn powi(self, n: i32) -> UnitDef {
-        UnitDef {
-            dimension: self.dimension.powi(n),
+    /// `None` if a base-unit exponent leaves ±[`Dimension::MAX_EXPONENT`].
+    fn powi(self, n: i32) -> Option<UnitDef> {
+        Some(UnitDef {
+            dimension: self.dimension.checked_powi(n)?,
             scale: self.scale.powi(n),
             offset: 0.0,
-        }
+        })
     }
 }
 
@@ -186,24 +188,44 @@ impl UnitParser<'_> {
     }
 
     fn product(&mut self) -> Result<UnitDef, UnitError> {
+        let start = self.i;
         let mut u = self.power()?;
         loop {
             self.ws();
-            match self.b.get(self.i) {
+            let op = self.i;
+            let next = match self.b.get(self.i) {
                 Some(b'*') | Some(b'.') => {
                     self.i += 1;
-                    u = u.mul(self.power()?);
+                    let v = self.power()?;
+                    u.mul(v)
                 }
                 Some(b'/') => {
                     self.i += 1;
-                    u = u.mul(self.power()?.powi(-1));
+                    let v = self.power()?;
+                    v.powi(-1).and_then(|v| u.mul(v))
                 }
                 _ => return Ok(u),
-            }
+            };
+            u = next.ok_or_else(|| self.out_of_range(start, op))?;
+        }
+    }
+
+    /// A product or power whose base-unit exponents left the range a dimension holds.
+    fn out_of_range(&self, start: usize, at: usize) -> UnitError {
+        UnitError {
+            message: format!(
+                "exponent too large: `{}` has a base-unit exponent beyond ±{}",
+                self.s[start..self.i].trim(),
+                Dimension::MAX_EXPONENT
+            ),
+            at,
+            len: (self.i - at).max(1),
         }
     }
 
     fn power(&mut self) -> Result<UnitDef, UnitError> {
+        self.ws();
+        let base_start = self.i;
         let base = self.atom()?;
         self.ws();
         if self.b.get(self.i) == Some(&b'^') {
@@ -243,7 +265,9 @@ impl UnitParser<'_> {
                     len: self.i - start,
                 });
             }
-            return Ok(base.powi(n));
+            // |n| <= 12 and every exponent of `base` is in range, but a parenthesized base
+            // can already be large: `(m^12*m^12)^12`.
+            return base.powi(n).ok_or_else(|| self.out_of_range(base_start, start));
         }
         Ok(base)
     }
@@ -400,5 +424,21 @@ mod tests {
         assert_eq!(si_text(parse_unit("kJ/(kg*K)").unwrap().dimension), "J/(kg*K)");
         assert_eq!(si_text(parse_unit("uF").unwrap().dimension), "F");
         assert_eq!(si_text(parse_unit("km/h").unwrap().dimension), "m/s");
+    }
+
+    /// Found by the `csv` fuzz target: exponents used to saturate at the ends of `i8`, so a
+    /// long product such as `H*H*…` gave a wrong dimension, and printing one at -128
+    /// overflowed. They are now refused with a position.
+    #[test]
+    fn exponents_beyond_the_range_are_refused() {
+        let long = vec!["H"; 64].join("*");
+        let e = parse_unit(&long).unwrap_err();
+        assert!(e.message.starts_with("exponent too large"), "{e:?}");
+        assert_eq!(e.at, 125, "{e:?}");
+        assert!(parse_unit(&vec!["H"; 63].join("*")).is_ok());
+        let e = parse_unit("(m^12*m^12)^12").unwrap_err();
+        assert!(e.message.contains("`(m^12*m^12)^12`"), "{e:?}");
+        assert!(parse_unit(&format!("1/{}", vec!["s^12"; 11].join("/"))).is_err());
+        assert_eq!(parse_unit("m^12/m^12").unwrap().dimension, Dimension::NONE);
     }
 }
