@@ -317,6 +317,18 @@ pub struct ExperimentSummary {
     pub results: kirchhoff_experiment::Results,
 }
 
+impl ExperimentSummary {
+    fn new(name: &str, results: kirchhoff_experiment::Results, started: Instant) -> Self {
+        ExperimentSummary {
+            name: name.to_string(),
+            runs: results.runs.len(),
+            dp_solutions: results.dp.len(),
+            wall: started.elapsed(),
+            results,
+        }
+    }
+}
+
 /// Timings of the compilation phases, for `kirchhoff check -v`.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct PhaseTimes {
@@ -413,13 +425,7 @@ impl Session {
         let options = run_options(&p, file, out.as_ref(), settings, progress);
         let t = Instant::now();
         let results = kirchhoff_experiment::run_experiment(&p.exp, &backend, &options)?;
-        Ok(ExperimentSummary {
-            name: p.exp.name.clone(),
-            runs: results.runs.len(),
-            dp_solutions: results.dp.len(),
-            wall: t.elapsed(),
-            results,
-        })
+        Ok(ExperimentSummary::new(&p.exp.name, results, t))
     }
 
     /// Merges the finished shards of a study (the output directories of `kirchhoff run
@@ -452,13 +458,7 @@ impl Session {
         let options = run_options(&p, &file, out.as_ref(), &whole, progress);
         let t = Instant::now();
         let results = kirchhoff_experiment::merge_shards(&p.exp, &backend, shards, &options)?;
-        Ok(ExperimentSummary {
-            name: p.exp.name.clone(),
-            runs: results.runs.len(),
-            dp_solutions: results.dp.len(),
-            wall: t.elapsed(),
-            results,
-        })
+        Ok(ExperimentSummary::new(&p.exp.name, results, t))
     }
 
     /// Checks a library file (connectors and components, no `[system]`): every
