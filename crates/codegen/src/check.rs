@@ -4,7 +4,7 @@
 //! here cannot make them panic; one that does not is refused when it is loaded.
 
 use crate::model::{ActionTarget, CompiledModel, Hoist};
-use crate::tape::{Op, TableMeta, Tape};
+use crate::tape::{pure_operands, Op, TableMeta, Tape};
 
 /// What the ops of a tape may refer to.
 struct Bounds {
@@ -37,30 +37,17 @@ fn check_tape(name: &str, tape: &Tape, b: &Bounds, tables: &[TableMeta]) -> Resu
                 fail(format!("{name} op {i} reads {what} {k} of {n}"))
             }
         };
+        // Arithmetic ops read only their operand slots; `pure_operands` lists them.
+        let (operands, n) = pure_operands(*op);
+        for &s in &operands[..n] {
+            slot(s)?;
+        }
         match *op {
             Op::Const(k) => index("constant", k, tape.consts.len())?,
             Op::Y(k) => index("y", k, b.n_y)?,
             Op::D(k) | Op::Pre(k) => index("d", k, b.n_d)?,
             Op::P(k) => index("parameter", k, b.n_p)?,
             Op::Time | Op::Initial => {}
-            Op::Neg(a) | Op::Not(a) | Op::F1(_, a) => slot(a)?,
-            Op::Add(a, c)
-            | Op::Sub(a, c)
-            | Op::Mul(a, c)
-            | Op::Div(a, c)
-            | Op::Pow(a, c)
-            | Op::Cmp(_, a, c)
-            | Op::And(a, c)
-            | Op::Or(a, c)
-            | Op::F2(_, a, c) => {
-                slot(a)?;
-                slot(c)?;
-            }
-            Op::Select(c, a, e) => {
-                slot(c)?;
-                slot(a)?;
-                slot(e)?;
-            }
             Op::Table(t, x, y) => {
                 index("table", t, b.n_tables.min(tables.len()))?;
                 slot(x)?;
@@ -82,6 +69,8 @@ fn check_tape(name: &str, tape: &Tape, b: &Bounds, tables: &[TableMeta]) -> Resu
                     slot(s)?;
                 }
             }
+            // The arithmetic ops, checked above.
+            _ => {}
         }
     }
     Ok(())
