@@ -289,7 +289,10 @@ fn a_battery_above_its_target_receives_no_heat() {
 fn capacity_at_0_1c_follows_c_eff_of_table_3() {
     // Paper Sec. 4.1 / Fig. 11: 0.1 C discharges at -15, -5, 5 and 15 degC.
     // The capacity seen by the SOC (charge per SOC drop) must be the nominal
-    // 120 Ah scaled by C_eff at the pack temperature.
+    // 120 Ah scaled by C_eff at the pack's present (final) temperature: eq. 7
+    // divides all the charge drawn by C_eff(T), so the SOC is a function of the
+    // charge and the temperature, not of the path (a rate integral of
+    // I / C_eff would give C_eff at some mean temperature of the run).
     let model = Session::new().compile_file(MODEL).unwrap();
     for t_c in [-15.0, -5.0, 5.0, 15.0] {
         let mut p = model.params();
@@ -309,10 +312,15 @@ fn capacity_at_0_1c_follows_c_eff_of_table_3() {
         let dsoc = p.get("SOC_start").unwrap() - out.final_value("batt.SOC").unwrap();
         let t_end = out.final_value("batt.T").unwrap() - 273.15;
         assert!((ah - 12.0).abs() < 1e-3, "0.1 C for 1 h draws 12 Ah, got {ah}");
-        let expected = 120.0 * kirchhoff::experiment::paper::table3_c_eff(0.5 * (t_c + t_end));
+        let expected = 120.0 * kirchhoff::experiment::paper::table3_c_eff(t_end);
         let capacity = ah / dsoc;
+        if t_c < -10.0 {
+            // At -15 degC the Joule heat warms the pack by several kelvin, which is
+            // where the path-independent form of eq. 7 shows.
+            assert!(t_end - t_c > 1.0, "{t_c} degC: the pack warms by {}", t_end - t_c);
+        }
         assert!(
-            (capacity / expected - 1.0).abs() < 0.01,
+            (capacity / expected - 1.0).abs() < 1e-6,
             "{t_c} degC: {capacity} Ah vs {expected} Ah"
         );
     }
