@@ -252,7 +252,7 @@ fn main() {
         );
     }
     // Sec. 4.1 / Fig. 11: 0.1 C from full until SOC = 0, battery soaked at ambient.
-    let _ = writeln!(o, "\n| 0.1 C discharge at °C | capacity Ah | capacity / 120 Ah | mean battery °C | C_eff (Table 3) at that temperature |");
+    let _ = writeln!(o, "\n| 0.1 C discharge at °C | capacity Ah | capacity / 120 Ah | final battery °C | C_eff (Table 3) at that temperature |");
     let _ = writeln!(o, "|---|---|---|---|---|");
     for amb in [-15.0, -5.0, 5.0, 15.0] {
         let mut p = params(&model, amb, "no_hvac", [0.0; 8]);
@@ -260,12 +260,14 @@ fn main() {
         p.set("I_dis", 0.1 * p.get("I_dis_1C").unwrap()).unwrap();
         let out = model.simulate(&p, &spec(40000.0)).unwrap();
         let ah = out.final_value("charge").unwrap() / 3600.0;
-        let t_mean = 0.5 * (amb + out.final_value("batt.T").unwrap() - 273.15);
+        // Eq. 7 divides all the charge by C_eff at the present temperature, so the test ends
+        // when the charge reaches C_eff(T_end) times the nominal capacity.
+        let t_end = out.final_value("batt.T").unwrap() - 273.15;
         let _ = writeln!(
             o,
-            "| {amb:.0} | {ah:.1} | {:.3} | {t_mean:.1} | {:.3} |",
+            "| {amb:.0} | {ah:.1} | {:.3} | {t_end:.1} | {:.3} |",
             ah / 120.0,
-            kirchhoff::experiment::paper::table3_c_eff(t_mean)
+            out.final_value("batt.C_eff").unwrap()
         );
     }
     // A 300 s stage restarted from a saved state (the DP's unit of work).

@@ -143,6 +143,37 @@ impl Error {
     }
 }
 
+/// Reads the reference-values file an experiment names (`rel`, written at `span` of the
+/// experiment file). A file that cannot be read points at the key that names it; a file with
+/// errors renders them against its own lines.
+fn load_reference(
+    experiment: &Path,
+    rel: &str,
+    span: kirchhoff_dae::Span,
+    sources: &mut kirchhoff_syntax::SourceMap,
+    color: bool,
+) -> Result<kirchhoff_experiment::Reference, Error> {
+    let path = experiment.parent().unwrap_or(Path::new(".")).join(rel);
+    let fail = |sources: &kirchhoff_syntax::SourceMap, diagnostics: Vec<kirchhoff_dae::Diagnostic>| {
+        let rendered = kirchhoff_syntax::render(&diagnostics, sources, color);
+        Error::Diagnostics { diagnostics, rendered }
+    };
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) => {
+            let mut d = kirchhoff_dae::Diagnostic::error(
+                kirchhoff_experiment::codes::REFERENCE_FILE,
+                format!("cannot read the reference file `{}`: {e}", path.display()),
+                span,
+            );
+            d.help = Some("write the path relative to the experiment file".into());
+            return Err(fail(sources, vec![d]));
+        }
+    };
+    let id = sources.add(path, text.clone());
+    kirchhoff_experiment::parse_reference(id, &text).map_err(|d| fail(sources, d))
+}
+
 /// An input error with the place (file, section) put in front of its message.
 fn prefix_error(e: Error, place: &str) -> Error {
     match e {
@@ -500,6 +531,9 @@ impl Session {
             let rendered = kirchhoff_syntax::render(&diagnostics, &sources, self.color);
             Error::Diagnostics { diagnostics, rendered }
         })?;
+        if let Some((rel, span)) = exp.reference_file.clone() {
+            exp.reference = Some(load_reference(file, &rel, span, &mut sources, self.color)?);
+        }
         let system = exp.system_path(file);
         let t = Instant::now();
         let model = self.compile_for_scenario(&system, file, &mut exp)?;

@@ -424,6 +424,19 @@ fn run_reports_bad_settings_and_bindings_with_their_codes() {
             "system = \"../model.toml\"",
             &format!("system = \"{}\"", relative_to(&dir, EV)),
         )
+        .replace(
+            "reference = \"paper_reference.toml\"",
+            &format!(
+                "reference = \"{}\"",
+                relative_to(
+                    &dir,
+                    concat!(
+                        env!("CARGO_MANIFEST_DIR"),
+                        "/systems/ev_heat_pump/experiments/paper_reference.toml"
+                    )
+                )
+            ),
+        )
         .replace("ambient = \"T_amb\"", "ambient = \"T_ambient\"");
     std::fs::write(&exp, text).expect("write");
     let out = dir.join("out");

@@ -312,7 +312,7 @@ fn capacity_at_0_1c_follows_c_eff_of_table_3() {
         let dsoc = p.get("SOC_start").unwrap() - out.final_value("batt.SOC").unwrap();
         let t_end = out.final_value("batt.T").unwrap() - 273.15;
         assert!((ah - 12.0).abs() < 1e-3, "0.1 C for 1 h draws 12 Ah, got {ah}");
-        let expected = 120.0 * kirchhoff::experiment::paper::table3_c_eff(t_end);
+        let expected = 120.0 * table3_c_eff(t_end);
         let capacity = ah / dsoc;
         if t_c < -10.0 {
             // At -15 degC the Joule heat warms the pack by several kelvin, which is
@@ -408,4 +408,20 @@ fn a_reinitialised_battery_above_the_switch_threshold_gets_no_heat() {
             assert!(q.abs() < 1.0, "a pack above 20 degC gets no heat: {q} J");
         }
     }
+}
+
+/// Paper Table 3: capacity factor at 0.1 C by battery temperature (degC), linear between
+/// its points and held outside them; an independent copy of the model's `Ceff` table.
+fn table3_c_eff(t_c: f64) -> f64 {
+    const T: [(f64, f64); 4] = [(-20.0, 0.780), (-10.0, 0.842), (0.0, 0.918), (25.0, 1.000)];
+    if t_c <= T[0].0 {
+        return T[0].1;
+    }
+    for w in T.windows(2) {
+        let ((x0, y0), (x1, y1)) = (w[0], w[1]);
+        if t_c <= x1 {
+            return y0 + (t_c - x0) / (x1 - x0) * (y1 - y0);
+        }
+    }
+    T[T.len() - 1].1
 }

@@ -24,6 +24,8 @@ pub const UNKNOWN_CASE: &str = "experiment::E009";
 pub const BAD_WEIGHTS: &str = "experiment::E010";
 /// A schedule that does not cover the run, or a DP stage length that does not divide it.
 pub const SCHEDULE_GAP: &str = "experiment::E011";
+/// A reference-values file (`[experiment] reference`) that cannot be read.
+pub const REFERENCE_FILE: &str = "experiment::E012";
 /// The back end (a simulation) failed in a case.
 pub const BACKEND: &str = "experiment::E101";
 /// The DP engine failed in a case (its own code follows in the message).

@@ -28,7 +28,6 @@ mod error;
 mod kpi;
 pub mod model_backend;
 pub mod output;
-pub mod paper;
 pub mod plot;
 pub mod report;
 mod runner;
@@ -46,7 +45,8 @@ pub use runner::{
     Results, RunOptions, RunRecord, Samples,
 };
 pub use schema::{
-    parse_experiment, Case, DpSpec, ExhaustiveSpec, Experiment, GridSpec, KpiSettings, OnFailure, Outputs, ReinitRule,
-    Scenario, SolverSettings, Strategy, WeightSet,
+    parse_experiment, parse_reference, Case, DpSpec, ExhaustiveSpec, Experiment, GridSpec, KpiSettings, OnFailure,
+    Outputs, Reference, ReferenceKpis, ReferenceNote, ReferenceSchedule, ReinitRule, Scenario, SolverSettings,
+    Strategy, WeightSet,
 };
 pub use shard::{merge_shards, Shard, ShardManifest};

@@ -1,12 +1,13 @@
-//! Human-readable outputs: `kpis.md`, `report.md` (Table 8 analogue beside the paper's values,
-//! the Table 11 recommendation, headline claims) and the SVG plots.
+//! Human-readable outputs: `kpis.md`, `report.md` (KPI rows, beside reference values where
+//! the experiment declares a reference file; the recommended schedule by thirds; headline
+//! changes against the baselines) and the SVG plots.
 
 use std::fmt::Write;
 
 use crate::error::ExperimentError;
-use crate::paper;
 use crate::plot::{line_chart, panels, steps, Line};
 use crate::runner::{amb_tag, file_stem, DpRecord, Results, RunRecord};
+use crate::schema::Reference;
 use crate::schema::{Experiment, Strategy};
 
 fn r1(x: f64) -> String {
@@ -109,12 +110,6 @@ pub fn heating_timing(heat_kW: &[f64], stage_s: f64) -> (String, &'static str) {
     (begins, later)
 }
 
-/// The Table 11 priority of a Table 7 weighting name (its first word; "Cabin" is the paper's
-/// "Comfort").
-fn priority(weights: &str) -> &str {
-    weights.split_whitespace().next().unwrap_or("")
-}
-
 fn find(results: &Results, a: f64, pred: impl Fn(&RunRecord) -> bool) -> Option<&RunRecord> {
     results.runs.iter().find(|r| (r.ambient_C - a).abs() < 1e-9 && pred(r))
 }
@@ -149,20 +144,35 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
     }
     let _ = writeln!(
         s,
-        "Model `{model_id}`, kirchhoff-experiment {}. KPIs: energy = ∫I·V_OCV dt / D (Eq. 8), range = D·E_cap·C_eff(T_battery,end) / ∫I·V_OCV dt (Eq. 9, E_cap = {} kWh), mean cabin temperature (Eq. 10); D = {}. DP rows are continuous re-simulations of the DP schedules (paper step 5).\n",
+        "Model `{model_id}`, kirchhoff-experiment {}. KPIs: energy = ∫I·V_OCV dt / D, range = D·E_cap·C_eff(T_battery,end) / ∫I·V_OCV dt (E_cap = {} kWh), mean cabin temperature; D = {}. DP rows are continuous re-simulations of the DP schedules.\n",
         env!("CARGO_PKG_VERSION"),
         exp.kpi.capacity_kWh,
         exp.kpi.distance_km.map_or("the simulated distance".to_string(), |d| format!("{d} km")),
     );
-    validation_md(&mut s, results);
+    let reference = exp.reference.as_ref();
+    if let Some(rf) = reference.filter(|r| !r.source.is_empty()) {
+        let _ = writeln!(s, "Columns `{}`: {}.\n", rf.label, rf.source);
+    }
+    validation_md(&mut s, results, reference);
     let target = exp.kpi.comfort_target_C;
     for a in ambients(results) {
-        let paper_rows = paper::table(a);
+        let rows_here = reference.filter(|r| r.has_rows(a));
         let _ = writeln!(s, "## Ambient {} °C\n", r1(a));
-        let _ = writeln!(
-            s,
-            "| row | energy (Wh/km) | paper | range (km) | paper | mean cabin (°C) | paper |\n|---|---:|---:|---:|---:|---:|---:|"
-        );
+        match rows_here {
+            Some(rf) => {
+                let l = &rf.label;
+                let _ = writeln!(
+                    s,
+                    "| row | energy (Wh/km) | {l} | range (km) | {l} | mean cabin (°C) | {l} |\n|---|---:|---:|---:|---:|---:|---:|"
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    s,
+                    "| row | energy (Wh/km) | range (km) | mean cabin (°C) |\n|---|---:|---:|---:|"
+                );
+            }
+        }
         for r in results.runs.iter().filter(|r| (r.ambient_C - a).abs() < 1e-9) {
             let key = if r.weights.is_empty() {
                 r.strategy.as_str()
@@ -174,18 +184,32 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
             } else {
                 r.weights.clone()
             };
-            let p = paper_rows.and_then(|t| t.iter().find(|row| row.0 == key));
-            let pv = |f: fn(&paper::Row) -> f64| p.map_or("–".to_string(), |row| r1(f(row)));
-            let _ = writeln!(
-                s,
-                "| {label} | {} | {} | {} | {} | {} | {} |",
-                r1(r.kpis.energy_Wh_per_km),
-                pv(|r| r.1),
-                r1(r.kpis.range_km),
-                pv(|r| r.2),
-                r1(r.kpis.mean_cabin_C),
-                pv(|r| r.3)
-            );
+            match rows_here {
+                Some(rf) => {
+                    let p = rf.row(a, key);
+                    let pv =
+                        |f: fn(&crate::schema::ReferenceKpis) -> Option<f64>| p.and_then(f).map_or("–".to_string(), r1);
+                    let _ = writeln!(
+                        s,
+                        "| {label} | {} | {} | {} | {} | {} | {} |",
+                        r1(r.kpis.energy_Wh_per_km),
+                        pv(|r| r.energy_Wh_per_km),
+                        r1(r.kpis.range_km),
+                        pv(|r| r.range_km),
+                        r1(r.kpis.mean_cabin_C),
+                        pv(|r| r.mean_cabin_C)
+                    );
+                }
+                None => {
+                    let _ = writeln!(
+                        s,
+                        "| {label} | {} | {} | {} |",
+                        r1(r.kpis.energy_Wh_per_km),
+                        r1(r.kpis.range_km),
+                        r1(r.kpis.mean_cabin_C),
+                    );
+                }
+            }
         }
         s += "\n";
 
@@ -193,36 +217,59 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
         if dps.is_empty() {
             continue;
         }
-        let _ = writeln!(
+        let sched_ref = reference.filter(|r| dps.iter().any(|d| r.schedule(a, &d.weights).is_some()));
+        let _ = write!(
             s,
-            "### Recommended battery heating (Table 11 analogue)\n\nLevel nearest to the mean request of each third of the cycle; the first stage with a request; whether the last third requests more than the first (the paper's pattern: heating delayed to the end, Sec. 6.3).\n\n| weights | start | middle | end | heating begins | heats later than it starts | paper (priority row) |\n|---|---|---|---|---|---|---|"
+            "### Recommended control schedule by thirds\n\nLevel nearest to the mean request of each third of the run; the first stage with a request; whether the last third requests more than the first (heating delayed to the end).\n\n| weights | start | middle | end | heating begins | heats later than it starts |"
         );
+        match sched_ref {
+            Some(rf) => {
+                let _ = writeln!(s, " {} |\n|---|---|---|---|---|---|---|", rf.label);
+            }
+            None => s += "\n|---|---|---|---|---|---|\n",
+        }
         for d in &dps {
             let (stage_s, controls) = dp_settings(exp, &d.case);
             let lv = table11_levels(&d.heat_kW, stage_s, &controls);
-            let p = paper::table11(priority(&d.weights), a).map_or("–".to_string(), |p| p.join(" / "));
             let (begins, later) = heating_timing(&d.heat_kW, stage_s);
-            let _ = writeln!(
+            let _ = write!(
                 s,
-                "| {} | {} | {} | {} | {begins} | {later} | {p} |",
+                "| {} | {} | {} | {} | {begins} | {later} |",
                 d.weights, lv[0], lv[1], lv[2]
             );
+            if let Some(rf) = sched_ref {
+                let p = rf.schedule(a, &d.weights).map_or("–".to_string(), |p| p.join(" / "));
+                let _ = write!(s, " {p} |");
+            }
+            s += "\n";
         }
         s += "\n";
 
         let none = find(results, a, |r| r.strategy == "none");
         let full = find(results, a, |r| r.strategy == "full");
         if let (Some(none), Some(full)) = (none, full) {
-            let _ = writeln!(
-                s,
-                "### Headline claims, computed the same way for this run and for the paper's table\n\nRange vs no heating; mean cabin temperature vs full heating; distance to {target} °C vs full heating (negative = closer).\n\n| weights | range | paper | mean cabin | paper | discomfort | paper |\n|---|---:|---:|---:|---:|---:|---:|"
-            );
             let kp = |r: &RunRecord| (r.kpis.range_km, r.kpis.mean_cabin_C);
             let prow = |k: &str| {
-                paper_rows
-                    .and_then(|t| t.iter().find(|row| row.0 == k))
-                    .map(|r| (r.2, r.3))
+                rows_here
+                    .and_then(|rf| rf.row(a, k))
+                    .and_then(|r| Some((r.range_km?, r.mean_cabin_C?)))
             };
+            let theirs_known = prow("none").is_some() && prow("full").is_some();
+            let _ = write!(
+                s,
+                "### Headline changes against the baselines\n\nRange vs no heating; mean cabin temperature vs full heating; distance to {target} °C vs full heating (negative = closer){}.\n\n",
+                if theirs_known { ", computed the same way for this run and for the reference" } else { "" }
+            );
+            match (theirs_known, rows_here) {
+                (true, Some(rf)) => {
+                    let l = &rf.label;
+                    let _ = writeln!(
+                        s,
+                        "| weights | range | {l} | mean cabin | {l} | discomfort | {l} |\n|---|---:|---:|---:|---:|---:|---:|"
+                    );
+                }
+                _ => s += "| weights | range | mean cabin | discomfort |\n|---|---:|---:|---:|\n",
+            }
             for d in &dps {
                 let Some(r) = find(results, a, |r| {
                     r.strategy == "dp" && r.weights == d.weights && r.case == d.case
@@ -230,26 +277,38 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
                     continue;
                 };
                 let ours = claims(kp(r), kp(none), kp(full), target);
-                let theirs = match (prow(&d.weights), prow("none"), prow("full")) {
-                    (Some(x), Some(n), Some(f)) => claims(x, n, f, target),
-                    _ => [f64::NAN; 3],
-                };
-                let _ = writeln!(
-                    s,
-                    "| {} | {} | {} | {} | {} | {} | {} |",
-                    d.weights,
-                    pct(ours[0]),
-                    pct(theirs[0]),
-                    pct(ours[1]),
-                    pct(theirs[1]),
-                    pct(ours[2]),
-                    pct(theirs[2])
-                );
+                if theirs_known {
+                    let theirs = match (prow(&d.weights), prow("none"), prow("full")) {
+                        (Some(x), Some(n), Some(f)) => claims(x, n, f, target),
+                        _ => [f64::NAN; 3],
+                    };
+                    let _ = writeln!(
+                        s,
+                        "| {} | {} | {} | {} | {} | {} | {} |",
+                        d.weights,
+                        pct(ours[0]),
+                        pct(theirs[0]),
+                        pct(ours[1]),
+                        pct(theirs[1]),
+                        pct(ours[2]),
+                        pct(theirs[2])
+                    );
+                } else {
+                    let _ = writeln!(
+                        s,
+                        "| {} | {} | {} | {} |",
+                        d.weights,
+                        pct(ours[0]),
+                        pct(ours[1]),
+                        pct(ours[2])
+                    );
+                }
             }
-            if paper::table(a).is_some_and(|t| t.iter().any(|r| r.0 == "none")) {
-                s += "\nThe paper states: ";
-                s += &paper::CLAIMS.join("; ");
-                s += ".\n";
+            if let Some(rf) = reference {
+                let notes = rf.notes_at(a);
+                if !notes.is_empty() {
+                    let _ = write!(s, "\nThe {} states: {}.\n", rf.label, notes.join("; "));
+                }
             }
             s += "\n";
         }
@@ -347,51 +406,84 @@ fn exhaustive_md(s: &mut String, results: &Results, a: f64) {
     s.push('\n');
 }
 
-/// The Section 4 comparisons: no-HVAC consumption at 23 °C, PTC-only ranges (Table 6) and
-/// discharge capacities.
-fn validation_md(s: &mut String, results: &Results) {
+/// The validation runs (no HVAC, PTC only, discharge capacities), beside the reference's rows
+/// of the same strategy and ambient temperature where it gives them.
+fn validation_md(s: &mut String, results: &Results, reference: Option<&Reference>) {
     let no_hvac: Vec<&RunRecord> = results.runs.iter().filter(|r| r.strategy == "no_hvac").collect();
     let ptc: Vec<&RunRecord> = results.runs.iter().filter(|r| r.strategy == "ptc_only").collect();
     let cap: Vec<&RunRecord> = results.runs.iter().filter(|r| r.strategy == "capacity").collect();
     if no_hvac.is_empty() && ptc.is_empty() && cap.is_empty() {
         return;
     }
-    s.push_str("## Validation (paper Section 4)\n\n");
+    s.push_str("## Validation runs\n\n");
     if !no_hvac.is_empty() || !ptc.is_empty() {
-        s.push_str(
-            "| case | T_amb (°C) | energy (Wh/km) | paper | range (km) | paper |\n|---|---:|---:|---:|---:|---:|\n",
-        );
+        let with_ref = reference.filter(|rf| {
+            no_hvac
+                .iter()
+                .chain(&ptc)
+                .any(|r| rf.row(r.ambient_C, &r.strategy).is_some())
+        });
+        match with_ref {
+            Some(rf) => {
+                let l = &rf.label;
+                let _ = writeln!(
+                    s,
+                    "| case | T_amb (°C) | energy (Wh/km) | {l} | range (km) | {l} |\n|---|---:|---:|---:|---:|---:|"
+                );
+            }
+            None => s.push_str("| case | T_amb (°C) | energy (Wh/km) | range (km) |\n|---|---:|---:|---:|\n"),
+        }
         for r in no_hvac.iter().chain(&ptc) {
-            let pe = if r.strategy == "no_hvac" && (r.ambient_C - 23.0).abs() < 1e-6 {
-                r1(paper::NO_HVAC_23C_WH_PER_KM)
-            } else {
-                "–".into()
-            };
-            let pr = if r.strategy == "ptc_only" {
-                paper::table6_range_km(r.ambient_C).map_or("–".into(), r1)
-            } else {
-                "–".into()
-            };
-            let _ = writeln!(
-                s,
-                "| {} | {} | {} | {pe} | {} | {pr} |",
-                r.case,
-                r1(r.ambient_C),
-                r1(r.kpis.energy_Wh_per_km),
-                r1(r.kpis.range_km)
-            );
+            match with_ref {
+                Some(rf) => {
+                    let row = rf.row(r.ambient_C, &r.strategy);
+                    let pe = row.and_then(|k| k.energy_Wh_per_km).map_or("–".into(), r1);
+                    let pr = row.and_then(|k| k.range_km).map_or("–".into(), r1);
+                    let _ = writeln!(
+                        s,
+                        "| {} | {} | {} | {pe} | {} | {pr} |",
+                        r.case,
+                        r1(r.ambient_C),
+                        r1(r.kpis.energy_Wh_per_km),
+                        r1(r.kpis.range_km)
+                    );
+                }
+                None => {
+                    let _ = writeln!(
+                        s,
+                        "| {} | {} | {} | {} |",
+                        r.case,
+                        r1(r.ambient_C),
+                        r1(r.kpis.energy_Wh_per_km),
+                        r1(r.kpis.range_km)
+                    );
+                }
+            }
         }
         s.push('\n');
     }
     if !cap.is_empty() {
-        let table3: Vec<String> = paper::TABLE3_C_EFF
-            .iter()
-            .map(|(t, c)| format!("{c} at {t} °C"))
-            .collect();
+        let factors: Vec<String> = reference
+            .map(|rf| {
+                rf.capacity_factor
+                    .iter()
+                    .map(|(t, c)| format!("{c} at {t} °C"))
+                    .collect()
+            })
+            .unwrap_or_default();
+        let compare = match reference {
+            Some(rf) if !factors.is_empty() => {
+                format!(
+                    " (compare the ratios with the {}'s capacity factors: {})",
+                    rf.label,
+                    factors.join(", ")
+                )
+            }
+            _ => String::new(),
+        };
         let _ = writeln!(
             s,
-            "Discharge capacity (compare the ratios with Table 3: {}).\n\n| case | T_amb (°C) | charge (A·h) | final battery (°C) |\n|---|---:|---:|---:|",
-            table3.join(", ")
+            "Discharge capacity{compare}.\n\n| case | T_amb (°C) | charge (A·h) | final battery (°C) |\n|---|---:|---:|---:|"
         );
         for r in &cap {
             let _ = writeln!(
@@ -473,10 +565,16 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
                 colour: None,
             })
             .collect();
-        let title = format!("Battery heat request, {case} at {} °C", r1(a));
+        // The control is whatever table `[model] heat_request` binds, so the title names it.
+        let control = exp
+            .model
+            .iter()
+            .find(|(role, _)| role == "heat_request")
+            .map_or("control", |(_, name)| name.as_str());
+        let title = format!("Schedule of {control}, {case} at {} °C", r1(a));
         out.push((
             format!("schedules_{tag}.svg"),
-            panels(&title, "time (s)", "heat request (kW)", &lines, control_range).map_err(err)?,
+            panels(&title, "time (s)", &format!("{control} (kW)"), &lines, control_range).map_err(err)?,
         ));
 
         let vars = &recs[0].vars;

@@ -61,6 +61,9 @@ use toml::Spanned;
 
 use crate::codes;
 
+mod reference;
+pub use reference::{parse_reference, Reference, ReferenceKpis, ReferenceNote, ReferenceSchedule};
+
 /// File format versions this crate reads.
 pub const SUPPORTED_VERSION: i64 = 1;
 
@@ -73,6 +76,14 @@ pub struct Experiment {
     pub system: String,
     /// `[experiment] doc`.
     pub doc: Option<String>,
+    /// `[experiment] reference`: path of a reference-values file, relative to the experiment
+    /// file, with where it is written.
+    #[serde(default)]
+    pub reference_file: Option<(String, Span)>,
+    /// The reference values, read from `reference_file` by the caller that has the file
+    /// system ([`parse_reference`]); reports show reference columns only when they are set.
+    #[serde(default)]
+    pub reference: Option<Reference>,
     /// `[scenario]`.
     pub scenario: Scenario,
     /// `[kpi]`.
@@ -703,14 +714,26 @@ impl Reader {
             }
         }
 
-        let (mut name, mut system, mut doc_s) = (None, None, None);
+        let (mut name, mut system, mut doc_s, mut reference_file) = (None, None, None, None);
         match top.get("experiment") {
             None => self.missing("experiment", "the experiment file", file_start),
             Some((_, v)) => {
-                if let Some(f) = self.fields(v, "[experiment]", &["name", "system", "doc"]) {
+                if let Some(f) = self.fields(v, "[experiment]", &["name", "system", "doc", "reference"]) {
                     name = self.required(&f, "name", "[experiment]", |r, v| r.string(v));
                     system = self.required(&f, "system", "[experiment]", |r, v| r.string(v));
                     doc_s = f.get("doc").and_then(|(_, v)| self.string(v));
+                    if let Some((_, v)) = f.get("reference") {
+                        let span = self.span(v.span());
+                        match self.string(v) {
+                            Some(s) if s.is_empty() || s.starts_with('/') => self.invalid(
+                                "`reference` must be a relative path to a reference-values file",
+                                span,
+                                "write it relative to the experiment file, e.g. \"paper_reference.toml\"",
+                            ),
+                            Some(s) => reference_file = Some((s, span)),
+                            None => {}
+                        }
+                    }
                     if let (Some(s), Some((_, v))) = (&system, f.get("system")) {
                         if s.is_empty() || s.starts_with('/') {
                             let span = self.span(v.span());
@@ -809,6 +832,8 @@ impl Reader {
             name: name?,
             system: system?,
             doc: doc_s,
+            reference_file,
+            reference: None,
             scenario: scenario?,
             kpi,
             cases,

@@ -187,7 +187,10 @@ fn dp_end_to_end_matches_exhaustive_optimum_and_writes_outputs() {
     let svg = fs::read_to_string(out.join("plots/schedules_dp_m7C.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("Neutral N") && svg.contains("<polyline"));
     let report = fs::read_to_string(out.join("report.md")).unwrap();
-    assert!(report.contains("| Neutral N |") && report.contains("Table 11"));
+    assert!(report.contains("| Neutral N |") && report.contains("Recommended control schedule by thirds"));
+    // Without a reference file the report has no reference columns.
+    assert!(!report.contains("paper") && report.contains("| row | energy (Wh/km) | range (km) | mean cabin (°C) |"));
+    assert!(svg.contains("Schedule of control, dp at"), "{svg}");
 }
 
 #[test]
@@ -454,7 +457,15 @@ ambient_C = [-10.0, 25.0]
 
 #[test]
 fn sweep_with_validation_cases() {
-    let exp = parse(SWEEP);
+    let mut exp = parse(SWEEP);
+    // Reference values are data attached to the study; the report shows them beside its own.
+    exp.reference = Some(
+        parse_reference(
+            1,
+            "[kirchhoff]\nversion = 1\n[reference]\nlabel = \"bench\"\ncapacity_factor = { temperature_C = [-10.0, 25.0], factor = [0.842, 1.0] }\n[[reference.kpis]]\nambient_C = -15.0\nrow = \"ptc_only\"\nrange_km = 119.0\n",
+        )
+        .unwrap(),
+    );
     let toy = Toy::new(false);
     let dir = tempfile::tempdir().unwrap();
     let events = std::sync::Mutex::new(Vec::new());
@@ -524,7 +535,8 @@ fn sweep_with_validation_cases() {
     };
     assert!(e("no_hvac_23C", 23.0) < e("ptc", 23.0));
     let report = fs::read_to_string(dir.path().join("report.md")).unwrap();
-    assert!(report.contains("## Validation (paper Section 4)"));
+    assert!(report.contains("## Validation runs") && report.contains("| range (km) | bench |"));
+    assert!(report.contains("bench's capacity factors: 0.842 at -10 °C"), "{report}");
     assert!(
         report.contains("| ptc | -15.0 |") && report.contains("| 119.0 |"),
         "{report}"
