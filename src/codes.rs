@@ -65,3 +65,29 @@ pub const COMPILED_STALE: &str = "compiled::E002";
 pub const COMPILED_CORRUPT: &str = "compiled::E003";
 /// A saved model that cannot be read or written.
 pub const COMPILED_IO: &str = "compiled::E004";
+/// A regression test file (`*.test.toml`) that cannot be read or is not valid TOML.
+pub const TEST_TOML: &str = "regress::E001";
+/// A value of the wrong type in a test file.
+pub const TEST_TYPE: &str = "regress::E002";
+/// A key that is not allowed in its table of a test file (the help names a close one).
+pub const TEST_UNKNOWN_KEY: &str = "regress::E003";
+/// A required key of a test file that is missing.
+pub const TEST_MISSING_KEY: &str = "regress::E004";
+/// A test file without its `[kirchhoff]` table or with an unsupported version.
+pub const TEST_VERSION: &str = "regress::E005";
+/// A value out of its range or an option that does not exist in a test file.
+pub const TEST_INVALID: &str = "regress::E006";
+/// Two regression cases of the same name in one test file.
+pub const TEST_DUPLICATE: &str = "regress::E007";
+/// A variable or parameter of a case that the case's system does not have.
+pub const TEST_UNKNOWN_NAME: &str = "regress::E008";
+/// A case without its reference results (record them with `kirchhoff test --bless`).
+pub const REF_MISSING: &str = "regress::E101";
+/// Reference results that cannot be read (header, cells, numbers, times).
+pub const REF_BAD: &str = "regress::E102";
+/// A case whose system failed to compile or simulate; it is neither compared nor blessed.
+pub const CASE_RUN: &str = "regress::E103";
+/// `kirchhoff test` found no test file (`*.test.toml`) under its paths.
+pub const NO_TESTS: &str = "regress::E104";
+/// Cases that failed their comparison or did not run (the summary of `kirchhoff test`).
+pub const REGRESSION: &str = "regress::E105";

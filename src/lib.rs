@@ -48,7 +48,10 @@ pub mod fuzz;
 mod io;
 pub use io::atomic_write;
 pub mod plotcsv;
+pub mod regression;
 pub mod saved;
+#[cfg(feature = "testing")]
+pub mod testing;
 pub use saved::{CompiledFormat, LoadError, SavedInfo};
 mod settings;
 pub use settings::{VarInfo, VarKindInfo};
@@ -856,11 +859,18 @@ impl Model {
     }
 
     fn output_spec(&self, spec: &SimSpec) -> Result<OutputSpec, Error> {
+        self.output_spec_rows(spec, false)
+    }
+
+    /// The output spec of `spec`; `event_rows` adds both sides of every event to an
+    /// interval's rows (regression references).
+    fn output_spec_rows(&self, spec: &SimSpec, event_rows: bool) -> Result<OutputSpec, Error> {
         let vars = match &spec.vars {
             Some(v) => Some(self.output_indices(v)?),
             None => None,
         };
         let times = match spec.interval {
+            Some(dt) if event_rows => OutputTimes::IntervalAndEvents(dt),
             Some(dt) => OutputTimes::Interval(dt),
             None => OutputTimes::Steps,
         };
@@ -873,7 +883,13 @@ impl Model {
 
     /// One simulation from the model's start values at `spec.t0`.
     pub fn simulate(&self, p: &ParamSet, spec: &SimSpec) -> Result<SimOutput, Error> {
-        let out = self.output_spec(spec)?;
+        self.simulate_rows(p, spec, false)
+    }
+
+    /// Like [`Model::simulate`]; with `event_rows`, an interval's rows also hold both sides of
+    /// every event (two rows at its instant), as regression references record them.
+    pub fn simulate_rows(&self, p: &ParamSet, spec: &SimSpec, event_rows: bool) -> Result<SimOutput, Error> {
+        let out = self.output_spec_rows(spec, event_rows)?;
         let r = kirchhoff_sim::simulate(
             &*self.compiled,
             p.as_slice(),
@@ -950,6 +966,7 @@ pub struct SimOutput {
     time: Vec<f64>,
     names: Vec<String>,
     columns: Vec<Vec<f64>>,
+    event_times: Vec<f64>,
     pub final_state: StartState,
     pub stats: Stats,
 }
@@ -966,6 +983,7 @@ impl SimOutput {
             time: r.t,
             names: r.names,
             columns,
+            event_times: r.event_times,
             final_state: r.final_state,
             stats: r.stats,
         }
@@ -977,6 +995,11 @@ impl SimOutput {
 
     pub fn names(&self) -> &[String] {
         &self.names
+    }
+
+    /// The instant of every event of the run that changed something, in order.
+    pub fn event_times(&self) -> &[f64] {
+        &self.event_times
     }
 
     /// The recorded values of `name`.

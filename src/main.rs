@@ -178,6 +178,25 @@ enum Command {
         #[arg(long)]
         stop: Option<f64>,
     },
+    /// Run the regression cases of `*.test.toml` files (files, or directories searched for
+    /// them) against their reference results; exit status 1 if any case fails or does not run.
+    Test {
+        /// Test files or directories (default: the current directory).
+        paths: Vec<PathBuf>,
+        /// (Re)write the references from this run instead of comparing; a case that does not
+        /// run is refused.
+        #[arg(long)]
+        bless: bool,
+        /// Only the cases whose name matches this glob.
+        #[arg(long, value_name = "GLOB")]
+        case: Option<String>,
+        /// Directory of the Markdown report and the plots of failing variables.
+        #[arg(long, default_value = "out/regression")]
+        report: PathBuf,
+        /// Worker threads (default: all CPUs).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// Write the Markdown reference of library files (connectors, components, external functions).
     Doc {
         #[arg(required = true)]
@@ -481,6 +500,13 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             run_experiment(cli, session, Job::Merge(shards), out, &settings)
         }
         Command::Doc { files, output } => write_reference(session, files, output.as_deref()),
+        Command::Test {
+            paths,
+            bless,
+            case,
+            report,
+            threads,
+        } => run_tests(cli, paths, *bless, case, report, *threads),
         Command::Plot {
             file,
             vars,
@@ -622,6 +648,72 @@ fn write_reference(session: &Session, files: &[PathBuf], output: Option<&std::pa
             Ok(())
         }
     }
+}
+
+/// `kirchhoff test`: one line per case on stdout as the cases finish in order, the report,
+/// then the summary; failures make the exit status 1 through a `regress::E105` error.
+fn run_tests(
+    cli: &Cli,
+    paths: &[PathBuf],
+    bless: bool,
+    case: &Option<String>,
+    report: &std::path::Path,
+    threads: Option<usize>,
+) -> Result<(), Error> {
+    use kirchhoff::regression;
+    if threads == Some(0) {
+        return Err(Error::input(
+            codes::BAD_SETTING,
+            "--threads 0: give at least one thread",
+            None,
+        ));
+    }
+    let paths = if paths.is_empty() {
+        vec![PathBuf::from(".")]
+    } else {
+        paths.to_vec()
+    };
+    let options = regression::TestOptions {
+        bless,
+        threads,
+        case: case.clone(),
+        color: std::io::stderr().is_terminal(),
+    };
+    let summary = regression::run_tests(&paths, &options)?;
+    for o in &summary.outcomes {
+        println!("{}", regression::report::case_line(o));
+    }
+    // A case that did not run shows its whole diagnostic, which one line cannot hold.
+    for o in &summary.outcomes {
+        if let Some(e) = &o.error {
+            eprintln!("\n{}:\n{e}", o.label());
+        }
+    }
+    let written = if bless {
+        None
+    } else {
+        Some(regression::report::write_report(report, &summary)?)
+    };
+    let line = regression::report::summary_line(&summary);
+    if !cli.quiet {
+        match &written {
+            Some(p) => println!("{line}; report: {}", p.display()),
+            None => println!("{line}"),
+        }
+    }
+    if summary.ok() {
+        return Ok(());
+    }
+    let failed = summary.count(|s| matches!(s, regression::Status::Failed | regression::Status::Error));
+    Err(Error::input(
+        codes::REGRESSION,
+        format!("{failed} of {} cases did not pass", summary.outcomes.len()),
+        Some(if bless {
+            "a case that does not run is not blessed; fix it and bless again".to_string()
+        } else {
+            "read the report; once a change is intended, bless it with `kirchhoff test PATH --bless`".to_string()
+        }),
+    ))
 }
 
 /// What `run_experiment` does: run an experiment file (whole or one shard), or merge shards.

@@ -6,11 +6,11 @@ use crate::Error;
 use kirchhoff_experiment::plot::{stacked, Line};
 
 /// A CSV written by `simulate`: the time column, then one column per variable.
-struct Table {
-    names: Vec<String>,
-    units: Vec<String>,
-    time: Vec<f64>,
-    columns: Vec<Vec<f64>>,
+pub(crate) struct Table {
+    pub(crate) names: Vec<String>,
+    pub(crate) units: Vec<String>,
+    pub(crate) time: Vec<f64>,
+    pub(crate) columns: Vec<Vec<f64>>,
 }
 
 fn header_cell(cell: &str) -> (String, String) {
@@ -22,13 +22,17 @@ fn header_cell(cell: &str) -> (String, String) {
 }
 
 fn parse(text: &str, file: &str) -> Result<Table, Error> {
-    let bad = |msg: String| {
-        Error::input(
-            codes::BAD_PLOT_DATA,
-            format!("{file}: {msg}"),
-            Some("plot a CSV written by `kirchhoff simulate ... -o FILE.csv` (a time column, then one column per variable)".into()),
-        )
-    };
+    parse_table(
+        text,
+        file,
+        codes::BAD_PLOT_DATA,
+        "plot a CSV written by `kirchhoff simulate ... -o FILE.csv` (a time column, then one column per variable)",
+    )
+}
+
+/// A simulation CSV, or `code` with the line and cell that is wrong and `hint` as help.
+pub(crate) fn parse_table(text: &str, file: &str, code: &'static str, hint: &str) -> Result<Table, Error> {
+    let bad = |msg: String| Error::input(code, format!("{file}: {msg}"), Some(hint.to_string()));
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
     let (_, header) = lines.next().ok_or_else(|| bad("the file is empty".into()))?;
     let cells: Vec<(String, String)> = header.split(',').map(header_cell).collect();

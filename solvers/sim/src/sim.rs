@@ -79,6 +79,8 @@ struct Recorded {
     t: Vec<f64>,
     values: Vec<Vec<f64>>,
     events: usize,
+    /// The instant of every counted event, in order.
+    event_times: Vec<f64>,
     steps: usize,
     rejected: usize,
     setups: usize,
@@ -224,6 +226,7 @@ impl<'m, S: System> Simulator<'m, S> {
             values: rec.values,
             final_state,
             snapshots: rec.snapshots,
+            event_times: rec.event_times,
             stats,
         })
     }
@@ -305,6 +308,7 @@ impl<'m, S: System> Simulator<'m, S> {
             t: vec![],
             values: vec![],
             events: 0,
+            event_times: Vec::new(),
             steps: 0,
             rejected: 0,
             setups: 0,
@@ -511,6 +515,8 @@ struct Schedule {
     times: Vec<f64>,
     next: usize,
     steps: bool,
+    /// Both sides of each event are recorded (`Steps` and `IntervalAndEvents`).
+    event_rows: bool,
     t_end: f64,
 }
 
@@ -519,8 +525,10 @@ impl Schedule {
         let tol = 1e-12 * (t_end.abs().max(t0.abs()).max(1.0));
         let mut times = Vec::new();
         let mut steps = false;
+        let mut event_rows = false;
         match spec {
-            OutputTimes::Interval(dt) => {
+            OutputTimes::Interval(dt) | OutputTimes::IntervalAndEvents(dt) => {
+                event_rows = matches!(spec, OutputTimes::IntervalAndEvents(_));
                 if dt.is_nan() || *dt <= 0.0 || !dt.is_finite() {
                     return Err(SimError::InvalidInput {
                         message: format!("output interval must be positive, got {dt}"),
@@ -552,13 +560,17 @@ impl Schedule {
                         .map(|x| x.clamp(t0, t_end)),
                 );
             }
-            OutputTimes::Steps => steps = true,
+            OutputTimes::Steps => {
+                steps = true;
+                event_rows = true;
+            }
             OutputTimes::FinalOnly => times.push(t_end),
         }
         Ok(Self {
             times,
             next: 0,
             steps,
+            event_rows,
             t_end,
         })
     }
@@ -863,7 +875,7 @@ fn handle_event<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m,
     at_stop: bool,
 ) -> Result<bool, SimError> {
     let a = problem.eqn();
-    let pre = if sched.steps {
+    let pre = if sched.event_rows {
         Some(row_values(a, w, out, te)?)
     } else {
         None
@@ -871,6 +883,7 @@ fn handle_event<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m,
     let changed = event_iteration(a, w, opts, EventMode::Event, te)?;
     if changed {
         rec.events += 1;
+        rec.event_times.push(te);
         if let Some(row) = pre {
             rec.t.push(te);
             rec.values.push(row);

@@ -52,6 +52,9 @@ impl Default for SimOptions {
 pub enum OutputTimes {
     /// `t0, t0 + dt, ...` and `t_end`.
     Interval(f64),
+    /// As `Interval`, plus both sides of every event that changed something (two rows at its
+    /// instant), so that a recorded step is sharp in the output; for reference results.
+    IntervalAndEvents(f64),
     /// These times (those inside `[t0, t_end]`, ascending).
     At(Vec<f64>),
     /// The start, every accepted step, both sides of each event, and the end.
@@ -146,6 +149,8 @@ pub struct SimResult {
     /// be. A run started from it (which begins with event iteration) thus
     /// continues this run.
     pub snapshots: Vec<StartState>,
+    /// The instant of every event that changed something (`stats.events` of them), in order.
+    pub event_times: Vec<f64>,
     pub stats: Stats,
 }
 
