@@ -53,7 +53,7 @@ pub fn case_line(o: &CaseOutcome) -> String {
         Status::Blessed { changed: true } => "reference written".into(),
         Status::Blessed { changed: false } => "reference unchanged".into(),
     };
-    format!("{} {label}  {detail} ({:.1} s)", word(o.status), o.wall.as_secs_f64())
+    format!("{} {label}  {detail} ({:.2} s)", word(o.status), o.wall.as_secs_f64())
 }
 
 fn plural(n: usize, what: &str) -> String {
@@ -72,13 +72,13 @@ pub fn summary_line(s: &TestSummary) -> String {
     if blessed > 0 {
         let changed = s.count(|x| *x == Status::Blessed { changed: true });
         return format!(
-            "{}: {blessed} blessed ({changed} changed), {errors} not run, in {:.1} s",
+            "{}: {blessed} blessed ({changed} changed), {errors} not run, in {:.2} s",
             plural(n, "case"),
             s.wall.as_secs_f64()
         );
     }
     format!(
-        "{}: {} passed, {} failed, {errors} errors, in {:.1} s",
+        "{}: {} passed, {} failed, {errors} errors, in {:.2} s",
         plural(n, "case"),
         s.count(|x| *x == Status::Passed),
         s.count(|x| *x == Status::Failed),
@@ -133,15 +133,25 @@ pub fn plot_var(title: &str, v: &VarOutcome) -> Result<String, Error> {
         colour: Some(colour),
     };
     let values = vec![
-        line("tube", band.iter().map(|b| (b.0, b.1)).collect(), true, 11),
-        line("tube", band.iter().map(|b| (b.0, b.2)).collect(), true, 11),
+        line("tube (lower)", band.iter().map(|b| (b.0, b.1)).collect(), true, 11),
+        line("tube (upper)", band.iter().map(|b| (b.0, b.2)).collect(), true, 11),
         line("reference", pts(&v.reference), false, 10),
         line("result", pts(&v.actual), false, 3),
     ];
     let diff = |t: f64, x: f64| x - tube::at(rc, t);
     let deviation = vec![
-        line("tube", band.iter().map(|b| (b.0, diff(b.0, b.1))).collect(), true, 11),
-        line("tube", band.iter().map(|b| (b.0, diff(b.0, b.2))).collect(), true, 11),
+        line(
+            "tube (lower)",
+            band.iter().map(|b| (b.0, diff(b.0, b.1))).collect(),
+            true,
+            11,
+        ),
+        line(
+            "tube (upper)",
+            band.iter().map(|b| (b.0, diff(b.0, b.2))).collect(),
+            true,
+            11,
+        ),
         line(
             "result",
             v.actual

@@ -391,7 +391,7 @@ pub fn compare_series(reference: &Series, actual: &Series, tols: &[Tolerance]) -
                 time: Some(worst.time),
                 first: Some(first.time),
                 text: format!(
-                    "{} outside its tube at t = {} s (tube ±{}, {}x); first at t = {} s, {} of {} samples outside",
+                    "{} outside its tube at t = {} s (tube ±{}; {}x the tolerance); first at t = {} s, {} of {} samples outside",
                     with_unit(worst.excess, unit),
                     g(worst.time),
                     with_unit(result.value_tol, unit),
