@@ -79,7 +79,7 @@ pub fn digest(out: &SimOutput, model: &Model) -> String {
 }
 
 /// A rounded, line-per-variable digest of a run: the time span, the event instants, each
-/// variable's initial and final value and extrema (with their times), and the given KPIs
+/// variable's initial and final value and extrema, and the given KPIs
 /// `(name, value, unit)`; every number to `digits` significant digits.
 pub fn digest_with(out: &SimOutput, model: &Model, digits: usize, kpis: &[(&str, f64, &str)]) -> String {
     let r = |x: f64| format!("{}", round_to(x, digits));
@@ -112,28 +112,21 @@ pub fn digest_with(out: &SimOutput, model: &Model, digits: usize, kpis: &[(&str,
         } else {
             format!("{name} [{unit}]")
         };
-        let (mut i_min, mut i_max) = (0, 0);
-        for (i, x) in v.iter().enumerate() {
-            if x < &v[i_min] {
-                i_min = i;
-            }
-            if x > &v[i_max] {
-                i_max = i;
-            }
-        }
         if v.is_empty() {
             let _ = writeln!(s, "{label}: no samples");
             continue;
         }
+        // Extrema without their times: a value reached again and again (a thermostat's band)
+        // would make the time of the first one hang on solver noise.
+        let min = v.iter().copied().fold(f64::INFINITY, f64::min);
+        let max = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let _ = writeln!(
             s,
-            "{label}: initial {}, final {}, min {} at {} s, max {} at {} s",
+            "{label}: initial {}, final {}, min {}, max {}",
             r(v[0]),
             r(v[v.len() - 1]),
-            r(v[i_min]),
-            r(t[i_min]),
-            r(v[i_max]),
-            r(t[i_max])
+            r(min),
+            r(max)
         );
     }
     for (name, value, unit) in kpis {

@@ -139,7 +139,7 @@ fn name_diag(e: &Error, span: Span, fallback: &str) -> Diagnostic {
         other => (fallback, other.to_string(), None),
     };
     // Names the system lacks are this file's problem; bad values keep their own codes.
-    let code = if [codes::NO_MATCH, codes::UNKNOWN_VARIABLE].contains(&code) {
+    let code = if [codes::NO_MATCH, codes::UNKNOWN_VARIABLE, codes::UNKNOWN_PARAMETER].contains(&code) {
         codes::TEST_UNKNOWN_NAME
     } else {
         code
