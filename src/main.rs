@@ -650,7 +650,7 @@ fn write_reference(session: &Session, files: &[PathBuf], output: Option<&std::pa
     }
 }
 
-/// `kirchhoff test`: one line per case on stdout as the cases finish in order, the report,
+/// `kirchhoff test`: one line per case on stdout in file and case order, the report,
 /// then the summary; failures make the exit status 1 through a `regress::E105` error.
 fn run_tests(
     cli: &Cli,
@@ -683,11 +683,24 @@ fn run_tests(
     for o in &summary.outcomes {
         println!("{}", regression::report::case_line(o));
     }
-    // A case that did not run shows its whole diagnostic, which one line cannot hold.
+    // A case that did not run shows its whole diagnostic, which one line cannot hold; missing
+    // references, the usual state of new cases, get one hint for all.
+    let mut unrecorded = 0;
     for o in &summary.outcomes {
-        if let Some(e) = &o.error {
-            eprintln!("\n{}:\n{e}", o.label());
+        match &o.error {
+            Some(e) if e.codes().contains(&codes::REF_MISSING) => unrecorded += 1,
+            Some(e) => eprintln!("\n{}:\n{e}", o.label()),
+            None => {}
         }
+    }
+    if unrecorded > 0 {
+        let shown: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+        eprintln!(
+            "{unrecorded} case{} without reference results: record them with `kirchhoff test {} --bless`, \
+             review and commit them",
+            if unrecorded == 1 { "" } else { "s" },
+            shown.join(" ")
+        );
     }
     let written = if bless {
         None

@@ -57,6 +57,17 @@ pub fn discover(paths: &[PathBuf]) -> Result<Vec<PathBuf>, Error> {
     let mut out = Vec::new();
     for p in paths {
         if p.is_file() {
+            if !p.to_string_lossy().ends_with(".test.toml") {
+                return Err(Error::input(
+                    codes::NO_TESTS,
+                    format!("`{}` is not a test file (`NAME.test.toml`)", p.display()),
+                    Some(
+                        "declare the cases of a system in a `NAME.test.toml` beside it (see docs/testing.md), \
+                         and give that file or its directory"
+                            .into(),
+                    ),
+                ));
+            }
             out.push(p.clone());
             continue;
         }
@@ -80,7 +91,8 @@ pub fn discover(paths: &[PathBuf]) -> Result<Vec<PathBuf>, Error> {
                         dirs.push(path);
                     }
                 } else if name.ends_with(".test.toml") {
-                    found.push(path);
+                    // `kirchhoff test .` shows `systems/...`, not `./systems/...`.
+                    found.push(path.strip_prefix(".").map(Path::to_path_buf).unwrap_or(path));
                 }
             }
         }

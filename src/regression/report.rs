@@ -189,7 +189,7 @@ pub fn write_report(dir: &Path, s: &TestSummary) -> Result<PathBuf, Error> {
     }
     let mut md = String::from("# Regression report\n\n");
     let _ = writeln!(md, "`kirchhoff test`: {}.\n", summary_line(s));
-    md.push_str("| case | result | worst | at t [s] | excess |\n| --- | --- | --- | --- | --- |\n");
+    md.push_str("| case | result | worst | at t [s] | deviation / tolerance |\n| --- | --- | --- | --- | --- |\n");
     for o in &s.outcomes {
         let (subject, at, excess) = match o.findings.first() {
             Some(f) if o.status == Status::Failed => (
@@ -240,7 +240,7 @@ pub fn write_report(dir: &Path, s: &TestSummary) -> Result<PathBuf, Error> {
         let failing: Vec<&VarOutcome> = o.vars.iter().filter(|v| !v.result.passed()).collect();
         if !failing.is_empty() {
             md.push_str(
-                "\n| variable | tube ± | time tube [s] | samples outside | first at t [s] | worst at t [s] | worst excess |\n\
+                "\n| variable | tube ± | time tube [s] | samples outside | first at t [s] | worst at t [s] | worst excess (deviation / tolerance) |\n\
                  | --- | --- | --- | --- | --- | --- | --- |\n",
             );
             for v in &failing {

@@ -45,10 +45,12 @@ impl TubeResult {
         self.outside == 0
     }
 
-    /// The worst excess in units of the tube's half-height (0 if it passed).
+    /// The worst sample's distance from the reference's band (the tube without its value
+    /// tolerance) in multiples of that tolerance: above 1 outside the tube, 0 if it passed.
     pub fn worst_ratio(&self) -> f64 {
-        self.worst
-            .map_or(0.0, |w| w.excess / self.value_tol.max(f64::MIN_POSITIVE))
+        self.worst.map_or(0.0, |w| {
+            (w.excess + self.value_tol) / self.value_tol.max(f64::MIN_POSITIVE)
+        })
     }
 }
 
