@@ -52,7 +52,7 @@ fn the_projects_cases_pass_against_their_committed_references() {
     assert!(ok, "{stdout}\n{stderr}");
     let lines: Vec<&str> = stdout.lines().collect();
     let cases: Vec<&str> = lines.iter().copied().filter(|l| l.starts_with("ok ")).collect();
-    assert_eq!(cases.len(), 10, "{stdout}");
+    assert_eq!(cases.len(), 11, "{stdout}");
     // The order is the files' and the cases' whatever the threads.
     assert!(
         cases[0].contains("systems/examples/examples.test.toml::thermostat"),
@@ -66,7 +66,11 @@ fn the_projects_cases_pass_against_their_committed_references() {
         lines
             .last()
             .unwrap()
-            .starts_with("10 cases: 10 passed, 0 failed, 0 errors"),
+            .starts_with("11 cases: 11 passed, 0 failed, 0 errors"),
+        "{stdout}"
+    );
+    assert!(
+        cases[10].contains("::validation  168 KPIs within tolerance"),
         "{stdout}"
     );
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
@@ -74,7 +78,8 @@ fn the_projects_cases_pass_against_their_committed_references() {
         md.contains("| `systems/examples/examples.test.toml::grid` | ok |"),
         "{md}"
     );
-    // The debug build runs the whole set in about a second; the bound leaves room for a busy machine.
+    // The debug build runs the whole set in about 4 s (the validation experiment is 3 s of it);
+    // the bound, the issue's, leaves room for a busy machine.
     assert!(t.elapsed().as_secs() < 30, "{:?}", t.elapsed());
     std::fs::remove_dir_all(report).unwrap();
 }
@@ -86,6 +91,7 @@ fn copy_test_file(dir: &Path, from: &str, edit: impl Fn(String) -> String) -> Pa
     let base = src.parent().unwrap();
     let mut text = std::fs::read_to_string(&src).unwrap();
     text = text.replace("system = \"", &format!("system = \"{}/", base.display()));
+    text = text.replace("experiment = \"", &format!("experiment = \"{}/", base.display()));
     std::fs::create_dir_all(dir).unwrap();
     let path = dir.join(src.file_name().unwrap());
     std::fs::write(&path, edit(text)).unwrap();
@@ -172,7 +178,7 @@ fn blessing_twice_writes_the_committed_bytes() {
     for _ in 0..2 {
         let (ok, stdout, stderr) = cli(&args);
         assert!(ok, "{stdout}\n{stderr}");
-        assert!(stdout.contains("10 cases: 10 blessed (0 changed)"), "{stdout}");
+        assert!(stdout.contains("11 cases: 11 blessed (0 changed)"), "{stdout}");
     }
     for (copy, original) in [("examples", "systems/examples"), ("ev", "systems/ev_heat_pump")] {
         let refs = dir.join(copy).join("references");
@@ -427,4 +433,55 @@ fn the_digest_of_a_run_is_rounded_and_reviewable() {
         )
     );
     insta::assert_snapshot!("thermostat_digest", d);
+}
+
+/// `to` as a path relative to the directory `from` (both absolute): an experiment names its
+/// system relative to itself.
+fn relative_from(from: &Path, to: &Path) -> String {
+    let up = from.components().count() - 1;
+    let rest = to.strip_prefix("/").unwrap();
+    format!("{}{}", "../".repeat(up), rest.display())
+}
+
+#[test]
+fn an_experiment_case_compares_the_kpi_table_cell_by_cell() {
+    // The validation experiment with the auxiliary load 1 % higher: every energy KPI moves.
+    let dir = temp_dir("experiment");
+    let exp = root("systems/ev_heat_pump/experiments/validation.toml");
+    let text = std::fs::read_to_string(&exp).unwrap();
+    let changed = text
+        .replace(
+            "system = \"../model.toml\"",
+            &format!(
+                "system = \"{}\"",
+                relative_from(&dir, &root("systems/ev_heat_pump/model.toml"))
+            ),
+        )
+        .replace("[scenario]\n", "[scenario]\noverrides = { P_aux = 404.0 }\n");
+    assert_ne!(changed, text);
+    std::fs::write(dir.join("validation.toml"), changed).unwrap();
+    let file = copy_test_file(&dir.join("t"), "systems/ev_heat_pump/ev.test.toml", |t| {
+        t.replace(
+            &format!("{}/experiments/validation.toml", root("systems/ev_heat_pump").display()),
+            dir.join("validation.toml").to_str().unwrap(),
+        )
+    });
+    let report = dir.join("report");
+    let (ok, stdout, _) = cli(&[
+        "test",
+        file.to_str().unwrap(),
+        "--case",
+        "validation",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    assert!(!ok, "{stdout}");
+    let line = stdout.lines().next().unwrap();
+    assert!(line.starts_with("FAIL ") && line.contains("::validation  "), "{line}");
+    let md = std::fs::read_to_string(report.join("report.md")).unwrap();
+    // The drive at 23 degC without HVAC uses the auxiliary load's energy too.
+    assert!(md.contains("- `no_hvac_23C/no_hvac/23 energy_Wh_per_km` "), "{md}");
+    // The distance driven is the cycle's, whatever the load.
+    assert!(!md.contains("distance_m` "), "{md}");
+    std::fs::remove_dir_all(dir).unwrap();
 }

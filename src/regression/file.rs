@@ -147,6 +147,9 @@ pub struct Case {
     /// The reference series (CSV), resolved against the test file's directory; the events
     /// and KPIs go beside it (`NAME.events.csv`, `NAME.kpis.csv`).
     pub reference: PathBuf,
+    /// An experiment case: the experiment file, whose KPI table (`kpis.csv`) is compared cell
+    /// by cell with the reference; the system-run fields above are then unused.
+    pub experiment: Option<PathBuf>,
     pub span: Span,
 }
 
@@ -219,6 +222,7 @@ const CASE_KEYS: &[&str] = &[
     "name",
     "doc",
     "system",
+    "experiment",
     "start",
     "stop",
     "interval",
@@ -475,6 +479,9 @@ impl Reader {
                 );
             }
         }
+        if let Some(v) = f.get("experiment") {
+            return self.experiment_case(&f, v, name, dir, file_tol, before);
+        }
         let system = match f.get("system") {
             Some(v) => self.string(v),
             None => {
@@ -587,6 +594,66 @@ impl Reader {
             atol,
             method,
             reference: reference?,
+            experiment: None,
+            span: f.span,
+        })
+    }
+
+    /// A case that runs an experiment file and compares its KPI table: only `name`, `doc`,
+    /// `tolerance` and `reference` go with `experiment`.
+    fn experiment_case(
+        &mut self,
+        f: &Fields,
+        v: &V,
+        name: Option<String>,
+        dir: &Path,
+        file_tol: TolSpec,
+        before: usize,
+    ) -> Option<Case> {
+        let path = self.string(v);
+        for (k, _) in f.table.iter() {
+            let key = k.get_ref().as_ref();
+            if !["name", "doc", "experiment", "tolerance", "reference"].contains(&key) && CASE_KEYS.contains(&key) {
+                let span = self.span(k.span());
+                self.invalid(
+                    format!("`{key}` does not apply to an experiment case"),
+                    span,
+                    "an experiment case compares the experiment's KPI table under `tolerance` (`rel`, `abs`); \
+                     its system, scenario and solver are the experiment's",
+                );
+            }
+        }
+        let tol = f
+            .get("tolerance")
+            .map(|v| self.tolerance(v, "the tolerance of an experiment case"))
+            .unwrap_or_default()
+            .over(file_tol);
+        let doc = f.get("doc").and_then(|v| self.string(v));
+        let reference = match f.get("reference") {
+            Some(v) => self.string(v).map(|r| dir.join(r)),
+            None => name.as_ref().map(|n| dir.join("references").join(format!("{n}.csv"))),
+        };
+        if self.diags.len() > before {
+            return None;
+        }
+        let experiment = dir.join(path?);
+        Some(Case {
+            name: name?,
+            doc,
+            system: experiment.clone(),
+            start: 0.0,
+            stop: 0.0,
+            interval: 0.0,
+            vars: Vec::new(),
+            set: Vec::new(),
+            events: false,
+            kpis: Vec::new(),
+            tol,
+            rtol: 0.0,
+            atol: 0.0,
+            method: Method::Bdf,
+            reference: reference?,
+            experiment: Some(experiment),
             span: f.span,
         })
     }

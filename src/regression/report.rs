@@ -28,7 +28,10 @@ pub fn case_line(o: &CaseOutcome) -> String {
     let label = o.label();
     let detail = match o.status {
         Status::Passed => {
-            let mut parts = vec![plural(o.vars.len(), "variable")];
+            let mut parts = Vec::new();
+            if !o.vars.is_empty() || o.kpis.is_empty() {
+                parts.push(plural(o.vars.len(), "variable"));
+            }
             if let Some(e) = &o.events {
                 parts.push(plural(e.actual.len(), "event"));
             }
@@ -272,13 +275,19 @@ pub fn write_report(dir: &Path, s: &TestSummary) -> Result<PathBuf, Error> {
             }
         }
         if !o.kpis.is_empty() {
+            // An experiment's table has a KPI per cell; only the differing ones are listed.
+            let many = o.kpis.len() > 20;
             md.push_str("\n| KPI | reference | result | tolerance | |\n| --- | --- | --- | --- | --- |\n");
-            for k in &o.kpis {
+            for k in o.kpis.iter().filter(|k| !many || !k.passed()) {
                 let _ = writeln!(
                     md,
-                    "| `{}` [{}] | {} | {} | ±{} | {} |",
+                    "| `{}`{} | {} | {} | ±{} | {} |",
                     k.name,
-                    k.unit,
+                    if k.unit.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" [{}]", k.unit)
+                    },
                     g(k.reference),
                     g(k.actual),
                     g(k.tol),

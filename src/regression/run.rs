@@ -477,6 +477,9 @@ pub fn compare_events(reference: &[f64], actual: &[f64], tol: f64) -> Option<Fin
 /// Runs a case and compares it with its reference, or blesses it.
 pub(crate) fn check_case(case: &Case, file: &Path, sources: &SourceMap, bless: bool, color: bool) -> CaseOutcome {
     let t = Instant::now();
+    if let Some(exp) = &case.experiment {
+        return check_experiment_case(case, exp, file, bless, t);
+    }
     let run = match run_case(case, sources, color) {
         Ok(r) => r,
         Err(e) => return CaseOutcome::error(file, &case.name, &case.system, e, t.elapsed()),
@@ -618,4 +621,254 @@ fn bless_case(case: &Case, run: &CaseRun) -> Result<bool, Error> {
         }
     }
     Ok(changed)
+}
+
+/// A CSV table of text cells (an experiment's `kpis.csv`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Table {
+    pub header: Vec<String>,
+    pub rows: Vec<Vec<String>>,
+}
+
+/// The cells of a CSV line; a quoted cell may hold commas and doubled quotes.
+fn split_csv(line: &str) -> Vec<String> {
+    let mut cells = vec![String::new()];
+    let mut quoted = false;
+    let mut chars = line.chars().peekable();
+    while let Some(c) = chars.next() {
+        match (c, quoted) {
+            ('"', true) if chars.peek() == Some(&'"') => {
+                chars.next();
+                cells.last_mut().unwrap().push('"');
+            }
+            ('"', _) => quoted = !quoted,
+            (',', false) => cells.push(String::new()),
+            (c, _) => cells.last_mut().unwrap().push(c),
+        }
+    }
+    cells
+}
+
+fn csv_cell(s: &str) -> String {
+    if s.contains([',', '"']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+fn number(cell: &str) -> Option<f64> {
+    cell.trim().parse::<f64>().ok().filter(|x| x.is_finite())
+}
+
+pub fn parse_table(text: &str) -> Table {
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty()).map(split_csv);
+    Table {
+        header: lines.next().unwrap_or_default(),
+        rows: lines.collect(),
+    }
+}
+
+/// The table as CSV with its numbers rounded like the series references.
+pub fn table_csv(t: &Table) -> String {
+    let line = |cells: &[String]| {
+        cells
+            .iter()
+            .map(|c| match number(c) {
+                Some(x) => format!("{}", results::round(x)),
+                None => csv_cell(c),
+            })
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let mut s = line(&t.header) + "\n";
+    for r in &t.rows {
+        s += &(line(r) + "\n");
+    }
+    s
+}
+
+/// A row's name: its cells up to and including the first number (for an experiment's KPI
+/// table: case, strategy, weights and ambient temperature).
+fn row_label(row: &[String]) -> String {
+    let mut parts = Vec::new();
+    for c in row {
+        if !c.is_empty() {
+            parts.push(c.as_str());
+        }
+        if number(c).is_some() {
+            break;
+        }
+    }
+    parts.join("/")
+}
+
+/// Compares two tables cell by cell: text equal, numbers within `max(abs, rel · |reference|)`.
+pub fn compare_tables(reference: &Table, actual: &Table, tol: &Tolerance) -> (Vec<KpiOutcome>, Vec<Finding>) {
+    let structural = |subject: String, text: String| Finding {
+        subject,
+        time: None,
+        first: None,
+        text,
+        ratio: f64::INFINITY,
+    };
+    let mut kpis = Vec::new();
+    let mut findings = Vec::new();
+    if reference.header != actual.header {
+        findings.push(structural(
+            "columns".into(),
+            format!(
+                "are `{}`, the reference's `{}`",
+                actual.header.join(","),
+                reference.header.join(",")
+            ),
+        ));
+        return (kpis, findings);
+    }
+    if reference.rows.len() != actual.rows.len() {
+        findings.push(structural(
+            "rows".into(),
+            format!("{} rows, the reference has {}", actual.rows.len(), reference.rows.len()),
+        ));
+    }
+    for (r, a) in reference.rows.iter().zip(&actual.rows) {
+        let label = row_label(r);
+        for ((column, rc), ac) in reference.header.iter().zip(r).zip(a) {
+            match (number(rc), number(ac)) {
+                (Some(x), Some(y)) => {
+                    let o = KpiOutcome {
+                        name: format!("{label} {column}"),
+                        unit: String::new(),
+                        reference: x,
+                        actual: y,
+                        tol: tol.abs.max(tol.rel * x.abs()),
+                    };
+                    if !o.passed() {
+                        let d = (y - x).abs();
+                        findings.push(Finding {
+                            subject: o.name.clone(),
+                            time: None,
+                            first: None,
+                            text: format!(
+                                "{} against the reference's {} (off by {}, tolerance {})",
+                                g(y),
+                                g(x),
+                                g(d),
+                                g(o.tol)
+                            ),
+                            ratio: d / o.tol.max(f64::MIN_POSITIVE),
+                        });
+                    }
+                    kpis.push(o);
+                }
+                _ if rc.trim() == ac.trim() => {}
+                _ => findings.push(structural(
+                    format!("{label} {column}"),
+                    format!("is `{ac}`, the reference's `{rc}`"),
+                )),
+            }
+        }
+    }
+    sort_findings(&mut findings);
+    (kpis, findings)
+}
+
+/// Runs an experiment into a temporary directory and returns its KPI table.
+fn run_experiment_table(case: &Case, exp: &Path) -> Result<Table, Error> {
+    let out = std::env::temp_dir().join(format!(
+        "kirchhoff-test-{}-{}-{}",
+        std::process::id(),
+        case.name,
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos())
+    ));
+    // The cases already run in parallel, so each experiment keeps to one thread.
+    let settings = crate::ExperimentSettings {
+        threads: Some(1),
+        ..Default::default()
+    };
+    let run = Session::new().run_experiment(exp, &out, &settings);
+    let text = std::fs::read_to_string(out.join("kpis.csv"));
+    let _ = std::fs::remove_dir_all(&out);
+    run.map_err(|e| {
+        Error::input(
+            codes::CASE_RUN,
+            format!(
+                "case `{}`: the experiment `{}` does not run:\n{e}",
+                case.name,
+                exp.display()
+            ),
+            Some("fix the experiment; a case that does not run is neither compared nor blessed".into()),
+        )
+    })?;
+    let text = text.map_err(|e| Error::Io(format!("the experiment wrote no kpis.csv: {e}")))?;
+    Ok(parse_table(&text))
+}
+
+fn check_experiment_case(case: &Case, exp: &Path, file: &Path, bless: bool, t: Instant) -> CaseOutcome {
+    let table = match run_experiment_table(case, exp) {
+        Ok(x) => x,
+        Err(e) => return CaseOutcome::error(file, &case.name, exp, e, t.elapsed()),
+    };
+    let mut outcome = CaseOutcome {
+        file: file.to_path_buf(),
+        case: case.name.clone(),
+        system: exp.to_path_buf(),
+        status: Status::Passed,
+        vars: Vec::new(),
+        kpis: Vec::new(),
+        events: None,
+        findings: Vec::new(),
+        error: None,
+        wall: Duration::ZERO,
+    };
+    let text = table_csv(&table);
+    if bless {
+        let old = std::fs::read_to_string(&case.reference).ok();
+        let changed = old.as_deref() != Some(text.as_str());
+        let written = if changed {
+            crate::atomic_write(&case.reference, text.as_bytes())
+                .map_err(|e| Error::Io(format!("cannot write `{}`: {e}", case.reference.display())))
+        } else {
+            Ok(())
+        };
+        match written {
+            Ok(()) => outcome.status = Status::Blessed { changed },
+            Err(e) => {
+                outcome.status = Status::Error;
+                outcome.error = Some(e);
+            }
+        }
+    } else {
+        match std::fs::read_to_string(&case.reference) {
+            Ok(r) => {
+                let tol = case.tol.resolve(1.0);
+                let (kpis, findings) = compare_tables(&parse_table(&r), &parse_table(&text), &tol);
+                outcome.kpis = kpis;
+                if !findings.is_empty() {
+                    outcome.status = Status::Failed;
+                }
+                outcome.findings = findings;
+            }
+            Err(e) => {
+                outcome.status = Status::Error;
+                outcome.error = Some(if e.kind() == std::io::ErrorKind::NotFound {
+                    Error::input(
+                        codes::REF_MISSING,
+                        format!("no reference results `{}`", case.reference.display()),
+                        Some("record them with `kirchhoff test FILE.test.toml --bless` and commit them".into()),
+                    )
+                } else {
+                    Error::input(
+                        codes::REF_BAD,
+                        format!("cannot read `{}`: {e}", case.reference.display()),
+                        None,
+                    )
+                });
+            }
+        }
+    }
+    outcome.wall = t.elapsed();
+    outcome
 }
