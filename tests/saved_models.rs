@@ -77,7 +77,8 @@ fn examples_simulate_identically_after_loading() {
     let mut names: Vec<PathBuf> = std::fs::read_dir(root().join("systems/examples"))
         .unwrap()
         .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        // `examples.test.toml` holds the examples' regression cases, not a system.
+        .filter(|p| p.extension().is_some_and(|x| x == "toml") && !p.to_string_lossy().ends_with(".test.toml"))
         .collect();
     names.sort();
     assert!(names.len() >= 7, "{names:?}");
