@@ -223,9 +223,15 @@ pub fn write_report(dir: &Path, s: &TestSummary) -> Result<PathBuf, Error> {
             let _ = writeln!(md, "```text\n{}\n```", e.to_string().trim_end());
             continue;
         }
-        let _ = writeln!(md, "System `{}`.\n", o.system.display());
-        for f in &o.findings {
+        let kind = if o.experiment { "Experiment" } else { "System" };
+        let _ = writeln!(md, "{kind} `{}`.\n", o.system.display());
+        // The worst differences; an experiment's table can hold a hundred more.
+        const LISTED: usize = 12;
+        for f in o.findings.iter().take(LISTED) {
             let _ = writeln!(md, "- `{}` {}", f.subject, f.text);
+        }
+        if o.findings.len() > LISTED {
+            let _ = writeln!(md, "- and {} more", o.findings.len() - LISTED);
         }
         if let Some(first) = o
             .findings

@@ -82,7 +82,9 @@ pub struct CaseOutcome {
     pub file: PathBuf,
     /// The case's name (empty for a test file that could not be read).
     pub case: String,
+    /// The system file, or the experiment file of an experiment case.
     pub system: PathBuf,
+    pub experiment: bool,
     pub status: Status,
     pub vars: Vec<VarOutcome>,
     pub kpis: Vec<KpiOutcome>,
@@ -99,6 +101,7 @@ impl CaseOutcome {
             file: file.to_path_buf(),
             case: case.to_string(),
             system: system.to_path_buf(),
+            experiment: false,
             status: Status::Error,
             vars: Vec::new(),
             kpis: Vec::new(),
@@ -488,6 +491,7 @@ pub(crate) fn check_case(case: &Case, file: &Path, sources: &SourceMap, bless: b
         file: file.to_path_buf(),
         case: case.name.clone(),
         system: case.system.clone(),
+        experiment: false,
         status: Status::Passed,
         vars: Vec::new(),
         kpis: Vec::new(),
@@ -809,12 +813,17 @@ fn run_experiment_table(case: &Case, exp: &Path) -> Result<Table, Error> {
 fn check_experiment_case(case: &Case, exp: &Path, file: &Path, bless: bool, t: Instant) -> CaseOutcome {
     let table = match run_experiment_table(case, exp) {
         Ok(x) => x,
-        Err(e) => return CaseOutcome::error(file, &case.name, exp, e, t.elapsed()),
+        Err(e) => {
+            let mut o = CaseOutcome::error(file, &case.name, exp, e, t.elapsed());
+            o.experiment = true;
+            return o;
+        }
     };
     let mut outcome = CaseOutcome {
         file: file.to_path_buf(),
         case: case.name.clone(),
         system: exp.to_path_buf(),
+        experiment: true,
         status: Status::Passed,
         vars: Vec::new(),
         kpis: Vec::new(),
@@ -871,4 +880,47 @@ fn check_experiment_case(case: &Case, exp: &Path, file: &Path, bless: bool, t: I
     }
     outcome.wall = t.elapsed();
     outcome
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kpis_of_a_curve() {
+        let t = [0.0, 1.0, 2.0, 2.0, 4.0];
+        let v = [0.0, 2.0, 2.0, 4.0, 4.0];
+        assert_eq!(kpi(&t, &v, KpiOf::Initial), 0.0);
+        assert_eq!(kpi(&t, &v, KpiOf::Final), 4.0);
+        assert_eq!(kpi(&t, &v, KpiOf::Max), 4.0);
+        // 1 (ramp) + 2 (flat) + 0 (the step's zero-width row pair) + 8.
+        assert!((kpi(&t, &v, KpiOf::Integral) - 11.0).abs() < 1e-12);
+        assert!((kpi(&t, &v, KpiOf::Mean) - 2.75).abs() < 1e-12);
+    }
+
+    #[test]
+    fn tables_compare_text_exactly_and_numbers_within_tolerance() {
+        assert_eq!(split_csv("a,\"b, \"\"c\"\"\",,1.5"), ["a", "b, \"c\"", "", "1.5"]);
+        let r = parse_table("case,ambient_C,E\nx,-7,100\n\"y, z\",5,200\n");
+        let tol = Tolerance {
+            rel: 1e-3,
+            abs: 1e-6,
+            time: 0.0,
+        };
+        let (kpis, findings) = compare_tables(
+            &r,
+            &parse_table("case,ambient_C,E\nx,-7,100.05\n\"y, z\",5,200\n"),
+            &tol,
+        );
+        assert_eq!(kpis.len(), 4);
+        assert!(findings.is_empty(), "{findings:?}");
+        let (_, findings) = compare_tables(&r, &parse_table("case,ambient_C,E\nx,-7,100.2\n\"y, z\",5,200\n"), &tol);
+        assert_eq!(findings.len(), 1);
+        assert_eq!(findings[0].subject, "x/-7 E");
+        assert!((findings[0].ratio - 2.0).abs() < 1e-6, "{findings:?}");
+        let (_, findings) = compare_tables(&r, &parse_table("case,ambient_C,E\nw,-7,100\n"), &tol);
+        assert_eq!(findings.len(), 2, "a row fewer and a changed name: {findings:?}");
+        assert!(findings.iter().all(|f| f.ratio.is_infinite()));
+        assert_eq!(table_csv(&r), "case,ambient_C,E\nx,-7,100\n\"y, z\",5,200\n");
+    }
 }
