@@ -173,8 +173,12 @@ fn draw_lines(
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(err)?;
     let (fx, fy) = (tick(x1 - x0), tick(y1 - y0));
+    // About one x tick label per 80 px, so that labels such as "1000" never run together in
+    // the narrow panels of a grid.
+    let n_x = (area.dim_in_pixel().0 / 80).clamp(3, 10) as usize;
     chart
         .configure_mesh()
+        .x_labels(n_x)
         .x_desc(x_label)
         .y_desc(y_label)
         .x_label_formatter(&fx)
