@@ -26,7 +26,7 @@ fn parse(text: &str, file: &str) -> Result<Table, Error> {
         text,
         file,
         codes::BAD_PLOT_DATA,
-        "plot a CSV written by `kirchhoff simulate ... -o FILE.csv` (a time column, then one column per variable)",
+        "plot a CSV written by `kirchhoff simulate ... -o FILE.csv` or an experiment's `series/*.csv` (a time column, then one column per variable)",
     )
 }
 
@@ -36,8 +36,9 @@ pub(crate) fn parse_table(text: &str, file: &str, code: &'static str, hint: &str
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
     let (_, header) = lines.next().ok_or_else(|| bad("the file is empty".into()))?;
     let cells: Vec<(String, String)> = header.split(',').map(header_cell).collect();
-    if cells.len() < 2 || cells[0].0 != "time" {
-        return Err(bad("line 1: the first column must be `time [s]`".into()));
+    // `t_s` is the time column of an experiment's `series/*.csv` (no units in its header).
+    if cells.len() < 2 || (cells[0].0 != "time" && cells[0].0 != "t_s") {
+        return Err(bad("line 1: the first column must be `time [s]` (or `t_s`)".into()));
     }
     let mut t = Table {
         names: cells[1..].iter().map(|c| c.0.clone()).collect(),
@@ -155,6 +156,13 @@ mod tests {
     use super::*;
 
     const CSV: &str = "time [s],a.T [K],b.T [K],P [W]\n0,300,290,10\n1,301,291,12\n2,302,292,11\n";
+
+    #[test]
+    fn an_experiment_series_file_plots_with_its_t_s_column() {
+        let t = parse("t_s,cabinAir.T,batt.T\n0,266.15,266.15\n10,270,266.2\n", "s.csv").unwrap();
+        assert_eq!(t.names, ["cabinAir.T", "batt.T"]);
+        assert_eq!(t.time, [0.0, 10.0]);
+    }
 
     #[test]
     fn one_chart_per_unit_with_the_chosen_columns() {

@@ -106,8 +106,13 @@ def main():
     lo = np.array([f[1] for f in FREE])
     hi = np.array([f[2] for f in FREE])
     scale = hi - lo
-    # Start inside the box (a start on a bound stalls the trust region there).
-    x0 = np.array([1.10, 3.8e4, 3.6e5, 0.11, 2.2, 0.57, 0.25])
+    # Start from the committed fit (model.toml), so that a re-run after a model change refines
+    # it instead of wandering into another local minimum of this poorly identified problem; a
+    # start from round values (1.10, 3.8e4, 3.6e5, 0.11, 2.2, 0.57, 0.25) ended at a weighted
+    # sum of squares of 37.5 against 22.3 after the eq. 7 SOC change. Kept inside the box (a
+    # start on a bound stalls the trust region there).
+    x0 = np.array([1.066, 3.986e4, 3.044e5, 0.1184, 2.446, 0.4791, 0.342])
+    x0 = np.minimum(np.maximum(x0, lo + 1e-3 * (hi - lo)), hi - 1e-3 * (hi - lo))
     x0 = np.clip(x0, lo, hi)
 
     def residuals(z):
