@@ -204,12 +204,14 @@ pub struct BackwardSolution {
 }
 
 impl BackwardSolution {
-    /// Interpolated cost-to-go `J_k(x)` (the penalty outside the grid unless clamping).
+    /// Interpolated cost-to-go `J_k(x)` (the penalty outside the grid unless clamping). NaN if
+    /// the interpolation would read a grid point the solution does not define (a point a
+    /// pruned matrix did not reach; see [`crate::PrunedDp`]).
     pub fn cost_to_go_at(&self, problem: &Problem, stage: usize, x: &[f64]) -> f64 {
-        let clamp = self.out_of_grid == OutOfGrid::Clamp;
-        match problem.grid().interpolate(&self.cost_to_go[stage], x, clamp) {
-            Some(v) => v.min(self.penalty),
-            None => self.penalty,
+        match self.lookup(problem, stage, x) {
+            Ok(Some(v)) => v.min(self.penalty),
+            Ok(None) => self.penalty,
+            Err(_) => f64::NAN,
         }
     }
 
@@ -218,8 +220,38 @@ impl BackwardSolution {
         self.cost_to_go[stage][point] < self.penalty
     }
 
+    /// Whether the cost-to-go and policy of grid point `point` at stage `stage` are defined.
+    /// A full-grid solution defines every point; a pruned one only those it reached, and
+    /// stores NaN as the cost-to-go of the others.
+    pub fn is_defined(&self, stage: usize, point: usize) -> bool {
+        !self.cost_to_go[stage][point].is_nan()
+    }
+
+    /// `J_k` interpolated at `x`: `Ok(None)` outside the grid (unless clamping) and
+    /// `Err(point)` naming the first stencil point whose value is undefined. The arithmetic is
+    /// that of [`crate::StateGrid::interpolate`], corner for corner.
+    pub(crate) fn lookup(&self, problem: &Problem, stage: usize, x: &[f64]) -> Result<Option<f64>, usize> {
+        let clamp = self.out_of_grid == OutOfGrid::Clamp;
+        let values = &self.cost_to_go[stage];
+        let mut sum = 0.0;
+        let mut undefined = None;
+        let inside = problem.grid().corners(x, clamp, |index, weight| {
+            let v = values[index];
+            if v.is_nan() {
+                undefined.get_or_insert(index);
+            }
+            sum += weight * v;
+        });
+        match (inside, undefined) {
+            (None, _) => Ok(None),
+            (Some(()), Some(p)) => Err(p),
+            (Some(()), None) => Ok(Some(sum)),
+        }
+    }
+
     /// Cost of moving to `next_x` with the given stage terms: weighted stage cost plus the
-    /// interpolated cost-to-go, capped at the penalty.
+    /// interpolated cost-to-go, capped at the penalty; `Err(point)` if that reads an undefined
+    /// point of stage `stage + 1`.
     pub(crate) fn transition_cost(
         &self,
         problem: &Problem,
@@ -227,15 +259,80 @@ impl BackwardSolution {
         feasible: bool,
         terms: &[f64],
         next_x: &[f64],
-    ) -> f64 {
+    ) -> Result<f64, usize> {
         if !feasible {
-            return self.penalty;
+            return Ok(self.penalty);
         }
-        let clamp = self.out_of_grid == OutOfGrid::Clamp;
-        match problem.grid().interpolate(&self.cost_to_go[stage + 1], next_x, clamp) {
+        Ok(match self.lookup(problem, stage + 1, next_x)? {
             None => self.penalty,
             Some(j) => (self.weighting.stage_cost(stage, terms) + j).min(self.penalty),
+        })
+    }
+
+    /// A solution with only the terminal cost `J_N` (at every grid point) defined.
+    pub(crate) fn terminal_only(
+        problem: &Problem,
+        weighting: &Weighting,
+        options: &BackwardOptions<'_>,
+    ) -> Result<BackwardSolution, DpError> {
+        weighting.check(problem)?;
+        if !(options.penalty.is_finite() && options.penalty > 0.0) {
+            return Err(DpError::InvalidProblem {
+                reason: format!("penalty must be finite and positive, got {}", options.penalty),
+            });
         }
+        let np = problem.grid().n_points();
+        let n = problem.n_stages();
+        let terminal: Vec<f64> = (0..np)
+            .into_par_iter()
+            .map(|p| options.terminal_cost(&problem.grid().point(p)))
+            .collect();
+        let mut cost_to_go = vec![vec![f64::NAN; np]; n + 1];
+        cost_to_go[n] = terminal;
+        Ok(BackwardSolution {
+            cost_to_go,
+            policy: vec![vec![0; np]; n],
+            weighting: weighting.clone(),
+            penalty: options.penalty,
+            out_of_grid: options.out_of_grid,
+        })
+    }
+
+    /// Computes `J_k` and the policy at the grid points `rows` of stage `k` (in parallel, each
+    /// value by one thread in a fixed order). Every entry of these rows must be computed and
+    /// every cost-to-go they read at stage `k + 1` defined; anything else is an error, never a
+    /// value, so an unreached point can never leak into a result.
+    pub(crate) fn solve_rows(&mut self, matrix: &CostMatrix, k: usize, rows: &[usize]) -> Result<(), DpError> {
+        let problem = matrix.problem();
+        let nu = problem.n_controls();
+        let this = &*self;
+        let solved: Vec<Result<(usize, f64), DpError>> = rows
+            .par_iter()
+            .map(|&p| {
+                let mut costs = Vec::with_capacity(nu);
+                for u in 0..nu {
+                    let e = matrix.entry(k, p, u).ok_or_else(|| DpError::Unreached {
+                        reason: format!("entry (stage {k}, point {p}, control {u}) is not computed"),
+                    })?;
+                    let c = this
+                        .transition_cost(problem, k, e.feasible, e.cost_terms, e.next_x)
+                        .map_err(|q| DpError::Unreached {
+                            reason: format!(
+                                "stage {k}, point {p}, control {u} reaches point {q} of stage {}, whose cost-to-go is not computed",
+                                k + 1
+                            ),
+                        })?;
+                    costs.push(c);
+                }
+                Ok(argmin(costs))
+            })
+            .collect();
+        for (&p, r) in rows.iter().zip(solved) {
+            let (u, j) = r?;
+            self.policy[k][p] = u;
+            self.cost_to_go[k][p] = j;
+        }
+        Ok(())
     }
 }
 
@@ -268,38 +365,11 @@ pub fn backward(
             reason: format!("{} of {} entries computed", matrix.n_computed(), problem.n_entries()),
         });
     }
-    if !(options.penalty.is_finite() && options.penalty > 0.0) {
-        return Err(DpError::InvalidProblem {
-            reason: format!("penalty must be finite and positive, got {}", options.penalty),
-        });
-    }
     let np = problem.grid().n_points();
-    let nu = problem.n_controls();
-    let n = problem.n_stages();
-    let terminal: Vec<f64> = (0..np)
-        .into_par_iter()
-        .map(|p| options.terminal_cost(&problem.grid().point(p)))
-        .collect();
-    let mut sol = BackwardSolution {
-        cost_to_go: vec![Vec::new(); n + 1],
-        policy: vec![Vec::new(); n],
-        weighting: weighting.clone(),
-        penalty: options.penalty,
-        out_of_grid: options.out_of_grid,
-    };
-    sol.cost_to_go[n] = terminal;
-    for k in (0..n).rev() {
-        let rows: Vec<(usize, f64)> = (0..np)
-            .into_par_iter()
-            .map(|p| {
-                argmin((0..nu).map(|u| {
-                    let e = matrix.entry_unchecked(problem.entry_index(k, p, u));
-                    sol.transition_cost(problem, k, e.feasible, e.cost_terms, e.next_x)
-                }))
-            })
-            .collect();
-        sol.policy[k] = rows.iter().map(|r| r.0).collect();
-        sol.cost_to_go[k] = rows.iter().map(|r| r.1).collect();
+    let mut sol = BackwardSolution::terminal_only(problem, weighting, options)?;
+    let all: Vec<usize> = (0..np).collect();
+    for k in (0..problem.n_stages()).rev() {
+        sol.solve_rows(matrix, k, &all)?;
     }
     Ok(sol)
 }

@@ -23,3 +23,6 @@ pub const INCOMPLETE_MATRIX: &str = "dp::E009";
 pub const TOO_LARGE: &str = "dp::E010";
 /// Cost-matrix shards that disagree (another problem, or an entry that differs).
 pub const MERGE_MISMATCH: &str = "dp::E011";
+/// A pass that would read a cost-to-go or entry a pruned matrix did not reach (a bug in the
+/// pruning, or a pruned solution used with another initial state).
+pub const UNREACHED: &str = "dp::E012";

@@ -47,6 +47,9 @@ pub enum DpError {
     /// The cost matrix passed to the backward pass was not fully computed or belongs to another problem.
     #[error("{code}: cost matrix unusable: {reason}", code = codes::INCOMPLETE_MATRIX)]
     IncompleteMatrix { reason: String },
+    /// A pass would read an entry or cost-to-go that a pruned matrix did not reach.
+    #[error("{code}: read outside the pruned cost matrix: {reason}", code = codes::UNREACHED)]
+    Unreached { reason: String },
     /// Exhaustive enumeration would need too many stage evaluations.
     #[error("{code}: exhaustive search too large: {sequences} control sequences exceed the limit {limit}", code = codes::TOO_LARGE)]
     TooLarge { sequences: f64, limit: usize },
@@ -67,6 +70,7 @@ impl DpError {
             DpError::IncompleteMatrix { .. } => codes::INCOMPLETE_MATRIX,
             DpError::TooLarge { .. } => codes::TOO_LARGE,
             DpError::MergeMismatch { .. } => codes::MERGE_MISMATCH,
+            DpError::Unreached { .. } => codes::UNREACHED,
         }
     }
 }

@@ -86,7 +86,9 @@ fn eval_at<F: StageFn + ?Sized>(
 
 /// Runs the policy of `solution` from the actual initial state `x0`, calling `stage_fn` at the
 /// actual state of every stage. In [`ForwardMode::Reevaluate`] all controls of a stage are
-/// evaluated in parallel and the first minimiser (lowest index) is applied.
+/// evaluated in parallel and the first minimiser (lowest index) is applied. A cost-to-go the
+/// pass needs but `solution` does not define (a pruned solution) is an error
+/// ([`crate::codes::UNREACHED`]); [`crate::PrunedDp::solve`] computes such points instead.
 pub fn forward<F: StageFn + ?Sized>(
     problem: &Problem,
     solution: &BackwardSolution,
@@ -94,21 +96,74 @@ pub fn forward<F: StageFn + ?Sized>(
     stage_fn: &F,
     mode: ForwardMode,
 ) -> Result<Trajectory, DpError> {
+    forward_with(problem, &mut Fixed(solution), x0, stage_fn, mode)
+}
+
+/// Where a forward pass reads its cost-to-go: a fixed solution, or one that a pruned matrix
+/// extends on demand.
+pub(crate) trait Oracle {
+    /// The current solution.
+    fn solution(&self) -> &BackwardSolution;
+    /// Makes the cost-to-go and policy of `points` at `stage` defined, or fails.
+    fn ensure(&mut self, stage: usize, points: &[usize]) -> Result<(), DpError>;
+}
+
+struct Fixed<'a>(&'a BackwardSolution);
+
+impl Oracle for Fixed<'_> {
+    fn solution(&self) -> &BackwardSolution {
+        self.0
+    }
+
+    fn ensure(&mut self, stage: usize, points: &[usize]) -> Result<(), DpError> {
+        match points.iter().find(|&&p| !self.0.is_defined(stage, p)) {
+            None => Ok(()),
+            Some(p) => Err(DpError::Unreached {
+                reason: format!(
+                    "the forward pass needs point {p} of stage {stage}, which the solution does not define"
+                ),
+            }),
+        }
+    }
+}
+
+/// The forward pass of [`forward`], asking `oracle` for every grid point whose cost-to-go or
+/// policy it is about to read: the stencil of `x0` at stage 0, the stencils of all feasible
+/// next states of a stage in [`ForwardMode::Reevaluate`] (after evaluating them, before
+/// comparing them), and the nearest grid point in [`ForwardMode::NearestPolicy`].
+pub(crate) fn forward_with<F: StageFn + ?Sized>(
+    problem: &Problem,
+    oracle: &mut dyn Oracle,
+    x0: &[f64],
+    stage_fn: &F,
+    mode: ForwardMode,
+) -> Result<Trajectory, DpError> {
     problem.check_state(x0)?;
     let np = problem.grid().n_points();
-    if solution.policy.len() != problem.n_stages()
-        || solution.cost_to_go.len() != problem.n_stages() + 1
-        || solution.cost_to_go.iter().any(|j| j.len() != np)
-        || solution
-            .policy
-            .iter()
-            .any(|p| p.len() != np || p.iter().any(|&c| c >= problem.n_controls()))
-        || solution.weighting.check(problem).is_err()
     {
-        return Err(DpError::IncompleteMatrix {
-            reason: "the backward solution does not belong to this problem".into(),
-        });
+        let solution = oracle.solution();
+        if solution.policy.len() != problem.n_stages()
+            || solution.cost_to_go.len() != problem.n_stages() + 1
+            || solution.cost_to_go.iter().any(|j| j.len() != np)
+            || solution
+                .policy
+                .iter()
+                .any(|p| p.len() != np || p.iter().any(|&c| c >= problem.n_controls()))
+            || solution.weighting.check(problem).is_err()
+        {
+            return Err(DpError::IncompleteMatrix {
+                reason: "the backward solution does not belong to this problem".into(),
+            });
+        }
     }
+    let clamp = oracle.solution().out_of_grid == OutOfGrid::Clamp;
+    let unreached = |stage: usize, q: usize| DpError::Unreached {
+        reason: format!("the forward pass read point {q} of stage {stage} after it was ensured"),
+    };
+    if let Some(stencil) = problem.grid().stencil(x0, clamp) {
+        oracle.ensure(0, &stencil)?;
+    }
+    let predicted_cost = oracle.solution().cost_to_go_at(problem, 0, x0);
     let mut traj = Trajectory {
         controls: Vec::new(),
         u: Vec::new(),
@@ -117,7 +172,7 @@ pub fn forward<F: StageFn + ?Sized>(
         stage_costs: Vec::new(),
         terminal_cost: 0.0,
         total_cost: 0.0,
-        predicted_cost: solution.cost_to_go_at(problem, 0, x0),
+        predicted_cost,
         infeasible_stage: None,
     };
     let mut x = x0.to_vec();
@@ -129,18 +184,33 @@ pub fn forward<F: StageFn + ?Sized>(
                     .map(|u| eval_at(problem, stage_fn, k, &x, u))
                     .collect();
                 let outs: Vec<StageOutcome> = outs.into_iter().collect::<Result<_, _>>()?;
-                let (best, _) = argmin(
-                    outs.iter()
-                        .map(|o| solution.transition_cost(problem, k, o.feasible, &o.cost_terms, &o.next_x)),
-                );
+                let mut needed: Vec<usize> = outs
+                    .iter()
+                    .filter(|o| o.feasible)
+                    .filter_map(|o| problem.grid().stencil(&o.next_x, clamp))
+                    .flatten()
+                    .collect();
+                needed.sort_unstable();
+                needed.dedup();
+                oracle.ensure(k + 1, &needed)?;
+                let solution = oracle.solution();
+                let costs = outs
+                    .iter()
+                    .map(|o| solution.transition_cost(problem, k, o.feasible, &o.cost_terms, &o.next_x))
+                    .collect::<Result<Vec<f64>, usize>>()
+                    .map_err(|q| unreached(k + 1, q))?;
+                let (best, _) = argmin(costs);
                 let out = outs.into_iter().nth(best).expect("argmin is in range");
                 (best, out)
             }
             ForwardMode::NearestPolicy => {
-                let c = solution.policy[k][problem.grid().nearest(&x)];
+                let p = problem.grid().nearest(&x);
+                oracle.ensure(k, &[p])?;
+                let c = oracle.solution().policy[k][p];
                 (c, eval_at(problem, stage_fn, k, &x, c)?)
             }
         };
+        let solution = oracle.solution();
         let leaves = solution.out_of_grid == OutOfGrid::Infeasible && !problem.grid().contains(&out.next_x);
         if !out.feasible || leaves {
             traj.infeasible_stage = Some(k);
@@ -154,7 +224,9 @@ pub fn forward<F: StageFn + ?Sized>(
         traj.states.push(out.next_x.clone());
         x = out.next_x;
     }
+    let solution = oracle.solution();
     if traj.infeasible_stage.is_none() {
+        // The terminal cost is defined at every grid point, so this needs no ensure.
         traj.terminal_cost = solution.cost_to_go_at(problem, problem.n_stages(), &x);
         if traj.terminal_cost >= solution.penalty {
             traj.infeasible_stage = Some(problem.n_stages());

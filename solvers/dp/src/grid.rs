@@ -214,8 +214,26 @@ impl StateGrid {
     /// lies exactly on a grid point reproduces the stored value bit-exactly. The corner sum is
     /// taken in a fixed order, so the result does not depend on threading.
     pub fn interpolate(&self, values: &[f64], x: &[f64], clamp: bool) -> Option<f64> {
-        let dims = self.dims();
         debug_assert_eq!(values.len(), self.n_points);
+        let mut sum = 0.0;
+        self.corners(x, clamp, |index, weight| sum += weight * values[index])?;
+        Some(sum)
+    }
+
+    /// The stencil of `x`: the grid points that [`StateGrid::interpolate`] reads at `x` (the
+    /// corners of its cell with a nonzero weight), in the order it reads them; `None` when `x`
+    /// is outside the grid and `clamp` is false. A value on a grid point has a stencil of one.
+    pub fn stencil(&self, x: &[f64], clamp: bool) -> Option<Vec<usize>> {
+        let mut points = Vec::new();
+        self.corners(x, clamp, |index, _| points.push(index))?;
+        Some(points)
+    }
+
+    /// Calls `visit(index, weight)` for every corner of the cell of `x` with a nonzero weight,
+    /// in a fixed order; `None` (and no call) when `x` is outside and `clamp` is false. Both
+    /// the interpolation and the stencil go through here, so they can never disagree.
+    pub(crate) fn corners(&self, x: &[f64], clamp: bool, mut visit: impl FnMut(usize, f64)) -> Option<()> {
+        let dims = self.dims();
         if x.len() != dims {
             return None;
         }
@@ -224,7 +242,6 @@ impl StateGrid {
         for (g, &xd) in self.grids.iter().zip(x) {
             cell.push(g.locate(xd, clamp)?);
         }
-        let mut sum = 0.0;
         for corner in 0..(1usize << dims) {
             let mut weight = 1.0;
             let mut index = 0;
@@ -239,10 +256,10 @@ impl StateGrid {
                 index += if upper { j + 1 } else { j } * self.strides[d];
             }
             if weight != 0.0 {
-                sum += weight * values[index];
+                visit(index, weight);
             }
         }
-        Some(sum)
+        Some(())
     }
 }
 

@@ -14,6 +14,10 @@
 //!    actual state ([`ForwardMode::Reevaluate`]) or applying the stored control of the nearest
 //!    grid point ([`ForwardMode::NearestPolicy`]).
 //!
+//! [`PrunedDp`] does the same from a known initial state while evaluating only the entries
+//! that can matter for it (forward reachability with the interpolation stencils, extended on
+//! demand by the forward pass), with results identical to the full grid.
+//!
 //! [`exhaustive`] enumerates all control sequences of small problems to validate the DP.
 //! [`Workers`] gives a stage function per-thread mutable state (for example one ODE solver per
 //! thread) while the function itself stays `Sync`.
@@ -56,6 +60,7 @@ mod forward;
 mod grid;
 mod matrix;
 mod problem;
+mod prune;
 mod workers;
 
 pub use backward::{backward, BackwardOptions, BackwardSolution, OutOfGrid, Weighting, DEFAULT_PENALTY};
@@ -64,4 +69,5 @@ pub use forward::{exhaustive, forward, ForwardMode, Trajectory};
 pub use grid::{Grid, StateGrid};
 pub use matrix::{compute_cost_matrix, ComputeOptions, CostMatrix, Entry, Progress, FORMAT_VERSION};
 pub use problem::{Problem, StageFn, StageOutcome, StageQuery};
+pub use prune::PrunedDp;
 pub use workers::Workers;

@@ -180,6 +180,21 @@ impl CostMatrix {
         Some(self.entry_unchecked(e))
     }
 
+    /// A copy holding only the entries for which `keep` is true.
+    pub(crate) fn restricted(&self, keep: impl Fn(usize) -> bool) -> CostMatrix {
+        let mut m = CostMatrix::new(&self.problem);
+        for e in (0..self.computed.len()).filter(|&e| self.computed[e] && keep(e)) {
+            let en = self.entry_unchecked(e);
+            let out = StageOutcome {
+                next_x: en.next_x.to_vec(),
+                cost_terms: en.cost_terms.to_vec(),
+                feasible: en.feasible,
+            };
+            m.store(e, &out);
+        }
+        m
+    }
+
     pub(crate) fn entry_unchecked(&self, e: usize) -> Entry<'_> {
         let d = self.problem.dims();
         let t = self.problem.n_terms();
@@ -188,6 +203,10 @@ impl CostMatrix {
             cost_terms: &self.terms[e * t..(e + 1) * t],
             feasible: self.feasible[e],
         }
+    }
+
+    pub(crate) fn is_computed(&self, e: usize) -> bool {
+        self.computed[e]
     }
 
     fn store(&mut self, e: usize, out: &StageOutcome) {
@@ -251,19 +270,7 @@ pub fn compute_cost_matrix<F: StageFn + ?Sized>(
     stage_fn: &F,
     options: &ComputeOptions<'_>,
 ) -> Result<CostMatrix, DpError> {
-    let mut matrix = match options.checkpoint {
-        Some(path) if path.exists() => {
-            let m = CostMatrix::load(path)?;
-            if let Some(reason) = mismatch(&m.problem, problem) {
-                return Err(DpError::CheckpointMismatch {
-                    path: path.to_path_buf(),
-                    reason,
-                });
-            }
-            m
-        }
-        _ => CostMatrix::new(problem),
-    };
+    let mut matrix = load_or_new(problem, options)?;
     let total = problem.n_entries();
     let mine = |e: usize| options.shard.is_none_or(|(i, n)| e % n.max(1) == i);
     let pending: Vec<usize> = (0..total).filter(|&e| !matrix.computed[e] && mine(e)).collect();
@@ -274,6 +281,46 @@ pub fn compute_cost_matrix<F: StageFn + ?Sized>(
             total,
         });
     }
+    evaluate_pending(&mut matrix, stage_fn, &pending, options, &done, total)?;
+    if let (Some(path), true) = (options.checkpoint, pending.is_empty()) {
+        // Rewriting a complete loaded checkpoint is unnecessary; only ensure it exists.
+        if !path.exists() {
+            matrix.save(path)?;
+        }
+    }
+    Ok(matrix)
+}
+
+/// The checkpoint of `options` if it exists (it must belong to `problem`), else an empty matrix.
+pub(crate) fn load_or_new(problem: &Problem, options: &ComputeOptions<'_>) -> Result<CostMatrix, DpError> {
+    match options.checkpoint {
+        Some(path) if path.exists() => {
+            let m = CostMatrix::load(path)?;
+            if let Some(reason) = mismatch(&m.problem, problem) {
+                return Err(DpError::CheckpointMismatch {
+                    path: path.to_path_buf(),
+                    reason,
+                });
+            }
+            Ok(m)
+        }
+        _ => Ok(CostMatrix::new(problem)),
+    }
+}
+
+/// Evaluates the entries `pending` (none of them computed yet) in parallel, in blocks of
+/// `checkpoint_every` when checkpointing, saving the checkpoint after every block. `done`
+/// counts entries for the progress callback, which reports `total`. On a failure the block's
+/// other results are kept and saved, and the error of the lowest failing entry is returned.
+pub(crate) fn evaluate_pending<F: StageFn + ?Sized>(
+    matrix: &mut CostMatrix,
+    stage_fn: &F,
+    pending: &[usize],
+    options: &ComputeOptions<'_>,
+    done: &AtomicUsize,
+    total: usize,
+) -> Result<(), DpError> {
+    let problem = matrix.problem.clone();
     let chunk = match options.checkpoint {
         Some(_) => options.checkpoint_every.max(1),
         None => pending.len().max(1),
@@ -282,7 +329,7 @@ pub fn compute_cost_matrix<F: StageFn + ?Sized>(
         let results: Vec<Result<StageOutcome, DpError>> = block
             .par_iter()
             .map(|&e| {
-                let r = evaluate_entry(problem, stage_fn, e);
+                let r = evaluate_entry(&problem, stage_fn, e);
                 let now = done.fetch_add(1, Ordering::Relaxed) + 1;
                 if let Some(cb) = options.progress {
                     cb(Progress { done: now, total });
@@ -308,13 +355,7 @@ pub fn compute_cost_matrix<F: StageFn + ?Sized>(
             return Err(err);
         }
     }
-    if let (Some(path), true) = (options.checkpoint, pending.is_empty()) {
-        // Rewriting a complete loaded checkpoint is unnecessary; only ensure it exists.
-        if !path.exists() {
-            matrix.save(path)?;
-        }
-    }
-    Ok(matrix)
+    Ok(())
 }
 
 fn evaluate_entry<F: StageFn + ?Sized>(problem: &Problem, stage_fn: &F, e: usize) -> Result<StageOutcome, DpError> {
