@@ -702,8 +702,21 @@ fn run_experiment(
         );
         return Ok(());
     }
+    let matrices = &summary.results.matrix_entries;
+    let (entries, grid): (usize, usize) = matrices
+        .iter()
+        .map(|m| (m.entries, m.grid_entries))
+        .fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    let evaluated = if matrices.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " ({entries} of {grid} cost-matrix entries, {:.1} %)",
+            100.0 * entries as f64 / grid.max(1) as f64
+        )
+    };
     eprintln!(
-        "{}: {} runs, {} DP solutions in {:.1} s; results in {}",
+        "{}: {} runs, {} DP solutions{evaluated} in {:.1} s; results in {}",
         summary.name,
         summary.runs,
         summary.dp_solutions,

@@ -283,6 +283,14 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
         for m in results.matrix_entries.iter().filter(|m| (m.ambient_C - a).abs() < 1e-9) {
             let (case, n) = (&m.case, m.entries);
             let _ = write!(s, "\nCost matrix of `{case}`: {n} stage simulations");
+            if m.pruned {
+                let _ = write!(
+                    s,
+                    " of the full grid's {} ({:.1} %: pruned to the entries reachable from the initial state)",
+                    m.grid_entries,
+                    100.0 * n as f64 / m.grid_entries.max(1) as f64
+                );
+            }
             // Shown only when there are any, so a clean study's report stays as it was.
             if m.infeasible > 0 {
                 let _ = write!(

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use std::sync::Mutex;
 
 use kirchhoff_dp::{
-    backward, compute_cost_matrix, forward, BackwardOptions, ComputeOptions, Grid, Problem, StageOutcome, StageQuery,
-    Weighting,
+    backward, compute_cost_matrix, forward, BackwardOptions, ComputeOptions, Grid, Problem, PrunedDp, StageOutcome,
+    StageQuery, Weighting,
 };
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -151,8 +151,16 @@ pub struct MatrixRecord {
     pub case: String,
     /// Ambient temperature in °C.
     pub ambient_C: f64,
-    /// Stage simulations (entries), including those loaded from a checkpoint.
+    /// Stage simulations (entries) the DP needed, including those loaded from a checkpoint:
+    /// every entry of the full grid, or with `prune` the entries reachable from the initial
+    /// state (see [`kirchhoff_dp::PrunedDp`]). A shard's record counts its share.
     pub entries: usize,
+    /// Entries of the full grid (stages × grid points × controls).
+    #[serde(default)]
+    pub grid_entries: usize,
+    /// Whether the matrix was pruned to the reachable entries.
+    #[serde(default)]
+    pub pruned: bool,
     /// Entries that are infeasible: the back end said so, or its simulation failed and the
     /// DP's `on_solver_failure = "infeasible"` counted the failure as infeasible.
     pub infeasible: usize,
@@ -844,44 +852,28 @@ impl<B: Backend> Runner<'_, B> {
                 });
             }
         };
-        info!(case = name, ambient_C = a, entries = total, checkpoint = %ckpt.display(), "cost matrix");
-        self.progress(ProgressEvent::Step(format!(
-            "cost matrix `{name}` at {a} °C: {total} stage runs"
-        )));
+        // Pruning needs the whole of stage k before stage k + 1, so a shard, which computes
+        // its share without seeing the others', computes its share of the full grid; the
+        // merge then prunes the complete matrix without simulating anything.
+        let prune = dp.prune && self.options.shard.is_none();
+        info!(case = name, ambient_C = a, entries = total, prune, checkpoint = %ckpt.display(), "cost matrix");
+        self.progress(ProgressEvent::Step(if prune {
+            format!("cost matrix `{name}` at {a} °C: the stage runs reachable from the initial state")
+        } else {
+            format!("cost matrix `{name}` at {a} °C: {total} stage runs")
+        }));
         // Each finished entry is a crash point of the matrix phase (not the forward pass's calls).
         let matrix_fn = |q: &StageQuery<'_>| -> Result<StageOutcome, String> {
             let r = stage_fn(q);
             crate::crashpoint::reached(crate::crashpoint::Phase::Matrix);
             r
         };
-        let matrix = compute_cost_matrix(
-            &problem,
-            &matrix_fn,
-            &ComputeOptions {
-                checkpoint: Some(&ckpt),
-                checkpoint_every: self.options.checkpoint_every,
-                progress: Some(&progress_cb),
-                shard: self.options.shard.map(|s| (s.index, s.count)),
-            },
-        )
-        .map_err(dp_err)?;
-        if self.options.shard.is_some() {
-            // A shard stops at its share of the matrix; the merge runs the rest.
-            results.matrix_entries.push(MatrixRecord {
-                case: name.to_string(),
-                ambient_C: a,
-                entries: matrix.n_computed(),
-                infeasible: matrix.n_infeasible(),
-            });
-            return Ok(());
-        }
-        results.matrix_entries.push(MatrixRecord {
-            case: name.to_string(),
-            ambient_C: a,
-            entries: total,
-            infeasible: matrix.n_infeasible(),
-        });
-
+        let compute_options = ComputeOptions {
+            checkpoint: Some(&ckpt),
+            checkpoint_every: self.options.checkpoint_every,
+            progress: Some(&progress_cb),
+            shard: self.options.shard.map(|s| (s.index, s.count)),
+        };
         let x0: Vec<f64> = self
             .backend
             .grid_x(&profiles[0], &vars)
@@ -889,16 +881,85 @@ impl<B: Backend> Runner<'_, B> {
             .iter()
             .map(|v| v - ZERO_C)
             .collect();
+        let backward_options = BackwardOptions {
+            out_of_grid: dp.out_of_grid,
+            ..BackwardOptions::default()
+        };
+        let mut solver = if prune {
+            Solver::Pruned(
+                PrunedDp::compute(&problem, &matrix_fn, &x0, dp.out_of_grid, compute_options).map_err(dp_err)?,
+            )
+        } else {
+            Solver::Full(compute_cost_matrix(&problem, &matrix_fn, &compute_options).map_err(dp_err)?)
+        };
+        if self.options.shard.is_some() {
+            // A shard stops at its share of the matrix; the merge runs the rest.
+            let m = solver.matrix();
+            results.matrix_entries.push(MatrixRecord {
+                case: name.to_string(),
+                ambient_C: a,
+                entries: m.n_computed(),
+                grid_entries: total,
+                pruned: false,
+                infeasible: m.n_infeasible(),
+            });
+            return Ok(());
+        }
+
+        let mut solved = Vec::new();
         for ws in &dp.weights {
             // Step 3: backward pass with the Eq. 16 normalisation.
             let weighting = Weighting::normalised(ws.w.to_vec(), &base_terms).map_err(dp_err)?;
-            let options = BackwardOptions {
-                out_of_grid: dp.out_of_grid,
-                ..BackwardOptions::default()
+            // Step 4: forward pass at the actual states (with pruning it evaluates, as matrix
+            // entries, any row its actual states need beyond the reachable set).
+            let traj = match &mut solver {
+                Solver::Full(matrix) => {
+                    let sol = backward(matrix, &weighting, &backward_options).map_err(dp_err)?;
+                    forward(&problem, &sol, &x0, &stage_fn, dp.forward).map_err(dp_err)?
+                }
+                Solver::Pruned(p) => {
+                    p.solve(&stage_fn, &weighting, &backward_options, &x0, dp.forward)
+                        .map_err(dp_err)?
+                        .1
+                }
             };
-            let sol = backward(&matrix, &weighting, &options).map_err(dp_err)?;
-            // Step 4: forward pass at the actual states.
-            let traj = forward(&problem, &sol, &x0, &stage_fn, dp.forward).map_err(dp_err)?;
+            solved.push((ws, weighting, traj));
+        }
+        let record = match &solver {
+            Solver::Full(m) => MatrixRecord {
+                case: name.to_string(),
+                ambient_C: a,
+                entries: total,
+                grid_entries: total,
+                pruned: false,
+                infeasible: m.n_infeasible(),
+            },
+            Solver::Pruned(p) => {
+                if p.matrix().n_computed() > p.n_needed_entries() {
+                    // Loaded from a full or merged checkpoint: keep what this study needed, so
+                    // the checkpoint left behind is the one an unsharded pruned run leaves.
+                    p.needed_matrix().save(&ckpt).map_err(dp_err)?;
+                }
+                MatrixRecord {
+                    case: name.to_string(),
+                    ambient_C: a,
+                    entries: p.n_needed_entries(),
+                    grid_entries: total,
+                    pruned: true,
+                    infeasible: p.n_needed_infeasible(),
+                }
+            }
+        };
+        info!(
+            case = name,
+            ambient_C = a,
+            entries = record.entries,
+            grid_entries = total,
+            "cost matrix done"
+        );
+        results.matrix_entries.push(record);
+
+        for (ws, weighting, traj) in solved {
             let mut ctrl = traj.controls.clone();
             ctrl.resize(n_stages, 0);
             let heat_kW: Vec<f64> = ctrl.iter().map(|c| dp.controls_kW[*c]).collect();
@@ -1038,6 +1099,21 @@ impl<B: Backend> Runner<'_, B> {
                 };
                 Ok((StageOutcome::infeasible(vars.len(), 3), o))
             }
+        }
+    }
+}
+
+/// The cost matrix of a DP case: the full grid, or pruned to what the initial state reaches.
+enum Solver<'a, F: kirchhoff_dp::StageFn> {
+    Full(kirchhoff_dp::CostMatrix),
+    Pruned(PrunedDp<'a, F>),
+}
+
+impl<F: kirchhoff_dp::StageFn> Solver<'_, F> {
+    fn matrix(&self) -> &kirchhoff_dp::CostMatrix {
+        match self {
+            Solver::Full(m) => m,
+            Solver::Pruned(p) => p.matrix(),
         }
     }
 }

@@ -364,6 +364,14 @@ pub struct DpSpec {
     pub reinit: ReinitRule,
     /// Treatment of a stage whose simulation fails.
     pub on_failure: OnFailure,
+    /// Evaluate only the cost-matrix entries reachable from the initial state (default), with
+    /// results identical to the full grid; `false` evaluates the full grid.
+    #[serde(default = "default_prune")]
+    pub prune: bool,
+}
+
+fn default_prune() -> bool {
+    true
 }
 
 impl DpSpec {
@@ -966,6 +974,7 @@ impl Reader {
                 "sample_s",
                 "reinit",
                 "on_solver_failure",
+                "prune",
             ],
             "capacity" => &["c_rate"],
             "exhaustive" => &["of", "weights", "max_schedules"],
@@ -1140,6 +1149,22 @@ impl Reader {
             "solver-failure rule",
             &[("abort", OnFailure::Abort), ("infeasible", OnFailure::Infeasible)],
         );
+        let prune = match f.get("prune") {
+            Some((_, v)) => match v.get_ref() {
+                DeValue::Boolean(b) => Some(*b),
+                other => {
+                    let span = self.span(v.span());
+                    self.err(
+                        codes::WRONG_TYPE,
+                        format!("expected true or false for `prune`, found {}", other.type_str()),
+                        span,
+                        Some("`prune = true` (the default) evaluates only the cost-matrix entries reachable from the initial state, `prune = false` the full grid; both give the same results".into()),
+                    );
+                    None
+                }
+            },
+            None => Some(true),
+        };
         let states = self.required(f, "states", ctx, |r, v| r.grid_specs(v));
         if let (Some(b), Some(st)) = (&bounds_from, &states) {
             if b.is_empty() && st.iter().any(|g| g.lo_C.is_none() || g.hi_C.is_none()) {
@@ -1166,6 +1191,7 @@ impl Reader {
             sample_s: sample_s?,
             reinit: reinit?,
             on_failure: on_failure?,
+            prune: prune?,
         })
     }
 

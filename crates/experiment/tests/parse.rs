@@ -352,3 +352,26 @@ fn exhaustive_m7_copies_the_paper_dp_case() {
     assert_eq!((e.of.as_str(), e.max_schedules), ("dp", 4096));
     assert_eq!(e.weights, ["Neutral N", "Cabin N"]);
 }
+
+#[test]
+fn prune_defaults_to_true_and_a_non_boolean_is_e002_on_the_value() {
+    let dp_of = |text: &str| {
+        let exp = parse_experiment(0, text).unwrap_or_else(|d| panic!("{d:#?}"));
+        exp.cases
+            .iter()
+            .find_map(|c| match &c.strategy {
+                Strategy::Dp(dp) => Some(dp.prune),
+                _ => None,
+            })
+            .expect("a DP case")
+    };
+    let base = format!("{BASE}[strategy.none]\n[strategy.full]\n");
+    assert!(dp_of(&format!("{base}{DP}")));
+    let off = DP.replace("[strategy.dp]\n", "[strategy.dp]\nprune = false\n");
+    assert!(!dp_of(&format!("{base}{off}")));
+    let bad = DP.replace("[strategy.dp]\n", "[strategy.dp]\nprune = \"no\"\n");
+    let (d, covered) = one(&format!("{base}{bad}"));
+    assert_eq!((d.code.as_str(), covered.as_str()), ("experiment::E002", "\"no\""));
+    assert_eq!(d.message, "expected true or false for `prune`, found string");
+    assert!(d.help.as_deref().is_some_and(|h| h.contains("prune = false")), "{d:#?}");
+}

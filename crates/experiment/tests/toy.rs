@@ -241,9 +241,9 @@ fn interrupted_run_leaves_no_results_and_resumes_bit_identically() {
     assert!(resumed.join("manifest.json").is_file());
     fs::remove_file(resumed.join("checkpoints/dp_m7C.json")).unwrap();
 
-    // Fail in the middle of the cost matrix (3 baseline runs, then stage runs).
+    // Fail in the middle of the (pruned) cost matrix (3 baseline runs, then stage runs).
     let mut failing = Toy::new(true);
-    failing.fail_after = Some(400);
+    failing.fail_after = Some(150);
     let err = run(&exp, &failing, &resumed, 1).unwrap_err();
     assert_eq!(err.code(), "experiment::E102", "{err}");
     for f in ["manifest.json", "kpis.csv", "kpis.md", "report.md", "schedules.csv"] {
@@ -258,7 +258,7 @@ fn interrupted_run_leaves_no_results_and_resumes_bit_identically() {
     let again = Toy::new(true);
     run(&exp, &again, &resumed, 2).unwrap();
     assert!(
-        again.runs() < fresh_runs - 300,
+        again.runs() < fresh_runs - 100,
         "resume recomputed everything: {} vs {}",
         again.runs(),
         fresh_runs
@@ -288,17 +288,34 @@ fn solver_failure_in_one_dp_stage_follows_on_failure() {
     let mut failing = Toy::new(false);
     failing.fail_stage = Some((600.0, 10.0));
 
-    let exp = parse(&TOY_DP.replace(
+    let text = TOY_DP.replace(
         "forward = \"reevaluate\"",
         "forward = \"reevaluate\"\non_solver_failure = \"infeasible\"",
-    ));
+    );
+    // The full grid first: every grid point of stage 1 with the 10 kW control failed, and
+    // nothing else.
+    let exp = parse(&text.replace("forward = ", "prune = false\nforward = "));
+    let dir = tempfile::tempdir().unwrap();
+    let full = run(&exp, &failing, dir.path(), 2).expect("failures counted as infeasible do not abort");
+    let m = &full.matrix_entries[0];
+    let points: usize = full.dp[0].grid_C.iter().map(|g| g.len()).product();
+    assert_eq!(m.infeasible, points, "{m:?}");
+    assert_eq!(
+        (m.entries, m.grid_entries, m.pruned),
+        (3 * points * 4, 3 * points * 4, false)
+    );
+    let report = fs::read_to_string(dir.path().join("report.md")).unwrap();
+    assert!(report.contains(&format!("{points} infeasible")), "{report}");
+    // Pruned (the default): only the reachable stage-1 points fail, with the same schedules.
+    let exp = parse(&text);
     let dir = tempfile::tempdir().unwrap();
     let r = run(&exp, &failing, dir.path(), 2).expect("failures counted as infeasible do not abort");
     let m = &r.matrix_entries[0];
-    // Every grid point of stage 1 with the 10 kW control failed, and nothing else.
-    let points: usize = r.dp[0].grid_C.iter().map(|g| g.len()).product();
-    assert_eq!(m.infeasible, points, "{m:?}");
-    assert_eq!(m.entries, 3 * points * 4);
+    assert!(m.pruned && m.entries < m.grid_entries, "{m:?}");
+    assert!(m.infeasible > 0 && m.infeasible < points, "{m:?}");
+    let schedules = |r: &Results| r.dp.iter().map(|d| d.heat_kW.clone()).collect::<Vec<_>>();
+    assert_eq!(schedules(&r), schedules(&full));
+    let points = m.infeasible;
     for d in &r.dp {
         assert_eq!(d.heat_kW.len(), 3);
         assert_ne!(d.heat_kW[1], 10.0, "{}: the DP chose the failed control", d.weights);
@@ -763,7 +780,9 @@ fn merged_shards_are_byte_identical_to_the_unsharded_run() {
     let mut o = shard_options(whole.path(), None);
     o.inputs = vec![("experiment.toml".into(), text.clone())];
     let r = run_experiment(&exp, &toy, &o).unwrap();
-    let total = r.matrix_entries[0].entries;
+    // Shards compute their share of the full grid; the unsharded run prunes.
+    let total = r.matrix_entries[0].grid_entries;
+    assert!(r.matrix_entries[0].entries < total, "{:?}", r.matrix_entries[0]);
     assert_ne!(total % 3, 0, "the split must be uneven: {total} entries");
 
     let root = tempfile::tempdir().unwrap();
@@ -833,4 +852,81 @@ fn shard_specifications_parse_from_the_flag_slurm_and_kubernetes() {
     let k8s = |k: &str| (k == "JOB_COMPLETION_INDEX").then(|| "0".to_string());
     assert_eq!(Shard::parse("auto/3", k8s), Ok(Shard { index: 0, count: 3 }));
     assert!(Shard::parse("auto", k8s).unwrap_err().contains("auto/N"));
+}
+
+/// Pruning (the default) against `prune = false` on several DP problems of the toy back end:
+/// every output byte-identical (schedules, KPIs, costs, reconstruction, series, plots) except
+/// the report's cost-matrix line and the resolved experiment, with fewer stage simulations.
+#[test]
+fn pruned_and_full_grid_runs_give_identical_outputs() {
+    let finer = TOY_DP
+        .replace("stage_s = 600.0", "stage_s = 300.0")
+        .replace("step_K = 2.0 }, { var", "step_K = 1.0 }, { var");
+    let variants: Vec<(&str, String, bool)> = vec![
+        ("reevaluate", TOY_DP.to_string(), false),
+        ("coupled", TOY_DP.to_string(), true),
+        (
+            "nearest",
+            TOY_DP.replace("forward = \"reevaluate\"", "forward = \"nearest\""),
+            true,
+        ),
+        (
+            "clamp",
+            TOY_DP.replace(
+                "forward = \"reevaluate\"",
+                "forward = \"reevaluate\"\nout_of_grid = \"clamp\"",
+            ),
+            true,
+        ),
+        ("finer", finer, true),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    for (name, text, coupled) in variants {
+        let pruned_dir = dir.path().join(format!("{name}_pruned"));
+        let full_dir = dir.path().join(format!("{name}_full"));
+        let pruned = run(&parse(&text), &Toy::new(coupled), &pruned_dir, 2).unwrap();
+        let full_text = text.replace("[strategy.dp]\n", "[strategy.dp]\nprune = false\n");
+        let full = run(&parse(&full_text), &Toy::new(coupled), &full_dir, 2).unwrap();
+        let (p, f) = (&pruned.matrix_entries[0], &full.matrix_entries[0]);
+        assert!(p.pruned && !f.pruned, "{name}");
+        assert_eq!((p.grid_entries, f.entries), (f.grid_entries, f.grid_entries), "{name}");
+        assert!(
+            p.entries < f.entries / 2,
+            "{name}: {} of {} entries",
+            p.entries,
+            f.entries
+        );
+        assert_eq!(pruned.dp, full.dp, "{name}: DP records");
+        assert_eq!(pruned.runs, full.runs, "{name}: runs");
+        let (a, b) = (files(&pruned_dir), files(&full_dir));
+        assert_eq!(a.len(), b.len(), "{name}");
+        let mut compared = 0;
+        for ((na, ba), (nb, bb)) in a.iter().zip(&b) {
+            assert_eq!(na, nb, "{name}");
+            match na.as_str() {
+                "manifest.json" | "inputs/experiment.json" => continue,
+                "report.md" => {
+                    let strip = |s: &[u8]| -> String {
+                        String::from_utf8_lossy(s)
+                            .lines()
+                            .filter(|l| !l.starts_with("Cost matrix of"))
+                            .collect::<Vec<_>>()
+                            .join("\n")
+                    };
+                    assert_eq!(strip(ba), strip(bb), "{name}: report.md");
+                }
+                _ => assert!(ba == bb, "{name}: {na} differs between the pruned and the full run"),
+            }
+            compared += 1;
+        }
+        assert!(compared > 10, "{name}: {compared} files compared");
+        let report = fs::read_to_string(pruned_dir.join("report.md")).unwrap();
+        let line = format!(
+            "Cost matrix of `dp`: {} stage simulations of the full grid's {} ({:.1} %: pruned to the entries reachable from the initial state).",
+            p.entries,
+            p.grid_entries,
+            100.0 * p.entries as f64 / p.grid_entries as f64
+        );
+        assert!(report.contains(&line), "{name}: {report}");
+    }
 }
