@@ -1,7 +1,8 @@
 //! Crash safety and concurrency of `kirchhoff run`, on the real binary and the toy DP study
-//! `tests/experiments/toy_dp.toml` (864 cost-matrix entries, well under a second):
+//! `tests/experiments/toy_dp.toml` (864 cost-matrix entries, of which the pruned DP evaluates
+//! 177, some of them on demand in the forward passes; well under a second):
 //!
-//! - a run killed with SIGKILL at 21 deterministic points across the cost matrix, the
+//! - a run killed with SIGKILL at 22 deterministic points across the cost matrix, the
 //!   reconstruction and the output phase (the `KIRCHHOFF_TEST_KILL_AT` hook of the experiments
 //!   layer) and at a few timed points from outside never leaves a directory that looks complete,
 //!   and resuming it gives outputs byte-identical to an uninterrupted run;
@@ -92,18 +93,19 @@ fn killed_runs_never_look_complete_and_resume_byte_identically() {
     assert!(o.status.success(), "{}", stderr(&o));
     let reference = tree(&reference_dir);
     assert!(reference.iter().any(|(n, _)| n == "manifest.json"));
-    // Spread over each phase: the first and last entry, around checkpoint writes (every 64
-    // entries), each kind of reconstruction point, staged files, moves and the manifest.
+    // Spread over each phase: the first and last of the 177 entries, around checkpoint writes
+    // (every 64 entries of a stage, and at its end), each kind of reconstruction point, staged files, moves and the manifest.
     let points: &[(&str, usize)] = &[
         ("matrix", 1),
         ("matrix", 50),
         ("matrix", 64),
         ("matrix", 65),
-        ("matrix", 200),
-        ("matrix", 431),
-        ("matrix", 600),
-        ("matrix", 863),
-        ("matrix", 864),
+        ("matrix", 100),
+        ("matrix", 128),
+        ("matrix", 129),
+        ("matrix", 170),
+        ("matrix", 176),
+        ("matrix", 177),
         ("reconstruction", 1),
         ("reconstruction", 4),
         ("reconstruction", 7),
