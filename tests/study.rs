@@ -57,5 +57,26 @@ fn mini_dp_study_on_the_ev_model() {
     let mut settings = insta::Settings::clone_current();
     settings.set_prepend_module_to_snapshot(false);
     settings.bind(|| insta::assert_snapshot!("mini_dp_study", format!("{kpis}\n{schedules}")));
+
+    // Pruning (the default) evaluates fewer entries than the full grid (`prune = false`) and
+    // gives byte-identical KPIs, schedules and reconstruction.
+    let m = &results.matrix_entries[0];
+    assert!(m.pruned && m.entries < m.grid_entries, "{m:?}");
+    let full_exp = parse_experiment(0, &text.replace("[strategy.dp]\n", "[strategy.dp]\nprune = false\n"))
+        .expect("experiment parses");
+    let full_out = out.with_extension("full");
+    let _ = std::fs::remove_dir_all(&full_out);
+    let full = run_experiment(&full_exp, &backend, &RunOptions::new(&full_out)).expect("study runs");
+    let f = &full.matrix_entries[0];
+    assert!(!f.pruned && f.entries == m.grid_entries, "{f:?}");
+    for file in ["kpis.csv", "schedules.csv", "reconstruction.csv"] {
+        let read = |d: &Path| std::fs::read(d.join(file)).expect("output file");
+        assert!(
+            read(&out) == read(&full_out),
+            "{file} differs between the pruned and the full grid"
+        );
+    }
+    assert_eq!(results.dp, full.dp);
     let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&full_out);
 }
