@@ -306,7 +306,7 @@ fn thread_counts_and_checkpoint_resume_give_identical_bits() {
         }
         wavy(q)
     };
-    let e = run(1, Some(&ckpt), &failing).err().expect("the first run fails");
+    let e = run(1, Some(&ckpt), &failing).expect_err("the first run fails");
     assert_eq!(e.code(), codes::STAGE_FAILED);
     let saved = CostMatrix::load(&ckpt).unwrap().n_computed();
     assert!(saved > 0 && saved <= 40, "{saved}");
