@@ -457,6 +457,13 @@ fn an_experiment_case_compares_the_kpi_table_cell_by_cell() {
                 relative_from(&dir, &root("systems/ev_heat_pump/model.toml"))
             ),
         )
+        .replace(
+            "reference = \"paper_reference.toml\"",
+            &format!(
+                "reference = \"{}\"",
+                relative_from(&dir, &root("systems/ev_heat_pump/experiments/paper_reference.toml"))
+            ),
+        )
         .replace("[scenario]\n", "[scenario]\noverrides = { P_aux = 404.0 }\n");
     assert_ne!(changed, text);
     std::fs::write(dir.join("validation.toml"), changed).unwrap();
@@ -480,7 +487,10 @@ fn an_experiment_case_compares_the_kpi_table_cell_by_cell() {
     assert!(line.starts_with("FAIL ") && line.contains("::validation  "), "{line}");
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
     // The drive at 23 degC without HVAC uses the auxiliary load's energy too.
-    assert!(md.contains("- `no_hvac_23C/no_hvac/23 energy_Wh_per_km` "), "{md}");
+    assert!(
+        md.contains("| `no_hvac_23C/no_hvac/23 energy_Wh_per_km` |") && md.contains("**differs**"),
+        "{md}"
+    );
     // The distance driven is the cycle's, whatever the load.
     assert!(!md.contains("distance_m` "), "{md}");
     std::fs::remove_dir_all(dir).unwrap();
