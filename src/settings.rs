@@ -203,7 +203,9 @@ impl Model {
         let mut out: Vec<String> = Vec::new();
         for pat in patterns {
             let pat = pat.trim();
-            if !pat.contains(['*', '?', '[']) {
+            // An exact name is taken as written even when it has brackets (`rod.cap[2].T`, an
+            // array element); only a pattern that names nothing exactly is a glob.
+            if !pat.contains(['*', '?', '[']) || all.iter().any(|n| n == pat) {
                 self.output_indices(std::slice::from_ref(&pat.to_string()))?;
                 if !out.iter().any(|o| o == pat) {
                     out.push(pat.to_string());

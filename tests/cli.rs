@@ -231,6 +231,24 @@ fn vars_with_a_typo_gives_one_did_you_mean() {
 }
 
 #[test]
+fn vars_take_an_array_element_by_its_exact_name() {
+    // `[` starts a glob class, but a name that exists is taken as written.
+    let chain = concat!(env!("CARGO_MANIFEST_DIR"), "/systems/examples/chain.toml");
+    let csv = ok(&[
+        "simulate",
+        chain,
+        "--stop",
+        "10",
+        "--interval",
+        "5",
+        "--vars",
+        "rod.cap[2].T",
+    ]);
+    let header = csv.lines().next().expect("header");
+    assert_eq!(header, "time [s],rod.cap[2].T [K]");
+}
+
+#[test]
 fn vars_accept_glob_patterns() {
     let csv = ok(&[
         "simulate",
