@@ -799,9 +799,11 @@ fn run_experiment_table(case: &Case, exp: &Path) -> Result<Table, Error> {
         Error::input(
             codes::CASE_RUN,
             format!(
-                "case `{}`: the experiment `{}` does not run:\n{e}",
+                // The codes go on the first line too, which is all the one-line summary shows.
+                "case `{}`: the experiment `{}` does not run ({}):\n{e}",
                 case.name,
-                exp.display()
+                exp.display(),
+                e.codes().join(", ")
             ),
             Some("fix the experiment; a case that does not run is neither compared nor blessed".into()),
         )
