@@ -2,8 +2,9 @@
 """Writes the reference tables that crates/media tests against.
 
 Usage (from the repository root):
-    python3 -m venv /tmp/cpvenv && /tmp/cpvenv/bin/pip install CoolProp
-    /tmp/cpvenv/bin/python tools/media/gen_reference.py
+    python3 -m venv /tmp/cpvenv && /tmp/cpvenv/bin/pip install CoolProp numpy
+    /tmp/cpvenv/bin/python tools/media/gen_reference.py            # every file
+    /tmp/cpvenv/bin/python tools/media/gen_reference.py envelope   # r134a_envelope_reference.csv only
 
 Every value comes from the Python CoolProp package (HEOS backend for R134a
 and Air, INCOMP backend for MEG 50 %); the header of each file names the
@@ -65,6 +66,46 @@ def r134a():
                 rows.append(["isentropic", t, pc, h, s1, d])
     with open(os.path.join(OUT, "r134a_reference.csv"), "w", newline="") as f:
         header(f, "R134a, HEOS backend (Tillner-Roth & Baehr 1994), IIR reference state; SI units")
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(["kind", "T_K", "p_Pa", "h_J_kg", "s_J_kgK", "rho_kg_m3"])
+        for r in rows:
+            w.writerow([r[0]] + [repr(float(x)) for x in r[1:]])
+
+
+def r134a_envelope():
+    """The heat pump's whole operating envelope, which the accuracy test of
+    issue 17 covers: saturation from -50 to 100 degC every 2.5 K (nodes and
+    points between them), superheated vapour from 5 K above saturation to
+    150 degC at pressures up to 40 bar (past the 30 bar limit and the end
+    of the interpolation tables at 32.4 bar), and subcooled liquid down to
+    60 K below saturation."""
+    rows = []
+    for k in range(0, 61):
+        for off in (0.0, 1.37):
+            tc = -50.0 + 2.5 * k + off
+            if tc > 100.0:
+                continue
+            t = tc + K0
+            for kind, q in (("sat_liq", 0), ("sat_vap", 1)):
+                rows.append([kind, t, CP.PropsSI("P", "T", t, "Q", q, R)] + [CP.PropsSI(x, "T", t, "Q", q, R) for x in ("H", "S", "D")])
+    for p_bar in (1.0, 5.0, 15.0, 25.0, 30.0, 31.5, 33.0, 34.0, 35.0, 36.5, 38.0, 39.0, 40.0):
+        p = p_bar * 1e5
+        tsat = CP.PropsSI("T", "P", p, "Q", 1, R)
+        temps = [tsat + 5.0, tsat + 12.3] + [tc + K0 for tc in range(-40, 151, 7)] + [150.0 + K0]
+        for t in sorted(set(temps)):
+            if t < tsat + 5.0 or t > 150.0 + K0 + 1e-9:
+                continue
+            rows.append(["superheated", t, p] + [CP.PropsSI(x, "T", t, "P", p, R) for x in ("H", "S", "D")])
+    for tsat_c in (-40, -20, 0, 20, 40, 60, 80, 90, 95):
+        p = CP.PropsSI("P", "T", tsat_c + K0, "Q", 0, R) * 1.02
+        tsat = CP.PropsSI("T", "P", p, "Q", 0, R)
+        for sub in (1.0, 5.0, 17.0, 33.0, 45.0, 60.0):
+            t = tsat - sub
+            if t < -55.0 + K0:
+                continue
+            rows.append(["subcooled", t, p] + [CP.PropsSI(x, "T", t, "P", p, R) for x in ("H", "S", "D")])
+    with open(os.path.join(OUT, "r134a_envelope_reference.csv"), "w", newline="") as f:
+        header(f, "R134a operating envelope, HEOS backend (Tillner-Roth & Baehr 1994), IIR reference state; SI units")
         w = csv.writer(f, lineterminator="\n")
         w.writerow(["kind", "T_K", "p_Pa", "h_J_kg", "s_J_kgK", "rho_kg_m3"])
         for r in rows:
@@ -165,7 +206,13 @@ def fits():
 
 
 if __name__ == "__main__":
+    import sys
+
     os.makedirs(OUT, exist_ok=True)
+    if sys.argv[1:] == ["envelope"]:
+        r134a_envelope()
+        sys.exit(0)
+    r134a_envelope()
     r134a()
     cycle()
     coolant()

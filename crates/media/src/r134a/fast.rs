@@ -359,11 +359,79 @@ pub fn rho_vap(t: f64) -> (f64, f64) {
     tables().sat_t.rho_vap.eval(t)
 }
 
+/// Top of the superheated and compressed-liquid tables in u = ln p: the
+/// saturation pressure at [`T_MAX_SUPERHEAT`] (32.4 bar). Above it the
+/// functions evaluate the equation of state itself, which stays accurate to
+/// the critical point and beyond; below it they blend into the tables over
+/// [`BLEND_U`] so that they stay C¹.
+#[inline]
+fn u_top(tb: &Tables) -> f64 {
+    tb.h_tp.gx.x_max()
+}
+
+/// Width in ln p of the band below [`u_top`] where the tables blend into
+/// the equation of state (2 %, about 0.65 bar).
+pub const BLEND_U: f64 = 0.02;
+/// Subcooling band (K) below the end of the compressed-liquid table where
+/// `h_subcooled` blends into the equation of state.
+const BLEND_SUB: f64 = 2.0;
+
+/// Smoothstep from 0 at `a` to 1 at `b`, with its derivative.
+#[inline]
+fn ramp(x: f64, a: f64, b: f64) -> (f64, f64) {
+    if x <= a {
+        (0.0, 0.0)
+    } else if x >= b {
+        (1.0, 0.0)
+    } else {
+        let z = (x - a) / (b - a);
+        (z * z * (3.0 - 2.0 * z), 6.0 * z * (1.0 - z) / (b - a))
+    }
+}
+
+/// `(1 − w)·tab + w·eos` of a value with two partials, where the weight's
+/// own partials are `w1`, `w2`.
+#[inline]
+fn blend(tab: (f64, f64, f64), eos: (f64, f64, f64), w: f64, w1: f64, w2: f64) -> (f64, f64, f64) {
+    let d = eos.0 - tab.0;
+    (
+        tab.0 + w * d,
+        tab.1 + w * (eos.1 - tab.1) + d * w1,
+        tab.2 + w * (eos.2 - tab.2) + d * w2,
+    )
+}
+
+/// The weight of the equation of state at pressure `p` (with ∂w/∂p).
+#[inline]
+fn eos_weight(tb: &Tables, p: f64) -> (f64, f64) {
+    let top = u_top(tb);
+    let (w, w_u) = ramp(p.ln(), top - BLEND_U, top);
+    (w, w_u / p)
+}
+
+/// Vapour at (T, p) from the equation of state; the ideal-gas density
+/// climbs monotonically to the vapour root.
+fn eos_vapour_tp(t: f64, p: f64) -> Option<State> {
+    eos::density_tp(t, p, p / (R * t)).ok()
+}
+
 /// Enthalpy (J/kg) at pressure `p` (Pa) and entropy `s` (J/(kg·K)) of
 /// superheated vapour, with ∂h/∂p and ∂h/∂s.
 #[inline]
 pub fn h_ps(p: f64, s: f64) -> (f64, f64, f64) {
     let tb = tables();
+    let tab = h_ps_table(tb, p, s);
+    let (w, w_p) = eos_weight(tb, p);
+    if w == 0.0 {
+        return tab;
+    }
+    match super::Eos.state_ps(p, s) {
+        Ok(st) => blend(tab, (st.h, 1.0 / st.rho, st.t), w, w_p, 0.0),
+        Err(_) => tab,
+    }
+}
+
+fn h_ps_table(tb: &Tables, p: f64, s: f64) -> (f64, f64, f64) {
     let u = p.ln();
     let (sv, sv_u) = tb.sat_p.s_vap.eval(u);
     let (h, h_u, h_v) = tb.h_ps.eval(u, s - sv);
@@ -375,6 +443,18 @@ pub fn h_ps(p: f64, s: f64) -> (f64, f64, f64) {
 #[inline]
 pub fn t_ph(p: f64, h: f64) -> (f64, f64, f64) {
     let tb = tables();
+    let tab = t_ph_table(tb, p, h);
+    let (w, w_p) = eos_weight(tb, p);
+    if w == 0.0 {
+        return tab;
+    }
+    match super::Eos.state_ph(p, h) {
+        Ok(st) => blend(tab, (st.t, -st.dh_dp_t() / st.cp, 1.0 / st.cp), w, w_p, 0.0),
+        Err(_) => tab,
+    }
+}
+
+fn t_ph_table(tb: &Tables, p: f64, h: f64) -> (f64, f64, f64) {
     let u = p.ln();
     let (hv, hv_u) = tb.sat_p.h_vap.eval(u);
     let (t, t_u, t_w) = tb.t_ph.eval(u, h - hv);
@@ -386,6 +466,21 @@ pub fn t_ph(p: f64, h: f64) -> (f64, f64, f64) {
 #[inline]
 pub fn hs_tp(t: f64, p: f64) -> ((f64, f64, f64), (f64, f64, f64)) {
     let tb = tables();
+    let (h_tab, s_tab) = hs_tp_table(tb, t, p);
+    let (w, w_p) = eos_weight(tb, p);
+    if w == 0.0 {
+        return (h_tab, s_tab);
+    }
+    match eos_vapour_tp(t, p) {
+        Some(st) => (
+            blend(h_tab, (st.h, st.cp, st.dh_dp_t()), w, 0.0, w_p),
+            blend(s_tab, (st.s, st.cp / st.t, st.ds_dp_t()), w, 0.0, w_p),
+        ),
+        None => (h_tab, s_tab),
+    }
+}
+
+fn hs_tp_table(tb: &Tables, t: f64, p: f64) -> ((f64, f64, f64), (f64, f64, f64)) {
     let u = p.ln();
     let (ts, ts_u) = tb.sat_p.t.eval(u);
     let d = t - ts;
@@ -395,12 +490,27 @@ pub fn hs_tp(t: f64, p: f64) -> ((f64, f64, f64), (f64, f64, f64)) {
 }
 
 /// Enthalpy of subcooled (compressed) liquid at temperature `t` and
-/// pressure `p` (T below T_sat(p), up to 40 K), with (∂h/∂T, ∂h/∂p).
+/// pressure `p` (T below T_sat(p)), with (∂h/∂T, ∂h/∂p): the table up to
+/// [`DT_SUB_MAX`] of subcooling below 32.4 bar, the equation of state
+/// beyond.
 #[inline]
 pub fn h_subcooled(t: f64, p: f64) -> (f64, f64, f64) {
     let tb = tables();
     let u = p.ln();
     let (ts, ts_u) = tb.sat_p.t.eval(u);
     let (h, h_u, h_d) = tb.h_liq_tp.eval(u, ts - t);
-    (h, -h_d, (h_u + h_d * ts_u) / p)
+    let tab = (h, -h_d, (h_u + h_d * ts_u) / p);
+    let (wp, wp_p) = eos_weight(tb, p);
+    let (wd, wd_d) = ramp(ts - t, DT_SUB_MAX - BLEND_SUB, DT_SUB_MAX);
+    if wp == 0.0 && wd == 0.0 {
+        return tab;
+    }
+    // w = 1 − (1 − w_p)(1 − w_d), with d = T_sat(p) − T.
+    let w = 1.0 - (1.0 - wp) * (1.0 - wd);
+    let w_t = -(1.0 - wp) * wd_d;
+    let w_p = wp_p * (1.0 - wd) + (1.0 - wp) * wd_d * ts_u / p;
+    match super::Eos.state_tp(t, p) {
+        Ok(st) if st.rho > super::RHO_CRIT => blend(tab, (st.h, st.cp, st.dh_dp_t()), w, w_t, w_p),
+        _ => tab,
+    }
 }
