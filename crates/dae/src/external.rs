@@ -28,6 +28,47 @@ pub trait ExternalFunction: Send + Sync {
     /// The value and the partial derivatives with respect to every argument
     /// (`grad.len() == args.len()`).
     fn eval_grad(&self, args: &[f64], grad: &mut [f64]) -> f64;
+    /// Where each argument is accurate, for the library reference; empty if
+    /// the function declares no range.
+    fn ranges(&self) -> &[ArgRange] {
+        &[]
+    }
+    /// Whether `args` lie in the accurate range. A function whose
+    /// [`Validity::Outside`] arguments give a finite value must return NaN
+    /// there, so that the solvers stop on it; the solvers call this only to
+    /// explain a non-finite value and to warn about extrapolation at the
+    /// points they record.
+    fn validity(&self, _args: &[f64]) -> Validity {
+        Validity::Inside
+    }
+}
+
+/// The accurate range `lo..=hi` of one argument, in SI units, and the wider
+/// range `warn_lo..=warn_hi` where the function's own extrapolation is still
+/// tolerated (with a warning).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArgRange {
+    /// The argument's name in the reference, for example `T` or `p`.
+    pub name: &'static str,
+    /// The SI unit, for messages and the reference.
+    pub unit: &'static str,
+    pub warn_lo: f64,
+    pub lo: f64,
+    pub hi: f64,
+    pub warn_hi: f64,
+}
+
+/// How an argument set relates to a function's declared range.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Validity {
+    /// Inside the accurate range.
+    Inside,
+    /// Slightly outside: the function's extrapolation is used, with a
+    /// warning (`code` is a warning code such as `media::W001`).
+    Extrapolated { code: &'static str, reason: String },
+    /// Far outside, or the wrong phase: the value is NaN and the run stops
+    /// with the error `code`.
+    Outside { code: &'static str, reason: String },
 }
 
 /// Name → implementation. Cloning is cheap (shared pointers).

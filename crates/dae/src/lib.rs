@@ -14,7 +14,7 @@ pub mod units;
 
 pub use diagnostic::{Diagnostic, Label, Severity};
 pub use expr::{BinOp, Builtin, Expr, UnOp};
-pub use external::{ExternalFunction, FunctionRegistry};
+pub use external::{ArgRange, ExternalFunction, FunctionRegistry, Validity};
 pub use units::Dimension;
 
 use serde::{Deserialize, Serialize};

@@ -1,11 +1,18 @@
 //! The media properties as [`ExternalFunction`]s for equation strings.
 //! Every function evaluates the fast interpolants (R134a) or fits (coolant,
-//! air) and returns exact partials of what it evaluates. Inputs outside a
-//! table continue C¹-linearly; a non-positive pressure gives NaN.
+//! air) and returns exact partials of what it evaluates.
+//!
+//! Every function declares where it is accurate ([`ArgRange`]s, and for the
+//! refrigerant the phase it needs). Inside, it is as accurate as the tests
+//! show; slightly outside, it extrapolates (C¹-linearly) and
+//! [`ExternalFunction::validity`] says so (`media::W001`), for the solver to
+//! warn; far outside, in the wrong phase or at a non-positive pressure it
+//! returns NaN, which stops a run with the code `validity` gives.
 
+use crate::codes;
 use crate::dual::Dual;
 use crate::{air, coolant, cycle, r134a::fast};
-use kirchhoff_dae::{Dimension, ExternalFunction, FunctionRegistry};
+use kirchhoff_dae::{ArgRange, Dimension, ExternalFunction, FunctionRegistry, Validity};
 use std::sync::Arc;
 
 const TEMP: Dimension = Dimension([0, 0, 0, 0, 1, 0, 0]);
@@ -29,6 +36,71 @@ struct Func {
     args: &'static [Dimension],
     result: Dimension,
     kernel: Kernel,
+    ranges: &'static [ArgRange],
+    phase: Option<&'static PhaseCheck>,
+}
+
+/// The phase a refrigerant function needs: `excess(args)` is how far the
+/// state lies on the wrong side of the phase boundary (≤ 0 when right), in
+/// `unit`; up to `margin` is tolerated with a warning.
+struct PhaseCheck {
+    needs: &'static str,
+    unit: &'static str,
+    margin: f64,
+    excess: fn(&[f64]) -> f64,
+}
+
+#[derive(Clone, Copy, PartialEq, Debug)]
+enum Level {
+    Inside,
+    Warn,
+    Error,
+}
+
+impl Func {
+    /// The allocation-free check behind [`ExternalFunction::validity`]; NaN
+    /// arguments fail it.
+    #[inline]
+    fn level(&self, a: &[f64]) -> Level {
+        let mut l = Level::Inside;
+        for (&x, r) in a.iter().zip(self.ranges) {
+            if !(x >= r.warn_lo && x <= r.warn_hi) {
+                return Level::Error;
+            }
+            if below(x, r.lo) || above(x, r.hi) {
+                l = Level::Warn;
+            }
+        }
+        if let Some(ph) = self.phase {
+            let e = (ph.excess)(a);
+            if !(e <= ph.margin) {
+                return Level::Error;
+            }
+            if e > 0.0 {
+                l = Level::Warn;
+            }
+        }
+        l
+    }
+}
+
+// A range end given in °C (−50 °C = 223.14999999999998 K after conversion)
+// holds its own rounding.
+#[inline]
+fn below(x: f64, lo: f64) -> bool {
+    x < lo - 1e-12 * lo.abs()
+}
+
+#[inline]
+fn above(x: f64, hi: f64) -> bool {
+    x > hi + 1e-12 * hi.abs()
+}
+
+fn show(x: f64) -> String {
+    format!("{x:.6}")
+        .trim_end_matches('0')
+        .trim_end_matches('.')
+        .to_string()
 }
 
 impl ExternalFunction for Func {
@@ -46,7 +118,7 @@ impl ExternalFunction for Func {
     }
     fn eval(&self, args: &[f64]) -> f64 {
         let mut g = [0.0; 8];
-        if args.len() != self.args.len() {
+        if args.len() != self.args.len() || self.level(args) == Level::Error {
             return f64::NAN;
         }
         (self.kernel)(args, &mut g[..args.len()])
@@ -54,11 +126,80 @@ impl ExternalFunction for Func {
     /// A call with the wrong number of arguments or partial slots (which
     /// the model checker rules out) yields NaN rather than a panic.
     fn eval_grad(&self, args: &[f64], grad: &mut [f64]) -> f64 {
-        if args.len() != self.args.len() || grad.len() != args.len() {
+        if args.len() != self.args.len() || grad.len() != args.len() || self.level(args) == Level::Error {
             grad.fill(f64::NAN);
             return f64::NAN;
         }
         (self.kernel)(args, grad)
+    }
+    fn ranges(&self) -> &[ArgRange] {
+        self.ranges
+    }
+    fn validity(&self, a: &[f64]) -> Validity {
+        if a.len() != self.args.len() {
+            return Validity::Outside {
+                code: codes::OUT_OF_RANGE,
+                reason: format!("{} arguments given, {} expected", a.len(), self.args.len()),
+            };
+        }
+        let mut warn = None;
+        for (&x, r) in a.iter().zip(self.ranges) {
+            let (name, unit) = (r.name, r.unit);
+            let positive = r.lo > 0.0 && (unit == "K" || unit == "Pa");
+            if !x.is_finite() || (positive && x <= 0.0) {
+                let what = if positive { "positive and finite" } else { "finite" };
+                return Validity::Outside {
+                    code: codes::NON_POSITIVE,
+                    reason: format!("{name} = {} {unit} must be {what}", show(x)),
+                };
+            }
+            let range = format!("{}..{} {unit}", show(r.lo), show(r.hi));
+            if x < r.warn_lo || x > r.warn_hi {
+                return Validity::Outside {
+                    code: codes::OUT_OF_RANGE,
+                    reason: format!(
+                        "{name} = {} {unit} is far outside the valid range {range} (extrapolation ends at {} {unit})",
+                        show(x),
+                        show(if x < r.lo { r.warn_lo } else { r.warn_hi })
+                    ),
+                };
+            }
+            if (below(x, r.lo) || above(x, r.hi)) && warn.is_none() {
+                warn = Some(format!(
+                    "{name} = {} {unit} is outside the valid range {range}",
+                    show(x)
+                ));
+            }
+        }
+        if let Some(ph) = self.phase {
+            let e = (ph.excess)(a);
+            if !(e <= ph.margin) {
+                return Validity::Outside {
+                    code: codes::WRONG_PHASE,
+                    reason: format!(
+                        "the state is in the wrong phase: the function needs {}, missed by {} {}",
+                        ph.needs,
+                        show(e),
+                        ph.unit
+                    ),
+                };
+            }
+            if e > 0.0 && warn.is_none() {
+                warn = Some(format!(
+                    "the state is just across the phase boundary: the function needs {}, missed by {} {}",
+                    ph.needs,
+                    show(e),
+                    ph.unit
+                ));
+            }
+        }
+        match warn {
+            Some(reason) => Validity::Extrapolated {
+                code: codes::EXTRAPOLATED,
+                reason,
+            },
+            None => Validity::Inside,
+        }
     }
 }
 
@@ -133,15 +274,104 @@ fn cop_heating(a: &[f64], g: &mut [f64]) -> f64 {
 const T1: &[Dimension] = &[TEMP];
 const P1: &[Dimension] = &[PRESSURE];
 
+const fn range(name: &'static str, unit: &'static str, warn_lo: f64, lo: f64, hi: f64, warn_hi: f64) -> ArgRange {
+    ArgRange {
+        name,
+        unit,
+        warn_lo,
+        lo,
+        hi,
+        warn_hi,
+    }
+}
+
+// Refrigerant ranges. Saturation: the tables' −50..100 °C, extrapolated by
+// 2 K below and 1 K above (the critical point is at 101.06 °C). Single
+// phase: 0.295 bar (p_sat at −50 °C) to 40 bar, the equation of state
+// taking over from the tables above 32.4 bar; 40.5 bar is still below the
+// critical pressure, where the vapour line ends.
+const R_T_SAT: ArgRange = range("T", "K", 221.15, 223.15, 373.15, 374.15);
+const R_P_SAT: ArgRange = range("p", "Pa", 26.0e3, 29.5e3, 39.7e5, 40.0e5);
+const R_P: ArgRange = range("p", "Pa", 20.0e3, 29.5e3, 40.0e5, 40.5e5);
+const R_T_VAP: ArgRange = range("T", "K", 213.15, 223.15, 423.15, 443.15);
+const R_T_LIQ: ArgRange = range("T", "K", 213.15, 218.15, 373.15, 374.15);
+const R_H_VAP: ArgRange = range("h", "J/kg", 350e3, 360e3, 560e3, 580e3);
+const R_S: ArgRange = range("s", "J/(kg*K)", 650.0, 700.0, 2300.0, 2400.0);
+const R_T_EVAP: ArgRange = range("T_evap", "K", 221.15, 223.15, 353.15, 355.15);
+const R_T_COND: ArgRange = range("T_cond", "K", 258.15, 263.15, 373.15, 374.15);
+const R_SH: ArgRange = range("dT_sh", "K", -0.5, 0.0, 100.0, 110.0);
+const R_SC: ArgRange = range("dT_sc", "K", -0.5, 0.0, 60.0, 70.0);
+const R_ETA: ArgRange = range("eta_is", "1", 0.01, 0.05, 1.0, 1.0);
+const R_POWER: ArgRange = range("P_comp", "W", -1e9, 0.0, 1e7, 1e9);
+const C_T: ArgRange = range("T", "K", 233.15, 238.15, 373.15, 378.15);
+const A_T: ArgRange = range("T", "K", 213.15, 223.15, 423.15, 433.15);
+const A_P: ArgRange = range("p", "Pa", 0.5e5, 0.6e5, 1.5e5, 1.7e5);
+
+static VAPOUR_TP: PhaseCheck = PhaseCheck {
+    needs: "superheated vapour, T >= T_sat(p)",
+    unit: "K",
+    margin: 1.0,
+    excess: |a| fast::t_sat(a[1]).0 - a[0],
+};
+static LIQUID_TP: PhaseCheck = PhaseCheck {
+    needs: "subcooled liquid, T <= T_sat(p)",
+    unit: "K",
+    margin: 1.0,
+    excess: |a| a[0] - fast::t_sat(a[1]).0,
+};
+static VAPOUR_PH: PhaseCheck = PhaseCheck {
+    needs: "superheated vapour, h >= h''(p)",
+    unit: "J/kg",
+    margin: 2000.0,
+    excess: |a| fast::h_vap(fast::t_sat(a[0]).0).0 - a[1],
+};
+static NOT_LIQUID_PS: PhaseCheck = PhaseCheck {
+    needs: "vapour or a two-phase mixture, s >= s'(p)",
+    unit: "J/(kg*K)",
+    margin: 5.0,
+    excess: |a| fast::s_liq(fast::t_sat(a[0]).0).0 - a[1],
+};
+static HEAT_PUMP: PhaseCheck = PhaseCheck {
+    needs: "a heat pump, T_evap < T_cond",
+    unit: "K",
+    margin: 0.0,
+    excess: |a| a[0] - a[1],
+};
+
+/// The declared range of each function, by name.
+fn ranges_of(name: &str) -> (&'static [ArgRange], Option<&'static PhaseCheck>) {
+    const CYCLE4: &[ArgRange] = &[R_T_EVAP, R_T_COND, R_SH, R_ETA];
+    match name {
+        "r134a_tsat" => (&[R_P_SAT], None),
+        "r134a_h_ps" => (&[R_P, R_S], Some(&NOT_LIQUID_PS)),
+        "r134a_T_ph" => (&[R_P, R_H_VAP], Some(&VAPOUR_PH)),
+        "r134a_h_tp" | "r134a_s_tp" => (&[R_T_VAP, R_P], Some(&VAPOUR_TP)),
+        "r134a_h_subcooled" => (&[R_T_LIQ, R_P], Some(&LIQUID_TP)),
+        "r134a_h_evap_out" => (&[R_T_EVAP, R_SH], None),
+        "r134a_h_cond_out" => (&[R_T_COND, R_SC], None),
+        "r134a_h_compressor_out" | "r134a_T_compressor_out" => (CYCLE4, Some(&HEAT_PUMP)),
+        "r134a_cop_heating" => (&[R_T_EVAP, R_T_COND, R_SH, R_SC, R_ETA], Some(&HEAT_PUMP)),
+        "r134a_mdot" => (&[R_T_EVAP, R_T_COND, R_SH, R_ETA, R_POWER], Some(&HEAT_PUMP)),
+        n if n.starts_with("r134a_") => (&[R_T_SAT], None),
+        n if n.starts_with("coolant_") => (&[C_T], None),
+        "air_rho_p" => (&[A_T, A_P], None),
+        _ => (&[A_T], None),
+    }
+}
+
 /// Every media function, named as equations call them.
 pub fn all() -> Vec<Arc<dyn ExternalFunction>> {
-    let f = |name, doc, args, result, kernel: Kernel| -> Arc<dyn ExternalFunction> {
+    let f = |name, doc, args: &'static [Dimension], result, kernel: Kernel| -> Arc<dyn ExternalFunction> {
+        let (ranges, phase) = ranges_of(name);
+        assert_eq!(ranges.len(), args.len(), "{name}: one range per argument");
         Arc::new(Func {
             name,
             doc,
             args,
             result,
             kernel,
+            ranges,
+            phase,
         })
     };
     vec![

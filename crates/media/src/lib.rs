@@ -17,6 +17,7 @@
 //! All values are SI: T in K, p in Pa, h in J/kg, s in J/(kg·K).
 
 pub mod air;
+pub mod codes;
 pub mod coolant;
 pub mod cycle;
 mod dual;

@@ -20,7 +20,8 @@ fn points(name: &str) -> Vec<Vec<f64>> {
         K0 + 33.3,
         K0 + 61.7,
         K0 + 89.9,
-        K0 + 105.0,
+        // Inside the tolerated extrapolation above the 100 °C table end.
+        K0 + 100.8,
     ];
     let pressures = [0.5e5, 1.3e5, 2.9e5, 6.1e5, 11.7e5, 21.9e5, 31.0e5];
     let t1 = || temps.iter().map(|&t| vec![t]).collect();
