@@ -663,11 +663,17 @@ impl Session {
         self.last_times.codegen = t.elapsed();
         let compiled = r.map_err(|d| self.diag_error(d))?;
         let structural_at = dae.structural.iter().map(|p| self.locate_span(p.span)).collect();
+        let equation_at = dae
+            .equations
+            .iter()
+            .map(|e| (e.span, self.locate_span(e.span)))
+            .collect();
         Ok(Model {
             source: Some(Arc::new((dae, causal))),
             compiled: Arc::new(compiled),
             units: None,
             structural_at: Arc::new(structural_at),
+            equation_at: Arc::new(equation_at),
         })
     }
 
@@ -719,6 +725,9 @@ pub struct Model {
     units: Option<Arc<Vec<String>>>,
     /// Where each of `dae.structural` is declared (`path:line:column`).
     structural_at: Arc<Vec<String>>,
+    /// Every equation's span and `path:line:column`, to locate the equation
+    /// that produced a non-finite value.
+    equation_at: Arc<Vec<(kirchhoff_dae::Span, String)>>,
 }
 
 /// What a loaded model's [`Model::dae`] and [`Model::causal`] return.
@@ -881,8 +890,24 @@ impl Model {
             spec.t_end,
             &spec.options(),
             &out,
-        )?;
+        )
+        .map_err(|e| self.locate(e))?;
         Ok(SimOutput::from_result(r))
+    }
+
+    /// Adds the file, line and column of the equation that produced a
+    /// non-finite value to the error.
+    pub fn locate(&self, mut e: SimError) -> SimError {
+        if let SimError::Eval(kirchhoff_codegen::EvalError::NonFinite { origin: Some(o), .. }) = &mut e {
+            if let (Some(span), None) = (o.span, &o.location) {
+                o.location = self
+                    .equation_at
+                    .iter()
+                    .find(|(s, at)| *s == span && !at.is_empty())
+                    .map(|(_, at)| at.clone());
+            }
+        }
+        e
     }
 
     /// One simulation continuing from `start` (for example a previous run's
@@ -891,7 +916,9 @@ impl Model {
     pub fn simulate_from(&self, p: &ParamSet, spec: &SimSpec, start: &StartState) -> Result<SimOutput, Error> {
         let out = self.output_spec(spec)?;
         let mut s = self.simulator(p, spec)?;
-        Ok(SimOutput::from_result(s.run(start, spec.t_end, &out)?))
+        Ok(SimOutput::from_result(
+            s.run(start, spec.t_end, &out).map_err(|e| self.locate(e))?,
+        ))
     }
 
     /// A reusable simulator for many runs on one thread (re-initialised from
@@ -940,6 +967,7 @@ impl Model {
             compiled: Arc::new(compiled),
             units: Some(Arc::new(units)),
             structural_at: Arc::new(Vec::new()),
+            equation_at: Arc::new(Vec::new()),
         })
     }
 }

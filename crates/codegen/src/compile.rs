@@ -485,10 +485,16 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
         }
         named.push((s, out_index(u)));
     };
+    // (first op, end, equation) of the ops each equation added to the tape.
+    let mut eq_ops: Vec<(u32, u32, usize)> = Vec::new();
+    let n_eqs = dae.equations.len();
+    let source_eq = |k: usize| if k < n_eqs { k } else { cm.differentiated[k - n_eqs] };
     for block in &cm.blocks {
         match block {
             Block::Explicit(a) => {
+                let from = g.b.len();
                 let s = g.expr(&a.value).map_err(internal)?;
+                eq_ops.push((from, g.b.len(), source_eq(a.equation)));
                 assign(&mut g, a.unknown, s, &mut named_slots);
             }
             Block::Torn {
@@ -505,11 +511,15 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
                     named_slots.push((s, out_index(*u)));
                 }
                 for a in assigns {
+                    let from = g.b.len();
                     let s = g.expr(&a.value).map_err(internal)?;
+                    eq_ops.push((from, g.b.len(), source_eq(a.equation)));
                     assign(&mut g, a.unknown, s, &mut named_slots);
                 }
                 for r in residuals {
+                    let from = g.b.len();
                     residual_slots.push(g.expr(&r.expr).map_err(internal)?);
+                    eq_ops.push((from, g.b.len(), source_eq(r.equation)));
                 }
             }
         }
@@ -545,8 +555,11 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
     }
     let mut output_names = Vec::with_capacity(nv + der_outputs.len());
     let mut output_slots = Vec::with_capacity(nv + der_outputs.len());
+    let alias_eq: std::collections::HashMap<usize, usize> =
+        cm.aliases.iter().map(|a| (a.var.index(), a.equation)).collect();
     for (i, var) in dae.variables.iter().enumerate() {
         let v = VarId(i as u32);
+        let from = g.b.len();
         let s = match alias_of[i] {
             Some(AliasTarget::Var { var: r, negated }) => {
                 let s = g.var(*r).map_err(internal)?;
@@ -559,6 +572,9 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
             Some(AliasTarget::Value(e)) => g.expr(e).map_err(internal)?,
             None => g.var(v).map_err(internal)?,
         };
+        if let Some(&k) = alias_eq.get(&i) {
+            eq_ops.push((from, g.b.len(), k));
+        }
         output_names.push(var.name.clone());
         output_slots.push(s);
     }
@@ -714,7 +730,28 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
             .filter(|&i| i >= main_end || !only[i as usize])
             .collect(),
     };
+    let mut op_eq = vec![crate::model::NO_EQUATION; tape.ops.len()];
+    for &(from, to, k) in &eq_ops {
+        for e in &mut op_eq[from as usize..to as usize] {
+            *e = k as u32;
+        }
+    }
+    let printer = kirchhoff_dae::print::ExprPrinter::new(dae);
+    let sites = crate::model::Sites {
+        op_eq,
+        equations: dae
+            .equations
+            .iter()
+            .map(|e| {
+                (
+                    format!("{} = {}", printer.to_string(&e.lhs), printer.to_string(&e.rhs)),
+                    e.span,
+                )
+            })
+            .collect(),
+    };
     let mut model = CompiledModel {
+        sites: Arc::new(sites),
         name: dae.name.clone(),
         tape,
         main_end,

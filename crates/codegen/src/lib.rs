@@ -25,4 +25,4 @@ mod tape;
 
 pub use compile::{compile, compile_dae};
 pub use model::{CompiledModel, Dependencies, ParamError, ParamSet, Stats, Workspace, HYSTERESIS};
-pub use system::{CscPattern, EvalError, EventMode, System};
+pub use system::{CscPattern, EvalError, EventMode, Origin, OriginKind, System};

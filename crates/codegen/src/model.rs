@@ -2,8 +2,9 @@
 
 use crate::codes;
 use crate::jac::JacProgram;
-use crate::system::{CscPattern, EvalError, EventMode, System};
+use crate::system::{CscPattern, EvalError, EventMode, Origin, OriginKind, System};
 use crate::tape::{self, Ctx, Op, TableMeta, Tape};
+use kirchhoff_dae::{Builtin, Validity};
 use kirchhoff_dae::{Diagnostic, ExternalFunction, FunctionRegistry, Span};
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -98,10 +99,26 @@ pub struct Stats {
     pub jac_nnz: usize,
 }
 
+/// No equation: the op belongs to a relation, a `when` clause or an output.
+pub(crate) const NO_EQUATION: u32 = u32::MAX;
+
+/// Where each op of the main and output tape comes from, to name the
+/// equation that produced a non-finite value. Not saved: a loaded model
+/// names the variable and the cause but no equation.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Sites {
+    /// Per op, its index into `equations` (or [`NO_EQUATION`]).
+    pub op_eq: Vec<u32>,
+    /// Text and span of every equation of the flat DAE.
+    pub equations: Vec<(String, Span)>,
+}
+
 /// A compiled model. Plain data: serialise it with serde, load it back and
 /// re-bind the external functions by name with [`CompiledModel::bind`].
 #[derive(Clone, Serialize, Deserialize)]
 pub struct CompiledModel {
+    #[serde(skip)]
+    pub(crate) sites: Arc<Sites>,
     pub name: String,
     pub(crate) tape: Tape,
     /// Ends of the tape segments: main (`f`), roots, outputs, events.
@@ -591,19 +608,123 @@ impl CompiledModel {
     }
 
     fn non_finite(&self, t: f64, ws: &Workspace, row: usize) -> EvalError {
-        let variable = self
-            .named_slots
-            .iter()
-            .find(|(s, _)| !ws.v[*s as usize].is_finite())
-            .map(|(_, n)| self.output_names[*n as usize].clone())
-            .unwrap_or_else(|| {
-                if self.differential[row] {
-                    format!("der({})", self.y_names[row])
-                } else {
-                    format!("residual for {}", self.y_names[row])
+        let named = self.named_slots.iter().find(|(s, _)| !ws.v[*s as usize].is_finite());
+        let (variable, slot) = match named {
+            Some(&(s, n)) => (self.output_names[n as usize].clone(), s),
+            None if self.differential[row] => (format!("der({})", self.y_names[row]), self.rows[row]),
+            None => (format!("residual for {}", self.y_names[row]), self.rows[row]),
+        };
+        EvalError::NonFinite {
+            variable,
+            time: t,
+            origin: self.origin(&ws.v, slot).map(Box::new),
+        }
+    }
+
+    /// Traces a non-finite slot back through the operands that carry the
+    /// non-finite value (the taken branch of a select) to the op whose
+    /// operands were all finite, and says why that op failed. Only called
+    /// once a run has failed, so it may take its time.
+    pub(crate) fn origin(&self, v: &[f64], slot: u32) -> Option<Origin> {
+        let bad = |k: u32| v.get(k as usize).is_some_and(|x| !x.is_finite());
+        let mut s = slot;
+        if !bad(s) {
+            return None;
+        }
+        loop {
+            let op = *self.tape.ops.get(s as usize)?;
+            let next = match op {
+                Op::Select(c, a, b) => {
+                    let taken = if v[c as usize] != 0.0 { a } else { b };
+                    [taken, c].into_iter().find(|&k| bad(k))
                 }
-            });
-        EvalError::NonFinite { variable, time: t }
+                Op::Ext(_, start, n) => self
+                    .tape
+                    .ext_args
+                    .get(start as usize..(start + n) as usize)?
+                    .iter()
+                    .copied()
+                    .find(|&k| bad(k)),
+                Op::Table(_, x, y) => [x, y].into_iter().find(|&k| k != u32::MAX && bad(k)),
+                op => {
+                    let (ops, n) = tape::pure_operands(op);
+                    ops[..n].iter().copied().find(|&k| bad(k))
+                }
+            };
+            match next {
+                Some(k) if k < s => s = k,
+                _ => break,
+            }
+        }
+        let op = self.tape.ops[s as usize];
+        let x = |k: u32| kirchhoff_dae::print::fmt_f64(v[k as usize]);
+        let (kind, cause) = match op {
+            Op::F1(f @ (Builtin::Log | Builtin::Log10), a) if v[a as usize] <= 0.0 => (
+                OriginKind::Domain,
+                format!("{} of a non-positive argument ({})", f.name(), x(a)),
+            ),
+            Op::F1(Builtin::Sqrt, a) if v[a as usize] < 0.0 => {
+                (OriginKind::Domain, format!("sqrt of a negative argument ({})", x(a)))
+            }
+            Op::F1(f @ (Builtin::Asin | Builtin::Acos), a) if v[a as usize].abs() > 1.0 => (
+                OriginKind::Domain,
+                format!("{} of an argument outside -1..1 ({})", f.name(), x(a)),
+            ),
+            Op::Div(a, b) if v[b as usize] == 0.0 => (OriginKind::Domain, format!("division by zero ({} / 0)", x(a))),
+            Op::Pow(a, b) | Op::F2(Builtin::Pow, a, b) if v[a as usize] < 0.0 && v[b as usize].fract() != 0.0 => (
+                OriginKind::Domain,
+                format!("a negative base to a fractional power ({} ^ {})", x(a), x(b)),
+            ),
+            Op::Pow(a, b) | Op::F2(Builtin::Pow, a, b) if v[a as usize] == 0.0 && v[b as usize] < 0.0 => {
+                (OriginKind::Domain, format!("zero to a negative power (0 ^ {})", x(b)))
+            }
+            Op::Ext(e, start, n) => {
+                let function = self.ext_names.get(e as usize).cloned().unwrap_or_default();
+                let args: Vec<f64> = self.tape.ext_args[start as usize..(start + n) as usize]
+                    .iter()
+                    .map(|&k| v[k as usize])
+                    .collect();
+                let f = self.ext.get(e as usize).and_then(|f| f.as_ref());
+                let names: Vec<String> = match f {
+                    Some(f) if f.ranges().len() == args.len() => f
+                        .ranges()
+                        .iter()
+                        .zip(&args)
+                        .map(|(r, a)| format!("{} = {}", r.name, kirchhoff_dae::print::fmt_f64(*a)))
+                        .collect(),
+                    _ => args.iter().map(|a| kirchhoff_dae::print::fmt_f64(*a)).collect(),
+                };
+                let call = format!("{function}({})", names.join(", "));
+                let (code, why) = match f.map(|f| f.validity(&args)) {
+                    Some(Validity::Outside { code, reason }) => (Some(code), reason),
+                    _ => (None, "the function returned a non-finite value".to_string()),
+                };
+                (OriginKind::External { function, code }, format!("{call}: {why}"))
+            }
+            Op::Y(k) => (
+                OriginKind::Input,
+                format!(
+                    "the solver's value of `{}` is not finite",
+                    self.y_names.get(k as usize).map_or("?", |s| s.as_str())
+                ),
+            ),
+            Op::D(_) | Op::Pre(_) | Op::P(_) | Op::Time | Op::Const(_) => {
+                (OriginKind::Input, "an input value is not finite".to_string())
+            }
+            _ => (OriginKind::Overflow, "the result overflowed".to_string()),
+        };
+        let site = self
+            .sites
+            .op_eq
+            .get(s as usize)
+            .and_then(|&k| self.sites.equations.get(k as usize));
+        Some(Origin {
+            kind,
+            cause,
+            equation: site.map(|(text, _)| text.clone()),
+            span: site.map(|(_, span)| *span),
+            location: None,
+        })
     }
 }
 
@@ -840,10 +961,22 @@ impl System for CompiledModel {
     ) -> Result<(), EvalError> {
         let cx = self.ctx(t, y, d, d, p, false);
         self.run(self.outputs_end, &cx, ws)?;
-        for (o, &s) in out.iter_mut().zip(&self.output_slots) {
+        let mut bad = None;
+        for (i, (o, &s)) in out.iter_mut().zip(&self.output_slots).enumerate() {
             *o = ws.v[s as usize];
+            if !o.is_finite() && bad.is_none() {
+                bad = Some(i);
+            }
         }
-        Ok(())
+        // A recorded value is never NaN or infinite: the first one stops the run.
+        match bad {
+            Some(i) => Err(EvalError::NonFinite {
+                variable: self.output_names[i].clone(),
+                time: t,
+                origin: self.origin(&ws.v, self.output_slots[i]).map(Box::new),
+            }),
+            None => Ok(()),
+        }
     }
 }
 

@@ -32,9 +32,15 @@ impl CscPattern {
 /// Why an evaluation could not produce a value.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum EvalError {
-    /// A value became NaN or infinite; names the variable where it first appeared.
-    #[error("non-finite value of `{variable}` at t = {time}")]
-    NonFinite { variable: String, time: f64 },
+    /// A value became NaN or infinite; names the variable where it first
+    /// appeared and, traced back through the operations that fed it, the
+    /// one that produced it.
+    #[error("non-finite value of `{variable}` at t = {time}{}", fmt_origin(origin))]
+    NonFinite {
+        variable: String,
+        time: f64,
+        origin: Option<Box<Origin>>,
+    },
     /// Event iteration did not settle: discrete values kept changing.
     #[error("event iteration at t = {time} did not settle after {iterations} iterations (chattering); still changing: {changing}")]
     Chattering {
@@ -49,6 +55,50 @@ pub enum EvalError {
         message: String,
         time: f64,
     },
+}
+
+/// The operation that produced a non-finite value.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Origin {
+    pub kind: OriginKind,
+    /// What went wrong, with the operand values: `log of a non-positive
+    /// argument (-1)`, `r134a_tsat(p = 0): p = 0 Pa must be positive ...`.
+    pub cause: String,
+    /// The equation the operation belongs to (as the flat DAE prints it)
+    /// and its span; `None` in a loaded model, which keeps no equations.
+    pub equation: Option<String>,
+    pub span: Option<kirchhoff_dae::Span>,
+    /// `file:line:column` of the equation, filled in by a caller that has
+    /// the sources.
+    pub location: Option<String>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum OriginKind {
+    /// A built-in function or operator outside its domain (`log`, `sqrt`,
+    /// division by zero, `pow` of a negative base).
+    Domain,
+    /// An external function; `code` is the one its validity check gives.
+    External {
+        function: String,
+        code: Option<&'static str>,
+    },
+    /// An operation whose operands were finite overflowed (`exp(1000)`).
+    Overflow,
+    /// A value the solver supplied (a state or an algebraic unknown).
+    Input,
+}
+
+fn fmt_origin(o: &Option<Box<Origin>>) -> String {
+    let Some(o) = o else { return String::new() };
+    let mut s = format!(": {}", o.cause);
+    if let Some(e) = &o.equation {
+        s.push_str(&format!(" in equation `{e}`"));
+    }
+    if let Some(l) = &o.location {
+        s.push_str(&format!(" at {l}"));
+    }
+    s
 }
 
 /// Whether discrete updates run at the start of a simulation or at an event.

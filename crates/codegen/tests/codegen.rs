@@ -301,13 +301,15 @@ fn non_finite_value_names_the_variable() {
     let err = m
         .rhs(0.0, &[1.0], &[], &m.default_params(), &mut m.workspace(), &mut [0.0])
         .unwrap_err();
-    assert_eq!(
-        err,
-        EvalError::NonFinite {
-            variable: "y".into(),
-            time: 0.0
-        }
-    );
+    let EvalError::NonFinite { variable, time, origin } = err else {
+        panic!("not NonFinite: {err}");
+    };
+    assert_eq!((variable.as_str(), time), ("y", 0.0));
+    // Traced back to the sqrt and its equation.
+    let o = origin.expect("an origin");
+    assert_eq!(o.kind, kirchhoff_codegen::OriginKind::Domain);
+    assert_eq!(o.cause, "sqrt of a negative argument (-1.0)");
+    assert_eq!(o.equation.as_deref(), Some("y = sqrt(x - 2)"));
 }
 
 #[test]

@@ -19,3 +19,7 @@ pub const INVALID_INPUT: &str = "sim::E007";
 pub const SETUP: &str = "sim::E008";
 /// Any other solver failure (diffsol's error, or a panic inside it, caught).
 pub const SOLVER: &str = "sim::E009";
+/// A built-in function or operator outside its domain (`log` of a non-positive
+/// argument, `sqrt` of a negative one, division by zero, `pow` of a negative
+/// base to a fractional exponent); names the equation and the time.
+pub const DOMAIN: &str = "sim::E010";

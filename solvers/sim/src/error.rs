@@ -1,6 +1,6 @@
 //! Simulation errors with the fields a user needs to act on them.
 
-use kirchhoff_codegen::EvalError;
+use kirchhoff_codegen::{EvalError, OriginKind};
 
 use crate::codes;
 
@@ -54,8 +54,9 @@ pub enum SimError {
         reason: String,
         residuals: Vec<(String, f64)>,
     },
-    /// The model could not be evaluated.
-    #[error("{code}: {0}", code = codes::EVAL)]
+    /// The model could not be evaluated; the code is that of the cause
+    /// (see [`SimError::code`]).
+    #[error("{code}: {0}", code = eval_code(.0))]
     Eval(#[from] EvalError),
     /// Event iteration did not settle.
     #[error("{code}: event iteration at t = {time} did not settle after {iterations} iterations (chattering); still changing: {}", changing.join(", "), code = codes::CHATTERING)]
@@ -83,12 +84,26 @@ impl SimError {
             SimError::NewtonFailure { .. } => codes::NEWTON_FAILURE,
             SimError::TooManySteps { .. } => codes::TOO_MANY_STEPS,
             SimError::Initialisation { .. } => codes::INITIALISATION,
-            SimError::Eval(_) => codes::EVAL,
+            SimError::Eval(e) => eval_code(e),
             SimError::Chattering { .. } => codes::CHATTERING,
             SimError::InvalidInput { .. } => codes::INVALID_INPUT,
             SimError::Setup { .. } => codes::SETUP,
             SimError::Solver { .. } => codes::SOLVER,
         }
+    }
+}
+
+/// A non-finite value traced to a built-in's domain is `sim::E010`, to an
+/// external function the code its validity check gives (`media::E00x`);
+/// anything else `sim::E005`.
+fn eval_code(e: &EvalError) -> &'static str {
+    match e {
+        EvalError::NonFinite { origin: Some(o), .. } => match &o.kind {
+            OriginKind::Domain => codes::DOMAIN,
+            OriginKind::External { code: Some(c), .. } => c,
+            _ => codes::EVAL,
+        },
+        _ => codes::EVAL,
     }
 }
 

@@ -1,0 +1,147 @@
+//! Issue 17: NaN and infinity never reach a result. Every model of
+//! `tests/corpus/numerics/` produces a non-finite value mid-run (a built-in
+//! outside its domain, a media function far outside its range, in the wrong
+//! phase or at a non-positive pressure, an overflow); `simulate` must stop
+//! with the code in the file's `# expect:` header, at the equation's line,
+//! exit non-zero and write no result file. And no file that `simulate` or
+//! `run` writes for any file of the whole failing corpus contains NaN or
+//! infinity.
+
+#[path = "corpus/expect.rs"]
+mod expect;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn corpus() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/corpus")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("kirchhoff-numerics-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+fn toml_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    let mut entries: Vec<_> = std::fs::read_dir(dir)
+        .expect("corpus dir")
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            toml_files(&p, out);
+        } else if p.extension().is_some_and(|e| e == "toml") {
+            out.push(p);
+        }
+    }
+}
+
+/// Any file under `dir` whose text holds a NaN or an infinity.
+fn non_finite_files(dir: &Path) -> Vec<String> {
+    let mut bad = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+                continue;
+            }
+            let text = String::from_utf8_lossy(&std::fs::read(&p).unwrap_or_default()).to_lowercase();
+            if text
+                .split(|c: char| !c.is_ascii_alphanumeric())
+                .any(|w| w == "nan" || w == "inf" || w == "infinity")
+            {
+                bad.push(p.display().to_string());
+            }
+        }
+    }
+    bad
+}
+
+#[test]
+fn a_model_producing_nan_mid_run_fails_with_its_code_and_writes_nothing() {
+    let mut files = Vec::new();
+    toml_files(&corpus().join("numerics"), &mut files);
+    assert!(files.len() >= 8, "only {} numerics models", files.len());
+    let dir = scratch("run");
+    for f in &files {
+        let text = std::fs::read_to_string(f).expect("readable");
+        let exp = expect::parse_header(&text).unwrap_or_else(|| panic!("{}: no # expect: header", f.display()));
+        let csv = dir.join("out.csv");
+        let out = Command::new(env!("CARGO_BIN_EXE_kirchhoff"))
+            .args([
+                "simulate",
+                f.to_str().unwrap(),
+                "--stop",
+                "3",
+                "-o",
+                csv.to_str().unwrap(),
+            ])
+            .output()
+            .expect("runs");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let name = f.file_name().unwrap().to_string_lossy();
+        assert!(!out.status.success(), "{name}: exit 0\n{stderr}");
+        assert!(
+            stderr.starts_with(&exp.code),
+            "{name}: expected {}, got\n{stderr}",
+            exp.code
+        );
+        // The equation that produced the value, with its place in the file.
+        let place = format!("{name}:{}:", exp.line);
+        assert!(stderr.contains(&place), "{name}: expected {place}\n{stderr}");
+        assert!(stderr.contains("in equation `"), "{name}: {stderr}");
+        assert!(!csv.exists(), "{name}: a failed run must not leave a result file");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn no_output_of_the_failing_corpus_holds_nan_or_infinity() {
+    let mut files = Vec::new();
+    toml_files(&corpus(), &mut files);
+    assert!(files.len() > 80, "only {} corpus files", files.len());
+    let dir = scratch("sweep");
+    let mut wrote = 0;
+    for (k, f) in files.iter().enumerate() {
+        let out_dir = dir.join(k.to_string());
+        std::fs::create_dir_all(&out_dir).expect("dir");
+        let csv = out_dir.join("out.csv");
+        let is_experiment = f.components().any(|c| c.as_os_str() == "experiments");
+        let args: Vec<String> = if is_experiment {
+            vec![
+                "run".into(),
+                f.display().to_string(),
+                "--quiet".into(),
+                "--out".into(),
+                out_dir.join("run").display().to_string(),
+            ]
+        } else {
+            vec![
+                "simulate".into(),
+                f.display().to_string(),
+                "--stop".into(),
+                "3".into(),
+                "-o".into(),
+                csv.display().to_string(),
+            ]
+        };
+        let out = Command::new(env!("CARGO_BIN_EXE_kirchhoff"))
+            .args(&args)
+            .output()
+            .expect("runs");
+        if out.status.success() {
+            wrote += 1;
+        }
+        let bad = non_finite_files(&out_dir);
+        assert!(bad.is_empty(), "{}: non-finite values in {bad:?}", f.display());
+    }
+    // The corpus is of failing models: almost none may succeed.
+    assert!(wrote < files.len() / 4, "{wrote} of {} corpus files ran", files.len());
+    let _ = std::fs::remove_dir_all(&dir);
+}
