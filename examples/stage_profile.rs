@@ -8,6 +8,9 @@
 //! `N` times (default 200) and prints the time per stage (mean and median),
 //! the solver statistics of one stage and a few final values, so that a
 //! change to the solver path can be checked for both speed and results.
+//! `-- N --compare-checks` instead alternates batches of 10 stages with the
+//! external calls' domain checks (at every accepted step and recorded point) on and off (issue 17) and prints both
+//! medians and their ratio.
 
 use kirchhoff::codegen::System;
 use kirchhoff::sim::OutputSpec;
@@ -48,6 +51,37 @@ fn main() {
     let r = sim
         .run(&first.final_state, 1500.0, &OutputSpec::final_only())
         .unwrap_or_else(|e| panic!("{e}"));
+    if std::env::args().any(|a| a == "--compare-checks") {
+        let (mut on, mut off) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for k in 0..n.div_ceil(10) * 2 {
+            let checks = k % 2 == 0;
+            kirchhoff::codegen::set_domain_checks(checks);
+            for _ in 0..10 {
+                let t = Instant::now();
+                sim.run(&first.final_state, 1500.0, &OutputSpec::final_only())
+                    .unwrap_or_else(|e| panic!("{e}"));
+                let ms = t.elapsed().as_secs_f64() * 1e3;
+                if checks {
+                    on.push(ms)
+                } else {
+                    off.push(ms)
+                }
+            }
+        }
+        kirchhoff::codegen::set_domain_checks(true);
+        let med = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            (v[v.len() / 2], v[0])
+        };
+        let ((m_on, min_on), (m_off, min_off)) = (med(&mut on), med(&mut off));
+        println!(
+            "{} stages each: checks on median {m_on:.3} ms (min {min_on:.3}), off median {m_off:.3} ms (min {min_off:.3}); ratio on/off median {:.4}, min {:.4}",
+            on.len(),
+            m_on / m_off,
+            min_on / min_off
+        );
+        return;
+    }
     let mut times = Vec::with_capacity(n);
     for _ in 0..n {
         let t = Instant::now();

@@ -892,19 +892,34 @@ impl Model {
             &out,
         )
         .map_err(|e| self.locate(e))?;
-        Ok(SimOutput::from_result(r))
+        Ok(self.locate_warnings(SimOutput::from_result(r)))
+    }
+
+    fn locate_warnings(&self, mut out: SimOutput) -> SimOutput {
+        for w in &mut out.warnings {
+            if let (Some(span), None) = (w.span, &w.location) {
+                w.location = self.equation_location(span);
+            }
+        }
+        out
+    }
+
+    fn equation_location(&self, span: kirchhoff_dae::Span) -> Option<String> {
+        self.equation_at
+            .iter()
+            .find(|(s, at)| *s == span && !at.is_empty())
+            .map(|(_, at)| at.clone())
     }
 
     /// Adds the file, line and column of the equation that produced a
     /// non-finite value to the error.
     pub fn locate(&self, mut e: SimError) -> SimError {
-        if let SimError::Eval(kirchhoff_codegen::EvalError::NonFinite { origin: Some(o), .. }) = &mut e {
+        use kirchhoff_codegen::EvalError;
+        if let SimError::Eval(EvalError::NonFinite { origin: Some(o), .. } | EvalError::OutOfDomain { origin: o, .. }) =
+            &mut e
+        {
             if let (Some(span), None) = (o.span, &o.location) {
-                o.location = self
-                    .equation_at
-                    .iter()
-                    .find(|(s, at)| *s == span && !at.is_empty())
-                    .map(|(_, at)| at.clone());
+                o.location = self.equation_location(span);
             }
         }
         e
@@ -916,9 +931,9 @@ impl Model {
     pub fn simulate_from(&self, p: &ParamSet, spec: &SimSpec, start: &StartState) -> Result<SimOutput, Error> {
         let out = self.output_spec(spec)?;
         let mut s = self.simulator(p, spec)?;
-        Ok(SimOutput::from_result(
+        Ok(self.locate_warnings(SimOutput::from_result(
             s.run(start, spec.t_end, &out).map_err(|e| self.locate(e))?,
-        ))
+        )))
     }
 
     /// A reusable simulator for many runs on one thread (re-initialised from
@@ -980,6 +995,9 @@ pub struct SimOutput {
     columns: Vec<Vec<f64>>,
     pub final_state: StartState,
     pub stats: Stats,
+    /// External calls that extrapolated slightly outside their declared
+    /// range, one per call site, located in the sources where known.
+    pub warnings: Vec<kirchhoff_codegen::DomainWarning>,
 }
 
 impl SimOutput {
@@ -996,6 +1014,7 @@ impl SimOutput {
             columns,
             final_state: r.final_state,
             stats: r.stats,
+            warnings: r.warnings,
         }
     }
 

@@ -422,6 +422,9 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
                 },
             };
             let out = model.simulate(&p, &spec)?;
+            for w in &out.warnings {
+                eprintln!("warning {w}");
+            }
             let csv = out.to_csv(&model);
             match output {
                 Some(path) => kirchhoff::atomic_write(path, csv.as_bytes()).map_err(|e| write_error(path, e))?,

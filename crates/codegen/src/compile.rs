@@ -777,6 +777,7 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
         start,
         time_tables,
         ext_names: dae.externals.clone(),
+        ext_ops: Vec::new(),
         ext_calls,
         max_args,
         ext: Vec::new(),

@@ -24,5 +24,6 @@ mod tables;
 mod tape;
 
 pub use compile::{compile, compile_dae};
+pub use model::set_domain_checks;
 pub use model::{CompiledModel, Dependencies, ParamError, ParamSet, Stats, Workspace, HYSTERESIS};
-pub use system::{CscPattern, EvalError, EventMode, Origin, OriginKind, System};
+pub use system::{CscPattern, DomainWarning, EvalError, EventMode, Origin, OriginKind, System};

@@ -2,7 +2,7 @@
 
 use crate::codes;
 use crate::jac::JacProgram;
-use crate::system::{CscPattern, EvalError, EventMode, Origin, OriginKind, System};
+use crate::system::{CscPattern, DomainWarning, EvalError, EventMode, Origin, OriginKind, System};
 use crate::tape::{self, Ctx, Op, TableMeta, Tape};
 use kirchhoff_dae::{Builtin, Validity};
 use kirchhoff_dae::{Diagnostic, ExternalFunction, FunctionRegistry, Span};
@@ -99,6 +99,16 @@ pub struct Stats {
     pub jac_nnz: usize,
 }
 
+static DOMAIN_CHECKS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Turns [`System::check_domains`] of compiled models off or on,
+/// process-wide. Only for measuring the checks' cost
+/// (`examples/stage_profile.rs --compare-checks`).
+#[doc(hidden)]
+pub fn set_domain_checks(on: bool) {
+    DOMAIN_CHECKS.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// No equation: the op belongs to a relation, a `when` clause or an output.
 pub(crate) const NO_EQUATION: u32 = u32::MAX;
 
@@ -119,6 +129,10 @@ pub(crate) struct Sites {
 pub struct CompiledModel {
     #[serde(skip)]
     pub(crate) sites: Arc<Sites>,
+    /// Slots of the external calls up to `outputs_end`, ascending; set by
+    /// [`CompiledModel::bind`].
+    #[serde(skip)]
+    pub(crate) ext_ops: Vec<u32>,
     pub name: String,
     pub(crate) tape: Tape,
     /// Ends of the tape segments: main (`f`), roots, outputs, events.
@@ -538,6 +552,10 @@ impl CompiledModel {
         }
         errs.dedup();
         self.ext = ext;
+        let end = (self.outputs_end as usize).min(self.tape.ops.len());
+        self.ext_ops = (0..end as u32)
+            .filter(|&i| matches!(self.tape.ops[i as usize], Op::Ext(..)))
+            .collect();
         if errs.is_empty() {
             Ok(())
         } else {
@@ -685,16 +703,7 @@ impl CompiledModel {
                     .map(|&k| v[k as usize])
                     .collect();
                 let f = self.ext.get(e as usize).and_then(|f| f.as_ref());
-                let names: Vec<String> = match f {
-                    Some(f) if f.ranges().len() == args.len() => f
-                        .ranges()
-                        .iter()
-                        .zip(&args)
-                        .map(|(r, a)| format!("{} = {}", r.name, kirchhoff_dae::print::fmt_f64(*a)))
-                        .collect(),
-                    _ => args.iter().map(|a| kirchhoff_dae::print::fmt_f64(*a)).collect(),
-                };
-                let call = format!("{function}({})", names.join(", "));
+                let call = self.call_text(s, v);
                 let (code, why) = match f.map(|f| f.validity(&args)) {
                     Some(Validity::Outside { code, reason }) => (Some(code), reason),
                     _ => (None, "the function returned a non-finite value".to_string()),
@@ -713,18 +722,55 @@ impl CompiledModel {
             }
             _ => (OriginKind::Overflow, "the result overflowed".to_string()),
         };
-        let site = self
-            .sites
-            .op_eq
-            .get(s as usize)
-            .and_then(|&k| self.sites.equations.get(k as usize));
+        let (equation, span) = self.site(s);
         Some(Origin {
             kind,
             cause,
-            equation: site.map(|(text, _)| text.clone()),
-            span: site.map(|(_, span)| *span),
+            equation,
+            span,
             location: None,
         })
+    }
+
+    /// The equation op `op` belongs to, as text, and its span.
+    fn site(&self, op: u32) -> (Option<String>, Option<Span>) {
+        let site = self
+            .sites
+            .op_eq
+            .get(op as usize)
+            .and_then(|&k| self.sites.equations.get(k as usize));
+        (site.map(|(text, _)| text.clone()), site.map(|(_, span)| *span))
+    }
+
+    /// An external call with its argument values, named by the function's
+    /// declared ranges: `r134a_h_tp(T = 300.0, p = -1.0)`.
+    fn call_text(&self, op: u32, v: &[f64]) -> String {
+        let Some(Op::Ext(e, start, n)) = self.tape.ops.get(op as usize).copied() else {
+            return String::new();
+        };
+        let function = self.ext_names.get(e as usize).map_or("?", |s| s.as_str());
+        let args: Vec<f64> = self
+            .tape
+            .ext_args
+            .get(start as usize..(start + n) as usize)
+            .unwrap_or(&[])
+            .iter()
+            .map(|&k| v.get(k as usize).copied().unwrap_or(f64::NAN))
+            .collect();
+        let ranges = self
+            .ext
+            .get(e as usize)
+            .and_then(|f| f.as_ref())
+            .map_or(&[][..], |f| f.ranges());
+        let shown: Vec<String> = args
+            .iter()
+            .enumerate()
+            .map(|(i, a)| match ranges.get(i) {
+                Some(r) if ranges.len() == args.len() => format!("{} = {}", r.name, kirchhoff_dae::print::fmt_f64(*a)),
+                _ => kirchhoff_dae::print::fmt_f64(*a),
+            })
+            .collect();
+        format!("{function}({})", shown.join(", "))
     }
 }
 
@@ -948,6 +994,75 @@ impl System for CompiledModel {
 
     fn d_names(&self) -> &[String] {
         &self.d_names
+    }
+
+    fn check_domains(
+        &self,
+        t: f64,
+        ws: &Workspace,
+        outputs: bool,
+        warnings: &mut Vec<DomainWarning>,
+    ) -> Result<(), EvalError> {
+        if !DOMAIN_CHECKS.load(std::sync::atomic::Ordering::Relaxed) {
+            return Ok(());
+        }
+        let end = if outputs { self.outputs_end } else { self.main_end };
+        let mut args = [0.0; 16];
+        for &op in &self.ext_ops {
+            if op >= end {
+                break;
+            }
+            let Op::Ext(e, start, n) = self.tape.ops[op as usize] else {
+                continue;
+            };
+            let Some(Some(f)) = self.ext.get(e as usize) else {
+                continue;
+            };
+            let n = (n as usize).min(args.len());
+            for (a, &k) in args[..n].iter_mut().zip(&self.tape.ext_args[start as usize..]) {
+                *a = ws.v[k as usize];
+            }
+            if f.in_range(&args[..n]) {
+                continue;
+            }
+            match f.validity(&args[..n]) {
+                Validity::Inside => {}
+                Validity::Extrapolated { code, reason } => {
+                    if let Some(w) = warnings.iter_mut().find(|w| w.op == op) {
+                        w.count += 1;
+                        continue;
+                    }
+                    let (equation, span) = self.site(op);
+                    warnings.push(DomainWarning {
+                        code,
+                        cause: format!("{}: {reason}", self.call_text(op, &ws.v)),
+                        time: t,
+                        count: 1,
+                        equation,
+                        span,
+                        location: None,
+                        op,
+                    });
+                }
+                Validity::Outside { code, reason } => {
+                    let (equation, span) = self.site(op);
+                    return Err(EvalError::OutOfDomain {
+                        time: t,
+                        origin: Box::new(Origin {
+                            kind: OriginKind::External {
+                                function: f.name().to_string(),
+                                code: Some(code),
+                            },
+                            cause: format!("{}: {reason}", self.call_text(op, &ws.v)),
+                            equation,
+                            span,
+                            location: None,
+                        }),
+                    });
+                }
+            }
+        }
+        Ok(())
     }
 
     fn outputs(

@@ -48,6 +48,10 @@ pub enum EvalError {
         iterations: usize,
         changing: String,
     },
+    /// An external function was called far outside its declared range (or
+    /// in the wrong phase) at an accepted step or a recorded point.
+    #[error("{} at t = {time}{}", origin.cause, fmt_site(origin))]
+    OutOfDomain { time: f64, origin: Box<Origin> },
     /// An external function was called outside its domain.
     #[error("{function} failed at t = {time}: {message}")]
     External {
@@ -91,7 +95,11 @@ pub enum OriginKind {
 
 fn fmt_origin(o: &Option<Box<Origin>>) -> String {
     let Some(o) = o else { return String::new() };
-    let mut s = format!(": {}", o.cause);
+    format!(": {}{}", o.cause, fmt_site(o))
+}
+
+fn fmt_site(o: &Origin) -> String {
+    let mut s = String::new();
     if let Some(e) = &o.equation {
         s.push_str(&format!(" in equation `{e}`"));
     }
@@ -99,6 +107,42 @@ fn fmt_origin(o: &Option<Box<Origin>>) -> String {
         s.push_str(&format!(" at {l}"));
     }
     s
+}
+
+/// An external call slightly outside its declared range at accepted steps
+/// or recorded points of a run: the function extrapolated. One per call
+/// site, with the first time and the number of points.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DomainWarning {
+    /// The warning code the function gives (`media::W001`).
+    pub code: &'static str,
+    /// The call with its argument values at the first point, and why.
+    pub cause: String,
+    pub time: f64,
+    pub count: usize,
+    pub equation: Option<String>,
+    pub span: Option<kirchhoff_dae::Span>,
+    /// `file:line:column`, filled in by a caller that has the sources.
+    pub location: Option<String>,
+    /// The call's op in the tape, which tells call sites apart.
+    pub op: u32,
+}
+
+impl std::fmt::Display for DomainWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let site = Origin {
+            kind: OriginKind::Overflow,
+            cause: String::new(),
+            equation: self.equation.clone(),
+            span: self.span,
+            location: self.location.clone(),
+        };
+        write!(f, "{}: {} at t = {}", self.code, self.cause, self.time)?;
+        if self.count > 1 {
+            write!(f, " (and at {} later points)", self.count - 1)?;
+        }
+        write!(f, "{}", fmt_site(&site))
+    }
 }
 
 /// Whether discrete updates run at the start of a simulation or at an event.
@@ -219,5 +263,20 @@ pub trait System: Send + Sync {
     /// start time after the initial one.
     fn has_initial_conditions(&self) -> bool {
         false
+    }
+
+    /// Checks the external calls of the last evaluation in `ws` against
+    /// their declared ranges, at an accepted step (`outputs == false`: the
+    /// calls of `f`) or right after [`System::outputs`] (every call): one
+    /// far outside is an error, one slightly outside a warning, merged per
+    /// call site into `warnings`. Hand-written systems have no externals.
+    fn check_domains(
+        &self,
+        _t: f64,
+        _ws: &Self::Workspace,
+        _outputs: bool,
+        _warnings: &mut Vec<DomainWarning>,
+    ) -> Result<(), EvalError> {
+        Ok(())
     }
 }

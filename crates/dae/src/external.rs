@@ -33,13 +33,18 @@ pub trait ExternalFunction: Send + Sync {
     fn ranges(&self) -> &[ArgRange] {
         &[]
     }
-    /// Whether `args` lie in the accurate range. A function whose
-    /// [`Validity::Outside`] arguments give a finite value must return NaN
-    /// there, so that the solvers stop on it; the solvers call this only to
-    /// explain a non-finite value and to warn about extrapolation at the
-    /// points they record.
+    /// Whether `args` lie in the accurate range, and if not why. `eval`
+    /// still returns the function's extrapolation there (a Newton iterate
+    /// may pass outside); the solvers check the calls at accepted steps and
+    /// recorded points, warn about [`Validity::Extrapolated`] and stop on
+    /// [`Validity::Outside`], and use this to explain a non-finite value.
     fn validity(&self, _args: &[f64]) -> Validity {
         Validity::Inside
+    }
+    /// `validity(args) == Validity::Inside`, without building a message:
+    /// the solvers call it for every external call at every step.
+    fn in_range(&self, _args: &[f64]) -> bool {
+        true
     }
 }
 

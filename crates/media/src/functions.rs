@@ -4,10 +4,11 @@
 //!
 //! Every function declares where it is accurate ([`ArgRange`]s, and for the
 //! refrigerant the phase it needs). Inside, it is as accurate as the tests
-//! show; slightly outside, it extrapolates (C¹-linearly) and
-//! [`ExternalFunction::validity`] says so (`media::W001`), for the solver to
-//! warn; far outside, in the wrong phase or at a non-positive pressure it
-//! returns NaN, which stops a run with the code `validity` gives.
+//! show. Outside it still evaluates its C¹ extrapolation (a Newton iterate
+//! may pass there), and [`ExternalFunction::validity`] tells the solver,
+//! which checks the calls at every accepted step and recorded point: slightly
+//! outside is a warning (`media::W001`); far outside, the wrong phase or a
+//! non-positive pressure an error (`media::E001`..`E003`).
 
 use crate::codes;
 use crate::dual::Dual;
@@ -118,7 +119,7 @@ impl ExternalFunction for Func {
     }
     fn eval(&self, args: &[f64]) -> f64 {
         let mut g = [0.0; 8];
-        if args.len() != self.args.len() || self.level(args) == Level::Error {
+        if args.len() != self.args.len() {
             return f64::NAN;
         }
         (self.kernel)(args, &mut g[..args.len()])
@@ -126,7 +127,7 @@ impl ExternalFunction for Func {
     /// A call with the wrong number of arguments or partial slots (which
     /// the model checker rules out) yields NaN rather than a panic.
     fn eval_grad(&self, args: &[f64], grad: &mut [f64]) -> f64 {
-        if args.len() != self.args.len() || grad.len() != args.len() || self.level(args) == Level::Error {
+        if args.len() != self.args.len() || grad.len() != args.len() {
             grad.fill(f64::NAN);
             return f64::NAN;
         }
@@ -134,6 +135,9 @@ impl ExternalFunction for Func {
     }
     fn ranges(&self) -> &[ArgRange] {
         self.ranges
+    }
+    fn in_range(&self, a: &[f64]) -> bool {
+        a.len() == self.args.len() && self.level(a) == Level::Inside
     }
     fn validity(&self, a: &[f64]) -> Validity {
         if a.len() != self.args.len() {

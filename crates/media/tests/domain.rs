@@ -1,6 +1,6 @@
 //! Declared validity ranges of the media functions: inside a value, slightly
 //! outside a value with a warning code, far outside, in the wrong phase or
-//! at a non-positive pressure NaN with the error code that explains it.
+//! at a non-positive pressure the error code that explains it.
 
 use kirchhoff_dae::Validity;
 use kirchhoff_media::{codes, registry};
@@ -23,19 +23,22 @@ fn verdict(name: &str, args: &[f64]) -> (f64, Option<&'static str>, String) {
 fn inside(name: &str, args: &[f64]) {
     let (v, code, why) = verdict(name, args);
     assert!(v.is_finite() && code.is_none(), "{name}{args:?}: {v} {code:?} {why}");
+    assert!(registry().get(name).unwrap().in_range(args), "{name}{args:?}");
 }
 
 fn warns(name: &str, args: &[f64]) {
     let (v, code, why) = verdict(name, args);
     assert!(v.is_finite(), "{name}{args:?}: extrapolation gives a value, got {v}");
     assert_eq!(code, Some(codes::EXTRAPOLATED), "{name}{args:?}: {why}");
+    assert!(!registry().get(name).unwrap().in_range(args), "{name}{args:?}");
 }
 
 fn fails(name: &str, args: &[f64], want: &str) {
-    let (v, code, why) = verdict(name, args);
-    assert!(v.is_nan(), "{name}{args:?}: must be NaN, got {v} ({why})");
+    let (_, code, why) = verdict(name, args);
     assert_eq!(code, Some(want), "{name}{args:?}: {why}");
     assert!(!why.is_empty());
+    let r = registry();
+    assert!(!r.get(name).unwrap().in_range(args), "{name}{args:?}");
 }
 
 #[test]

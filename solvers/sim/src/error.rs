@@ -98,7 +98,7 @@ impl SimError {
 /// anything else `sim::E005`.
 fn eval_code(e: &EvalError) -> &'static str {
     match e {
-        EvalError::NonFinite { origin: Some(o), .. } => match &o.kind {
+        EvalError::NonFinite { origin: Some(o), .. } | EvalError::OutOfDomain { origin: o, .. } => match &o.kind {
             OriginKind::Domain => codes::DOMAIN,
             OriginKind::External { code: Some(c), .. } => c,
             _ => codes::EVAL,

@@ -36,7 +36,7 @@ use diffsol::{
     BdfState, DiffsolError, OdeBuilder, OdeSolverConfig, OdeSolverMethod, OdeSolverProblem, OdeSolverState,
     OdeSolverStopReason, RkState, Tableau, Vector, VectorCommon,
 };
-use kirchhoff_codegen::{EventMode, System};
+use kirchhoff_codegen::{DomainWarning, EventMode, System};
 
 use crate::adapter::{Adapter, M, V};
 use crate::consistent::{worst, Consistency};
@@ -83,6 +83,7 @@ struct Recorded {
     rejected: usize,
     setups: usize,
     snapshots: Vec<StartState>,
+    warnings: Vec<DomainWarning>,
 }
 
 impl<'m, S: System> Simulator<'m, S> {
@@ -224,6 +225,7 @@ impl<'m, S: System> Simulator<'m, S> {
             values: rec.values,
             final_state,
             snapshots: rec.snapshots,
+            warnings: rec.warnings,
             stats,
         })
     }
@@ -309,6 +311,7 @@ impl<'m, S: System> Simulator<'m, S> {
             rejected: 0,
             setups: 0,
             snapshots: Vec::with_capacity(out.snapshots.len()),
+            warnings: Vec::new(),
         };
         event_iteration(a, w, &self.opts, mode, t)?;
         if mode == EventMode::Initial && model.has_initial_conditions() {
@@ -620,6 +623,7 @@ fn push_row<S: System>(
     let d = a.d.borrow();
     let y = y.unwrap_or(&w.y);
     a.model.outputs(t, y, &d, &a.p, &mut a.ws.borrow_mut(), &mut w.outs)?;
+    a.model.check_domains(t, &a.ws.borrow(), true, &mut rec.warnings)?;
     let row = match &out.vars {
         None => w.outs.clone(),
         Some(v) => v.iter().map(|&i| w.outs[i]).collect(),
@@ -695,6 +699,13 @@ fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
         // evaluation error in a rejected trial; that is not a failure.
         a.take_error();
         let tn = solver.state().t;
+        // The external calls of the step's last evaluation (its converged
+        // iterate) against their declared ranges.
+        if let Err(e) = a.model.check_domains(tn, &a.ws.borrow(), false, &mut rec.warnings) {
+            w.y.copy_from_slice(solver.state().y.inner().col_as_slice(0));
+            fill_stats(&solver, rec);
+            return Err(e.into());
+        }
         match reason {
             OdeSolverStopReason::InternalTimestep => {
                 emit_interpolated(&solver, a, w, out, sched, tn, true, rec)?;

@@ -146,6 +146,9 @@ pub struct SimResult {
     /// be. A run started from it (which begins with event iteration) thus
     /// continues this run.
     pub snapshots: Vec<StartState>,
+    /// External calls that extrapolated slightly outside their declared
+    /// range at accepted steps or recorded points, one per call site.
+    pub warnings: Vec<kirchhoff_codegen::DomainWarning>,
     pub stats: Stats,
 }
 
