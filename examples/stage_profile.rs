@@ -69,16 +69,42 @@ fn main() {
             }
         }
         kirchhoff::codegen::set_domain_checks(true);
-        let med = |v: &mut Vec<f64>| {
+        // Median, 10th percentile and minimum.
+        let q = |v: &mut Vec<f64>| {
             v.sort_by(f64::total_cmp);
-            (v[v.len() / 2], v[0])
+            (v[v.len() / 2], v[v.len() / 10], v[0])
         };
-        let ((m_on, min_on), (m_off, min_off)) = (med(&mut on), med(&mut off));
+        let ((m1, p1, n1), (m0, p0, n0)) = (q(&mut on), q(&mut off));
         println!(
-            "{} stages each: checks on median {m_on:.3} ms (min {min_on:.3}), off median {m_off:.3} ms (min {min_off:.3}); ratio on/off median {:.4}, min {:.4}",
+            "{} stages each: checks on median {m1:.3} / p10 {p1:.3} / min {n1:.3} ms, off {m0:.3} / {p0:.3} / {n0:.3} ms; \
+             ratio on/off median {:.4}, p10 {:.4}, min {:.4}",
             on.len(),
-            m_on / m_off,
-            min_on / min_off
+            m1 / m0,
+            p1 / p0,
+            n1 / n0
+        );
+        // The check alone, on the workspace of an evaluation at the stage's
+        // end state, times the stage's accepted steps: the machine's noise
+        // does not enter this figure.
+        let c = model.compiled();
+        let mut ws = c.workspace();
+        let fs = &r.final_state;
+        let mut f = vec![0.0; c.n()];
+        c.rhs(1500.0, &fs.y, &fs.d, p.as_slice(), &mut ws, &mut f)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let mut warnings = Vec::new();
+        let reps = 200_000;
+        let t = Instant::now();
+        for _ in 0..reps {
+            c.check_domains(1500.0, std::hint::black_box(&ws), false, &mut warnings)
+                .unwrap_or_else(|e| panic!("{e}"));
+        }
+        let ns = t.elapsed().as_secs_f64() * 1e9 / reps as f64;
+        let per_stage_ms = ns * r.stats.steps as f64 * 1e-6;
+        println!(
+            "check_domains: {ns:.1} ns per accepted step x {} steps = {per_stage_ms:.4} ms per stage = {:.3} % of the min stage ({n0:.3} ms, checks off)",
+            r.stats.steps,
+            100.0 * per_stage_ms / n0
         );
         return;
     }

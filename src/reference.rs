@@ -47,16 +47,33 @@ pub fn library_reference(files: &[(String, String)], registry: &FunctionRegistry
         out.push_str(&s);
     }
     out.push_str("## External functions\n\n");
-    out.push_str("Arguments and results in SI units.\n\n");
-    out.push_str("| Function | Arguments | Result | Description |\n|---|---|---|---|\n");
+    out.push_str(
+        "Arguments and results in SI units. *Valid* is each argument's accurate range and, in \
+         brackets, how far the function extrapolates: a simulation warns (`media::W001`) when an \
+         accepted step or recorded point uses the extrapolation and stops with an error \
+         (`media::E001` far outside, `media::E002` wrong phase, `media::E003` non-positive \
+         pressure or temperature) beyond it.\n\n",
+    );
+    out.push_str("| Function | Arguments | Result | Valid | Description |\n|---|---|---|---|---|\n");
     for f in registry.iter() {
         let args: Vec<String> = f.arg_dims().iter().map(|d| format!("`{d}`")).collect();
+        let valid: Vec<String> = f
+            .ranges()
+            .iter()
+            .map(|r| {
+                format!(
+                    "{} {}..{} {} ({}..{})",
+                    r.name, r.lo, r.hi, r.unit, r.warn_lo, r.warn_hi
+                )
+            })
+            .collect();
         let _ = writeln!(
             out,
-            "| `{}` | {} | `{}` | {} |",
+            "| `{}` | {} | `{}` | {} | {} |",
             f.name(),
             args.join(", "),
             f.result_dim(),
+            valid.join("; ").replace('|', "\\|"),
             f.doc().replace('|', "\\|")
         );
     }
