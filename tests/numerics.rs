@@ -145,3 +145,67 @@ fn no_output_of_the_failing_corpus_holds_nan_or_infinity() {
     assert!(wrote < files.len() / 4, "{wrote} of {} corpus files ran", files.len());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Slightly outside a media function's range the run goes on with the
+/// function's extrapolation and `simulate` warns once per call site, naming
+/// the call, the first time and the equation's place.
+#[test]
+fn slightly_outside_a_range_warns_and_the_run_completes() {
+    const MODEL: &str = r#"[kirchhoff]
+version = 1
+
+[system]
+name = "hot_saturation"
+parameters.T0 = { default = 373.0, unit = "K" }
+parameters.rate = { default = 0.5, unit = "K/s" }
+variables.T = { unit = "K" }
+variables.p = { unit = "Pa" }
+equations = [
+  'T = T0 + rate*time',
+  'p = r134a_psat(T)',
+]
+"#;
+    let dir = scratch("warn");
+    let model = dir.join("hot_saturation.toml");
+    std::fs::write(&model, MODEL).expect("write model");
+    let csv = dir.join("out.csv");
+    let run = |stop: &str| {
+        Command::new(env!("CARGO_BIN_EXE_kirchhoff"))
+            .args([
+                "simulate",
+                model.to_str().unwrap(),
+                "--stop",
+                stop,
+                "--interval",
+                "0.5",
+                "-o",
+            ])
+            .arg(&csv)
+            .output()
+            .expect("runs")
+    };
+    // Up to 101 °C (374.15 K): the table's extrapolation, with a warning.
+    let out = run("2");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let warnings: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("warning media::W001"))
+        .collect();
+    assert_eq!(warnings.len(), 1, "one warning per call site:\n{stderr}");
+    assert!(
+        warnings[0].contains("r134a_psat(T = 373.1")
+            && warnings[0].contains("at t = 0.3")
+            && warnings[0].contains("hot_saturation.toml:12:"),
+        "{stderr}"
+    );
+    assert!(csv.exists() && non_finite_files(&dir).is_empty());
+    // Past the tolerated extrapolation: an error, and no result file.
+    std::fs::remove_file(&csv).expect("remove");
+    let out = run("5");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && stderr.starts_with("media::E001"), "{stderr}");
+    assert!(stderr.contains("hot_saturation.toml:12:"), "{stderr}");
+    assert!(!csv.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
