@@ -47,12 +47,17 @@ pub fn library_reference(files: &[(String, String)], registry: &FunctionRegistry
         out.push_str(&s);
     }
     out.push_str("## External functions\n\n");
-    out.push_str(
+    let c = |code: &str| format!("`{code}`");
+    let _ = write!(
+        out,
         "Arguments and results in SI units. *Valid* is each argument's accurate range and, in \
-         brackets, how far the function extrapolates: a simulation warns (`media::W001`) when an \
-         accepted step or recorded point uses the extrapolation and stops with an error \
-         (`media::E001` far outside, `media::E002` wrong phase, `media::E003` non-positive \
-         pressure or temperature) beyond it.\n\n",
+         brackets, how far the function extrapolates: a simulation warns ({}) when an accepted \
+         step or recorded point uses the extrapolation and stops with an error ({} far outside, \
+         {} wrong phase, {} non-positive pressure or temperature) beyond it.\n\n",
+        c(kirchhoff_media::codes::EXTRAPOLATED),
+        c(kirchhoff_media::codes::OUT_OF_RANGE),
+        c(kirchhoff_media::codes::WRONG_PHASE),
+        c(kirchhoff_media::codes::NON_POSITIVE),
     );
     out.push_str("| Function | Arguments | Result | Valid | Description |\n|---|---|---|---|---|\n");
     for f in registry.iter() {

@@ -309,7 +309,7 @@ fn non_finite_value_names_the_variable() {
     let o = origin.expect("an origin");
     assert_eq!(o.kind, kirchhoff_codegen::OriginKind::Domain);
     assert_eq!(o.cause, "sqrt of a negative argument (-1.0)");
-    assert_eq!(o.equation.as_deref(), Some("y = sqrt(x - 2)"));
+    assert_eq!(o.equation.as_deref(), Some("y = sqrt(x - 2.0)"));
 }
 
 #[test]
