@@ -209,3 +209,72 @@ equations = [
     assert!(!csv.exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A DP stage whose run produces a NaN (here `sqrt` of a negative number at the 10 kW
+/// control) is a failed run, never a cost: under `on_solver_failure = "infeasible"` the DP
+/// avoids that control and every output is finite; by default the experiment aborts with a
+/// code and leaves no results.
+#[test]
+fn a_dp_stage_producing_nan_is_infeasible_or_aborts_as_declared() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/experiments");
+    let system = std::fs::read_to_string(root.join("toy_dp_system.toml")).expect("toy system");
+    let system = system
+        .replace(
+            "variables.P_h = { unit = \"W\" }",
+            "variables.P_h = { unit = \"W\" }\nvariables.margin = {}",
+        )
+        .replace(
+            "  'P_h = batt_heat(time)',",
+            "  'P_h = batt_heat(time)',\n  'margin = sqrt(0.7 - P_h / P_drive)',",
+        );
+    assert!(system.contains("sqrt(0.7 - P_h / P_drive)"), "the toy system changed");
+    let exp = std::fs::read_to_string(root.join("toy_dp.toml")).expect("toy experiment");
+    let exp = exp
+        .replace("[strategy.full]\npower_kW = 10.0\n", "")
+        .replace("bounds_from = [\"none\", \"full\"]", "bounds_from = [\"none\"]");
+    assert!(!exp.contains("strategy.full"), "the toy experiment changed");
+    for (policy, ok) in [("infeasible", true), ("abort", false)] {
+        let dir = scratch(&format!("dp-{policy}"));
+        std::fs::write(dir.join("toy_dp_system.toml"), &system).expect("write");
+        let text = exp.replace(
+            "forward = \"reevaluate\"",
+            &format!("forward = \"reevaluate\"\non_solver_failure = \"{policy}\""),
+        );
+        std::fs::write(dir.join("toy_dp.toml"), text).expect("write");
+        let out_dir = dir.join("out");
+        let out = Command::new(env!("CARGO_BIN_EXE_kirchhoff"))
+            .args([
+                "run",
+                dir.join("toy_dp.toml").to_str().unwrap(),
+                "--quiet",
+                "--threads",
+                "1",
+                "--out",
+            ])
+            .arg(&out_dir)
+            .output()
+            .expect("runs");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.success(), ok, "{policy}: {stderr}");
+        assert!(
+            non_finite_files(&out_dir).is_empty(),
+            "{policy}: {:?}",
+            non_finite_files(&out_dir)
+        );
+        if ok {
+            // Exactly the 10 kW third of the 288 stage simulations failed.
+            let report = std::fs::read_to_string(out_dir.join("report.md")).expect("report");
+            assert!(report.contains("288 stage simulations, 96 infeasible"), "{report}");
+            let schedules = std::fs::read_to_string(out_dir.join("schedules.csv")).expect("schedules");
+            let heat: Vec<&str> = schedules.lines().skip(1).filter_map(|l| l.rsplit(',').next()).collect();
+            assert!(!heat.is_empty() && heat.iter().all(|h| *h != "10"), "{schedules}");
+        } else {
+            assert!(
+                stderr.starts_with("experiment::E102") && stderr.contains("sim::E010"),
+                "{stderr}"
+            );
+            assert!(!out_dir.join("kpis.csv").exists());
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
