@@ -9,8 +9,9 @@
 //! the solver statistics of one stage and a few final values, so that a
 //! change to the solver path can be checked for both speed and results.
 //! `-- N --compare-checks` instead alternates batches of 10 stages with the
-//! external calls' domain checks (at every accepted step and recorded point) on and off (issue 17) and prints both
-//! medians and their ratio.
+//! external calls' domain checks (issue 17: after every accepted step and
+//! recorded point) on and off, prints both timings and their ratio, and
+//! times the check alone per accepted step.
 
 use kirchhoff::codegen::System;
 use kirchhoff::sim::OutputSpec;

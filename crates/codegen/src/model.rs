@@ -1018,7 +1018,12 @@ impl System for CompiledModel {
             let Some(Some(f)) = self.ext.get(e as usize) else {
                 continue;
             };
-            let n = (n as usize).min(args.len());
+            let n = n as usize;
+            // A call with more arguments than the buffer holds is left
+            // unchecked rather than truncated into a false verdict.
+            if n > args.len() {
+                continue;
+            }
             for (a, &k) in args[..n].iter_mut().zip(&self.tape.ext_args[start as usize..]) {
                 *a = ws.v[k as usize];
             }

@@ -65,7 +65,7 @@ impl Func {
     fn level(&self, a: &[f64]) -> Level {
         let mut l = Level::Inside;
         for (&x, r) in a.iter().zip(self.ranges) {
-            if !(x >= r.warn_lo && x <= r.warn_hi) {
+            if x.is_nan() || x < r.warn_lo || x > r.warn_hi {
                 return Level::Error;
             }
             if below(x, r.lo) || above(x, r.hi) {
@@ -74,7 +74,7 @@ impl Func {
         }
         if let Some(ph) = self.phase {
             let e = (ph.excess)(a);
-            if !(e <= ph.margin) {
+            if e.is_nan() || e > ph.margin {
                 return Level::Error;
             }
             if e > 0.0 {
@@ -177,7 +177,7 @@ impl ExternalFunction for Func {
         }
         if let Some(ph) = self.phase {
             let e = (ph.excess)(a);
-            if !(e <= ph.margin) {
+            if e.is_nan() || e > ph.margin {
                 return Validity::Outside {
                     code: codes::WRONG_PHASE,
                     reason: format!(

@@ -30,7 +30,7 @@ impl Worst {
     }
     fn see(&mut self, e: f64, at: impl FnOnce() -> String) {
         // NaN counts as the worst error of all.
-        if !(e.abs() <= self.err) {
+        if e.is_nan() || e.abs() > self.err {
             self.err = if e.is_nan() { f64::INFINITY } else { e.abs() };
             self.at = at();
         }
