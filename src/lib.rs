@@ -700,11 +700,17 @@ impl Session {
         self.last_times.codegen = t.elapsed();
         let compiled = r.map_err(|d| self.diag_error(d))?;
         let structural_at = dae.structural.iter().map(|p| self.locate_span(p.span)).collect();
+        let equation_at = dae
+            .equations
+            .iter()
+            .map(|e| (e.span, self.locate_span(e.span)))
+            .collect();
         Ok(Model {
             source: Some(Arc::new((dae, causal))),
             compiled: Arc::new(compiled),
             units: None,
             structural_at: Arc::new(structural_at),
+            equation_at: Arc::new(equation_at),
         })
     }
 
@@ -756,6 +762,9 @@ pub struct Model {
     units: Option<Arc<Vec<String>>>,
     /// Where each of `dae.structural` is declared (`path:line:column`).
     structural_at: Arc<Vec<String>>,
+    /// Every equation's span and `path:line:column`, to locate the equation
+    /// that produced a non-finite value.
+    equation_at: Arc<Vec<(kirchhoff_dae::Span, String)>>,
 }
 
 /// What a loaded model's [`Model::dae`] and [`Model::causal`] return.
@@ -931,8 +940,39 @@ impl Model {
             spec.t_end,
             &spec.options(),
             &out,
-        )?;
-        Ok(SimOutput::from_result(r))
+        )
+        .map_err(|e| self.locate(e))?;
+        Ok(self.locate_warnings(SimOutput::from_result(r)))
+    }
+
+    fn locate_warnings(&self, mut out: SimOutput) -> SimOutput {
+        for w in &mut out.warnings {
+            if let (Some(span), None) = (w.span, &w.location) {
+                w.location = self.equation_location(span);
+            }
+        }
+        out
+    }
+
+    fn equation_location(&self, span: kirchhoff_dae::Span) -> Option<String> {
+        self.equation_at
+            .iter()
+            .find(|(s, at)| *s == span && !at.is_empty())
+            .map(|(_, at)| at.clone())
+    }
+
+    /// Adds the file, line and column of the equation that produced a
+    /// non-finite value to the error.
+    pub fn locate(&self, mut e: SimError) -> SimError {
+        use kirchhoff_codegen::EvalError;
+        if let SimError::Eval(EvalError::NonFinite { origin: Some(o), .. } | EvalError::OutOfDomain { origin: o, .. }) =
+            &mut e
+        {
+            if let (Some(span), None) = (o.span, &o.location) {
+                o.location = self.equation_location(span);
+            }
+        }
+        e
     }
 
     /// One simulation continuing from `start` (for example a previous run's
@@ -941,7 +981,9 @@ impl Model {
     pub fn simulate_from(&self, p: &ParamSet, spec: &SimSpec, start: &StartState) -> Result<SimOutput, Error> {
         let out = self.output_spec(spec)?;
         let mut s = self.simulator(p, spec)?;
-        Ok(SimOutput::from_result(s.run(start, spec.t_end, &out)?))
+        Ok(self.locate_warnings(SimOutput::from_result(
+            s.run(start, spec.t_end, &out).map_err(|e| self.locate(e))?,
+        )))
     }
 
     /// A reusable simulator for many runs on one thread (re-initialised from
@@ -990,6 +1032,7 @@ impl Model {
             compiled: Arc::new(compiled),
             units: Some(Arc::new(units)),
             structural_at: Arc::new(Vec::new()),
+            equation_at: Arc::new(Vec::new()),
         })
     }
 }
@@ -1003,6 +1046,9 @@ pub struct SimOutput {
     event_times: Vec<f64>,
     pub final_state: StartState,
     pub stats: Stats,
+    /// External calls that extrapolated slightly outside their declared
+    /// range, one per call site, located in the sources where known.
+    pub warnings: Vec<kirchhoff_codegen::DomainWarning>,
 }
 
 impl SimOutput {
@@ -1020,6 +1066,7 @@ impl SimOutput {
             event_times: r.event_times,
             final_state: r.final_state,
             stats: r.stats,
+            warnings: r.warnings,
         }
     }
 

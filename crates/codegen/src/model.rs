@@ -2,8 +2,9 @@
 
 use crate::codes;
 use crate::jac::JacProgram;
-use crate::system::{CscPattern, EvalError, EventMode, System};
+use crate::system::{CscPattern, DomainWarning, EvalError, EventMode, Origin, OriginKind, System};
 use crate::tape::{self, Ctx, Op, TableMeta, Tape};
+use kirchhoff_dae::{Builtin, Validity};
 use kirchhoff_dae::{Diagnostic, ExternalFunction, FunctionRegistry, Span};
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -98,10 +99,40 @@ pub struct Stats {
     pub jac_nnz: usize,
 }
 
+static DOMAIN_CHECKS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Turns [`System::check_domains`] of compiled models off or on,
+/// process-wide. Only for measuring the checks' cost
+/// (`examples/stage_profile.rs --compare-checks`).
+#[doc(hidden)]
+pub fn set_domain_checks(on: bool) {
+    DOMAIN_CHECKS.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// No equation: the op belongs to a relation, a `when` clause or an output.
+pub(crate) const NO_EQUATION: u32 = u32::MAX;
+
+/// Where each op of the main and output tape comes from, to name the
+/// equation that produced a non-finite value. Not saved: a loaded model
+/// names the variable and the cause but no equation.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Sites {
+    /// Per op, its index into `equations` (or [`NO_EQUATION`]).
+    pub op_eq: Vec<u32>,
+    /// Text and span of every equation of the flat DAE.
+    pub equations: Vec<(String, Span)>,
+}
+
 /// A compiled model. Plain data: serialise it with serde, load it back and
 /// re-bind the external functions by name with [`CompiledModel::bind`].
 #[derive(Clone, Serialize, Deserialize)]
 pub struct CompiledModel {
+    #[serde(skip)]
+    pub(crate) sites: Arc<Sites>,
+    /// Slots of the external calls up to `outputs_end`, ascending; set by
+    /// [`CompiledModel::bind`].
+    #[serde(skip)]
+    pub(crate) ext_ops: Vec<u32>,
     pub name: String,
     pub(crate) tape: Tape,
     /// Ends of the tape segments: main (`f`), roots, outputs, events.
@@ -521,6 +552,10 @@ impl CompiledModel {
         }
         errs.dedup();
         self.ext = ext;
+        let end = (self.outputs_end as usize).min(self.tape.ops.len());
+        self.ext_ops = (0..end as u32)
+            .filter(|&i| matches!(self.tape.ops[i as usize], Op::Ext(..)))
+            .collect();
         if errs.is_empty() {
             Ok(())
         } else {
@@ -591,19 +626,151 @@ impl CompiledModel {
     }
 
     fn non_finite(&self, t: f64, ws: &Workspace, row: usize) -> EvalError {
-        let variable = self
-            .named_slots
-            .iter()
-            .find(|(s, _)| !ws.v[*s as usize].is_finite())
-            .map(|(_, n)| self.output_names[*n as usize].clone())
-            .unwrap_or_else(|| {
-                if self.differential[row] {
-                    format!("der({})", self.y_names[row])
-                } else {
-                    format!("residual for {}", self.y_names[row])
+        let named = self.named_slots.iter().find(|(s, _)| !ws.v[*s as usize].is_finite());
+        let (variable, slot) = match named {
+            Some(&(s, n)) => (self.output_names[n as usize].clone(), s),
+            None if self.differential[row] => (format!("der({})", self.y_names[row]), self.rows[row]),
+            None => (format!("residual for {}", self.y_names[row]), self.rows[row]),
+        };
+        EvalError::NonFinite {
+            variable,
+            time: t,
+            origin: self.origin(&ws.v, slot).map(Box::new),
+        }
+    }
+
+    /// Traces a non-finite slot back through the operands that carry the
+    /// non-finite value (the taken branch of a select) to the op whose
+    /// operands were all finite, and says why that op failed. Only called
+    /// once a run has failed, so it may take its time.
+    pub(crate) fn origin(&self, v: &[f64], slot: u32) -> Option<Origin> {
+        let bad = |k: u32| v.get(k as usize).is_some_and(|x| !x.is_finite());
+        let mut s = slot;
+        if !bad(s) {
+            return None;
+        }
+        loop {
+            let op = *self.tape.ops.get(s as usize)?;
+            let next = match op {
+                Op::Select(c, a, b) => {
+                    let taken = if v[c as usize] != 0.0 { a } else { b };
+                    [taken, c].into_iter().find(|&k| bad(k))
                 }
-            });
-        EvalError::NonFinite { variable, time: t }
+                Op::Ext(_, start, n) => self
+                    .tape
+                    .ext_args
+                    .get(start as usize..(start + n) as usize)?
+                    .iter()
+                    .copied()
+                    .find(|&k| bad(k)),
+                Op::Table(_, x, y) => [x, y].into_iter().find(|&k| k != u32::MAX && bad(k)),
+                op => {
+                    let (ops, n) = tape::pure_operands(op);
+                    ops[..n].iter().copied().find(|&k| bad(k))
+                }
+            };
+            match next {
+                Some(k) if k < s => s = k,
+                _ => break,
+            }
+        }
+        let op = self.tape.ops[s as usize];
+        let x = |k: u32| kirchhoff_dae::print::fmt_f64(v[k as usize]);
+        let (kind, cause) = match op {
+            Op::F1(f @ (Builtin::Log | Builtin::Log10), a) if v[a as usize] <= 0.0 => (
+                OriginKind::Domain,
+                format!("{} of a non-positive argument ({})", f.name(), x(a)),
+            ),
+            Op::F1(Builtin::Sqrt, a) if v[a as usize] < 0.0 => {
+                (OriginKind::Domain, format!("sqrt of a negative argument ({})", x(a)))
+            }
+            Op::F1(f @ (Builtin::Asin | Builtin::Acos), a) if v[a as usize].abs() > 1.0 => (
+                OriginKind::Domain,
+                format!("{} of an argument outside -1..1 ({})", f.name(), x(a)),
+            ),
+            Op::Div(a, b) if v[b as usize] == 0.0 => (OriginKind::Domain, format!("division by zero ({} / 0)", x(a))),
+            Op::Pow(a, b) | Op::F2(Builtin::Pow, a, b) if v[a as usize] < 0.0 && v[b as usize].fract() != 0.0 => (
+                OriginKind::Domain,
+                format!("a negative base to a fractional power ({} ^ {})", x(a), x(b)),
+            ),
+            Op::Pow(a, b) | Op::F2(Builtin::Pow, a, b) if v[a as usize] == 0.0 && v[b as usize] < 0.0 => {
+                (OriginKind::Domain, format!("zero to a negative power (0 ^ {})", x(b)))
+            }
+            Op::Ext(e, start, n) => {
+                let function = self.ext_names.get(e as usize).cloned().unwrap_or_default();
+                let args: Vec<f64> = self.tape.ext_args[start as usize..(start + n) as usize]
+                    .iter()
+                    .map(|&k| v[k as usize])
+                    .collect();
+                let f = self.ext.get(e as usize).and_then(|f| f.as_ref());
+                let call = self.call_text(s, v);
+                let (code, why) = match f.map(|f| f.validity(&args)) {
+                    Some(Validity::Outside { code, reason }) => (Some(code), reason),
+                    _ => (None, "the function returned a non-finite value".to_string()),
+                };
+                (OriginKind::External { function, code }, format!("{call}: {why}"))
+            }
+            Op::Y(k) => (
+                OriginKind::Input,
+                format!(
+                    "the solver's value of `{}` is not finite",
+                    self.y_names.get(k as usize).map_or("?", |s| s.as_str())
+                ),
+            ),
+            Op::D(_) | Op::Pre(_) | Op::P(_) | Op::Time | Op::Const(_) => {
+                (OriginKind::Input, "an input value is not finite".to_string())
+            }
+            _ => (OriginKind::Overflow, "the result overflowed".to_string()),
+        };
+        let (equation, span) = self.site(s);
+        Some(Origin {
+            kind,
+            cause,
+            equation,
+            span,
+            location: None,
+        })
+    }
+
+    /// The equation op `op` belongs to, as text, and its span.
+    fn site(&self, op: u32) -> (Option<String>, Option<Span>) {
+        let site = self
+            .sites
+            .op_eq
+            .get(op as usize)
+            .and_then(|&k| self.sites.equations.get(k as usize));
+        (site.map(|(text, _)| text.clone()), site.map(|(_, span)| *span))
+    }
+
+    /// An external call with its argument values, named by the function's
+    /// declared ranges: `r134a_h_tp(T = 300.0, p = -1.0)`.
+    fn call_text(&self, op: u32, v: &[f64]) -> String {
+        let Some(Op::Ext(e, start, n)) = self.tape.ops.get(op as usize).copied() else {
+            return String::new();
+        };
+        let function = self.ext_names.get(e as usize).map_or("?", |s| s.as_str());
+        let args: Vec<f64> = self
+            .tape
+            .ext_args
+            .get(start as usize..(start + n) as usize)
+            .unwrap_or(&[])
+            .iter()
+            .map(|&k| v.get(k as usize).copied().unwrap_or(f64::NAN))
+            .collect();
+        let ranges = self
+            .ext
+            .get(e as usize)
+            .and_then(|f| f.as_ref())
+            .map_or(&[][..], |f| f.ranges());
+        let shown: Vec<String> = args
+            .iter()
+            .enumerate()
+            .map(|(i, a)| match ranges.get(i) {
+                Some(r) if ranges.len() == args.len() => format!("{} = {}", r.name, kirchhoff_dae::print::fmt_f64(*a)),
+                _ => kirchhoff_dae::print::fmt_f64(*a),
+            })
+            .collect();
+        format!("{function}({})", shown.join(", "))
     }
 }
 
@@ -829,6 +996,80 @@ impl System for CompiledModel {
         &self.d_names
     }
 
+    fn check_domains(
+        &self,
+        t: f64,
+        ws: &Workspace,
+        outputs: bool,
+        warnings: &mut Vec<DomainWarning>,
+    ) -> Result<(), EvalError> {
+        if !DOMAIN_CHECKS.load(std::sync::atomic::Ordering::Relaxed) {
+            return Ok(());
+        }
+        let end = if outputs { self.outputs_end } else { self.main_end };
+        let mut args = [0.0; 16];
+        for &op in &self.ext_ops {
+            if op >= end {
+                break;
+            }
+            let Op::Ext(e, start, n) = self.tape.ops[op as usize] else {
+                continue;
+            };
+            let Some(Some(f)) = self.ext.get(e as usize) else {
+                continue;
+            };
+            let n = n as usize;
+            // A call with more arguments than the buffer holds is left
+            // unchecked rather than truncated into a false verdict.
+            if n > args.len() {
+                continue;
+            }
+            for (a, &k) in args[..n].iter_mut().zip(&self.tape.ext_args[start as usize..]) {
+                *a = ws.v[k as usize];
+            }
+            if f.in_range(&args[..n]) {
+                continue;
+            }
+            match f.validity(&args[..n]) {
+                Validity::Inside => {}
+                Validity::Extrapolated { code, reason } => {
+                    if let Some(w) = warnings.iter_mut().find(|w| w.op == op) {
+                        w.count += 1;
+                        continue;
+                    }
+                    let (equation, span) = self.site(op);
+                    warnings.push(DomainWarning {
+                        code,
+                        cause: format!("{}: {reason}", self.call_text(op, &ws.v)),
+                        time: t,
+                        count: 1,
+                        equation,
+                        span,
+                        location: None,
+                        op,
+                    });
+                }
+                Validity::Outside { code, reason } => {
+                    let (equation, span) = self.site(op);
+                    return Err(EvalError::OutOfDomain {
+                        time: t,
+                        origin: Box::new(Origin {
+                            kind: OriginKind::External {
+                                function: f.name().to_string(),
+                                code: Some(code),
+                            },
+                            cause: format!("{}: {reason}", self.call_text(op, &ws.v)),
+                            equation,
+                            span,
+                            location: None,
+                        }),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
     fn outputs(
         &self,
         t: f64,
@@ -840,10 +1081,22 @@ impl System for CompiledModel {
     ) -> Result<(), EvalError> {
         let cx = self.ctx(t, y, d, d, p, false);
         self.run(self.outputs_end, &cx, ws)?;
-        for (o, &s) in out.iter_mut().zip(&self.output_slots) {
+        let mut bad = None;
+        for (i, (o, &s)) in out.iter_mut().zip(&self.output_slots).enumerate() {
             *o = ws.v[s as usize];
+            if !o.is_finite() && bad.is_none() {
+                bad = Some(i);
+            }
         }
-        Ok(())
+        // A recorded value is never NaN or infinite: the first one stops the run.
+        match bad {
+            Some(i) => Err(EvalError::NonFinite {
+                variable: self.output_names[i].clone(),
+                time: t,
+                origin: self.origin(&ws.v, self.output_slots[i]).map(Box::new),
+            }),
+            None => Ok(()),
+        }
     }
 }
 

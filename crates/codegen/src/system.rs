@@ -32,9 +32,15 @@ impl CscPattern {
 /// Why an evaluation could not produce a value.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum EvalError {
-    /// A value became NaN or infinite; names the variable where it first appeared.
-    #[error("non-finite value of `{variable}` at t = {time}")]
-    NonFinite { variable: String, time: f64 },
+    /// A value became NaN or infinite; names the variable where it first
+    /// appeared and, traced back through the operations that fed it, the
+    /// one that produced it.
+    #[error("non-finite value of `{variable}` at t = {time}{}", fmt_origin(origin))]
+    NonFinite {
+        variable: String,
+        time: f64,
+        origin: Option<Box<Origin>>,
+    },
     /// Event iteration did not settle: discrete values kept changing.
     #[error("event iteration at t = {time} did not settle after {iterations} iterations (chattering); still changing: {changing}")]
     Chattering {
@@ -42,6 +48,10 @@ pub enum EvalError {
         iterations: usize,
         changing: String,
     },
+    /// An external function was called far outside its declared range (or
+    /// in the wrong phase) at an accepted step or a recorded point.
+    #[error("{} at t = {time}{}", origin.cause, fmt_site(origin))]
+    OutOfDomain { time: f64, origin: Box<Origin> },
     /// An external function was called outside its domain.
     #[error("{function} failed at t = {time}: {message}")]
     External {
@@ -49,6 +59,90 @@ pub enum EvalError {
         message: String,
         time: f64,
     },
+}
+
+/// The operation that produced a non-finite value.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Origin {
+    pub kind: OriginKind,
+    /// What went wrong, with the operand values: `log of a non-positive
+    /// argument (-1)`, `r134a_tsat(p = 0): p = 0 Pa must be positive ...`.
+    pub cause: String,
+    /// The equation the operation belongs to (as the flat DAE prints it)
+    /// and its span; `None` in a loaded model, which keeps no equations.
+    pub equation: Option<String>,
+    pub span: Option<kirchhoff_dae::Span>,
+    /// `file:line:column` of the equation, filled in by a caller that has
+    /// the sources.
+    pub location: Option<String>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum OriginKind {
+    /// A built-in function or operator outside its domain (`log`, `sqrt`,
+    /// division by zero, `pow` of a negative base).
+    Domain,
+    /// An external function; `code` is the one its validity check gives.
+    External {
+        function: String,
+        code: Option<&'static str>,
+    },
+    /// An operation whose operands were finite overflowed (`exp(1000)`).
+    Overflow,
+    /// A value the solver supplied (a state or an algebraic unknown).
+    Input,
+}
+
+fn fmt_origin(o: &Option<Box<Origin>>) -> String {
+    let Some(o) = o else { return String::new() };
+    format!(": {}{}", o.cause, fmt_site(o))
+}
+
+fn fmt_site(o: &Origin) -> String {
+    let mut s = String::new();
+    if let Some(e) = &o.equation {
+        s.push_str(&format!(" in equation `{e}`"));
+    }
+    if let Some(l) = &o.location {
+        s.push_str(&format!(" at {l}"));
+    }
+    s
+}
+
+/// An external call slightly outside its declared range at accepted steps
+/// or recorded points of a run: the function extrapolated. One per call
+/// site, with the first time and the number of points.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DomainWarning {
+    /// The warning code the function gives (`media::W001`).
+    pub code: &'static str,
+    /// The call with its argument values at the first point, and why.
+    pub cause: String,
+    pub time: f64,
+    pub count: usize,
+    pub equation: Option<String>,
+    pub span: Option<kirchhoff_dae::Span>,
+    /// `file:line:column`, filled in by a caller that has the sources.
+    pub location: Option<String>,
+    /// The call's op in the tape, which tells call sites apart.
+    pub op: u32,
+}
+
+impl std::fmt::Display for DomainWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let site = Origin {
+            kind: OriginKind::Overflow,
+            cause: String::new(),
+            equation: self.equation.clone(),
+            span: self.span,
+            location: self.location.clone(),
+        };
+        write!(f, "{}: {} at t = {}", self.code, self.cause, self.time)?;
+        if self.count > 1 {
+            write!(f, " (and at {} later points)", self.count - 1)?;
+        }
+        write!(f, "{}", fmt_site(&site))
+    }
 }
 
 /// Whether discrete updates run at the start of a simulation or at an event.
@@ -169,5 +263,20 @@ pub trait System: Send + Sync {
     /// start time after the initial one.
     fn has_initial_conditions(&self) -> bool {
         false
+    }
+
+    /// Checks the external calls of the last evaluation in `ws` against
+    /// their declared ranges, at an accepted step (`outputs == false`: the
+    /// calls of `f`) or right after [`System::outputs`] (every call): one
+    /// far outside is an error, one slightly outside a warning, merged per
+    /// call site into `warnings`. Hand-written systems have no externals.
+    fn check_domains(
+        &self,
+        _t: f64,
+        _ws: &Self::Workspace,
+        _outputs: bool,
+        _warnings: &mut Vec<DomainWarning>,
+    ) -> Result<(), EvalError> {
+        Ok(())
     }
 }

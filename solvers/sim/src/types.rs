@@ -151,6 +151,9 @@ pub struct SimResult {
     pub snapshots: Vec<StartState>,
     /// The instant of every event that changed something (`stats.events` of them), in order.
     pub event_times: Vec<f64>,
+    /// External calls that extrapolated slightly outside their declared
+    /// range at accepted steps or recorded points, one per call site.
+    pub warnings: Vec<kirchhoff_codegen::DomainWarning>,
     pub stats: Stats,
 }
 
