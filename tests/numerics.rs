@@ -262,9 +262,13 @@ fn a_dp_stage_producing_nan_is_infeasible_or_aborts_as_declared() {
             non_finite_files(&out_dir)
         );
         if ok {
-            // Exactly the 10 kW third of the 288 stage simulations failed.
+            // Exactly the 10 kW third of the stage simulations failed: 25 of the 75 entries
+            // that the pruned matrix needs (of the full grid's 288).
             let report = std::fs::read_to_string(out_dir.join("report.md")).expect("report");
-            assert!(report.contains("288 stage simulations, 96 infeasible"), "{report}");
+            assert!(
+                report.contains("75 stage simulations of the full grid's 288") && report.contains(", 25 infeasible"),
+                "{report}"
+            );
             let schedules = std::fs::read_to_string(out_dir.join("schedules.csv")).expect("schedules");
             let heat: Vec<&str> = schedules.lines().skip(1).filter_map(|l| l.rsplit(',').next()).collect();
             assert!(!heat.is_empty() && heat.iter().all(|h| *h != "10"), "{schedules}");
