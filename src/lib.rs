@@ -521,6 +521,20 @@ impl Session {
         })
     }
 
+    /// Validates a reference-values file (the one an experiment's `[experiment] reference`
+    /// names) on its own, with diagnostics against its own lines.
+    pub fn check_reference(&mut self, file: impl AsRef<Path>) -> Result<kirchhoff_experiment::Reference, Error> {
+        let file = file.as_ref();
+        let text =
+            std::fs::read_to_string(file).map_err(|e| Error::Io(format!("cannot read `{}`: {e}", file.display())))?;
+        let mut sources = kirchhoff_syntax::SourceMap::new();
+        let id = sources.add(file.to_path_buf(), text.clone());
+        kirchhoff_experiment::parse_reference(id, &text).map_err(|diagnostics| {
+            let rendered = kirchhoff_syntax::render(&diagnostics, &sources, self.color);
+            Error::Diagnostics { diagnostics, rendered }
+        })
+    }
+
     /// Parses an experiment and compiles its system for the scenario; the
     /// caller's settings override the experiment's `[solver]`.
     fn prepare_experiment(&mut self, file: &Path, settings: &ExperimentSettings) -> Result<PreparedExperiment, Error> {

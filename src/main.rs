@@ -267,6 +267,15 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             println!("  bindings            ok");
             Ok(())
         }
+        Command::Check { file } if is_reference(file) => {
+            let r = session.check_reference(file)?;
+            println!("{}: ok (reference values `{}`)", file.display(), r.label);
+            println!("  KPI rows            {}", r.kpis.len());
+            println!("  schedules           {}", r.schedules.len());
+            println!("  notes               {}", r.notes.len());
+            println!("  capacity factors    {}", r.capacity_factor.len());
+            Ok(())
+        }
         Command::Check { file } if is_library(file) => {
             let c = session.check_library(file)?;
             print_warnings(session);
@@ -587,6 +596,14 @@ fn is_experiment(file: &std::path::Path) -> bool {
         .ok()
         .and_then(|t| t.parse::<toml::Table>().ok())
         .is_some_and(|t| t.contains_key("experiment"))
+}
+
+/// A reference-values file (it has a `[reference]` table and no `[experiment]`).
+fn is_reference(file: &std::path::Path) -> bool {
+    std::fs::read_to_string(file)
+        .ok()
+        .and_then(|t| t.parse::<toml::Table>().ok())
+        .is_some_and(|t| t.contains_key("reference") && !t.contains_key("experiment"))
 }
 
 /// A library file: connectors or components and no `[system]` (nor `[experiment]`).

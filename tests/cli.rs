@@ -479,6 +479,31 @@ fn run_reports_bad_settings_and_bindings_with_their_codes() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `kirchhoff check` on a reference-values file validates it on its own: the paper's file
+/// passes with its counts, a misspelt KPI is `experiment::E003` at its line.
+#[test]
+fn check_validates_a_reference_file() {
+    let paper = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/systems/ev_heat_pump/experiments/paper_reference.toml"
+    );
+    let out = ok(&["check", paper]);
+    assert!(out.contains("ok (reference values `paper`)"), "{out}");
+    assert!(
+        out.contains("KPI rows            35") && out.contains("schedules           9"),
+        "{out}"
+    );
+    let bad = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/corpus/bindings/references/misspelt_kpi.toml"
+    );
+    let e = fails(&["check", bad], "experiment::E003");
+    assert!(
+        e.contains("misspelt_kpi.toml:11:1") && e.contains("did you mean `range_km`?"),
+        "{e}"
+    );
+}
+
 /// `kirchhoff check` on an experiment compiles its system with the scenario's
 /// cycle and resolves its bindings, and runs nothing: a misspelt binding is
 /// `cli::E017` and no output directory appears.
