@@ -20,7 +20,10 @@ from fmpy.fmi2 import FMU2Model, FMU2Slave  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
-EXAMPLES = sorted((ROOT / "systems" / "examples").glob("*.toml"))
+# Every example system; `*.test.toml` files beside them are regression cases, not systems.
+EXAMPLES = sorted(
+    p for p in (ROOT / "systems" / "examples").glob("*.toml") if not p.name.endswith(".test.toml")
+)
 EV_MODEL = ROOT / "systems" / "ev_heat_pump" / "model.toml"
 PROFILE = os.environ.get("KIRCHHOFF_PROFILE", "debug")
 TARGET = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
