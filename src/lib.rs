@@ -797,6 +797,9 @@ pub struct SimSpec {
     /// Variables to record (flat names); `None` records all.
     pub vars: Option<Vec<String>>,
     pub method: Method,
+    /// The strict domain policy: an external function extrapolated beyond its accurate range
+    /// stops the run (`sim::E011`) instead of giving a warning.
+    pub strict_domains: bool,
 }
 
 impl Default for SimSpec {
@@ -809,6 +812,7 @@ impl Default for SimSpec {
             atol_scale: 1e-6,
             vars: None,
             method: Method::Bdf,
+            strict_domains: false,
         }
     }
 }
@@ -819,6 +823,7 @@ impl SimSpec {
             method: self.method,
             rtol: self.rtol,
             atol_scale: self.atol_scale,
+            strict_domains: self.strict_domains,
             ..SimOptions::default()
         }
     }
@@ -984,6 +989,11 @@ impl Model {
         {
             if let (Some(span), None) = (o.span, &o.location) {
                 o.location = self.equation_location(span);
+            }
+        }
+        if let SimError::Extrapolated { warning } = &mut e {
+            if let (Some(span), None) = (warning.span, &warning.location) {
+                warning.location = self.equation_location(span);
             }
         }
         e

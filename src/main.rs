@@ -99,6 +99,10 @@ enum Command {
         atol: f64,
         #[arg(long, value_enum, default_value = "bdf")]
         method: MethodArg,
+        /// Make a function's extrapolation beyond its accurate range an error (`sim::E011`)
+        /// instead of a `media::W001` warning.
+        #[arg(long)]
+        strict_domains: bool,
         /// Output file (default: standard output).
         #[arg(short, long)]
         output: Option<PathBuf>,
@@ -405,6 +409,7 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             rtol,
             atol,
             method,
+            strict_domains,
             output,
         } => {
             // Clap makes `--stop` required unless `--list-vars` is given. The
@@ -448,6 +453,7 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
                     MethodArg::Bdf => Method::Bdf,
                     MethodArg::Esdirk34 => Method::Esdirk34,
                 },
+                strict_domains: *strict_domains,
             };
             let out = model.simulate(&p, &spec)?;
             for w in &out.warnings {

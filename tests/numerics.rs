@@ -169,21 +169,16 @@ equations = [
     let model = dir.join("hot_saturation.toml");
     std::fs::write(&model, MODEL).expect("write model");
     let csv = dir.join("out.csv");
-    let run = |stop: &str| {
+    let run_with = |stop: &str, extra: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_kirchhoff"))
-            .args([
-                "simulate",
-                model.to_str().unwrap(),
-                "--stop",
-                stop,
-                "--interval",
-                "0.5",
-                "-o",
-            ])
+            .args(["simulate", model.to_str().unwrap(), "--stop", stop, "--interval", "0.5"])
+            .args(extra)
+            .arg("-o")
             .arg(&csv)
             .output()
             .expect("runs")
     };
+    let run = |stop: &str| run_with(stop, &[]);
     // Up to 101 °C (374.15 K): the table's extrapolation, with a warning.
     let out = run("2");
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -200,8 +195,17 @@ equations = [
         "{stderr}"
     );
     assert!(csv.exists() && non_finite_files(&dir).is_empty());
-    // Past the tolerated extrapolation: an error, and no result file.
+    // The strict policy makes the same extrapolation an error at its call, and writes nothing.
     std::fs::remove_file(&csv).expect("remove");
+    let out = run_with("2", &["--strict-domains"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && stderr.starts_with("sim::E011"), "{stderr}");
+    assert!(
+        stderr.contains("r134a_psat(T = 373.1") && stderr.contains("hot_saturation.toml:12:"),
+        "{stderr}"
+    );
+    assert!(!csv.exists());
+    // Past the tolerated extrapolation: an error, and no result file.
     let out = run("5");
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && stderr.starts_with("media::E001"), "{stderr}");

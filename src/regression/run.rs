@@ -221,6 +221,7 @@ pub(crate) fn run_case(case: &Case, sources: &SourceMap, color: bool) -> Result<
         atol_scale: case.atol,
         vars: Some(recorded),
         method: case.method,
+        strict_domains: false,
     };
     let out = model.simulate_rows(&p, &spec, true).map_err(|e| {
         Error::input(

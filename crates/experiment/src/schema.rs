@@ -118,6 +118,10 @@ pub struct SolverSettings {
     pub rtol: Option<f64>,
     /// Absolute tolerance as a fraction of each variable's nominal value.
     pub atol: Option<f64>,
+    /// The strict domain policy: a function extrapolated beyond its accurate range fails the
+    /// run (`sim::E011`), which `on_solver_failure` then treats like any failed run.
+    #[serde(default)]
+    pub strict_domains: bool,
 }
 
 impl SolverSettings {
@@ -134,6 +138,7 @@ impl SolverSettings {
         if self.method.as_deref() == Some("esdirk34") {
             o.method = kirchhoff_sim::Method::Esdirk34;
         }
+        o.strict_domains = self.strict_domains;
         o
     }
 }
@@ -761,7 +766,7 @@ impl Reader {
         let outputs = self.outputs(top.get("outputs").map(|(_, v)| v));
         let mut solver = SolverSettings::default();
         if let Some((_, v)) = top.get("solver") {
-            if let Some(f) = self.fields(v, "[solver]", &["method", "rtol", "atol"]) {
+            if let Some(f) = self.fields(v, "[solver]", &["method", "rtol", "atol", "strict_domains"]) {
                 if let Some((_, v)) = f.get("method") {
                     if let Some(m) = self.string(v) {
                         if m == "bdf" || m == "esdirk34" {
@@ -777,6 +782,12 @@ impl Reader {
                 }
                 if let Some((_, v)) = f.get("atol") {
                     solver.atol = self.positive(v, "atol");
+                }
+                if let Some((_, v)) = f.get("strict_domains") {
+                    match v.get_ref() {
+                        DeValue::Boolean(b) => solver.strict_domains = *b,
+                        _ => self.type_err("true or false for `strict_domains`", v),
+                    }
                 }
             }
         }

@@ -375,3 +375,17 @@ fn prune_defaults_to_true_and_a_non_boolean_is_e002_on_the_value() {
     assert_eq!(d.message, "expected true or false for `prune`, found string");
     assert!(d.help.as_deref().is_some_and(|h| h.contains("prune = false")), "{d:#?}");
 }
+
+#[test]
+fn solver_strict_domains_is_a_boolean_that_reaches_the_simulator() {
+    let text = format!("{BASE}\n[strategy.none]\n\n[solver]\nstrict_domains = true\n");
+    let e = parse_experiment(7, &text).unwrap_or_else(|d| panic!("{d:#?}"));
+    assert!(e.solver.sim_options().strict_domains);
+    let default = parse_experiment(7, &format!("{BASE}\n[strategy.none]\n")).unwrap();
+    assert!(!default.solver.sim_options().strict_domains);
+    let (d, covered) = one(&format!(
+        "{BASE}\n[strategy.none]\n\n[solver]\nstrict_domains = \"yes\"\n"
+    ));
+    assert_eq!(d.code, "experiment::E002");
+    assert_eq!(covered, "\"yes\"");
+}

@@ -325,6 +325,7 @@ impl PyModel {
             atol_scale: atol_scale.unwrap_or(defaults.atol_scale),
             vars,
             method: self::method(method)?.unwrap_or(defaults.method),
+            strict_domains: defaults.strict_domains,
         };
         let p = params.map(|p| p.p.clone()).unwrap_or_else(|| self.model.params());
         let state = start_state.map(|s| s.state.clone());

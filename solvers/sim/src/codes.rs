@@ -23,3 +23,7 @@ pub const SOLVER: &str = "sim::E009";
 /// argument, `sqrt` of a negative one, division by zero, `pow` of a negative
 /// base to a fractional exponent); names the equation and the time.
 pub const DOMAIN: &str = "sim::E010";
+/// Under the strict domain policy (`SimOptions::strict_domains`), an external function
+/// extrapolated beyond its accurate range; names the call, its arguments, the equation and
+/// the time.
+pub const EXTRAPOLATED: &str = "sim::E011";

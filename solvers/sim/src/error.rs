@@ -74,6 +74,12 @@ pub enum SimError {
     /// Any other solver failure (diffsol error text, or a caught panic).
     #[error("{code}: solver failure at t = {time}: {message}", code = codes::SOLVER)]
     Solver { time: f64, message: String },
+    /// Under the strict domain policy, an external call extrapolated beyond its accurate range
+    /// (what the default policy reports as a warning).
+    #[error("{code}: {warning} (the strict domain policy makes this extrapolation an error)", code = codes::EXTRAPOLATED)]
+    Extrapolated {
+        warning: Box<kirchhoff_codegen::DomainWarning>,
+    },
 }
 
 impl SimError {
@@ -89,6 +95,7 @@ impl SimError {
             SimError::InvalidInput { .. } => codes::INVALID_INPUT,
             SimError::Setup { .. } => codes::SETUP,
             SimError::Solver { .. } => codes::SOLVER,
+            SimError::Extrapolated { .. } => codes::EXTRAPOLATED,
         }
     }
 }

@@ -86,6 +86,29 @@ struct Recorded {
     setups: usize,
     snapshots: Vec<StartState>,
     warnings: Vec<DomainWarning>,
+    /// `SimOptions::strict_domains`: a new warning is an error.
+    strict_domains: bool,
+}
+
+/// The domain checks of the model's external calls at an accepted point: an error far
+/// outside a range; slightly outside, a warning per call site, or under the strict policy
+/// `sim::E011` at the first call site that extrapolates.
+fn check_domains<S: System>(
+    model: &S,
+    t: f64,
+    ws: &S::Workspace,
+    outputs: bool,
+    rec: &mut Recorded,
+) -> Result<(), SimError> {
+    let before = rec.warnings.len();
+    model.check_domains(t, ws, outputs, &mut rec.warnings)?;
+    if rec.strict_domains && rec.warnings.len() > before {
+        let warning = rec.warnings[before].clone();
+        return Err(SimError::Extrapolated {
+            warning: Box::new(warning),
+        });
+    }
+    Ok(())
 }
 
 impl<'m, S: System> Simulator<'m, S> {
@@ -316,6 +339,7 @@ impl<'m, S: System> Simulator<'m, S> {
             setups: 0,
             snapshots: Vec::with_capacity(out.snapshots.len()),
             warnings: Vec::new(),
+            strict_domains: self.opts.strict_domains,
         };
         event_iteration(a, w, &self.opts, mode, t)?;
         if mode == EventMode::Initial && model.has_initial_conditions() {
@@ -635,7 +659,7 @@ fn push_row<S: System>(
     let d = a.d.borrow();
     let y = y.unwrap_or(&w.y);
     a.model.outputs(t, y, &d, &a.p, &mut a.ws.borrow_mut(), &mut w.outs)?;
-    a.model.check_domains(t, &a.ws.borrow(), true, &mut rec.warnings)?;
+    check_domains(a.model, t, &a.ws.borrow(), true, rec)?;
     let row = match &out.vars {
         None => w.outs.clone(),
         Some(v) => v.iter().map(|&i| w.outs[i]).collect(),
@@ -713,10 +737,10 @@ fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
         let tn = solver.state().t;
         // The external calls of the step's last evaluation (its converged
         // iterate) against their declared ranges.
-        if let Err(e) = a.model.check_domains(tn, &a.ws.borrow(), false, &mut rec.warnings) {
+        if let Err(e) = check_domains(a.model, tn, &a.ws.borrow(), false, rec) {
             w.y.copy_from_slice(solver.state().y.inner().col_as_slice(0));
             fill_stats(&solver, rec);
-            return Err(e.into());
+            return Err(e);
         }
         match reason {
             OdeSolverStopReason::InternalTimestep => {

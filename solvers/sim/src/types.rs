@@ -30,6 +30,10 @@ pub struct SimOptions {
     pub max_event_iterations: usize,
     /// Minimum step size (`None` = diffsol's default, machine epsilon).
     pub min_step: Option<f64>,
+    /// The strict domain policy: an external call that extrapolates beyond its accurate range
+    /// stops the run with `sim::E011` instead of giving a `media::W001` warning (calls far
+    /// outside stop it under either policy).
+    pub strict_domains: bool,
 }
 
 impl Default for SimOptions {
@@ -43,6 +47,7 @@ impl Default for SimOptions {
             h0: None,
             max_event_iterations: 50,
             min_step: None,
+            strict_domains: false,
         }
     }
 }
