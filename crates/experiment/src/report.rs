@@ -7,8 +7,8 @@ use std::fmt::Write;
 use crate::error::ExperimentError;
 use crate::plot::{line_chart, panels, steps, Line};
 use crate::runner::{amb_tag, file_stem, DpRecord, Results, RunRecord};
-use crate::schema::Reference;
 use crate::schema::{Experiment, Strategy};
+use crate::schema::{Reference, ReferenceKpis};
 
 fn r1(x: f64) -> String {
     if x.is_finite() {
@@ -24,6 +24,40 @@ fn pct(x: f64) -> String {
     } else {
         "–".into()
     }
+}
+
+/// A Markdown table column: its title, whether it is right-aligned, and whether a reference
+/// column follows it when the table shows reference values.
+type Col<'a> = (&'a str, bool, bool);
+
+/// The header and rule of a table of `cols`; with `label`, each column that has one is
+/// followed by a reference column titled `label` and aligned like it.
+fn table_head(cols: &[Col], label: Option<&str>) -> String {
+    let mut titles = Vec::new();
+    let mut rules = Vec::new();
+    for &(title, right, has_ref) in cols {
+        let rule = if right { "---:" } else { "---" };
+        titles.push(title);
+        rules.push(rule);
+        if let (Some(l), true) = (label, has_ref) {
+            titles.push(l);
+            rules.push(rule);
+        }
+    }
+    format!("| {} |\n|{}|\n", titles.join(" | "), rules.join("|"))
+}
+
+/// A table row: each cell, followed by its reference cell where there is one and the table
+/// shows reference values (`with_ref`).
+fn table_row(cells: &[(String, Option<String>)], with_ref: bool) -> String {
+    let mut out = Vec::new();
+    for (ours, theirs) in cells {
+        out.push(ours.as_str());
+        if let (true, Some(t)) = (with_ref, theirs) {
+            out.push(t.as_str());
+        }
+    }
+    format!("| {} |\n", out.join(" | "))
 }
 
 /// `kpis.md`: every run, rounded for reading.
@@ -158,21 +192,15 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
     for a in ambients(results) {
         let rows_here = reference.filter(|r| r.has_rows(a));
         let _ = writeln!(s, "## Ambient {} °C\n", r1(a));
-        match rows_here {
-            Some(rf) => {
-                let l = &rf.label;
-                let _ = writeln!(
-                    s,
-                    "| row | energy (Wh/km) | {l} | range (km) | {l} | mean cabin (°C) | {l} |\n|---|---:|---:|---:|---:|---:|---:|"
-                );
-            }
-            None => {
-                let _ = writeln!(
-                    s,
-                    "| row | energy (Wh/km) | range (km) | mean cabin (°C) |\n|---|---:|---:|---:|"
-                );
-            }
-        }
+        s += &table_head(
+            &[
+                ("row", false, false),
+                ("energy (Wh/km)", true, true),
+                ("range (km)", true, true),
+                ("mean cabin (°C)", true, true),
+            ],
+            rows_here.map(|rf| rf.label.as_str()),
+        );
         for r in results.runs.iter().filter(|r| (r.ambient_C - a).abs() < 1e-9) {
             let key = if r.weights.is_empty() {
                 r.strategy.as_str()
@@ -184,32 +212,17 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
             } else {
                 r.weights.clone()
             };
-            match rows_here {
-                Some(rf) => {
-                    let p = rf.row(a, key);
-                    let pv =
-                        |f: fn(&crate::schema::ReferenceKpis) -> Option<f64>| p.and_then(f).map_or("–".to_string(), r1);
-                    let _ = writeln!(
-                        s,
-                        "| {label} | {} | {} | {} | {} | {} | {} |",
-                        r1(r.kpis.energy_Wh_per_km),
-                        pv(|r| r.energy_Wh_per_km),
-                        r1(r.kpis.range_km),
-                        pv(|r| r.range_km),
-                        r1(r.kpis.mean_cabin_C),
-                        pv(|r| r.mean_cabin_C)
-                    );
-                }
-                None => {
-                    let _ = writeln!(
-                        s,
-                        "| {label} | {} | {} | {} |",
-                        r1(r.kpis.energy_Wh_per_km),
-                        r1(r.kpis.range_km),
-                        r1(r.kpis.mean_cabin_C),
-                    );
-                }
-            }
+            let p = rows_here.and_then(|rf| rf.row(a, key));
+            let pv = |f: fn(&ReferenceKpis) -> Option<f64>| Some(p.and_then(f).map_or("–".to_string(), r1));
+            s += &table_row(
+                &[
+                    (label, None),
+                    (r1(r.kpis.energy_Wh_per_km), pv(|r| r.energy_Wh_per_km)),
+                    (r1(r.kpis.range_km), pv(|r| r.range_km)),
+                    (r1(r.kpis.mean_cabin_C), pv(|r| r.mean_cabin_C)),
+                ],
+                rows_here.is_some(),
+            );
         }
         s += "\n";
 
@@ -218,30 +231,34 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
             continue;
         }
         let sched_ref = reference.filter(|r| dps.iter().any(|d| r.schedule(a, &d.weights).is_some()));
-        let _ = write!(
-            s,
-            "### Recommended control schedule by thirds\n\nLevel nearest to the mean request of each third of the run; the first stage with a request; whether the last third requests more than the first (heating delayed to the end).\n\n| weights | start | middle | end | heating begins | heats later than it starts |"
+        s += "### Recommended control schedule by thirds\n\nLevel nearest to the mean request of each third of the run; the first stage with a request; whether the last third requests more than the first (heating delayed to the end).\n\n";
+        s += &table_head(
+            &[
+                ("weights", false, false),
+                ("start", false, false),
+                ("middle", false, false),
+                ("end", false, false),
+                ("heating begins", false, false),
+                ("heats later than it starts", false, true),
+            ],
+            sched_ref.map(|rf| rf.label.as_str()),
         );
-        match sched_ref {
-            Some(rf) => {
-                let _ = writeln!(s, " {} |\n|---|---|---|---|---|---|---|", rf.label);
-            }
-            None => s += "\n|---|---|---|---|---|---|\n",
-        }
         for d in &dps {
             let (stage_s, controls) = dp_settings(exp, &d.case);
             let lv = table11_levels(&d.heat_kW, stage_s, &controls);
             let (begins, later) = heating_timing(&d.heat_kW, stage_s);
-            let _ = write!(
-                s,
-                "| {} | {} | {} | {} | {begins} | {later} |",
-                d.weights, lv[0], lv[1], lv[2]
+            let p = sched_ref.map(|rf| rf.schedule(a, &d.weights).map_or("–".to_string(), |p| p.join(" / ")));
+            s += &table_row(
+                &[
+                    (d.weights.clone(), None),
+                    (lv[0].to_string(), None),
+                    (lv[1].to_string(), None),
+                    (lv[2].to_string(), None),
+                    (begins.to_string(), None),
+                    (later.to_string(), p),
+                ],
+                sched_ref.is_some(),
             );
-            if let Some(rf) = sched_ref {
-                let p = rf.schedule(a, &d.weights).map_or("–".to_string(), |p| p.join(" / "));
-                let _ = write!(s, " {p} |");
-            }
-            s += "\n";
         }
         s += "\n";
 
@@ -260,16 +277,15 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
                 "### Headline changes against the baselines\n\nRange vs no heating; mean cabin temperature vs full heating; distance to {target} °C vs full heating (negative = closer){}.\n\n",
                 if theirs_known { ", computed the same way for this run and for the reference" } else { "" }
             );
-            match (theirs_known, rows_here) {
-                (true, Some(rf)) => {
-                    let l = &rf.label;
-                    let _ = writeln!(
-                        s,
-                        "| weights | range | {l} | mean cabin | {l} | discomfort | {l} |\n|---|---:|---:|---:|---:|---:|---:|"
-                    );
-                }
-                _ => s += "| weights | range | mean cabin | discomfort |\n|---|---:|---:|---:|\n",
-            }
+            s += &table_head(
+                &[
+                    ("weights", false, false),
+                    ("range", true, true),
+                    ("mean cabin", true, true),
+                    ("discomfort", true, true),
+                ],
+                rows_here.filter(|_| theirs_known).map(|rf| rf.label.as_str()),
+            );
             for d in &dps {
                 let Some(r) = find(results, a, |r| {
                     r.strategy == "dp" && r.weights == d.weights && r.case == d.case
@@ -277,32 +293,12 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
                     continue;
                 };
                 let ours = claims(kp(r), kp(none), kp(full), target);
-                if theirs_known {
-                    let theirs = match (prow(&d.weights), prow("none"), prow("full")) {
-                        (Some(x), Some(n), Some(f)) => claims(x, n, f, target),
-                        _ => [f64::NAN; 3],
-                    };
-                    let _ = writeln!(
-                        s,
-                        "| {} | {} | {} | {} | {} | {} | {} |",
-                        d.weights,
-                        pct(ours[0]),
-                        pct(theirs[0]),
-                        pct(ours[1]),
-                        pct(theirs[1]),
-                        pct(ours[2]),
-                        pct(theirs[2])
-                    );
-                } else {
-                    let _ = writeln!(
-                        s,
-                        "| {} | {} | {} | {} |",
-                        d.weights,
-                        pct(ours[0]),
-                        pct(ours[1]),
-                        pct(ours[2])
-                    );
-                }
+                let theirs = match (prow(&d.weights), prow("none"), prow("full")) {
+                    (Some(x), Some(n), Some(f)) => claims(x, n, f, target),
+                    _ => [f64::NAN; 3],
+                };
+                let cell = |i: usize| (pct(ours[i]), Some(pct(theirs[i])));
+                s += &table_row(&[(d.weights.clone(), None), cell(0), cell(1), cell(2)], theirs_known);
             }
             if let Some(rf) = reference {
                 let notes = rf.notes_at(a);
@@ -431,42 +427,27 @@ fn validation_md(s: &mut String, results: &Results, reference: Option<&Reference
                 .chain(&ptc)
                 .any(|r| rf.row(r.ambient_C, &r.strategy).is_some())
         });
-        match with_ref {
-            Some(rf) => {
-                let l = &rf.label;
-                let _ = writeln!(
-                    s,
-                    "| case | T_amb (°C) | energy (Wh/km) | {l} | range (km) | {l} |\n|---|---:|---:|---:|---:|---:|"
-                );
-            }
-            None => s.push_str("| case | T_amb (°C) | energy (Wh/km) | range (km) |\n|---|---:|---:|---:|\n"),
-        }
+        s.push_str(&table_head(
+            &[
+                ("case", false, false),
+                ("T_amb (°C)", true, false),
+                ("energy (Wh/km)", true, true),
+                ("range (km)", true, true),
+            ],
+            with_ref.map(|rf| rf.label.as_str()),
+        ));
         for r in no_hvac.iter().chain(&ptc) {
-            match with_ref {
-                Some(rf) => {
-                    let row = rf.row(r.ambient_C, &r.strategy);
-                    let pe = row.and_then(|k| k.energy_Wh_per_km).map_or("–".into(), r1);
-                    let pr = row.and_then(|k| k.range_km).map_or("–".into(), r1);
-                    let _ = writeln!(
-                        s,
-                        "| {} | {} | {} | {pe} | {} | {pr} |",
-                        r.case,
-                        r1(r.ambient_C),
-                        r1(r.kpis.energy_Wh_per_km),
-                        r1(r.kpis.range_km)
-                    );
-                }
-                None => {
-                    let _ = writeln!(
-                        s,
-                        "| {} | {} | {} | {} |",
-                        r.case,
-                        r1(r.ambient_C),
-                        r1(r.kpis.energy_Wh_per_km),
-                        r1(r.kpis.range_km)
-                    );
-                }
-            }
+            let row = with_ref.and_then(|rf| rf.row(r.ambient_C, &r.strategy));
+            let pv = |f: fn(&ReferenceKpis) -> Option<f64>| Some(row.and_then(f).map_or("–".to_string(), r1));
+            s.push_str(&table_row(
+                &[
+                    (r.case.clone(), None),
+                    (r1(r.ambient_C), None),
+                    (r1(r.kpis.energy_Wh_per_km), pv(|k| k.energy_Wh_per_km)),
+                    (r1(r.kpis.range_km), pv(|k| k.range_km)),
+                ],
+                with_ref.is_some(),
+            ));
         }
         s.push('\n');
     }
