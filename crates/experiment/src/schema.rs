@@ -409,28 +409,12 @@ pub struct Outputs {
 /// Parses and validates an experiment file. `source` is the caller's source id, put into every
 /// span. Returns all diagnostics found (errors only) if the file is not usable.
 pub fn parse_experiment(source: u32, text: &str) -> Result<Experiment, Vec<Diagnostic>> {
-    let mut r = Reader {
-        source,
-        diags: Vec::new(),
-        override_spans: Vec::new(),
-    };
-    let exp = r.document(text);
-    match exp {
-        Some(mut e) if r.diags.is_empty() => {
-            e.override_spans = std::mem::take(&mut r.override_spans);
-            Ok(e)
-        }
-        _ => {
-            if r.diags.is_empty() {
-                r.diags.push(Diagnostic::error(
-                    codes::TOML,
-                    "the experiment file could not be read",
-                    Span::new(source, 0, 0),
-                ));
-            }
-            Err(r.diags)
-        }
+    let mut r = Reader::new(source);
+    let mut exp = r.document(text);
+    if let Some(e) = &mut exp {
+        e.override_spans = std::mem::take(&mut r.override_spans);
     }
+    r.finish(exp, "experiment")
 }
 
 type V<'i> = Spanned<DeValue<'i>>;
@@ -474,6 +458,31 @@ impl<'t, 'i> Fields<'t, 'i> {
 }
 
 impl Reader {
+    fn new(source: u32) -> Self {
+        Reader {
+            source,
+            diags: Vec::new(),
+            override_spans: Vec::new(),
+        }
+    }
+
+    /// The parsed file if no diagnostic was found; otherwise every diagnostic (at least one).
+    fn finish<T>(mut self, out: Option<T>, what: &str) -> Result<T, Vec<Diagnostic>> {
+        match out {
+            Some(x) if self.diags.is_empty() => Ok(x),
+            _ => {
+                if self.diags.is_empty() {
+                    self.diags.push(Diagnostic::error(
+                        codes::TOML,
+                        format!("the {what} file could not be read"),
+                        Span::new(self.source, 0, 0),
+                    ));
+                }
+                Err(self.diags)
+            }
+        }
+    }
+
     fn span(&self, r: Range<usize>) -> Span {
         Span::new(self.source, r.start as u32, r.end as u32)
     }
@@ -698,34 +707,7 @@ impl Reader {
         )?;
         let file_start = Span::new(self.source, 0, 0);
 
-        match top.get("kirchhoff") {
-            None => self.err(
-                codes::MISSING_VERSION,
-                "missing `[kirchhoff]` table with the format version",
-                file_start,
-                Some("start the file with `[kirchhoff]` and `version = 1`".into()),
-            ),
-            Some((_, v)) => {
-                if let Some(f) = self.fields(v, "[kirchhoff]", &["version"]) {
-                    match f.get("version") {
-                        None => self.missing("version", "[kirchhoff]", f.span),
-                        Some((_, v)) => {
-                            if let Some(n) = self.number(v) {
-                                if n != SUPPORTED_VERSION as f64 {
-                                    let span = self.span(v.span());
-                                    self.err(
-                                        codes::MISSING_VERSION,
-                                        format!("unsupported experiment format version {n}"),
-                                        span,
-                                        Some("this build reads `version = 1`".into()),
-                                    );
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
+        self.version(&top, file_start, "experiment");
 
         let (mut name, mut system, mut doc_s, mut reference_file) = (None, None, None, None);
         match top.get("experiment") {
@@ -863,6 +845,37 @@ impl Reader {
             override_spans: Vec::new(),
             solver,
         })
+    }
+
+    /// The `[kirchhoff] version` of a file of the kind `what` (experiment, reference).
+    fn version(&mut self, top: &Fields, file_start: Span, what: &str) {
+        let Some((_, v)) = top.get("kirchhoff") else {
+            self.err(
+                codes::MISSING_VERSION,
+                "missing `[kirchhoff]` table with the format version",
+                file_start,
+                Some("start the file with `[kirchhoff]` and `version = 1`".into()),
+            );
+            return;
+        };
+        let Some(f) = self.fields(v, "[kirchhoff]", &["version"]) else {
+            return;
+        };
+        let Some((_, v)) = f.get("version") else {
+            self.missing("version", "[kirchhoff]", f.span);
+            return;
+        };
+        if let Some(n) = self.number(v) {
+            if n != SUPPORTED_VERSION as f64 {
+                let span = self.span(v.span());
+                self.err(
+                    codes::MISSING_VERSION,
+                    format!("unsupported {what} format version {n}"),
+                    span,
+                    Some("this build reads `version = 1`".into()),
+                );
+            }
+        }
     }
 
     fn required<T>(

@@ -114,25 +114,9 @@ impl Reference {
 
 /// Parses a reference file. `source` is the caller's source id, put into every span.
 pub fn parse_reference(source: u32, text: &str) -> Result<Reference, Vec<Diagnostic>> {
-    let mut r = Reader {
-        source,
-        diags: Vec::new(),
-        override_spans: Vec::new(),
-    };
+    let mut r = Reader::new(source);
     let out = r.reference_document(text);
-    match out {
-        Some(x) if r.diags.is_empty() => Ok(x),
-        _ => {
-            if r.diags.is_empty() {
-                r.diags.push(Diagnostic::error(
-                    codes::TOML,
-                    "the reference file could not be read",
-                    Span::new(source, 0, 0),
-                ));
-            }
-            Err(r.diags)
-        }
-    }
+    r.finish(out, "reference")
 }
 
 const KPI_KEYS: &[&str] = &["ambient_C", "row", "energy_Wh_per_km", "range_km", "mean_cabin_C"];
@@ -149,31 +133,7 @@ impl Reader {
         let root = Spanned::new(doc.span(), DeValue::Table(doc.into_inner()));
         let top = self.fields(&root, "the reference file", &["kirchhoff", "reference"])?;
         let file_start = Span::new(self.source, 0, 0);
-        match top.get("kirchhoff") {
-            None => self.err(
-                codes::MISSING_VERSION,
-                "missing `[kirchhoff]` table with the format version",
-                file_start,
-                Some("start the file with `[kirchhoff]` and `version = 1`".into()),
-            ),
-            Some((_, v)) => {
-                if let Some(f) = self.fields(v, "[kirchhoff]", &["version"]) {
-                    match f.get("version").map(|(_, v)| (v, self.number(v))) {
-                        None => self.missing("version", "[kirchhoff]", f.span),
-                        Some((v, Some(n))) if n != super::SUPPORTED_VERSION as f64 => {
-                            let span = self.span(v.span());
-                            self.err(
-                                codes::MISSING_VERSION,
-                                format!("unsupported reference format version {n}"),
-                                span,
-                                Some("this build reads `version = 1`".into()),
-                            );
-                        }
-                        _ => {}
-                    }
-                }
-            }
-        }
+        self.version(&top, file_start, "reference");
         let Some((_, v)) = top.get("reference") else {
             self.missing("reference", "the reference file", file_start);
             return None;
