@@ -96,19 +96,29 @@ pub struct CaseOutcome {
 }
 
 impl CaseOutcome {
-    pub(crate) fn error(file: &Path, case: &str, system: &Path, e: Error, wall: Duration) -> Self {
+    /// A passed outcome with nothing compared yet, filled in as the case runs.
+    fn passed(file: &Path, case: &str, system: &Path, experiment: bool) -> Self {
         CaseOutcome {
             file: file.to_path_buf(),
             case: case.to_string(),
             system: system.to_path_buf(),
-            experiment: false,
-            status: Status::Error,
+            experiment,
+            status: Status::Passed,
             vars: Vec::new(),
             kpis: Vec::new(),
             events: None,
             findings: Vec::new(),
+            error: None,
+            wall: Duration::ZERO,
+        }
+    }
+
+    pub(crate) fn error(file: &Path, case: &str, system: &Path, e: Error, wall: Duration) -> Self {
+        CaseOutcome {
+            status: Status::Error,
             error: Some(e),
             wall,
+            ..CaseOutcome::passed(file, case, system, false)
         }
     }
 
@@ -488,19 +498,7 @@ pub(crate) fn check_case(case: &Case, file: &Path, sources: &SourceMap, bless: b
         Ok(r) => r,
         Err(e) => return CaseOutcome::error(file, &case.name, &case.system, e, t.elapsed()),
     };
-    let mut outcome = CaseOutcome {
-        file: file.to_path_buf(),
-        case: case.name.clone(),
-        system: case.system.clone(),
-        experiment: false,
-        status: Status::Passed,
-        vars: Vec::new(),
-        kpis: Vec::new(),
-        events: None,
-        findings: Vec::new(),
-        error: None,
-        wall: Duration::ZERO,
-    };
+    let mut outcome = CaseOutcome::passed(file, &case.name, &case.system, false);
     if bless {
         match bless_case(case, &run) {
             Ok(changed) => outcome.status = Status::Blessed { changed },
@@ -822,19 +820,7 @@ fn check_experiment_case(case: &Case, exp: &Path, file: &Path, bless: bool, t: I
             return o;
         }
     };
-    let mut outcome = CaseOutcome {
-        file: file.to_path_buf(),
-        case: case.name.clone(),
-        system: exp.to_path_buf(),
-        experiment: true,
-        status: Status::Passed,
-        vars: Vec::new(),
-        kpis: Vec::new(),
-        events: None,
-        findings: Vec::new(),
-        error: None,
-        wall: Duration::ZERO,
-    };
+    let mut outcome = CaseOutcome::passed(file, &case.name, exp, true);
     let text = table_csv(&table);
     if bless {
         let old = std::fs::read_to_string(&case.reference).ok();
