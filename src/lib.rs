@@ -235,7 +235,23 @@ impl PreparedExperiment {
     /// at once: each unresolved name is a diagnostic at its place in the experiment file, with
     /// a close name of the right kind where there is one.
     fn backend(&self, file: &Path) -> Result<kirchhoff_experiment::ModelBackend<'_>, Error> {
-        let problems = kirchhoff_experiment::model_backend::check_bindings(self.model.compiled(), &self.exp.model);
+        // The SI dimension of every model name, for the units of controls, states and formulas.
+        let dims: std::collections::HashMap<String, kirchhoff_dae::Dimension> = self
+            .model
+            .variables()
+            .into_iter()
+            .filter_map(|v| {
+                let d = if v.unit.is_empty() {
+                    Some(kirchhoff_dae::Dimension::NONE)
+                } else {
+                    kirchhoff_syntax::units::parse_unit(&v.unit).ok().map(|u| u.dimension)
+                };
+                d.map(|d| (v.name, d))
+            })
+            .collect();
+        let problems = kirchhoff_experiment::model_backend::check_bindings(self.model.compiled(), &self.exp, &|n| {
+            dims.get(n).copied()
+        });
         let params = self.model.params();
         let mut diagnostics: Vec<Diagnostic> = self
             .exp
@@ -257,16 +273,27 @@ impl PreparedExperiment {
                 .with_help(help)
             })
             .collect();
+        if let Some(rf) = &self.exp.reference {
+            let names: Vec<&str> = self.exp.kpis.iter().map(|k| k.name.as_str()).collect();
+            for (key, span) in rf.kpi_keys.iter().filter(|(k, _)| !names.contains(&k.as_str())) {
+                let help = kirchhoff_syntax::doc::suggest(key, names.iter().copied())
+                    .unwrap_or_else(|| format!("the experiment's KPIs: {}", names.join(", ")));
+                diagnostics.push(
+                    Diagnostic::error(
+                        kirchhoff_experiment::codes::UNKNOWN_NAME,
+                        format!("reference value `{key}`: the experiment declares no KPI of that name"),
+                        *span,
+                    )
+                    .with_help(help),
+                );
+            }
+        }
         if !problems.is_empty() || !diagnostics.is_empty() {
             let start = kirchhoff_dae::Span::new(self.source, 0, 0);
             let bindings: Vec<Diagnostic> = problems
                 .iter()
                 .map(|p| {
-                    let span = p
-                        .binding
-                        .and_then(|i| self.exp.model_spans.get(i).copied())
-                        .or(self.exp.model_table)
-                        .unwrap_or(start);
+                    let span = p.span.or(self.exp.model_table).unwrap_or(start);
                     let mut d = Diagnostic::error(codes::BAD_BINDING, p.message.clone(), span).with_note(format!(
                         "the bindings are checked against the system `{}`",
                         self.exp.system
@@ -281,19 +308,17 @@ impl PreparedExperiment {
             let rendered = kirchhoff_syntax::render(&diagnostics, &self.sources, self.color);
             return Err(Error::Diagnostics { diagnostics, rendered });
         }
-        kirchhoff_experiment::ModelBackend::new(self.model.compiled(), &self.exp.model, self.opts.clone()).map_err(
-            |e| {
-                Error::input(
-                    codes::BAD_BINDING,
-                    format!(
-                        "{}: the experiment's [model] bindings do not fit `{}`: {e}",
-                        file.display(),
-                        self.system.display()
-                    ),
-                    None,
-                )
-            },
-        )
+        kirchhoff_experiment::ModelBackend::new(self.model.compiled(), &self.exp, self.opts.clone()).map_err(|e| {
+            Error::input(
+                codes::BAD_BINDING,
+                format!(
+                    "{}: the experiment's [model] bindings do not fit `{}`: {e}",
+                    file.display(),
+                    self.system.display()
+                ),
+                None,
+            )
+        })
     }
 }
 

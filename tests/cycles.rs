@@ -49,7 +49,7 @@ fn experiment(dir: &Path, name: &str, scenario: &str, bind_cycle: bool) -> PathB
     let binding = if bind_cycle { "cycle = \"cycle.speed\"\n" } else { "" };
     let text = format!(
         r#"[kirchhoff]
-version = 1
+version = 2
 
 [experiment]
 name = "{name}"
@@ -60,28 +60,13 @@ ambient_C = [0.0]
 {scenario}
 
 [kpi]
-capacity_kWh = 48.0
-distance_km = "simulated"
-comfort_target_C = 22.0
+distance_m = {{ expr = "change(cycle.dist)", unit = "m" }}
 
-[strategy.none]
+[case.none]
+strategy = "constant"
 
 [model]
 ambient = "T_amb"
-heat_request = "batt_heat"
-heat_cutoff = "T_batt_target"
-hvac_mode = "hvac_mode"
-discharge_current = "I_dis"
-ocv_energy = "E_ocv"
-soc = "batt.SOC"
-cabin_T_integral = "T_cab_int_K"
-battery_T = "batt.T"
-c_eff = "batt.C_eff"
-distance = "cycle.dist"
-hvac_energy = "E_hvac"
-heat_to_battery = "Q_batt_in"
-heat_to_cabin = "Q_cab_in"
-charge = "charge"
 {binding}"#,
         system.display()
     );
@@ -101,7 +86,7 @@ fn distance_of(file: &Path, out: &Path) -> f64 {
         .run_experiment(file, out, &ExperimentSettings::default())
         .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
     assert_eq!(s.results.runs.len(), 1);
-    s.results.runs[0].kpis.distance_m
+    s.results.runs[0].kpis[0]
 }
 
 #[test]

@@ -352,7 +352,7 @@ fn kpi_snapshot() {
 /// `reinit` makes the latches follow the new state.
 #[test]
 fn a_reinitialised_battery_above_the_switch_threshold_gets_no_heat() {
-    use kirchhoff::experiment::{parse_experiment, Backend, ModelBackend, RunRequest, Test};
+    use kirchhoff::experiment::{parse_experiment, Backend, ModelBackend, RunRequest};
     use kirchhoff::sim::{Method as M, SimOptions};
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -366,19 +366,13 @@ fn a_reinitialised_battery_above_the_switch_threshold_gets_no_heat() {
         method: M::Esdirk34,
         ..SimOptions::default()
     };
-    let backend = ModelBackend::new(model.compiled(), &exp.model, opts).expect("roles bind");
+    let backend = ModelBackend::new(model.compiled(), &exp, opts).expect("names bind");
     let mut sim = backend.new_sim().unwrap();
     let request = |t0: f64, t_end: f64, start, snapshot_times: Vec<f64>, kw: f64| RunRequest {
-        cycle: "wltc_class3b".into(),
-        repeat: 1,
         ambient_K: 266.15,
         t0,
         t_end,
-        test: Test::Drive {
-            hvac: kirchhoff::experiment::Hvac::HeatPump,
-        },
-        schedule: vec![(0.0, kw)],
-        heat_cutoff_K: None,
+        schedule: vec![(0.0, vec![kw * 1e3])],
         start,
         overrides: vec![],
         series: None,
@@ -401,7 +395,9 @@ fn a_reinitialised_battery_above_the_switch_threshold_gets_no_heat() {
         let r = backend
             .run(&mut sim, &request(600.0, 900.0, Some(x), vec![], 10.0))
             .unwrap();
-        let q = r.integrals.heat_to_battery_J;
+        // The heat delivered to the pack over the stage, as the study's KPI measures it.
+        let i = exp.measured.iter().position(|v| v == "Q_batt_in").expect("measured");
+        let q = r.measured.end[i] - r.measured.start[i];
         if heated {
             assert!(q > 1e5, "a cold pack is heated: {q} J");
         } else {

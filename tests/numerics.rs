@@ -234,9 +234,9 @@ fn a_dp_stage_producing_nan_is_infeasible_or_aborts_as_declared() {
     assert!(system.contains("sqrt(0.7 - P_h / P_drive)"), "the toy system changed");
     let exp = std::fs::read_to_string(root.join("toy_dp.toml")).expect("toy experiment");
     let exp = exp
-        .replace("[strategy.full]\npower_kW = 10.0\n", "")
+        .replace("[case.full]\nstrategy = \"constant\"\ncontrols = { heat = 10.0 }\n", "")
         .replace("bounds_from = [\"none\", \"full\"]", "bounds_from = [\"none\"]");
-    assert!(!exp.contains("strategy.full"), "the toy experiment changed");
+    assert!(!exp.contains("case.full"), "the toy experiment changed");
     for (policy, ok) in [("infeasible", true), ("abort", false)] {
         let dir = scratch(&format!("dp-{policy}"));
         std::fs::write(dir.join("toy_dp_system.toml"), &system).expect("write");

@@ -22,7 +22,7 @@ fn mini_dp_study_on_the_ev_model() {
         .expect("EV model compiles");
     let opts = exp.solver.sim_options();
     assert_eq!(opts.method, Method::Esdirk34);
-    let backend = ModelBackend::new(model.compiled(), &exp.model, opts).expect("roles bind");
+    let backend = ModelBackend::new(model.compiled(), &exp, opts).expect("names bind");
     let out = std::env::temp_dir().join(format!("kirchhoff-mini-dp-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let results = run_experiment(&exp, &backend, &RunOptions::new(&out)).expect("study runs");
@@ -62,8 +62,8 @@ fn mini_dp_study_on_the_ev_model() {
     // gives byte-identical KPIs, schedules and reconstruction.
     let m = &results.matrix_entries[0];
     assert!(m.pruned && m.entries < m.grid_entries, "{m:?}");
-    let full_exp = parse_experiment(0, &text.replace("[strategy.dp]\n", "[strategy.dp]\nprune = false\n"))
-        .expect("experiment parses");
+    let full_exp =
+        parse_experiment(0, &text.replace("[case.dp]\n", "[case.dp]\nprune = false\n")).expect("experiment parses");
     let full_out = out.with_extension("full");
     let _ = std::fs::remove_dir_all(&full_out);
     let full = run_experiment(&full_exp, &backend, &RunOptions::new(&full_out)).expect("study runs");

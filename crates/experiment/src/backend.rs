@@ -1,8 +1,9 @@
 //! The simulation back end the experiments layer drives, and the data it exchanges with it.
 //!
-//! Division of labour: the back end simulates and integrates raw physical quantities
-//! ([`Integrals`]); this crate turns them into the paper's KPIs ([`crate::Kpis`], Eqs. 8–10)
-//! and DP cost terms (Eqs. 12–14), so that every strategy is scored by the same formulas.
+//! Division of labour: the back end simulates and measures the model variables the
+//! experiment's formulas read, at the start and end of each run ([`Measured`]); this crate
+//! evaluates the declared KPIs and cost terms on them, so that every strategy is scored by the
+//! same formulas.
 
 use serde::{Deserialize, Serialize};
 
@@ -19,54 +20,19 @@ pub struct StateSnapshot {
     pub d: Vec<f64>,
 }
 
-/// Which heating and ventilation equipment a drive run uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Hvac {
-    /// Heat pump and PTC heater under their controllers (the paper's vehicle).
-    HeatPump,
-    /// Heat pump off, PTC heater only (paper Table 6).
-    PtcOnly,
-    /// No cabin heating at all (paper Sec. 4.2, 243 Wh/km at 23 °C).
-    Off,
-}
-
-/// What a run simulates.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub enum Test {
-    /// The drive cycle with the given HVAC equipment.
-    Drive {
-        /// HVAC equipment in use.
-        hvac: Hvac,
-    },
-    /// A constant-current discharge of the battery alone at `c_rate` (1/h), soaked at the
-    /// ambient temperature, until the back end's cut-off voltage or `t_end`.
-    Discharge {
-        /// Discharge rate in multiples of the nominal capacity per hour.
-        c_rate: f64,
-    },
-}
-
-/// One simulation request.
+/// One simulation request. Values are SI.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunRequest {
-    /// Drive cycle name from the experiment (`[scenario] cycle`).
-    pub cycle: String,
-    /// Number of back-to-back repetitions of the cycle (`[scenario] repeat`).
-    pub repeat: u32,
-    /// Ambient temperature in K.
+    /// Ambient temperature in K (the scenario parameter bound as `[model] ambient`).
     pub ambient_K: f64,
     /// Start time in s (cycle time, so a DP stage starting at 600 s sees the cycle at 600 s).
     pub t0: f64,
-    /// End time in s.
+    /// End time in s (the run ends earlier if the model terminates).
     pub t_end: f64,
-    /// What to simulate.
-    pub test: Test,
-    /// Battery heat request, piecewise constant: `(start_s, kW)` pairs sorted by start time;
-    /// the request before the first start is 0. The back end's thermal switch still cuts the
-    /// heating at `heat_cutoff_K` (the paper's 20 °C).
-    pub schedule: Vec<(f64, f64)>,
-    /// Battery temperature at which battery heating is cut; `None` leaves the model default.
-    pub heat_cutoff_K: Option<f64>,
+    /// The controls, piecewise constant: `(start_s, values)` sorted by start time, one value
+    /// per control of the back end (SI). Before the first start every control is at its
+    /// default. Parameter controls take the first row's value for the whole run.
+    pub schedule: Vec<(f64, Vec<f64>)>,
     /// Start from this state at `t0`; `None` means the model's initial state for this ambient
     /// (cold soak) at `t0`.
     pub start: Option<StateSnapshot>,
@@ -79,31 +45,12 @@ pub struct RunRequest {
     pub snapshot_times: Vec<f64>,
 }
 
-/// Raw quantities integrated by the back end over `[t0, t_end]`. SI units throughout.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct Integrals {
-    /// ∫ I·V_OCV dt in J (battery discharge positive; paper Eqs. 8, 9, 12).
-    pub ocv_energy_J: f64,
-    /// State of charge at `t0` (1 = full).
-    pub soc_start: f64,
-    /// State of charge at `t_end`.
-    pub soc_end: f64,
-    /// ∫ T_cabin dt in K·s (paper Eqs. 10, 14).
-    pub cabin_T_integral_Ks: f64,
-    /// Battery temperature at `t_end` in K.
-    pub final_battery_K: f64,
-    /// The model's capacity factor C_eff (paper Table 3) at `final_battery_K`.
-    pub final_c_eff: f64,
-    /// Distance driven in m.
-    pub distance_m: f64,
-    /// Electrical energy of the HVAC (compressor + PTC) in J.
-    pub hvac_energy_J: f64,
-    /// Heat delivered to the battery in J.
-    pub heat_to_battery_J: f64,
-    /// Heat delivered to the cabin in J.
-    pub heat_to_cabin_J: f64,
-    /// Charge delivered by the battery in A·h (used by [`Test::Discharge`]).
-    pub charge_Ah: f64,
+/// The measured variables of a run (the experiment's `measured` list, in its order) at the
+/// run's start and end, SI.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Measured {
+    pub start: Vec<f64>,
+    pub end: Vec<f64>,
 }
 
 /// Recorded time series: `t[i]` and `values[j][i]` for `names[j]`.
@@ -120,8 +67,8 @@ pub struct Series {
 /// What a run returns.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunOutcome {
-    /// Raw integrals over the run.
-    pub integrals: Integrals,
+    /// The measured variables at the start and end.
+    pub measured: Measured,
     /// State at `t_end` (or at the discharge cut-off).
     pub final_state: StateSnapshot,
     /// Recorded series if requested.
@@ -157,13 +104,13 @@ pub trait Backend: Sync {
     /// Runs one request.
     fn run(&self, sim: &mut Self::Sim, req: &RunRequest) -> Result<RunOutcome, BackendError>;
 
-    /// Values in K of the named DP grid states (for example `"cabin.T"`, `"battery.T"`) in a
+    /// SI values of the named DP grid states (for example `"cabin.T"`, `"battery.SOC"`) in a
     /// snapshot, in the order of `names`.
     fn grid_x(&self, state: &StateSnapshot, names: &[String]) -> Result<Vec<f64>, BackendError>;
 
     /// The DP stage start (paper Sec. 5.1): a copy of `profile` (a snapshot of the baseline
     /// run at the stage start, supplying the "static parameters") with the named grid states
-    /// overwritten by `x` (K), made consistent as the model requires (for example algebraic
+    /// overwritten by `x` (SI), made consistent as the model requires (for example algebraic
     /// variables recomputed at the next `run`).
     fn reinit(&self, profile: &StateSnapshot, names: &[String], x: &[f64]) -> Result<StateSnapshot, BackendError>;
 

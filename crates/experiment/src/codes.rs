@@ -40,3 +40,9 @@ pub const INCONSISTENT: &str = "experiment::E105";
 pub const LOCKED: &str = "experiment::E106";
 /// Shards that cannot be merged: missing, duplicated, unfinished or from another study.
 pub const SHARD: &str = "experiment::E107";
+/// A KPI or cost formula that does not parse, names something unknown, or mixes dimensions.
+pub const BAD_FORMULA: &str = "experiment::E013";
+/// Unit text that is not a unit.
+pub const BAD_UNIT: &str = "experiment::E014";
+/// A name that is not declared in the experiment (a control, a KPI).
+pub const UNKNOWN_NAME: &str = "experiment::E015";

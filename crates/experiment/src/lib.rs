@@ -1,15 +1,17 @@
 //! The experiments layer of Kirchhoff: experiment files, strategies, KPIs, reports and plots.
 //!
 //! An experiment file ([`parse_experiment`], schema in [`schema`]) names a system, a driving
-//! scenario (ambient temperatures, cycle), KPI constants and cases. Each case runs a
-//! [`Strategy`]: the baselines `none` and `full`, `ptc_only`, `no_hvac`, a fixed `schedule`, a
-//! battery `capacity` test, or `dp` — the paper's dynamic programming over the battery heat
-//! request (Jeffs et al. 2020, Sec. 5) with any number of Table 7 weightings.
+//! scenario (ambient temperatures, cycle), and declares what the engine needs as data:
+//! constants, KPIs and DP cost terms as formulas over model variables ([`formula`]), the
+//! controls (time tables or parameters, with units and bounds) and the cases. Each case runs a
+//! [`Strategy`]: `constant`, a piecewise `schedule`, `dp` — dynamic programming over the
+//! product of the controls' levels with any grid states and weightings (Jeffs et al. 2020,
+//! Sec. 5, is one such study) — or `exhaustive`. The crate knows nothing of vehicles.
 //!
 //! The simulation itself is behind the [`Backend`] trait, so this crate is tested with an
-//! analytic toy and the real EV model plugs in unchanged. The back end reports raw integrals
-//! ([`Integrals`]); [`kpis`] and [`cost_terms`] derive the paper's KPIs (Eqs. 8–10) and DP
-//! cost terms (Eqs. 12–14) from them, identically for every strategy.
+//! analytic toy and the real model plugs in unchanged. The back end measures the variables the
+//! formulas read at the start and end of each run ([`Measured`]); [`kpis`] and [`cost_terms`]
+//! evaluate the declared formulas on them, identically for every strategy.
 //!
 //! [`run_experiment`] executes everything on a rayon pool of the requested size (one back-end
 //! simulator per worker thread), checkpoints DP cost matrices in `DIR/checkpoints/`, and writes
@@ -25,6 +27,7 @@ pub mod backend;
 pub mod codes;
 mod crashpoint;
 mod error;
+pub mod formula;
 mod kpi;
 pub mod model_backend;
 pub mod output;
@@ -34,19 +37,19 @@ mod runner;
 pub mod schema;
 pub mod shard;
 
-pub use backend::{Backend, BackendError, Hvac, Integrals, RunOutcome, RunRequest, Series, StateSnapshot, Test};
+pub use backend::{Backend, BackendError, Measured, RunOutcome, RunRequest, Series, StateSnapshot};
 pub use error::ExperimentError;
 /// DP settings that appear in [`DpSpec`].
 pub use kirchhoff_dp::{ForwardMode, OutOfGrid};
-pub use kpi::{cost_terms, kpis, Kpis, ZERO_C};
+pub use kpi::{cost_terms, kpi_value, kpis, Kpis, RunMeta, ZERO_C};
 pub use model_backend::ModelBackend;
 pub use runner::{
     amb_tag, file_stem, run_experiment, DpRecord, ExhaustiveRecord, MatrixRecord, ProfileRecord, ProgressEvent,
     Results, RunOptions, RunRecord, Samples,
 };
 pub use schema::{
-    parse_experiment, parse_reference, Case, DpSpec, ExhaustiveSpec, Experiment, GridSpec, KpiSettings, OnFailure,
-    Outputs, Reference, ReferenceKpis, ReferenceNote, ReferenceSchedule, ReinitRule, Scenario, SolverSettings,
-    Strategy, WeightSet,
+    parse_experiment, parse_reference, Case, Control, ControlTarget, CostTerm, DpSpec, ExhaustiveSpec, Experiment,
+    GridSpec, Kpi, Normalise, OnFailure, Outputs, Reference, ReferenceKpis, ReferenceNote, ReferenceSchedule,
+    ReinitRule, ReportSettings, Scenario, SolverSettings, Strategy, Unit, WeightSet,
 };
 pub use shard::{merge_shards, Shard, ShardManifest};

@@ -1,88 +1,246 @@
 //! The [`Backend`] over a compiled Kirchhoff model.
 //!
-//! An experiment's `[model]` table binds the roles this back end needs to
-//! names in the system: parameters it sets per request (`ambient`,
-//! `heat_cutoff`, `hvac_mode`, `discharge_current`), the time table it
-//! rewrites with the heat schedule (`heat_request`, in W), and the variables
-//! whose start and end values give the raw integrals (`ocv_energy`, `soc`,
-//! `cabin_T_integral`, `battery_T`, `c_eff`, `distance`, `hvac_energy`,
-//! `heat_to_battery`, `heat_to_cabin`, `charge`). Integrals are read from
-//! quadrature states of the model (`der(E) = ...`), so they are as accurate
-//! as the integration itself.
+//! The experiment names what the back end touches: `[model] ambient`, the parameter each run
+//! sets to the scenario's ambient temperature; `[control]`, the time tables (rewritten with a
+//! piecewise-constant schedule) and parameters its strategies set; and the model variables its
+//! formulas read (`start(x)`, `final(x)`, `change(x)`), which each run measures at its first
+//! and last output row. Integrals are quadrature states of the model (`der(E) = ...`), so they
+//! are as accurate as the integration itself. Every name is resolved once, when the back end
+//! is built.
 
-use crate::backend::{Backend, BackendError, Hvac, Integrals, RunOutcome, RunRequest, Series, StateSnapshot, Test};
-use crate::schema::VAR_ROLES;
+use crate::backend::{Backend, BackendError, Measured, RunOutcome, RunRequest, Series, StateSnapshot};
+use crate::schema::{ControlTarget, Experiment};
 use kirchhoff_codegen::{CompiledModel, ParamSet, System};
+use kirchhoff_dae::{Dimension, Span};
 use kirchhoff_sim::{OutputSpec, OutputTimes, SimOptions, Simulator, StartState};
-use std::collections::HashMap;
 
-/// A compiled model plus its default parameters and role bindings.
+/// Where a control goes in the parameter vector.
+enum Slot {
+    /// A time table and its number of breakpoints.
+    Table(String, usize),
+    Param(String),
+}
+
+/// A compiled model plus its default parameters and the experiment's resolved names.
 pub struct ModelBackend<'m> {
     model: &'m CompiledModel,
     base: ParamSet,
-    roles: HashMap<String, String>,
-    /// Output index of each bound variable role (same order as `VAR_ROLES`).
-    role_outputs: Vec<Option<usize>>,
+    ambient: String,
+    /// One per `[control]`, with its default in SI.
+    controls: Vec<(Slot, f64)>,
+    /// Output index of each measured variable (the experiment's `measured` order).
+    measured: Vec<usize>,
     opts: SimOptions,
     id: String,
-    /// Number of breakpoints of the heat-request table.
-    schedule_len: usize,
 }
 
-/// One `[model]` binding that does not fit the compiled model.
+/// One name of the experiment that does not fit the compiled model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BindingProblem {
-    /// Index of the binding in the experiment's `[model]` list; `None` for a missing one.
-    pub binding: Option<usize>,
+    /// Where the name is written; `None` for a missing binding.
+    pub span: Option<Span>,
     pub message: String,
     /// A close name of the right kind ("did you mean"), or what to do.
     pub help: Option<String>,
 }
 
-/// Every `[model]` binding checked against the model at once: parameter roles name runtime
-/// parameters, `heat_request` a table, variable roles outputs; `ambient` must be bound. The
-/// drive-cycle role (`cycle`) is checked where the cycle is installed, before compilation.
-pub fn check_bindings(model: &CompiledModel, roles: &[(String, String)]) -> Vec<BindingProblem> {
+fn dim_text(d: Dimension) -> String {
+    if d.is_none() {
+        "dimensionless".into()
+    } else {
+        kirchhoff_syntax::units::si_text(d)
+    }
+}
+
+/// Every name of the experiment checked against the model at once: `[model] ambient` a
+/// parameter, each control's table or parameter (with its unit's dimension), each measured
+/// variable an output, each DP grid state a state, each recorded series an output, and the
+/// dimension of every KPI and cost formula against its declared unit. `dim_of` gives the SI
+/// dimension of a model name (variable, parameter, or a table's values) where it is known.
+pub fn check_bindings(
+    model: &CompiledModel,
+    exp: &Experiment,
+    dim_of: &dyn Fn(&str) -> Option<Dimension>,
+) -> Vec<BindingProblem> {
     let base = model.params();
     let outputs = model.output_names();
+    let states = model.y_names();
     let mut problems = Vec::new();
-    for (i, (role, name)) in roles.iter().enumerate() {
-        let (kind, known, candidates): (&str, bool, Vec<&str>) = match role.as_str() {
-            "ambient" | "heat_cutoff" | "hvac_mode" | "discharge_current" => (
-                "parameter",
-                base.get(name).is_some(),
-                base.names().iter().map(|s| s.as_str()).collect(),
-            ),
-            "heat_request" => ("time table", base.table_x(name).is_some(), base.table_names().collect()),
-            "cycle" => continue,
-            r if VAR_ROLES.contains(&r) => (
-                "variable",
-                outputs.iter().any(|n| n == name),
-                outputs.iter().map(|s| s.as_str()).collect(),
-            ),
-            // Unknown roles are refused by the schema with their own code.
-            _ => continue,
+    let names = |v: &[String]| v.iter().map(|s| s.clone()).collect::<Vec<_>>();
+    let params = names(base.names());
+    let tables: Vec<String> = base.table_names().map(|s| s.to_string()).collect();
+    let missing =
+        |problems: &mut Vec<BindingProblem>, span: Option<Span>, what: String, name: &str, candidates: &[String]| {
+            let help = kirchhoff_syntax::doc::suggest(name, candidates.iter().map(|s| s.as_str()))
+                .or_else(|| Some("`kirchhoff simulate SYSTEM --list-vars` lists the system's names".into()));
+            problems.push(BindingProblem {
+                span,
+                message: what,
+                help,
+            });
         };
-        if known {
-            continue;
+    match exp.model.iter().position(|(r, _)| r == "ambient") {
+        Some(i) => {
+            let name = &exp.model[i].1;
+            if base.get(name).is_none() {
+                missing(
+                    &mut problems,
+                    exp.model_spans.get(i).copied(),
+                    format!("[model] ambient = \"{name}\": the system has no parameter of that name"),
+                    name,
+                    &params,
+                );
+            }
         }
-        let help = kirchhoff_syntax::doc::suggest(name, candidates.iter().copied()).or_else(|| {
-            Some(format!(
-                "`{role}` binds a {kind}; `kirchhoff simulate SYSTEM --list-vars` lists the system's names"
-            ))
-        });
-        problems.push(BindingProblem {
-            binding: Some(i),
-            message: format!("[model] {role} = \"{name}\": the system has no {kind} of that name"),
-            help,
-        });
-    }
-    if !roles.iter().any(|(r, _)| r == "ambient") {
-        problems.push(BindingProblem {
-            binding: None,
+        None => problems.push(BindingProblem {
+            span: exp.model_table,
             message: "[model] must bind `ambient` to the ambient-temperature parameter (K)".into(),
             help: Some("add `ambient = \"NAME\"` to [model]".into()),
-        });
+        }),
+    }
+    for c in &exp.controls {
+        let (name, known, kind, candidates) = match &c.target {
+            ControlTarget::Table(t) => (t, base.table_x(t).is_some(), "time table", &tables),
+            ControlTarget::Param(p) => (p, base.get(p).is_some(), "parameter", &params),
+        };
+        if !known {
+            missing(
+                &mut problems,
+                Some(c.span),
+                format!("control `{}`: the system has no {kind} `{name}`", c.name),
+                name,
+                candidates,
+            );
+            continue;
+        }
+        if let Some(d) = dim_of(name) {
+            if d != c.unit.dimension {
+                problems.push(BindingProblem {
+                    span: Some(c.span),
+                    message: format!(
+                        "control `{}` is in {} but `{name}` is in {}",
+                        c.name,
+                        if c.unit.text.is_empty() {
+                            "no unit".to_string()
+                        } else {
+                            format!("`{}`", c.unit.text)
+                        },
+                        dim_text(d)
+                    ),
+                    help: Some(format!("give the control a unit of {}", dim_text(d))),
+                });
+            }
+        }
+    }
+    let mut var_dims = Vec::new();
+    for (i, v) in exp.measured.iter().enumerate() {
+        if !outputs.iter().any(|o| o == v) {
+            missing(
+                &mut problems,
+                exp.measured_spans.get(i).copied(),
+                format!("the system has no variable `{v}` to measure"),
+                v,
+                outputs,
+            );
+        }
+        var_dims.push(dim_of(v));
+    }
+    for case in &exp.cases {
+        if let crate::schema::Strategy::Dp(dp) = &case.strategy {
+            for g in &dp.states {
+                for v in std::iter::once(&g.var).chain(&g.follow) {
+                    if !states.iter().any(|s| s == v) {
+                        missing(
+                            &mut problems,
+                            Some(case.span),
+                            format!(
+                                "DP case `{}`: `{v}` is not a state of the system, so it cannot be a grid state",
+                                case.name
+                            ),
+                            v,
+                            states,
+                        );
+                    }
+                }
+                if let Some(d) = dim_of(&g.var) {
+                    if d != g.unit.dimension {
+                        problems.push(BindingProblem {
+                            span: Some(case.span),
+                            message: format!(
+                                "DP case `{}`: grid state `{}` is in {} but its unit `{}` is {}",
+                                case.name,
+                                g.var,
+                                dim_text(d),
+                                g.unit.text,
+                                dim_text(g.unit.dimension)
+                            ),
+                            help: Some(format!("give the state a unit of {}", dim_text(d))),
+                        });
+                    }
+                }
+            }
+        }
+    }
+    for s in &exp.outputs.series {
+        if !outputs.iter().any(|o| o == s) {
+            missing(
+                &mut problems,
+                exp.outputs.series_span.or(exp.model_table),
+                format!("[outputs] series: the system has no variable `{s}`"),
+                s,
+                outputs,
+            );
+        }
+    }
+    for (name, d, span) in &exp.override_units {
+        if let Some(pd) = dim_of(name) {
+            if pd != *d {
+                problems.push(BindingProblem {
+                    span: Some(*span),
+                    message: format!(
+                        "override `{name}` is given in {} but the parameter is in {}",
+                        dim_text(*d),
+                        dim_text(pd)
+                    ),
+                    help: Some(format!("give `{name}` in a unit of {}", dim_text(pd))),
+                });
+            }
+        }
+    }
+    // Formula dimensions, once every measured variable's dimension is known.
+    if let Some(vd) = var_dims.iter().copied().collect::<Option<Vec<_>>>() {
+        let mut check =
+            |what: String, f: &crate::formula::Formula, unit: &crate::schema::Unit| match crate::formula::dimension(
+                &f.node,
+                &vd,
+                &exp.constants,
+            ) {
+                Err(e) => problems.push(BindingProblem {
+                    span: Some(f.span),
+                    message: format!("{what}: {}", e.message),
+                    help: Some("every variable carries its model unit; constants carry theirs".into()),
+                }),
+                Ok(d) if d != unit.dimension => problems.push(BindingProblem {
+                    span: Some(f.span),
+                    message: format!(
+                        "{what} is in {} but is declared in {}",
+                        dim_text(d),
+                        if unit.text.is_empty() {
+                            "no unit (dimensionless)".to_string()
+                        } else {
+                            format!("`{}`", unit.text)
+                        }
+                    ),
+                    help: Some(format!("declare `unit` with the dimension {}", dim_text(d))),
+                }),
+                Ok(_) => {}
+            };
+        for k in &exp.kpis {
+            check(format!("KPI `{}`", k.name), &k.formula, &k.unit);
+        }
+        for c in &exp.costs {
+            check(format!("cost term `{}`", c.name), &c.formula, &c.unit);
+        }
     }
     problems
 }
@@ -92,33 +250,39 @@ fn failed(msg: impl Into<String>) -> BackendError {
 }
 
 impl<'m> ModelBackend<'m> {
-    /// Binds `roles` (from the experiment's `[model]` table) to `model`.
-    /// Every name is checked here, so a typo fails before any simulation.
-    pub fn new(model: &'m CompiledModel, roles: &[(String, String)], opts: SimOptions) -> Result<Self, BackendError> {
-        if let Some(p) = check_bindings(model, roles).into_iter().next() {
+    /// Binds the experiment's names to `model`. Every name is checked here (without
+    /// dimensions; see [`check_bindings`]), so a typo fails before any simulation.
+    pub fn new(model: &'m CompiledModel, exp: &Experiment, opts: SimOptions) -> Result<Self, BackendError> {
+        if let Some(p) = check_bindings(model, exp, &|_| None).into_iter().next() {
             return Err(failed(match p.help {
                 Some(h) => format!("{} ({h})", p.message),
                 None => p.message,
             }));
         }
-        let roles: HashMap<String, String> = roles.iter().cloned().collect();
         let base = model.params();
         let names = model.output_names();
-        let role_outputs: Vec<Option<usize>> = VAR_ROLES
+        let ambient = exp
+            .model
             .iter()
-            .map(|r| roles.get(*r).and_then(|name| names.iter().position(|n| n == name)))
+            .find(|(r, _)| r == "ambient")
+            .map(|(_, n)| n.clone())
+            .expect("checked");
+        let controls = exp
+            .controls
+            .iter()
+            .map(|c| {
+                let slot = match &c.target {
+                    ControlTarget::Table(t) => Slot::Table(t.clone(), base.table_x(t).map_or(0, |x| x.len())),
+                    ControlTarget::Param(p) => Slot::Param(p.clone()),
+                };
+                (slot, c.unit.to_si(c.default))
+            })
             .collect();
-        let schedule_len = match roles.get("heat_request") {
-            Some(t) => {
-                let x = base.table_x(t).ok_or_else(|| {
-                    failed(format!(
-                        "[model] heat_request = \"{t}\": the system has no table of that name"
-                    ))
-                })?;
-                x.len()
-            }
-            None => 0,
-        };
+        let measured = exp
+            .measured
+            .iter()
+            .map(|v| names.iter().position(|n| n == v).expect("checked"))
+            .collect();
         let json = serde_json::to_vec(model).map_err(|e| failed(e.to_string()))?;
         let mut h: u64 = 0xcbf2_9ce4_8422_2325;
         for b in json.iter().chain(
@@ -135,16 +299,12 @@ impl<'m> ModelBackend<'m> {
         Ok(ModelBackend {
             model,
             base,
-            roles,
-            role_outputs,
+            ambient,
+            controls,
+            measured,
             opts,
             id,
-            schedule_len,
         })
-    }
-
-    fn role(&self, r: &str) -> Option<&str> {
-        self.roles.get(r).map(|s| s.as_str())
     }
 
     fn y_index(&self, name: &str) -> Result<usize, BackendError> {
@@ -159,60 +319,40 @@ impl<'m> ModelBackend<'m> {
     fn params_for(&self, req: &RunRequest) -> Result<ParamSet, BackendError> {
         let mut p = self.base.clone();
         let set = |p: &mut ParamSet, name: &str, v: f64| p.set(name, v).map_err(|e| failed(e.to_string()));
-        set(&mut p, self.role("ambient").expect("checked in new"), req.ambient_K)?;
-        if let (Some(name), Some(v)) = (self.role("heat_cutoff"), req.heat_cutoff_K) {
-            set(&mut p, name, v)?;
-        }
-        match req.test {
-            Test::Drive { hvac } => {
-                if let Some(name) = self.role("hvac_mode") {
-                    let mode = match hvac {
-                        Hvac::Off => 0.0,
-                        Hvac::PtcOnly => 1.0,
-                        Hvac::HeatPump => 2.0,
-                    };
-                    set(&mut p, name, mode)?;
-                } else if hvac != Hvac::HeatPump {
-                    return Err(failed(
-                        "this experiment needs [model] hvac_mode to switch the HVAC equipment",
-                    ));
+        set(&mut p, &self.ambient, req.ambient_K)?;
+        for (j, (slot, default)) in self.controls.iter().enumerate() {
+            match slot {
+                Slot::Param(name) => {
+                    let v = req.schedule.first().map_or(*default, |(_, u)| u[j]);
+                    set(&mut p, name, v)?;
                 }
-            }
-            Test::Discharge { c_rate } => {
-                let name = self
-                    .role("discharge_current")
-                    .ok_or_else(|| failed("a capacity test needs [model] discharge_current"))?;
-                // The C-rate is relative to the nominal capacity, which the
-                // model exposes as the parameter `<discharge_current>_1C` if
-                // it has one; otherwise the request is the current itself.
-                let one_c = p.get(&format!("{name}_1C")).unwrap_or(1.0);
-                set(&mut p, name, c_rate * one_c)?;
+                Slot::Table(name, n) => {
+                    let steps: Vec<(f64, f64)> = req.schedule.iter().map(|(t, u)| (*t, u[j])).collect();
+                    let (x, values) = schedule_table(&steps, *default, *n, req.t_end)?;
+                    p.set_table(name, &x, &values).map_err(|e| failed(e.to_string()))?;
+                }
             }
         }
         for (k, v) in &req.overrides {
             set(&mut p, k, *v)?;
         }
-        if let Some(table) = self.role("heat_request") {
-            let (x, values) = schedule_table(&req.schedule, self.schedule_len, req.t_end)?;
-            p.set_table(table, &x, &values).map_err(|e| failed(e.to_string()))?;
-        } else if req.schedule.iter().any(|(_, kw)| *kw != 0.0) {
-            return Err(failed(
-                "a heat schedule needs [model] heat_request bound to a time table",
-            ));
-        }
         Ok(p)
     }
 }
 
-/// Lays a `(start_s, kW)` schedule onto a table of fixed length `n`
-/// (breakpoints in s, values in W). The request is 0 before the first start:
-/// when there is room, a zero breakpoint goes first (a schedule that fills the
-/// table exactly relies on its first start being the run's start). Unused
-/// breakpoints are placed after `t_end`, holding the last value.
-fn schedule_table(schedule: &[(f64, f64)], n: usize, t_end: f64) -> Result<(Vec<f64>, Vec<f64>), BackendError> {
+/// Lays a `(start_s, value)` schedule onto a table of fixed length `n` (breakpoints in s,
+/// values SI). The value is `default` before the first start: when there is room, a default
+/// breakpoint goes first (a schedule that fills the table exactly relies on its first start
+/// being the run's start). Unused breakpoints are placed after `t_end`, holding the last value.
+fn schedule_table(
+    schedule: &[(f64, f64)],
+    default: f64,
+    n: usize,
+    t_end: f64,
+) -> Result<(Vec<f64>, Vec<f64>), BackendError> {
     if schedule.len() > n || n == 0 {
         return Err(failed(format!(
-            "the heat schedule has {} steps but the model's heat_request table has {} breakpoints",
+            "the schedule has {} steps but the model's control table has {} breakpoints",
             schedule.len(),
             n
         )));
@@ -222,11 +362,11 @@ fn schedule_table(schedule: &[(f64, f64)], n: usize, t_end: f64) -> Result<(Vec<
     if schedule.len() < n {
         let first = schedule.first().map(|s| s.0).unwrap_or(0.0);
         x.push(first.min(0.0) - 1.0);
-        v.push(0.0);
+        v.push(default);
     }
-    for (t, kw) in schedule {
+    for (t, u) in schedule {
         x.push(*t);
-        v.push(kw * 1e3);
+        v.push(*u);
     }
     let last = *v.last().expect("non-empty");
     let mut t = x.last().copied().expect("non-empty").max(t_end) + 1.0;
@@ -257,8 +397,8 @@ impl<'m> Backend for ModelBackend<'m> {
             },
             None => sim.initial_state(req.t0),
         };
-        // Output columns: the bound roles, then the requested series.
-        let mut cols: Vec<usize> = self.role_outputs.iter().flatten().copied().collect();
+        // Output columns: the measured variables, then the requested series.
+        let mut cols: Vec<usize> = self.measured.clone();
         let n_roles = cols.len();
         let (series_names, dt) = match &req.series {
             Some((names, dt)) => (names.clone(), Some(*dt)),
@@ -324,38 +464,9 @@ impl<'m> Backend for ModelBackend<'m> {
         }
         let first = rows.first().ok_or_else(|| failed("the run produced no output"))?;
         let last = rows.last().expect("non-empty");
-        let mut k = 0;
-        let mut val = |role_i: usize| -> Option<(f64, f64)> {
-            self.role_outputs[role_i].map(|_| {
-                let r = (first[k], last[k]);
-                k += 1;
-                r
-            })
-        };
-        let diff = |v: Option<(f64, f64)>| v.map(|(a, b)| b - a).unwrap_or(0.0);
-        let ocv = val(0);
-        let soc = val(1);
-        let cabin = val(2);
-        let batt = val(3);
-        let ceff = val(4);
-        let dist = val(5);
-        let hvac = val(6);
-        let qb = val(7);
-        let qc = val(8);
-        let charge = val(9);
-        debug_assert_eq!(k, n_roles);
-        let integrals = Integrals {
-            ocv_energy_J: diff(ocv),
-            soc_start: soc.map(|v| v.0).unwrap_or(f64::NAN),
-            soc_end: soc.map(|v| v.1).unwrap_or(f64::NAN),
-            cabin_T_integral_Ks: diff(cabin),
-            final_battery_K: batt.map(|v| v.1).unwrap_or(f64::NAN),
-            final_c_eff: ceff.map(|v| v.1).unwrap_or(f64::NAN),
-            distance_m: diff(dist),
-            hvac_energy_J: diff(hvac),
-            heat_to_battery_J: diff(qb),
-            heat_to_cabin_J: diff(qc),
-            charge_Ah: diff(charge) / 3600.0,
+        let measured = Measured {
+            start: first[..n_roles].to_vec(),
+            end: last[..n_roles].to_vec(),
         };
         let series = req.series.as_ref().map(|_| Series {
             names: series_names.clone(),
@@ -365,7 +476,7 @@ impl<'m> Backend for ModelBackend<'m> {
                 .collect(),
         });
         Ok(RunOutcome {
-            integrals,
+            measured,
             final_state: StateSnapshot {
                 t: start.t,
                 y: start.y,
@@ -405,35 +516,17 @@ impl<'m> Backend for ModelBackend<'m> {
 
 #[cfg(test)]
 mod tests {
-    use super::{schedule_table, VAR_ROLES};
-
-    /// `run` reads the role outputs by position in this order.
-    #[test]
-    fn variable_roles_are_the_outputs_run_reads() {
-        assert_eq!(
-            VAR_ROLES,
-            [
-                "ocv_energy",
-                "soc",
-                "cabin_T_integral",
-                "battery_T",
-                "c_eff",
-                "distance",
-                "hvac_energy",
-                "heat_to_battery",
-                "heat_to_cabin",
-                "charge"
-            ]
-        );
-    }
+    use super::schedule_table;
 
     #[test]
     fn schedule_is_laid_onto_a_fixed_table() {
-        let (x, v) = schedule_table(&[(0.0, 10.0), (300.0, 3.33)], 5, 1800.0).unwrap();
+        let (x, v) = schedule_table(&[(0.0, 10e3), (300.0, 3.33e3)], 0.0, 5, 1800.0).unwrap();
         assert_eq!(x, vec![-1.0, 0.0, 300.0, 1801.0, 1802.0]);
         assert_eq!(v, vec![0.0, 10000.0, 3330.0, 3330.0, 3330.0]);
-        let (x, v) = schedule_table(&[(0.0, 1.0), (300.0, 2.0)], 2, 1800.0).unwrap();
-        assert_eq!((x, v), (vec![0.0, 300.0], vec![1000.0, 2000.0]));
-        assert!(schedule_table(&[(0.0, 1.0); 6], 5, 1800.0).is_err());
+        let (x, v) = schedule_table(&[(0.0, 1.0), (300.0, 2.0)], 0.0, 2, 1800.0).unwrap();
+        assert_eq!((x, v), (vec![0.0, 300.0], vec![1.0, 2.0]));
+        let (_, v) = schedule_table(&[], 5.0, 3, 1800.0).unwrap();
+        assert_eq!(v, vec![5.0, 5.0, 5.0]);
+        assert!(schedule_table(&[(0.0, 1.0); 6], 0.0, 5, 1800.0).is_err());
     }
 }

@@ -265,31 +265,28 @@ fn csv_s(s: &str) -> String {
     }
 }
 
-/// `kpis.csv`.
-pub fn kpis_csv(results: &Results) -> String {
-    let mut s = String::from(
-        "case,strategy,weights,ambient_C,energy_Wh_per_km,range_km,mean_cabin_C,final_battery_C,final_soc,\
-         j1_ocv_energy_J,j2_soc_drop,j3_discomfort_Ks,hvac_energy_J,heat_to_battery_J,heat_to_cabin_J,distance_m,charge_Ah\n",
-    );
+/// A CSV column title: the name, with the unit in brackets when there is one.
+pub fn titled(name: &str, unit: &crate::schema::Unit) -> String {
+    if unit.text.is_empty() {
+        name.to_string()
+    } else {
+        format!("{name} [{}]", unit.text)
+    }
+}
+
+/// `kpis.csv`: one row per run, one column per declared KPI (named as declared, in its unit).
+pub fn kpis_csv(exp: &Experiment, results: &Results) -> String {
+    let mut s = String::from("case,strategy,weights,ambient_C");
+    for k in &exp.kpis {
+        s += ",";
+        s += &csv_s(&k.name);
+    }
+    s += "\n";
     for r in &results.runs {
-        let k = &r.kpis;
-        let nums = [
-            r.ambient_C,
-            k.energy_Wh_per_km,
-            k.range_km,
-            k.mean_cabin_C,
-            k.final_battery_C,
-            k.final_soc,
-            k.j1_ocv_energy_J,
-            k.j2_soc_drop,
-            k.j3_discomfort_Ks,
-            k.hvac_energy_J,
-            k.heat_to_battery_J,
-            k.heat_to_cabin_J,
-            k.distance_m,
-            k.charge_Ah,
-        ];
-        let nums: Vec<String> = nums.iter().map(|x| csv_f(*x)).collect();
+        let nums: Vec<String> = std::iter::once(r.ambient_C)
+            .chain(r.kpis.iter().copied())
+            .map(csv_f)
+            .collect();
         s += &format!(
             "{},{},{},{}\n",
             csv_s(&r.case),
@@ -301,42 +298,56 @@ pub fn kpis_csv(results: &Results) -> String {
     s
 }
 
-/// `schedules.csv`: staged strategies (`schedule`, `dp`) only.
-pub fn schedules_csv(results: &Results, t_end: f64) -> String {
-    let mut s = String::from("case,weights,ambient_C,stage,start_s,heat_kW\n");
+/// `schedules.csv`: staged strategies (`schedule`, `dp`) only, one column per control.
+pub fn schedules_csv(exp: &Experiment, results: &Results, t_end: f64) -> String {
+    let mut s = String::from("case,weights,ambient_C,stage,start_s");
+    for c in &exp.controls {
+        s += ",";
+        s += &csv_s(&titled(&c.name, &c.unit));
+    }
+    s += "\n";
     for r in results
         .runs
         .iter()
         .filter(|r| r.strategy == "dp" || r.strategy == "schedule")
     {
         for (k, (t, q)) in r.schedule.iter().enumerate().filter(|(_, (t, _))| *t < t_end) {
+            let q: Vec<String> = q.iter().map(|x| csv_f(*x)).collect();
             s += &format!(
                 "{},{},{},{k},{},{}\n",
                 csv_s(&r.case),
                 csv_s(&r.weights),
                 csv_f(r.ambient_C),
                 csv_f(*t),
-                csv_f(*q)
+                q.join(",")
             );
         }
     }
     s
 }
 
+/// A schedule as text: stages separated by spaces, the controls of a stage by `/`.
+pub fn schedule_text(values: &[Vec<f64>]) -> String {
+    let stages: Vec<String> = values
+        .iter()
+        .map(|v| v.iter().map(|x| csv_f(*x)).collect::<Vec<_>>().join("/"))
+        .collect();
+    stages.join(" ")
+}
+
 /// `exhaustive.csv`: every schedule of every exhaustive search, sorted by cost; the schedule is
-/// the heat request per stage in kW separated by spaces, the cost empty for infeasible runs.
+/// written as [`schedule_text`], the cost empty for infeasible runs.
 pub fn exhaustive_csv(results: &Results) -> String {
     let mut s = String::from("case,ambient_C,weights,rank,schedule,cost\n");
     for e in &results.exhaustive {
         for (r, sch) in e.ranked.iter().enumerate() {
-            let kw: Vec<String> = e.heat_kW(&sch.controls).iter().map(|q| csv_f(*q)).collect();
             s += &format!(
                 "{},{},{},{},{},{}\n",
                 csv_s(&e.case),
                 csv_f(e.ambient_C),
                 csv_s(&e.weights),
                 r + 1,
-                kw.join(" "),
+                schedule_text(&e.values(&sch.controls)),
                 sch.cost.map_or(String::new(), csv_f)
             );
         }
@@ -379,23 +390,24 @@ pub fn write_all(
     inputs: &[(String, String)],
 ) -> Result<(), ExperimentError> {
     let t_end = exp.scenario.t_end();
-    out.write("kpis.csv", kpis_csv(results).into_bytes())?;
-    out.write("kpis.md", report::kpis_md(results).into_bytes())?;
-    out.write("schedules.csv", schedules_csv(results, t_end).into_bytes())?;
+    out.write("kpis.csv", kpis_csv(exp, results).into_bytes())?;
+    out.write("kpis.md", report::kpis_md(exp, results).into_bytes())?;
+    out.write("schedules.csv", schedules_csv(exp, results, t_end).into_bytes())?;
     if !results.dp.is_empty() {
         let mut s = String::from(
-            "case,weights,ambient_C,var,max_abs_gap_K,mean_abs_gap_K,predicted_cost,forward_cost,resimulated_cost\n",
+            "case,weights,ambient_C,var,unit,max_abs_gap,mean_abs_gap,predicted_cost,forward_cost,resimulated_cost\n",
         );
         for d in &results.dp {
             for (j, v) in d.vars.iter().enumerate() {
                 s += &format!(
-                    "{},{},{},{},{},{},{},{},{}\n",
+                    "{},{},{},{},{},{},{},{},{},{}\n",
                     csv_s(&d.case),
                     csv_s(&d.weights),
                     csv_f(d.ambient_C),
                     csv_s(v),
-                    csv_f(d.max_gap_K[j]),
-                    csv_f(d.mean_gap_K[j]),
+                    csv_s(&d.units[j].text),
+                    csv_f(d.max_gap[j]),
+                    csv_f(d.mean_gap[j]),
                     csv_f(d.predicted_cost),
                     csv_f(d.forward_cost),
                     csv_f(d.resimulated_cost)
@@ -417,7 +429,7 @@ pub fn write_all(
         let stem = run_stem(&d.case, &d.weights, d.ambient_C);
         for (label, s) in [("reconstructed", &d.reconstructed), ("resimulated", &d.resimulated)] {
             let cols: Vec<Vec<f64>> = (0..d.vars.len()).map(|j| s.x.iter().map(|x| x[j]).collect()).collect();
-            let names: Vec<String> = d.vars.iter().map(|v| format!("{v}_C")).collect();
+            let names: Vec<String> = d.vars.iter().zip(&d.units).map(|(v, u)| titled(v, u)).collect();
             out.write(
                 &format!("series/{stem}_{label}.csv"),
                 series_csv(&names, &s.t, &cols).into_bytes(),

@@ -7,20 +7,12 @@ use std::fmt::Write;
 use crate::error::ExperimentError;
 use crate::plot::{line_chart, panels, steps, Line};
 use crate::runner::{amb_tag, file_stem, DpRecord, Results, RunRecord};
-use crate::schema::{Experiment, Strategy};
-use crate::schema::{Reference, ReferenceKpis};
+use crate::schema::Reference;
+use crate::schema::{ControlTarget, Experiment, Kpi, Normalise, Strategy};
 
 fn r1(x: f64) -> String {
     if x.is_finite() {
         format!("{x:.1}")
-    } else {
-        "–".into()
-    }
-}
-
-fn pct(x: f64) -> String {
-    if x.is_finite() {
-        format!("{x:+.1} %")
     } else {
         "–".into()
     }
@@ -60,27 +52,41 @@ fn table_row(cells: &[(String, Option<String>)], with_ref: bool) -> String {
     format!("| {} |\n", out.join(" | "))
 }
 
-/// `kpis.md`: every run, rounded for reading.
-pub fn kpis_md(results: &Results) -> String {
-    let mut s = String::from(
-        "| case | strategy | weights | T_amb (°C) | energy (Wh/km) | range (km) | mean cabin (°C) | final battery (°C) | final SOC |\n\
-         |---|---|---|---:|---:|---:|---:|---:|---:|\n",
-    );
+fn fmt_digits(x: f64, digits: usize) -> String {
+    if x.is_finite() {
+        format!("{x:.digits$}")
+    } else {
+        "–".into()
+    }
+}
+
+/// A KPI's column title: its name and unit.
+fn kpi_title(k: &Kpi) -> String {
+    format!("{}{}", k.name, k.unit.suffix())
+}
+
+/// `kpis.md`: every run and every KPI, rounded to each KPI's `digits`.
+pub fn kpis_md(exp: &Experiment, results: &Results) -> String {
+    let mut s = String::from("| case | strategy | weights | T_amb (°C) |");
+    let mut rule = String::from("|---|---|---|---:|");
+    for k in &exp.kpis {
+        let _ = write!(s, " {} |", kpi_title(k));
+        rule += "---:|";
+    }
+    let _ = writeln!(s, "\n{rule}");
     for r in &results.runs {
-        let k = &r.kpis;
-        let _ = writeln!(
+        let _ = write!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.3} |",
+            "| {} | {} | {} | {} |",
             r.case,
             r.strategy,
             r.weights,
-            r1(r.ambient_C),
-            r1(k.energy_Wh_per_km),
-            r1(k.range_km),
-            r1(k.mean_cabin_C),
-            r1(k.final_battery_C),
-            k.final_soc
+            r1(r.ambient_C)
         );
+        for (k, v) in exp.kpis.iter().zip(&r.kpis) {
+            let _ = write!(s, " {} |", fmt_digits(*v, k.digits));
+        }
+        s.push('\n');
     }
     s
 }
@@ -88,10 +94,11 @@ pub fn kpis_md(results: &Results) -> String {
 /// Level names of four controls (paper Sec. 5.1: none, low, medium, high).
 const LEVELS: [&str; 4] = ["None", "Low", "Medium", "High"];
 
-/// The Table 11 recommendation of a schedule: for the start, middle and end third of the run,
-/// the control level nearest to the mean heat request of the third (ties go to the higher level).
-/// Levels are named None/Low/Medium/High for four controls, otherwise by their kW value.
-pub fn table11_levels(heat_kW: &[f64], stage_s: f64, controls_kW: &[f64]) -> [String; 3] {
+/// The recommendation of a schedule by thirds (the paper's Table 11): for the start, middle
+/// and end third of the run, the level nearest to the mean value of one control over the third
+/// (ties go to the higher level). Four levels are named None/Low/Medium/High, other counts by
+/// their value and `unit`.
+pub fn table11_levels(heat_kW: &[f64], stage_s: f64, controls_kW: &[f64], unit: &str) -> [String; 3] {
     let n = heat_kW.len();
     let t_end = n as f64 * stage_s;
     let mut sums = [0.0f64; 3];
@@ -118,14 +125,14 @@ pub fn table11_levels(heat_kW: &[f64], stage_s: f64, controls_kW: &[f64]) -> [St
         if sorted.len() == 4 {
             LEVELS[best].to_string()
         } else {
-            format!("{} kW", sorted[best].1)
+            format!("{} {unit}", sorted[best].1).trim_end().to_string()
         }
     };
     [0, 1, 2].map(|i| name(if lens[i] > 0.0 { sums[i] / lens[i] } else { 0.0 }))
 }
 
-/// When a schedule first requests heat (`"never"` if it does not) and whether it heats
-/// more in its last third than in its first (`"yes"`/`"no"`), by the mean request per third.
+/// When a schedule first sets a control above zero (`"never"` if it does not) and whether it
+/// sets more in its last third than in its first (`"yes"`/`"no"`), by the sum per third.
 pub fn heating_timing(heat_kW: &[f64], stage_s: f64) -> (String, &'static str) {
     let begins = heat_kW
         .iter()
@@ -144,10 +151,6 @@ pub fn heating_timing(heat_kW: &[f64], stage_s: f64) -> (String, &'static str) {
     (begins, later)
 }
 
-fn find(results: &Results, a: f64, pred: impl Fn(&RunRecord) -> bool) -> Option<&RunRecord> {
-    results.runs.iter().find(|r| (r.ambient_C - a).abs() < 1e-9 && pred(r))
-}
-
 fn ambients(results: &Results) -> Vec<f64> {
     let mut v: Vec<f64> = Vec::new();
     for r in &results.runs {
@@ -158,15 +161,73 @@ fn ambients(results: &Results) -> Vec<f64> {
     v
 }
 
-/// Relative changes behind the paper's headline claims: range vs no heating, mean cabin
-/// temperature vs full heating, and the distance to the comfort target vs full heating.
-fn claims(row: (f64, f64), none: (f64, f64), full: (f64, f64), target: f64) -> [f64; 3] {
-    let (range, cabin) = row;
-    [
-        (range / none.0 - 1.0) * 100.0,
-        (cabin / full.1 - 1.0) * 100.0,
-        ((target - cabin) / (target - full.1) - 1.0) * 100.0,
-    ]
+fn normalise_text(n: &Normalise) -> String {
+    match n {
+        Normalise::Baseline => "by the DP baseline's whole run".into(),
+        Normalise::By(x) => format!("by {x} (SI)"),
+        Normalise::None => "none".into(),
+    }
+}
+
+/// The experiment's definitions: constants, KPIs, cost terms and controls, as declared.
+fn definitions_md(s: &mut String, exp: &Experiment) {
+    s.push_str("## Definitions\n\n");
+    if !exp.constants.names.is_empty() {
+        let c: Vec<String> = exp
+            .constants
+            .names
+            .iter()
+            .zip(&exp.constants.values)
+            .zip(&exp.constants.dims)
+            .map(|((n, v), d)| {
+                if d.is_none() {
+                    format!("`{n}` = {v}")
+                } else {
+                    format!("`{n}` = {v} {}", kirchhoff_syntax::units::si_text(*d))
+                }
+            })
+            .collect();
+        let _ = writeln!(s, "Constants (SI): {}.\n", c.join(", "));
+    }
+    s.push_str("| KPI | unit | formula | meaning |\n|---|---|---|---|\n");
+    for k in &exp.kpis {
+        let _ = writeln!(
+            s,
+            "| {} | {} | `{}` | {} |",
+            k.name,
+            k.unit.text,
+            k.formula.text,
+            k.doc.as_deref().unwrap_or("")
+        );
+    }
+    s.push('\n');
+    if !exp.costs.is_empty() {
+        s.push_str("| cost term | unit | formula | normalised | meaning |\n|---|---|---|---|---|\n");
+        for c in &exp.costs {
+            let _ = writeln!(
+                s,
+                "| {}{} | {} | `{}` | {} | {} |",
+                c.name,
+                if c.terminal { " (terminal)" } else { "" },
+                c.unit.text,
+                c.formula.text,
+                normalise_text(&c.normalise),
+                c.doc.as_deref().unwrap_or("")
+            );
+        }
+        s.push('\n');
+    }
+    if !exp.controls.is_empty() {
+        s.push_str("| control | sets | unit | default |\n|---|---|---|---:|\n");
+        for c in &exp.controls {
+            let target = match &c.target {
+                ControlTarget::Table(t) => format!("time table `{t}`"),
+                ControlTarget::Param(p) => format!("parameter `{p}`"),
+            };
+            let _ = writeln!(s, "| {} | {target} | {} | {} |", c.name, c.unit.text, c.default);
+        }
+        s.push('\n');
+    }
 }
 
 /// `report.md`.
@@ -178,157 +239,123 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
     }
     let _ = writeln!(
         s,
-        "Model `{model_id}`, kirchhoff-experiment {}. KPIs: energy = ∫I·V_OCV dt / D, range = D·E_cap·C_eff(T_battery,end) / ∫I·V_OCV dt (E_cap = {} kWh), mean cabin temperature; D = {}. DP rows are continuous re-simulations of the DP schedules.\n",
+        "Model `{model_id}`, kirchhoff-experiment {}. DP rows are continuous re-simulations of the DP schedules.\n",
         env!("CARGO_PKG_VERSION"),
-        exp.kpi.capacity_kWh,
-        exp.kpi.distance_km.map_or("the simulated distance".to_string(), |d| format!("{d} km")),
     );
+    definitions_md(&mut s, exp);
     let reference = exp.reference.as_ref();
     if let Some(rf) = reference.filter(|r| !r.source.is_empty()) {
         let _ = writeln!(s, "Columns `{}`: {}.\n", rf.label, rf.source);
     }
-    validation_md(&mut s, results, reference);
-    let target = exp.kpi.comfort_target_C;
+    let shown: Vec<usize> = exp.report.kpis.iter().filter_map(|n| exp.kpi_index(n)).collect();
     for a in ambients(results) {
         let rows_here = reference.filter(|r| r.has_rows(a));
         let _ = writeln!(s, "## Ambient {} °C\n", r1(a));
-        s += &table_head(
-            &[
-                ("row", false, false),
-                ("energy (Wh/km)", true, true),
-                ("range (km)", true, true),
-                ("mean cabin (°C)", true, true),
-            ],
-            rows_here.map(|rf| rf.label.as_str()),
-        );
+        let titles: Vec<String> = shown.iter().map(|&i| kpi_title(&exp.kpis[i])).collect();
+        let mut cols: Vec<Col> = vec![("row", false, false)];
+        cols.extend(titles.iter().map(|t| (t.as_str(), true, true)));
+        s += &table_head(&cols, rows_here.map(|rf| rf.label.as_str()));
         for r in results.runs.iter().filter(|r| (r.ambient_C - a).abs() < 1e-9) {
             let key = if r.weights.is_empty() {
-                r.strategy.as_str()
+                r.case.as_str()
             } else {
                 r.weights.as_str()
             };
             let label = if r.weights.is_empty() {
-                format!("{} ({})", r.case, r.strategy)
+                r.case.clone()
             } else {
-                r.weights.clone()
+                format!("{} ({})", r.weights, r.case)
             };
             let p = rows_here.and_then(|rf| rf.row(a, key));
-            let pv = |f: fn(&ReferenceKpis) -> Option<f64>| Some(p.and_then(f).map_or("–".to_string(), r1));
-            s += &table_row(
-                &[
-                    (label, None),
-                    (r1(r.kpis.energy_Wh_per_km), pv(|r| r.energy_Wh_per_km)),
-                    (r1(r.kpis.range_km), pv(|r| r.range_km)),
-                    (r1(r.kpis.mean_cabin_C), pv(|r| r.mean_cabin_C)),
-                ],
-                rows_here.is_some(),
-            );
+            let mut cells = vec![(label, None)];
+            for &i in &shown {
+                let k = &exp.kpis[i];
+                let theirs = p.and_then(|p| p.value(&k.name));
+                cells.push((
+                    fmt_digits(r.kpis[i], k.digits),
+                    Some(theirs.map_or("–".to_string(), |v| fmt_digits(v, k.digits))),
+                ));
+            }
+            s += &table_row(&cells, rows_here.is_some());
+        }
+        if let Some(rf) = reference {
+            let notes = rf.notes_at(a);
+            if !notes.is_empty() {
+                let _ = write!(s, "\nThe {} states: {}.\n", rf.label, notes.join("; "));
+            }
         }
         s += "\n";
 
         let dps: Vec<&DpRecord> = results.dp.iter().filter(|d| (d.ambient_C - a).abs() < 1e-9).collect();
         if dps.is_empty() {
+            capacity_md(&mut s, exp, results, a, reference);
             continue;
         }
         let sched_ref = reference.filter(|r| dps.iter().any(|d| r.schedule(a, &d.weights).is_some()));
-        s += "### Recommended control schedule by thirds\n\nLevel nearest to the mean request of each third of the run; the first stage with a request; whether the last third requests more than the first (heating delayed to the end).\n\n";
-        s += &table_head(
-            &[
-                ("weights", false, false),
-                ("start", false, false),
-                ("middle", false, false),
-                ("end", false, false),
-                ("heating begins", false, false),
-                ("heats later than it starts", false, true),
-            ],
-            sched_ref.map(|rf| rf.label.as_str()),
-        );
-        for d in &dps {
-            let (stage_s, controls) = dp_settings(exp, &d.case);
-            let lv = table11_levels(&d.heat_kW, stage_s, &controls);
-            let (begins, later) = heating_timing(&d.heat_kW, stage_s);
-            let p = sched_ref.map(|rf| rf.schedule(a, &d.weights).map_or("–".to_string(), |p| p.join(" / ")));
-            s += &table_row(
-                &[
-                    (d.weights.clone(), None),
-                    (lv[0].to_string(), None),
-                    (lv[1].to_string(), None),
-                    (lv[2].to_string(), None),
-                    (begins.to_string(), None),
-                    (later.to_string(), p),
-                ],
-                sched_ref.is_some(),
-            );
-        }
-        s += "\n";
-
-        let none = find(results, a, |r| r.strategy == "none");
-        let full = find(results, a, |r| r.strategy == "full");
-        if let (Some(none), Some(full)) = (none, full) {
-            let kp = |r: &RunRecord| (r.kpis.range_km, r.kpis.mean_cabin_C);
-            let prow = |k: &str| {
-                rows_here
-                    .and_then(|rf| rf.row(a, k))
-                    .and_then(|r| Some((r.range_km?, r.mean_cabin_C?)))
-            };
-            let theirs_known = prow("none").is_some() && prow("full").is_some();
+        for (j, ctl) in exp.controls.iter().enumerate() {
+            let levels_j = |d: &DpRecord| dp_levels(exp, &d.case, j);
+            if dps.iter().all(|d| levels_j(d).1.len() < 2) {
+                continue;
+            }
             let _ = write!(
                 s,
-                "### Headline changes against the baselines\n\nRange vs no heating; mean cabin temperature vs full heating; distance to {target} °C vs full heating (negative = closer){}.\n\n",
-                if theirs_known { ", computed the same way for this run and for the reference" } else { "" }
+                "### Recommended `{}` schedule by thirds\n\nLevel nearest to the mean value of each third of the run; the first stage where it is above zero; whether the last third sets more than the first (delayed to the end).\n\n",
+                ctl.name
             );
             s += &table_head(
                 &[
                     ("weights", false, false),
-                    ("range", true, true),
-                    ("mean cabin", true, true),
-                    ("discomfort", true, true),
+                    ("start", false, false),
+                    ("middle", false, false),
+                    ("end", false, false),
+                    ("begins", false, false),
+                    ("later than it starts", false, true),
                 ],
-                rows_here.filter(|_| theirs_known).map(|rf| rf.label.as_str()),
+                sched_ref.map(|rf| rf.label.as_str()),
             );
             for d in &dps {
-                let Some(r) = find(results, a, |r| {
-                    r.strategy == "dp" && r.weights == d.weights && r.case == d.case
-                }) else {
-                    continue;
-                };
-                let ours = claims(kp(r), kp(none), kp(full), target);
-                let theirs = match (prow(&d.weights), prow("none"), prow("full")) {
-                    (Some(x), Some(n), Some(f)) => claims(x, n, f, target),
-                    _ => [f64::NAN; 3],
-                };
-                let cell = |i: usize| (pct(ours[i]), Some(pct(theirs[i])));
-                s += &table_row(&[(d.weights.clone(), None), cell(0), cell(1), cell(2)], theirs_known);
-            }
-            if let Some(rf) = reference {
-                let notes = rf.notes_at(a);
-                if !notes.is_empty() {
-                    let _ = write!(s, "\nThe {} states: {}.\n", rf.label, notes.join("; "));
-                }
+                let (stage_s, levels) = levels_j(d);
+                let col: Vec<f64> = d.values.iter().map(|v| v[j]).collect();
+                let lv = table11_levels(&col, stage_s, &levels, &ctl.unit.text);
+                let (begins, later) = heating_timing(&col, stage_s);
+                let p = sched_ref.map(|rf| rf.schedule(a, &d.weights).map_or("–".to_string(), |p| p.join(" / ")));
+                s += &table_row(
+                    &[
+                        (d.weights.clone(), None),
+                        (lv[0].to_string(), None),
+                        (lv[1].to_string(), None),
+                        (lv[2].to_string(), None),
+                        (begins.to_string(), None),
+                        (later.to_string(), p),
+                    ],
+                    sched_ref.is_some(),
+                );
             }
             s += "\n";
         }
 
+        let units: Vec<String> = exp.controls.iter().map(|c| c.unit.text.clone()).collect();
         let _ = writeln!(
             s,
-            "### DP reconstruction vs continuous re-simulation (Figs. 19–20 analogue)\n\n| weights | schedule (kW) | J predicted | J forward | J re-simulated | max / mean gap per state (K) |\n|---|---|---:|---:|---:|---|"
+            "### DP reconstruction vs continuous re-simulation (Figs. 19–20 analogue)\n\nSchedule per stage (controls {} in {}, separated by `/`); gaps in each state's unit.\n\n| weights | schedule | J predicted | J forward | J re-simulated | max / mean gap per state |\n|---|---|---:|---:|---:|---|",
+            exp.controls.iter().map(|c| format!("`{}`", c.name)).collect::<Vec<_>>().join(", "),
+            units.join(", ")
         );
         for d in &dps {
             let gaps: Vec<String> = d
                 .vars
                 .iter()
                 .enumerate()
-                .map(|(j, v)| format!("{v}: {:.2} / {:.2}", d.max_gap_K[j], d.mean_gap_K[j]))
+                .map(|(j, v)| format!("{v}: {:.2} / {:.2}", d.max_gap[j], d.mean_gap[j]))
                 .collect();
-            let sched: Vec<String> = d.heat_kW.iter().map(|q| format!("{q}")).collect();
             let flag = d.infeasible_stage.map_or(String::new(), |k| {
-                format!(" (infeasible from stage {k}; padded with 0)")
+                format!(" (infeasible from stage {k}; padded with the first control)")
             });
             let _ = writeln!(
                 s,
                 "| {} | {}{flag} | {:.4} | {:.4} | {:.4} | {} |",
                 d.weights,
-                sched.join(", "),
+                schedule_cells(&d.values),
                 d.predicted_cost,
                 d.forward_cost,
                 d.resimulated_cost,
@@ -358,6 +385,7 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
         }
         s += "\n";
         exhaustive_md(&mut s, results, a);
+        capacity_md(&mut s, exp, results, a, reference);
     }
     let plots = plot_names(exp, results);
     if !plots.is_empty() {
@@ -367,6 +395,15 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
         }
     }
     s
+}
+
+/// A schedule for a table cell: stages separated by commas, a stage's controls by `/`.
+fn schedule_cells(values: &[Vec<f64>]) -> String {
+    values
+        .iter()
+        .map(|v| v.iter().map(|q| format!("{q}")).collect::<Vec<_>>().join("/"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// The exhaustive searches at ambient `a`: true optimum vs the DP schedule.
@@ -381,14 +418,13 @@ fn exhaustive_md(s: &mut String, results: &Results, a: f64) {
     }
     let _ = writeln!(
         s,
-        "### Exhaustive check: every schedule simulated continuously\n\nJ as the DP's re-simulated cost (Eq. 15 with the Eq. 16 normalisation by the `none` run); gap = J(DP) − J(optimum); DP rank = 1 + the number of schedules strictly cheaper (rank 1 = optimal), with the number of other schedules of exactly the same J. Full list in `exhaustive.csv` (its rank column is the position in the sorted list).\n\n| case | weights | schedules (infeasible) | optimum (kW) | J optimum | DP schedule (kW) | J DP | gap | gap % | DP rank | J min / median / max |\n|---|---|---:|---|---:|---|---:|---:|---:|---:|---|"
+        "### Exhaustive check: every schedule simulated continuously\n\nJ as the DP's re-simulated cost (Eq. 15 with the DP's normalisation); gap = J(DP) − J(optimum); DP rank = 1 + the number of schedules strictly cheaper (rank 1 = optimal), with the number of other schedules of exactly the same J. Full list in `exhaustive.csv` (its rank column is the position in the sorted list).\n\n| case | weights | schedules (infeasible) | optimum | J optimum | DP schedule | J DP | gap | gap % | DP rank | J min / median / max |\n|---|---|---:|---|---:|---|---:|---:|---:|---:|---|"
     );
-    let kw = |v: Vec<f64>| v.iter().map(|q| format!("{q}")).collect::<Vec<_>>().join(", ");
     for e in ex {
         let n = e.ranked.len();
         let infeasible = n - e.costs().len();
-        let (opt_kw, opt_j) = e.ranked.first().map_or((String::new(), f64::NAN), |r| {
-            (kw(e.heat_kW(&r.controls)), r.cost.unwrap_or(f64::NAN))
+        let (opt, opt_j) = e.ranked.first().map_or((String::new(), f64::NAN), |r| {
+            (schedule_cells(&e.values(&r.controls)), r.cost.unwrap_or(f64::NAN))
         });
         let (gap, gap_pct) = e.gap();
         let (lo, med, hi) = e.distribution();
@@ -399,10 +435,10 @@ fn exhaustive_md(s: &mut String, results: &Results, a: f64) {
             .count();
         let _ = writeln!(
             s,
-            "| {} | {} | {n} ({infeasible}) | {opt_kw} | {opt_j:.6} | {} | {:.6} | {gap:.3e} | {gap_pct:.4} | {} of {n} ({ties} tied) | {lo:.4} / {med:.4} / {hi:.4} |",
+            "| {} | {} | {n} ({infeasible}) | {opt} | {opt_j:.6} | {} | {:.6} | {gap:.3e} | {gap_pct:.4} | {} of {n} ({ties} tied) | {lo:.4} / {med:.4} / {hi:.4} |",
             e.case,
             e.weights,
-            kw(e.heat_kW(&e.dp_controls)),
+            schedule_cells(&e.values(&e.dp_controls)),
             e.dp_resimulated_cost,
             e.dp_rank,
         );
@@ -410,92 +446,65 @@ fn exhaustive_md(s: &mut String, results: &Results, a: f64) {
     s.push('\n');
 }
 
-/// The validation runs (no HVAC, PTC only, discharge capacities), beside the reference's rows
-/// of the same strategy and ambient temperature where it gives them.
-fn validation_md(s: &mut String, results: &Results, reference: Option<&Reference>) {
-    let no_hvac: Vec<&RunRecord> = results.runs.iter().filter(|r| r.strategy == "no_hvac").collect();
-    let ptc: Vec<&RunRecord> = results.runs.iter().filter(|r| r.strategy == "ptc_only").collect();
-    let cap: Vec<&RunRecord> = results.runs.iter().filter(|r| r.strategy == "capacity").collect();
-    if no_hvac.is_empty() && ptc.is_empty() && cap.is_empty() {
+/// `[report] capacity`: the runs with their own duration (discharge tests) at ambient `a`,
+/// the declared KPI over its nominal value, beside the reference's capacity factors.
+fn capacity_md(s: &mut String, exp: &Experiment, results: &Results, a: f64, reference: Option<&Reference>) {
+    let Some((kpi, nominal)) = &exp.report.capacity else {
+        return;
+    };
+    let Some(i) = exp.kpi_index(kpi) else { return };
+    let runs: Vec<&RunRecord> = results
+        .runs
+        .iter()
+        .filter(|r| (r.ambient_C - a).abs() < 1e-9)
+        .filter(|r| exp.cases.iter().any(|c| c.name == r.case && c.duration_s.is_some()))
+        .collect();
+    if runs.is_empty() {
         return;
     }
-    s.push_str("## Validation runs\n\n");
-    if !no_hvac.is_empty() || !ptc.is_empty() {
-        let with_ref = reference.filter(|rf| {
-            no_hvac
+    let factors: Vec<String> = reference
+        .map(|rf| {
+            rf.capacity_factor
                 .iter()
-                .chain(&ptc)
-                .any(|r| rf.row(r.ambient_C, &r.strategy).is_some())
-        });
-        s.push_str(&table_head(
-            &[
-                ("case", false, false),
-                ("T_amb (°C)", true, false),
-                ("energy (Wh/km)", true, true),
-                ("range (km)", true, true),
-            ],
-            with_ref.map(|rf| rf.label.as_str()),
-        ));
-        for r in no_hvac.iter().chain(&ptc) {
-            let row = with_ref.and_then(|rf| rf.row(r.ambient_C, &r.strategy));
-            let pv = |f: fn(&ReferenceKpis) -> Option<f64>| Some(row.and_then(f).map_or("–".to_string(), r1));
-            s.push_str(&table_row(
-                &[
-                    (r.case.clone(), None),
-                    (r1(r.ambient_C), None),
-                    (r1(r.kpis.energy_Wh_per_km), pv(|k| k.energy_Wh_per_km)),
-                    (r1(r.kpis.range_km), pv(|k| k.range_km)),
-                ],
-                with_ref.is_some(),
-            ));
-        }
-        s.push('\n');
-    }
-    if !cap.is_empty() {
-        let factors: Vec<String> = reference
-            .map(|rf| {
-                rf.capacity_factor
-                    .iter()
-                    .map(|(t, c)| format!("{c} at {t} °C"))
-                    .collect()
-            })
-            .unwrap_or_default();
-        let compare = match reference {
-            Some(rf) if !factors.is_empty() => {
-                format!(
-                    " (compare the ratios with the {}'s capacity factors: {})",
-                    rf.label,
-                    factors.join(", ")
-                )
-            }
-            _ => String::new(),
-        };
+                .map(|(t, c)| format!("{c} at {t} °C"))
+                .collect()
+        })
+        .unwrap_or_default();
+    let compare = match reference {
+        Some(rf) if !factors.is_empty() => format!(
+            " (compare the ratios with the {}'s capacity factors: {})",
+            rf.label,
+            factors.join(", ")
+        ),
+        _ => String::new(),
+    };
+    let k = &exp.kpis[i];
+    let _ = writeln!(
+        s,
+        "### Discharge capacity{compare}\n\n| case | {} | ratio to {nominal} |\n|---|---:|---:|",
+        kpi_title(k)
+    );
+    for r in runs {
         let _ = writeln!(
             s,
-            "Discharge capacity{compare}.\n\n| case | T_amb (°C) | charge (A·h) | final battery (°C) |\n|---|---:|---:|---:|"
+            "| {} | {} | {:.3} |",
+            r.case,
+            fmt_digits(r.kpis[i], k.digits),
+            r.kpis[i] / nominal
         );
-        for r in &cap {
-            let _ = writeln!(
-                s,
-                "| {} | {} | {:.2} | {} |",
-                r.case,
-                r1(r.ambient_C),
-                r.kpis.charge_Ah,
-                r1(r.kpis.final_battery_C)
-            );
-        }
-        s.push('\n');
     }
+    s.push('\n');
 }
 
-fn dp_settings(exp: &Experiment, case: &str) -> (f64, Vec<f64>) {
+/// The stage length and the levels of control `j` of the DP case `case`.
+fn dp_levels(exp: &Experiment, case: &str, j: usize) -> (f64, Vec<f64>) {
     exp.cases
         .iter()
         .find_map(|c| match (&c.strategy, c.name == case) {
-            (Strategy::Dp(dp), true) => Some((dp.stage_s, dp.controls_kW.clone())),
+            (Strategy::Dp(dp), true) => Some((dp.stage_s, dp.levels[j].clone())),
             _ => None,
         })
-        .unwrap_or((300.0, vec![0.0, 3.33, 6.67, 10.0]))
+        .unwrap_or((300.0, vec![]))
 }
 
 /// Groups of DP records by (case, ambient).
@@ -531,40 +540,52 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
     let mut out = Vec::new();
     for (case, a, recs) in dp_groups(results) {
         let tag = format!("{}_{}", file_stem(&case), amb_tag(a));
-        let (stage_s, controls) = dp_settings(exp, &case);
-        // The axis spans the control levels (and zero), whatever the schedules use.
-        let control_range = Some(
-            controls
+        for (j, ctl) in exp.controls.iter().enumerate() {
+            let (stage_s, levels) = dp_levels(exp, &case, j);
+            if levels.len() < 2 {
+                continue;
+            }
+            // The axis spans the control levels (and zero), whatever the schedules use.
+            let control_range = Some(
+                levels
+                    .iter()
+                    .fold((0.0f64, 0.0f64), |(lo, hi), u| (lo.min(*u), hi.max(*u))),
+            );
+            let lines: Vec<Line> = recs
                 .iter()
-                .fold((0.0f64, 0.0f64), |(lo, hi), u| (lo.min(*u), hi.max(*u))),
-        );
-        let lines: Vec<Line> = recs
-            .iter()
-            .map(|d| Line {
-                label: &d.weights,
-                points: steps(
-                    &d.heat_kW
-                        .iter()
-                        .enumerate()
-                        .map(|(k, q)| (k as f64 * stage_s, *q))
-                        .collect::<Vec<_>>(),
-                    t_end,
-                ),
-                dashed: false,
-                colour: None,
-            })
-            .collect();
-        // The control is whatever table `[model] heat_request` binds, so the title names it.
-        let control = exp
-            .model
-            .iter()
-            .find(|(role, _)| role == "heat_request")
-            .map_or("control", |(_, name)| name.as_str());
-        let title = format!("Schedule of {control}, {case} at {} °C", r1(a));
-        out.push((
-            format!("schedules_{tag}.svg"),
-            panels(&title, "time (s)", &format!("{control} (kW)"), &lines, control_range).map_err(err)?,
-        ));
+                .map(|d| Line {
+                    label: &d.weights,
+                    points: steps(
+                        &d.values
+                            .iter()
+                            .enumerate()
+                            .map(|(k, q)| (k as f64 * stage_s, q[j]))
+                            .collect::<Vec<_>>(),
+                        t_end,
+                    ),
+                    dashed: false,
+                    colour: None,
+                })
+                .collect();
+            let title = format!("Schedule of {}, {case} at {} °C", ctl.name, r1(a));
+            // One control keeps the file name of a single-control study.
+            let file = if exp.controls.len() == 1 {
+                format!("schedules_{tag}.svg")
+            } else {
+                format!("schedules_{}_{tag}.svg", file_stem(&ctl.name))
+            };
+            out.push((
+                file,
+                panels(
+                    &title,
+                    "time (s)",
+                    &format!("{}{}", ctl.name, ctl.unit.suffix()),
+                    &lines,
+                    control_range,
+                )
+                .map_err(err)?,
+            ));
+        }
 
         let vars = &recs[0].vars;
         for (j, v) in vars.iter().enumerate() {
@@ -590,9 +611,10 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
                 });
             }
             let title = format!("{v}, {case} at {} °C", r1(a));
+            let axis = axis_title(&recs[0].units[j]);
             out.push((
                 format!("profiles_{}_{tag}.svg", file_stem(v)),
-                line_chart(&title, "time (s)", "temperature (°C)", &lines).map_err(err)?,
+                line_chart(&title, "time (s)", &axis, &lines).map_err(err)?,
             ));
         }
 
@@ -606,8 +628,10 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
                     (
                         format!("{v} reconstructed"),
                         format!(
-                            "{v} re-simulated (gap max {:.2} K, mean {:.2} K)",
-                            d.max_gap_K[j], d.mean_gap_K[j]
+                            "{v} re-simulated (gap max {:.2}, mean {:.2}{})",
+                            d.max_gap[j],
+                            d.mean_gap[j],
+                            d.units[j].suffix()
                         ),
                     )
                 })
@@ -631,13 +655,30 @@ pub fn plots(exp: &Experiment, results: &Results) -> Result<Vec<(String, String)
                 });
             }
             let title = format!("{}: reconstructed vs re-simulated, {case} at {} °C", d.weights, r1(a));
+            // States of different units cannot share an axis; their chart is titled by the first.
+            let axis = if d.units.iter().all(|u| u == &d.units[0]) {
+                axis_title(&d.units[0])
+            } else {
+                "value (each state in its unit)".to_string()
+            };
             out.push((
                 format!("reconstruction_{}_{tag}.svg", file_stem(&d.weights)),
-                line_chart(&title, "time (s)", "temperature (°C)", &lines).map_err(err)?,
+                line_chart(&title, "time (s)", &axis, &lines).map_err(err)?,
             ));
         }
     }
     Ok(out)
+}
+
+/// The axis title of a state in `unit`: temperatures say so, other quantities show the unit.
+fn axis_title(u: &crate::schema::Unit) -> String {
+    if u.dimension == kirchhoff_dae::Dimension::TEMPERATURE {
+        format!("temperature{}", u.suffix())
+    } else if u.text.is_empty() {
+        "value".into()
+    } else {
+        format!("value{}", u.suffix())
+    }
 }
 
 #[cfg(test)]

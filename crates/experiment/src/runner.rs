@@ -13,10 +13,10 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use tracing::info;
 
-use crate::backend::{Backend, BackendError, Hvac, Integrals, RunOutcome, RunRequest, Series, StateSnapshot, Test};
+use crate::backend::{Backend, BackendError, Measured, RunOutcome, RunRequest, Series, StateSnapshot};
 use crate::error::ExperimentError;
-use crate::kpi::{cost_terms, kpis, Kpis, ZERO_C};
-use crate::schema::{Case, DpSpec, ExhaustiveSpec, Experiment, KpiSettings, OnFailure, ReinitRule, Strategy};
+use crate::kpi::{cost_terms, kpis, Kpis, RunMeta, ZERO_C};
+use crate::schema::{Case, DpSpec, ExhaustiveSpec, Experiment, Normalise, OnFailure, ReinitRule, Strategy, Unit};
 
 /// Progress reported to the caller (the CLI draws bars from it).
 #[derive(Debug, Clone, PartialEq)]
@@ -81,24 +81,26 @@ pub struct RunRecord {
     pub case: String,
     /// Strategy keyword.
     pub strategy: String,
-    /// Table 7 weighting name for DP rows, empty otherwise.
+    /// Weighting name for DP rows, empty otherwise.
     pub weights: String,
     /// Ambient temperature in °C.
     pub ambient_C: f64,
-    /// KPIs.
+    /// KPIs, in `[kpi]` order and units.
     pub kpis: Kpis,
-    /// Heat schedule applied: `(start_s, kW)` per stage (empty for unstaged strategies).
-    pub schedule: Vec<(f64, f64)>,
+    /// Controls applied: `(start_s, values in the controls' units)` per stage (one row for a
+    /// constant strategy).
+    pub schedule: Vec<(f64, Vec<f64>)>,
     /// Recorded series (`[outputs] series`).
     pub series: Option<Series>,
 }
 
-/// A DP state trajectory sampled at fixed times: `x[i]` (°C, one entry per grid state) at `t[i]`.
+/// A DP state trajectory sampled at fixed times: `x[i]` (one entry per grid state, each in its
+/// declared unit) at `t[i]`.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Samples {
     /// Times in s.
     pub t: Vec<f64>,
-    /// States in °C.
+    /// States, each in its grid unit.
     pub x: Vec<Vec<f64>>,
 }
 
@@ -120,12 +122,14 @@ pub struct DpRecord {
     pub ambient_C: f64,
     /// Grid state variables.
     pub vars: Vec<String>,
-    /// Grid points per state in °C.
-    pub grid_C: Vec<Vec<f64>>,
+    /// Each state's unit.
+    pub units: Vec<Unit>,
+    /// Grid points per state, in its unit.
+    pub grid: Vec<Vec<f64>>,
     /// Control index per stage (padded with 0 after an infeasible stage).
     pub controls: Vec<usize>,
-    /// Heat request per stage in kW.
-    pub heat_kW: Vec<f64>,
+    /// Control values per stage, in the controls' units (`[control]` order).
+    pub values: Vec<Vec<f64>>,
     /// First infeasible stage of the forward pass, if any.
     pub infeasible_stage: Option<usize>,
     /// J_0(x_0) predicted by the backward pass.
@@ -138,10 +142,10 @@ pub struct DpRecord {
     pub reconstructed: Samples,
     /// Continuous re-simulation (paper step 5).
     pub resimulated: Samples,
-    /// Max |reconstructed − re-simulated| per state in K.
-    pub max_gap_K: Vec<f64>,
-    /// Mean |reconstructed − re-simulated| per state in K.
-    pub mean_gap_K: Vec<f64>,
+    /// Max |reconstructed − re-simulated| per state, in its unit.
+    pub max_gap: Vec<f64>,
+    /// Mean |reconstructed − re-simulated| per state, in its unit.
+    pub mean_gap: Vec<f64>,
 }
 
 /// The size of one DP case's cost matrix and how many of its entries are infeasible.
@@ -187,8 +191,8 @@ pub struct ExhaustiveRecord {
     pub weights: String,
     /// Ambient temperature in °C.
     pub ambient_C: f64,
-    /// Controls of the DP case in kW.
-    pub controls_kW: Vec<f64>,
+    /// The DP case's control set, in the controls' units.
+    pub control_set: Vec<Vec<f64>>,
     /// Every schedule, sorted by cost (ties and infeasible runs by enumeration order,
     /// infeasible last); rank r is `ranked[r - 1]`.
     pub ranked: Vec<RankedSchedule>,
@@ -204,9 +208,9 @@ pub struct ExhaustiveRecord {
 }
 
 impl ExhaustiveRecord {
-    /// Heat requests in kW of a schedule.
-    pub fn heat_kW(&self, controls: &[usize]) -> Vec<f64> {
-        controls.iter().map(|c| self.controls_kW[*c]).collect()
+    /// Control values per stage of a schedule.
+    pub fn values(&self, controls: &[usize]) -> Vec<Vec<f64>> {
+        controls.iter().map(|c| self.control_set[*c].clone()).collect()
     }
 
     /// Feasible costs in increasing order.
@@ -379,60 +383,62 @@ impl<B: Backend> Runner<'_, B> {
         times
     }
 
-    fn request(&self, case: &Case, ambient_C: f64) -> RunRequest {
-        let s = &self.exp.scenario;
-        let (test, schedule, cutoff) = match &case.strategy {
-            Strategy::None | Strategy::Dp(_) | Strategy::Exhaustive(_) => {
-                (Test::Drive { hvac: Hvac::HeatPump }, vec![], None)
-            }
-            Strategy::Full { power_kW, target_C } => (
-                Test::Drive { hvac: Hvac::HeatPump },
-                vec![(0.0, *power_kW)],
-                target_C.map(|t| t + ZERO_C),
-            ),
-            Strategy::PtcOnly => (Test::Drive { hvac: Hvac::PtcOnly }, vec![], None),
-            Strategy::NoHvac => (Test::Drive { hvac: Hvac::Off }, vec![], None),
-            Strategy::Schedule { stage_s, heat_kW } => (
-                Test::Drive { hvac: Hvac::HeatPump },
-                heat_kW
-                    .iter()
-                    .enumerate()
-                    .map(|(k, q)| (k as f64 * stage_s, *q))
-                    .collect(),
-                None,
-            ),
-            Strategy::Capacity { c_rate } => (Test::Discharge { c_rate: *c_rate }, vec![], None),
-        };
-        let t_end = match case.strategy {
-            // A 0.1 C discharge lasts up to 10 h; the back end stops at its cut-off voltage.
-            Strategy::Capacity { c_rate } => 3600.0 / c_rate * 1.2,
-            _ => s.t_end(),
-        };
-        RunRequest {
-            cycle: s.cycle.clone(),
-            repeat: s.repeat,
+    /// The controls of a case's stage values in SI, per control.
+    fn si(&self, values: &[f64]) -> Vec<f64> {
+        self.exp
+            .controls
+            .iter()
+            .zip(values)
+            .map(|(c, v)| c.unit.to_si(*v))
+            .collect()
+    }
+
+    /// A schedule in the controls' units as the back end's SI rows.
+    fn si_schedule(&self, schedule: &[(f64, Vec<f64>)]) -> Vec<(f64, Vec<f64>)> {
+        schedule.iter().map(|(t, v)| (*t, self.si(v))).collect()
+    }
+
+    /// The case's own schedule (in the controls' units): one row for a constant strategy, one
+    /// per stage for a schedule; the controls' defaults for a DP or exhaustive case.
+    fn case_schedule(&self, case: &Case) -> Vec<(f64, Vec<f64>)> {
+        let defaults = || self.exp.controls.iter().map(|c| c.default).collect::<Vec<_>>();
+        match &case.strategy {
+            Strategy::Constant { values } => vec![(0.0, values.clone())],
+            Strategy::Schedule { stage_s, values } => values
+                .iter()
+                .enumerate()
+                .map(|(k, v)| (k as f64 * stage_s, v.clone()))
+                .collect(),
+            Strategy::Dp(_) | Strategy::Exhaustive(_) => vec![(0.0, defaults())],
+        }
+    }
+
+    fn t_end(&self, case: &Case) -> f64 {
+        case.duration_s.unwrap_or_else(|| self.exp.scenario.t_end())
+    }
+
+    fn request(&self, case: &Case, ambient_C: f64) -> (RunRequest, Vec<(f64, Vec<f64>)>) {
+        let schedule = self.case_schedule(case);
+        let req = RunRequest {
             ambient_K: ambient_C + ZERO_C,
             t0: 0.0,
-            t_end,
-            test,
-            schedule,
-            heat_cutoff_K: cutoff,
+            t_end: self.t_end(case),
+            schedule: self.si_schedule(&schedule),
             start: None,
             overrides: self.overrides(case),
             series: self.series_request(),
             snapshot_times: Vec::new(),
-        }
+        };
+        (req, schedule)
     }
 
-    /// KPI constants of a run: the per-cycle distance scaled by the repetitions (drive runs).
-    fn kpi_settings(&self, strategy: &Strategy) -> KpiSettings {
-        let mut k = self.exp.kpi;
-        let repeat = match strategy {
-            Strategy::Capacity { .. } => 1.0,
-            _ => self.exp.scenario.repeat as f64,
-        };
-        k.distance_km = k.distance_km.map(|d| d * repeat);
-        k
+    fn meta(&self, t0: f64, t_end: f64, ambient_C: f64) -> RunMeta {
+        RunMeta {
+            t0,
+            t_end,
+            repeat: self.exp.scenario.repeat as f64,
+            ambient_K: ambient_C + ZERO_C,
+        }
     }
 
     fn series_request(&self) -> Option<(Vec<String>, f64)> {
@@ -480,22 +486,21 @@ impl<B: Backend> Runner<'_, B> {
             .par_iter()
             .map(|&(i, a)| {
                 let case = &exp.cases[i];
-                let mut req = self.request(case, a);
-                if matches!(case.strategy, Strategy::Capacity { .. }) {
-                    req.series = None;
-                } else {
+                let (mut req, schedule) = self.request(case, a);
+                // A case with its own duration (a discharge test) is no DP's baseline or
+                // profile, so it needs no snapshots.
+                if case.duration_s.is_none() {
                     req.snapshot_times = times.clone();
                 }
                 let outcome = self.pool.run(&req).map_err(Self::backend_err(&case.name, a))?;
-                let dur = outcome.final_state.t - req.t0;
                 info!(case = %case.name, ambient_C = a, "run finished");
                 let record = RunRecord {
                     case: case.name.clone(),
                     strategy: case.strategy.keyword().to_string(),
                     weights: String::new(),
                     ambient_C: a,
-                    kpis: kpis(&outcome.integrals, dur, &self.kpi_settings(&case.strategy)),
-                    schedule: req.schedule.clone(),
+                    kpis: kpis(exp, &outcome.measured, &self.meta(req.t0, outcome.final_state.t, a)),
+                    schedule,
                     series: outcome.series.clone(),
                 };
                 Ok(Single {
@@ -538,38 +543,60 @@ impl<B: Backend> Runner<'_, B> {
         Ok(results)
     }
 
-    /// The Eq. 16 normalisation totals: the cost terms of the baseline's whole run.
-    fn baseline_terms(&self, dp: &DpSpec, base: &Single) -> Result<[f64; 3], String> {
-        let terms = cost_terms(&base.outcome.integrals, self.exp.scenario.t_end(), &self.exp.kpi);
-        // Eq. 16 divides by the baseline totals; a non-positive total would flip the sign of that
-        // term (for example a baseline cabin above the comfort target on average).
-        if let Some(i) = terms.iter().position(|t| !(t.is_finite() && *t > 0.0)) {
-            return Err(format!(
-                "baseline `{}` has cost term j{} = {}; the normalisation of Eq. 16 needs positive totals",
-                dp.baseline,
-                i + 1,
-                terms[i]
-            ));
+    /// The divisor of each cost term (Eq. 16 for `normalise = "baseline"`: the term over the
+    /// baseline's whole run).
+    fn normalisation(&self, dp: &DpSpec, base: &Single) -> Result<Vec<f64>, String> {
+        let t_end = self.exp.scenario.t_end();
+        let terms = cost_terms(
+            self.exp,
+            &base.outcome.measured,
+            &self.meta(0.0, t_end, base.ambient_C),
+            true,
+        );
+        let mut out = Vec::new();
+        for (c, t) in self.exp.costs.iter().zip(terms) {
+            out.push(match c.normalise {
+                // Eq. 16 divides by the baseline totals; a non-positive total would flip the
+                // sign of that term (for example a baseline cabin above the comfort target on
+                // average).
+                Normalise::Baseline if !(t.is_finite() && t > 0.0) => {
+                    return Err(format!(
+                        "baseline `{}` has cost term `{}` = {t}; normalising by the baseline needs a positive total",
+                        dp.baseline, c.name
+                    ))
+                }
+                Normalise::Baseline => t,
+                Normalise::By(x) => x,
+                Normalise::None => 1.0,
+            });
         }
-        Ok(terms)
+        Ok(out)
     }
 
     /// The continuous run of a DP-case schedule (paper step 5), also used by the exhaustive
-    /// search so that both score identical runs.
-    fn resimulation_request(&self, case: &Case, dp: &DpSpec, a: f64, heat_kW: &[f64]) -> RunRequest {
-        let mut req = self.request(case, a);
-        req.schedule = heat_kW
+    /// search so that both score identical runs. `values` per stage, in the controls' units.
+    fn resimulation_request(
+        &self,
+        case: &Case,
+        dp: &DpSpec,
+        a: f64,
+        values: &[Vec<f64>],
+    ) -> (RunRequest, Vec<(f64, Vec<f64>)>) {
+        let (mut req, _) = self.request(case, a);
+        let schedule: Vec<(f64, Vec<f64>)> = values
             .iter()
             .enumerate()
-            .map(|(k, q)| (k as f64 * dp.stage_s, *q))
+            .map(|(k, v)| (k as f64 * dp.stage_s, v.clone()))
             .collect();
+        req.schedule = self.si_schedule(&schedule);
         req.snapshot_times = sample_times(0.0, self.exp.scenario.t_end(), dp.sample_s);
-        req
+        (req, schedule)
     }
 
     /// J of a continuous run: the whole-run cost terms weighted as one stage.
-    fn continuous_cost(&self, weighting: &Weighting, integrals: &Integrals) -> f64 {
-        weighting.stage_cost(0, &cost_terms(integrals, self.exp.scenario.t_end(), &self.exp.kpi))
+    fn continuous_cost(&self, weighting: &Weighting, m: &Measured, a: f64) -> f64 {
+        let t_end = self.exp.scenario.t_end();
+        weighting.stage_cost(0, &cost_terms(self.exp, m, &self.meta(0.0, t_end, a), true))
     }
 
     /// Simulates every control sequence of the DP case `ex.of` continuously and ranks them with
@@ -597,9 +624,10 @@ impl<B: Backend> Runner<'_, B> {
         let base = self
             .single(singles, &dp.baseline, a)
             .ok_or_else(|| inconsistent(format!("baseline `{}` did not run at {a} °C", dp.baseline)))?;
-        let base_terms = self.baseline_terms(dp, base).map_err(inconsistent)?;
+        let base_terms = self.normalisation(dp, base).map_err(inconsistent)?;
         let n_stages = dp.n_stages(self.exp.scenario.t_end());
-        let n_controls = dp.controls_kW.len();
+        let control_set = dp.control_set();
+        let n_controls = control_set.len();
         let total = (n_controls as u64)
             .checked_pow(n_stages as u32)
             .filter(|n| *n <= ex.max_schedules)
@@ -625,15 +653,15 @@ impl<B: Backend> Runner<'_, B> {
         info!(case = name, ambient_C = a, schedules = total, "exhaustive search");
         let done = std::sync::atomic::AtomicUsize::new(0);
         let step = (total / 100).max(1);
-        let terms: Vec<Result<Option<Integrals>, ExperimentError>> = (0..total)
+        let terms: Vec<Result<Option<Measured>, ExperimentError>> = (0..total)
             .into_par_iter()
             .map(|i| {
-                let heat: Vec<f64> = decode(i).iter().map(|c| dp.controls_kW[*c]).collect();
+                let values: Vec<Vec<f64>> = decode(i).iter().map(|c| control_set[*c].clone()).collect();
                 // Exactly the DP's re-simulation request (series and snapshot times may place
-                // solver stops); only the integrals are kept.
-                let req = self.resimulation_request(dp_case, dp, a, &heat);
+                // solver stops); only the measured values are kept.
+                let (req, _) = self.resimulation_request(dp_case, dp, a, &values);
                 let r = match self.pool.run(&req) {
-                    Ok(o) => Ok(Some(o.integrals)),
+                    Ok(o) => Ok(Some(o.measured)),
                     Err(BackendError::Infeasible(_)) => Ok(None),
                     Err(e) => Err(Self::backend_err(name, a)(e)),
                 };
@@ -650,22 +678,21 @@ impl<B: Backend> Runner<'_, B> {
                 r
             })
             .collect();
-        let integrals: Vec<Option<Integrals>> = terms.into_iter().collect::<Result<_, _>>()?;
+        let measured: Vec<Option<Measured>> = terms.into_iter().collect::<Result<_, _>>()?;
         let selected: Vec<_> = dp
             .weights
             .iter()
             .filter(|w| ex.weights.is_empty() || ex.weights.contains(&w.name))
             .collect();
         for ws in selected {
-            let weighting =
-                Weighting::normalised(ws.w.to_vec(), &base_terms).map_err(|source| ExperimentError::Dp {
-                    case: name.to_string(),
-                    ambient_C: a,
-                    source,
-                })?;
-            let costs: Vec<Option<f64>> = integrals
+            let weighting = Weighting::normalised(ws.w.clone(), &base_terms).map_err(|source| ExperimentError::Dp {
+                case: name.to_string(),
+                ambient_C: a,
+                source,
+            })?;
+            let costs: Vec<Option<f64>> = measured
                 .iter()
-                .map(|o| o.as_ref().map(|i| self.continuous_cost(&weighting, i)))
+                .map(|o| o.as_ref().map(|m| self.continuous_cost(&weighting, m, a)))
                 .collect();
             let mut order: Vec<usize> = (0..total).collect();
             // Infeasible last, then by cost; the stable sort breaks ties by enumeration order.
@@ -696,7 +723,7 @@ impl<B: Backend> Runner<'_, B> {
                 of: ex.of.clone(),
                 weights: ws.name.clone(),
                 ambient_C: a,
-                controls_kW: dp.controls_kW.clone(),
+                control_set: control_set.clone(),
                 ranked: order
                     .iter()
                     .map(|&i| RankedSchedule {
@@ -718,7 +745,13 @@ impl<B: Backend> Runner<'_, B> {
         singles.iter().find(|s| s.case == i && same(s.ambient_C, a))
     }
 
-    fn samples(&self, snaps: &[StateSnapshot], vars: &[String], sample_s: f64) -> Result<Samples, BackendError> {
+    fn samples(
+        &self,
+        snaps: &[StateSnapshot],
+        vars: &[String],
+        units: &[Unit],
+        sample_s: f64,
+    ) -> Result<Samples, BackendError> {
         let mut s = Samples::default();
         for snap in snaps {
             let k = snap.t / sample_s;
@@ -727,7 +760,7 @@ impl<B: Backend> Runner<'_, B> {
             }
             let x = self.backend.grid_x(snap, vars)?;
             s.t.push(snap.t);
-            s.x.push(x.iter().map(|v| v - ZERO_C).collect());
+            s.x.push(x.iter().zip(units).map(|(v, u)| u.from_si(*v)).collect());
         }
         Ok(s)
     }
@@ -749,6 +782,7 @@ impl<B: Backend> Runner<'_, B> {
         };
         let berr = Self::backend_err(name, a);
         let vars: Vec<String> = dp.states.iter().map(|s| s.var.clone()).collect();
+        let units: Vec<Unit> = dp.states.iter().map(|s| s.unit.clone()).collect();
         let t_end = exp.scenario.t_end();
         let n_stages = dp.n_stages(t_end);
         let base = self
@@ -766,7 +800,7 @@ impl<B: Backend> Runner<'_, B> {
             })
             .collect::<Result<_, _>>()?;
 
-        let base_terms = self.baseline_terms(dp, base).map_err(inconsistent)?;
+        let base_terms = self.normalisation(dp, base).map_err(inconsistent)?;
         // Step 1: grid bounds from the bound cases' sampled states.
         let mut lo = vec![f64::INFINITY; vars.len()];
         let mut hi = vec![f64::NEG_INFINITY; vars.len()];
@@ -774,7 +808,9 @@ impl<B: Backend> Runner<'_, B> {
             let s = self
                 .single(singles, b, a)
                 .ok_or_else(|| inconsistent(format!("bound case `{b}` did not run")))?;
-            let samples = self.samples(&s.outcome.snapshots, &vars, dp.sample_s).map_err(&berr)?;
+            let samples = self
+                .samples(&s.outcome.snapshots, &vars, &units, dp.sample_s)
+                .map_err(&berr)?;
             for x in &samples.x {
                 for (j, v) in x.iter().enumerate() {
                     lo[j] = lo[j].min(*v);
@@ -789,24 +825,30 @@ impl<B: Backend> Runner<'_, B> {
             });
         }
         let mut grids = Vec::new();
-        let mut grid_C = Vec::new();
+        let mut grid_points = Vec::new();
         for (j, g) in dp.states.iter().enumerate() {
-            let m = dp.margin_steps as f64 * g.step_K;
-            let l = g.lo_C.unwrap_or(((lo[j] - m) / g.step_K).floor() * g.step_K);
-            let h = g.hi_C.unwrap_or(((hi[j] + m) / g.step_K).ceil() * g.step_K);
+            let m = dp.margin_steps as f64 * g.step;
+            let l = g.lo.unwrap_or(((lo[j] - m) / g.step).floor() * g.step);
+            let h = g.hi.unwrap_or(((hi[j] + m) / g.step).ceil() * g.step);
             if !(l.is_finite() && h.is_finite() && h > l) {
                 return Err(inconsistent(format!(
-                    "cannot bound the grid of `{}` ({l} .. {h} °C)",
-                    g.var
+                    "cannot bound the grid of `{}` ({l} .. {h}{})",
+                    g.var,
+                    g.unit.suffix()
                 )));
             }
-            let n = ((h - l) / g.step_K).round() as usize + 1;
+            let n = ((h - l) / g.step).round() as usize + 1;
             let grid =
-                Grid::uniform(l, l + (n - 1) as f64 * g.step_K, n.max(2)).map_err(|e| inconsistent(e.to_string()))?;
-            grid_C.push(grid.points().to_vec());
+                Grid::uniform(l, l + (n - 1) as f64 * g.step, n.max(2)).map_err(|e| inconsistent(e.to_string()))?;
+            grid_points.push(grid.points().to_vec());
             grids.push(grid);
         }
-        let controls: Vec<Vec<f64>> = dp.controls_kW.iter().map(|u| vec![*u]).collect();
+        let controls: Vec<Vec<f64>> = dp.control_set();
+        let costs: Vec<(&str, &str, bool)> = exp
+            .costs
+            .iter()
+            .map(|c| (c.name.as_str(), c.formula.text.as_str(), c.terminal))
+            .collect();
         let tag = serde_json::json!({
             "model": self.backend.model_id(),
             "case": name,
@@ -815,10 +857,13 @@ impl<B: Backend> Runner<'_, B> {
             "stage_s": dp.stage_s,
             "cycle": exp.scenario.cycle,
             "overrides": self.overrides(case),
-            "kpi": exp.kpi,
+            "costs": costs,
+            "constants": exp.constants,
+            "controls": exp.controls,
+            "units": units,
         })
         .to_string();
-        let problem = Problem::new(grids, controls, n_stages, 3)
+        let problem = Problem::new(grids, controls.clone(), n_stages, exp.costs.len())
             .map_err(|source| ExperimentError::Dp {
                 case: name.to_string(),
                 ambient_C: a,
@@ -832,7 +877,7 @@ impl<B: Backend> Runner<'_, B> {
         };
 
         // Step 2: cost matrix, one simulation per (stage, grid point, control).
-        let mut template = self.request(case, a);
+        let (mut template, _) = self.request(case, a);
         template.series = None;
         let stage_fn = |q: &StageQuery<'_>| -> Result<StageOutcome, String> {
             self.stage(&template, &profiles[q.stage], &vars, dp, q, |r| self.pool.run(r))
@@ -879,7 +924,8 @@ impl<B: Backend> Runner<'_, B> {
             .grid_x(&profiles[0], &vars)
             .map_err(&berr)?
             .iter()
-            .map(|v| v - ZERO_C)
+            .zip(&units)
+            .map(|(v, u)| u.from_si(*v))
             .collect();
         let backward_options = BackwardOptions {
             out_of_grid: dp.out_of_grid,
@@ -909,7 +955,7 @@ impl<B: Backend> Runner<'_, B> {
         let mut solved = Vec::new();
         for ws in &dp.weights {
             // Step 3: backward pass with the Eq. 16 normalisation.
-            let weighting = Weighting::normalised(ws.w.to_vec(), &base_terms).map_err(dp_err)?;
+            let weighting = Weighting::normalised(ws.w.clone(), &base_terms).map_err(dp_err)?;
             // Step 4: forward pass at the actual states (with pruning it evaluates, as matrix
             // entries, any row its actual states need beyond the reachable set).
             let traj = match &mut solver {
@@ -962,8 +1008,8 @@ impl<B: Backend> Runner<'_, B> {
         for (ws, weighting, traj) in solved {
             let mut ctrl = traj.controls.clone();
             ctrl.resize(n_stages, 0);
-            let heat_kW: Vec<f64> = ctrl.iter().map(|c| dp.controls_kW[*c]).collect();
-            info!(case = name, ambient_C = a, weights = %ws.name, ?heat_kW, "dp solution");
+            let values: Vec<Vec<f64>> = ctrl.iter().map(|c| controls[*c].clone()).collect();
+            info!(case = name, ambient_C = a, weights = %ws.name, ?values, "dp solution");
             // Reconstructed profile: each stage re-initialised from its forward-pass start state.
             let mut reconstructed = Samples::default();
             for (k, x) in traj.states.iter().take(traj.controls.len()).enumerate() {
@@ -971,7 +1017,7 @@ impl<B: Backend> Runner<'_, B> {
                     stage: k,
                     x,
                     u_index: ctrl[k],
-                    u: &[heat_kW[k]],
+                    u: &values[k],
                 };
                 let (_, o) = self
                     .stage(&template, &profiles[k], &vars, dp, &q, |r| {
@@ -981,7 +1027,7 @@ impl<B: Backend> Runner<'_, B> {
                     })
                     .map_err(|e| inconsistent(format!("reconstruction of stage {k}: {e}")))?;
                 crate::crashpoint::reached(crate::crashpoint::Phase::Reconstruction);
-                let s = self.samples(&o.snapshots, &vars, dp.sample_s).map_err(&berr)?;
+                let s = self.samples(&o.snapshots, &vars, &units, dp.sample_s).map_err(&berr)?;
                 // The last sample of a stage is the next stage's first; keep the later stage's.
                 for (t, x) in s.t.into_iter().zip(s.x) {
                     if reconstructed.t.last().is_some_and(|l| (l - t).abs() < 1e-9) {
@@ -993,19 +1039,19 @@ impl<B: Backend> Runner<'_, B> {
                 }
             }
             // Step 5: continuous re-simulation of the schedule; the reported KPIs.
-            let req = self.resimulation_request(case, dp, a, &heat_kW);
+            let (req, schedule) = self.resimulation_request(case, dp, a, &values);
             let o = self.pool.run(&req).map_err(&berr)?;
             crate::crashpoint::reached(crate::crashpoint::Phase::Reconstruction);
-            let resimulated = self.samples(&o.snapshots, &vars, dp.sample_s).map_err(&berr)?;
-            let (max_gap_K, mean_gap_K) = gaps(&reconstructed, &resimulated, vars.len());
-            let resimulated_cost = self.continuous_cost(&weighting, &o.integrals);
+            let resimulated = self.samples(&o.snapshots, &vars, &units, dp.sample_s).map_err(&berr)?;
+            let (max_gap, mean_gap) = gaps(&reconstructed, &resimulated, vars.len());
+            let resimulated_cost = self.continuous_cost(&weighting, &o.measured, a);
             results.runs.push(RunRecord {
                 case: name.to_string(),
                 strategy: "dp".into(),
                 weights: ws.name.clone(),
                 ambient_C: a,
-                kpis: kpis(&o.integrals, o.final_state.t, &self.kpi_settings(&case.strategy)),
-                schedule: req.schedule.clone(),
+                kpis: kpis(exp, &o.measured, &self.meta(req.t0, o.final_state.t, a)),
+                schedule,
                 series: o.series.clone(),
             });
             results.dp.push(DpRecord {
@@ -1013,24 +1059,26 @@ impl<B: Backend> Runner<'_, B> {
                 weights: ws.name.clone(),
                 ambient_C: a,
                 vars: vars.clone(),
-                grid_C: grid_C.clone(),
+                units: units.clone(),
+                grid: grid_points.clone(),
                 controls: ctrl,
-                heat_kW,
+                values,
                 infeasible_stage: traj.infeasible_stage,
                 predicted_cost: traj.predicted_cost,
                 forward_cost: traj.total_cost,
                 resimulated_cost,
                 reconstructed,
                 resimulated,
-                max_gap_K,
-                mean_gap_K,
+                max_gap,
+                mean_gap,
             });
         }
         Ok(())
     }
 
-    /// One DP stage from grid or actual state `q.x` (°C): re-initialise the baseline profile,
-    /// simulate the stage with control `q.u`, return next state (°C) and the three cost terms.
+    /// One DP stage from grid or actual state `q.x` (in the grid units): re-initialise the
+    /// baseline profile, simulate the stage with controls `q.u` (in their units), return the
+    /// next state (grid units) and the cost terms.
     fn stage(
         &self,
         template: &RunRequest,
@@ -1040,7 +1088,8 @@ impl<B: Backend> Runner<'_, B> {
         q: &StageQuery<'_>,
         run: impl Fn(&RunRequest) -> Result<RunOutcome, BackendError>,
     ) -> Result<(StageOutcome, RunOutcome), String> {
-        let mut x_K: Vec<f64> = q.x.iter().map(|v| v + ZERO_C).collect();
+        let units: Vec<&Unit> = dp.states.iter().map(|g| &g.unit).collect();
+        let mut x_si: Vec<f64> = q.x.iter().zip(&units).map(|(v, u)| u.to_si(*v)).collect();
         let mut names = vars.to_vec();
         if dp.reinit == ReinitRule::Follow {
             // A follower keeps its profile offset from its grid state, so a body that tracks
@@ -1054,16 +1103,16 @@ impl<B: Backend> Runner<'_, B> {
                 let v = self.backend.grid_x(profile, &read).map_err(|e| e.to_string())?;
                 for (f, vf) in g.follow.iter().zip(&v[1..]) {
                     names.push(f.clone());
-                    x_K.push(vf + (x_K[j] - v[0]));
+                    x_si.push(vf + (x_si[j] - v[0]));
                 }
             }
         }
-        let start = self.backend.reinit(profile, &names, &x_K).map_err(|e| e.to_string())?;
+        let start = self.backend.reinit(profile, &names, &x_si).map_err(|e| e.to_string())?;
         let t0 = q.stage as f64 * dp.stage_s;
         let mut req = template.clone();
         req.t0 = t0;
         req.t_end = t0 + dp.stage_s;
-        req.schedule = vec![(t0, q.u[0])];
+        req.schedule = vec![(t0, self.si(q.u))];
         req.start = Some(start);
         req.snapshot_times.clear();
         match run(&req) {
@@ -1073,9 +1122,17 @@ impl<B: Backend> Runner<'_, B> {
                     .grid_x(&o.final_state, vars)
                     .map_err(|e| e.to_string())?
                     .iter()
-                    .map(|v| v - ZERO_C)
+                    .zip(&units)
+                    .map(|(v, u)| u.from_si(*v))
                     .collect();
-                let terms = cost_terms(&o.integrals, dp.stage_s, &self.exp.kpi).to_vec();
+                let last = q.stage + 1 == dp.n_stages(self.exp.scenario.t_end());
+                let meta = RunMeta {
+                    t0,
+                    t_end: t0 + dp.stage_s,
+                    repeat: self.exp.scenario.repeat as f64,
+                    ambient_K: template.ambient_K,
+                };
+                let terms = cost_terms(self.exp, &o.measured, &meta, last);
                 Ok((StageOutcome::feasible(next, terms), o))
             }
             Err(e @ (BackendError::Infeasible(_) | BackendError::Failed(_))) => {
@@ -1084,7 +1141,7 @@ impl<B: Backend> Runner<'_, B> {
                         return Err(m.clone());
                     }
                     tracing::warn!(
-                        "stage {} from {:?} °C with control {:?} kW failed and counts as infeasible: {m}",
+                        "stage {} from {:?} with controls {:?} failed and counts as infeasible: {m}",
                         q.stage,
                         q.x,
                         q.u
@@ -1092,12 +1149,12 @@ impl<B: Backend> Runner<'_, B> {
                 }
                 // An infeasible stage has no meaningful outcome; the DP only reads the flag.
                 let o = RunOutcome {
-                    integrals: Default::default(),
+                    measured: Default::default(),
                     final_state: profile.clone(),
                     series: None,
                     snapshots: vec![],
                 };
-                Ok((StageOutcome::infeasible(vars.len(), 3), o))
+                Ok((StageOutcome::infeasible(vars.len(), self.exp.costs.len()), o))
             }
         }
     }

@@ -60,12 +60,17 @@ use toml::de::{DeTable, DeValue};
 use toml::Spanned;
 
 use crate::codes;
+use crate::formula::{Constants, Formula};
+use kirchhoff_syntax::expr::StrPos;
 
 mod reference;
 pub use reference::{parse_reference, Reference, ReferenceKpis, ReferenceNote, ReferenceSchedule};
 
 /// File format versions this crate reads.
-pub const SUPPORTED_VERSION: i64 = 1;
+pub const SUPPORTED_VERSION: i64 = 2;
+
+/// Format version of reference-values files.
+pub const REFERENCE_VERSION: i64 = 1;
 
 /// A parsed and validated experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -86,14 +91,27 @@ pub struct Experiment {
     pub reference: Option<Reference>,
     /// `[scenario]`.
     pub scenario: Scenario,
-    /// `[kpi]`.
-    pub kpi: KpiSettings,
-    /// Cases in file order (`[strategy.*]` tables first, then `[[case]]` entries).
+    /// `[constants]`: named quantities of the formulas, in SI.
+    pub constants: Constants,
+    /// The model variables the formulas read (`start(x)`, `final(x)`, `change(x)`), in first-use
+    /// order; a run measures each at its start and end.
+    pub measured: Vec<String>,
+    /// Where each measured variable is first named, for binding diagnostics.
+    #[serde(skip)]
+    pub measured_spans: Vec<Span>,
+    /// `[kpi]`: the KPIs of every run, in file order (the columns of `kpis.csv`).
+    pub kpis: Vec<Kpi>,
+    /// `[cost]`: the DP's cost terms, in file order (the order of every weight vector).
+    pub costs: Vec<CostTerm>,
+    /// `[control]`: what strategies set, in file order.
+    pub controls: Vec<Control>,
+    /// `[report]`.
+    pub report: ReportSettings,
+    /// Cases in file order.
     pub cases: Vec<Case>,
     /// `[outputs]`.
     pub outputs: Outputs,
-    /// `[model]`: which parameters, tables and variables of the system play
-    /// the roles the back end needs, as `(role, name)` pairs.
+    /// `[model]`: the scenario's bindings, `(role, name)` (`ambient`, `cycle`).
     pub model: Vec<(String, String)>,
     /// Where each of `model`'s names is written, for diagnostics about the binding.
     #[serde(default)]
@@ -105,8 +123,124 @@ pub struct Experiment {
     /// misspelt one is found before anything runs.
     #[serde(default)]
     pub override_spans: Vec<(String, Span)>,
+    /// Overrides written with a unit: (parameter, the unit's dimension, place), checked
+    /// against the parameter's dimension at binding.
+    #[serde(skip)]
+    pub override_units: Vec<(String, kirchhoff_dae::Dimension, Span)>,
     /// `[solver]`: integration settings for every run of the experiment.
     pub solver: SolverSettings,
+}
+
+/// A unit as written, with its SI conversion (value in SI = value × scale + offset).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Unit {
+    /// As written (`kW`, `degC`, `Wh/km`); empty for dimensionless.
+    pub text: String,
+    pub dimension: kirchhoff_dae::Dimension,
+    pub scale: f64,
+    pub offset: f64,
+}
+
+impl Unit {
+    /// The dimensionless unit.
+    pub fn one() -> Unit {
+        Unit {
+            text: String::new(),
+            dimension: kirchhoff_dae::Dimension::NONE,
+            scale: 1.0,
+            offset: 0.0,
+        }
+    }
+    /// A value in this unit, in SI.
+    pub fn to_si(&self, v: f64) -> f64 {
+        v * self.scale + self.offset
+    }
+    /// An SI value in this unit.
+    pub fn from_si(&self, v: f64) -> f64 {
+        (v - self.offset) / self.scale
+    }
+    /// A difference in this unit, in SI (no offset: 1 degC of difference is 1 K).
+    pub fn diff_to_si(&self, v: f64) -> f64 {
+        v * self.scale
+    }
+    /// ` (unit)` for a column or axis title, empty when dimensionless.
+    pub fn suffix(&self) -> String {
+        if self.text.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", self.text.replace("degC", "°C"))
+        }
+    }
+}
+
+/// One KPI: a formula over a run, shown in `unit`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Kpi {
+    pub name: String,
+    pub unit: Unit,
+    pub formula: Formula,
+    pub doc: Option<String>,
+    /// Decimals in the Markdown tables.
+    pub digits: usize,
+}
+
+/// How a cost term is scaled before the weights apply.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Normalise {
+    /// Divided by the DP baseline case's whole-run value (paper Eq. 16).
+    Baseline,
+    /// Divided by this SI value.
+    By(f64),
+    /// Used as is.
+    None,
+}
+
+/// One DP cost term: a formula over a stage (or, if `terminal`, over the last stage only).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CostTerm {
+    pub name: String,
+    pub unit: Unit,
+    pub formula: Formula,
+    pub normalise: Normalise,
+    /// Counted once, on the last stage (a value of the final state).
+    pub terminal: bool,
+    pub doc: Option<String>,
+}
+
+/// What a control sets in the model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ControlTarget {
+    /// A time table, rewritten as a piecewise-constant schedule (the only kind a staged
+    /// strategy can vary within a run).
+    Table(String),
+    /// A parameter, constant over a run.
+    Param(String),
+}
+
+/// One control dimension.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Control {
+    pub name: String,
+    pub target: ControlTarget,
+    pub unit: Unit,
+    /// Value (in `unit`) where a case does not set it.
+    pub default: f64,
+    /// Bounds in `unit`; every level and schedule value must lie inside.
+    pub min: f64,
+    pub max: f64,
+    pub doc: Option<String>,
+    #[serde(skip, default = "dummy_span")]
+    pub span: Span,
+}
+
+/// `[report]`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ReportSettings {
+    /// KPIs in the report's tables (default: every KPI).
+    pub kpis: Vec<String>,
+    /// Which KPI's value the report's capacity table compares with the reference's
+    /// capacity factor (`[report] capacity = { kpi = ..., nominal = ... }`), if any.
+    pub capacity: Option<(String, f64)>,
 }
 
 /// `[solver]` of an experiment; unset fields keep the simulator's defaults.
@@ -143,32 +277,9 @@ impl SolverSettings {
     }
 }
 
-/// Roles a `[model]` table may bind (see `model_backend`): the first
-/// [`N_PARAM_ROLES`] name parameters or tables, the rest ([`VAR_ROLES`]) variables.
-pub const MODEL_ROLES: &[&str] = &[
-    "ambient",
-    "heat_request",
-    "heat_cutoff",
-    "hvac_mode",
-    "discharge_current",
-    "cycle",
-    "ocv_energy",
-    "soc",
-    "cabin_T_integral",
-    "battery_T",
-    "c_eff",
-    "distance",
-    "hvac_energy",
-    "heat_to_battery",
-    "heat_to_cabin",
-    "charge",
-];
-
-/// How many of [`MODEL_ROLES`] bind parameters or tables.
-pub const N_PARAM_ROLES: usize = 6;
-
-/// The roles of [`MODEL_ROLES`] whose binding is a model variable (read from outputs).
-pub const VAR_ROLES: &[&str] = MODEL_ROLES.split_at(N_PARAM_ROLES).1;
+/// Roles a `[model]` table may bind: the scenario's ambient-temperature parameter and the
+/// speed table its drive cycle fills.
+pub const MODEL_ROLES: &[&str] = &["ambient", "cycle"];
 
 impl Experiment {
     /// The system file, resolved against the directory of the experiment file.
@@ -177,6 +288,11 @@ impl Experiment {
             .parent()
             .unwrap_or(std::path::Path::new(""))
             .join(&self.system)
+    }
+
+    /// Index of a KPI by name.
+    pub fn kpi_index(&self, name: &str) -> Option<usize> {
+        self.kpis.iter().position(|k| k.name == name)
     }
 }
 
@@ -205,18 +321,6 @@ impl Scenario {
     }
 }
 
-/// Constants of the KPI formulas (paper Eqs. 8–10, 14).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct KpiSettings {
-    /// Usable battery energy E_cap in kWh (Eq. 9).
-    pub capacity_kWh: f64,
-    /// Distance D of one cycle in km used by Eqs. 8–9 (multiplied by `repeat`); `None` uses the
-    /// distance the back end reports.
-    pub distance_km: Option<f64>,
-    /// Cabin target temperature in °C (Eq. 14).
-    pub comfort_target_C: f64,
-}
-
 /// One case: a strategy run at one or more ambient temperatures.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Case {
@@ -226,8 +330,11 @@ pub struct Case {
     pub strategy: Strategy,
     /// Ambient temperatures in °C; `None` uses the scenario's list.
     pub ambient_C: Option<Vec<f64>>,
-    /// Parameter overrides of this case (applied after the scenario's).
+    /// Parameter overrides of this case (applied after the scenario's), in SI.
     pub overrides: Vec<(String, f64)>,
+    /// Run length in s; `None` is the scenario's (`duration_s × repeat`). A run also ends
+    /// where the model terminates (a discharge at its cut-off voltage).
+    pub duration_s: Option<f64>,
     /// Free-text description.
     pub doc: Option<String>,
     /// Where the case is defined.
@@ -235,7 +342,7 @@ pub struct Case {
     pub span: Span,
 }
 
-fn dummy_span() -> Span {
+pub(crate) fn dummy_span() -> Span {
     Span::DUMMY
 }
 
@@ -243,33 +350,16 @@ fn dummy_span() -> Span {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Strategy {
-    /// No battery heating (the paper's "no heating" baseline).
-    None,
-    /// Battery heating at `power_kW` from t = 0 until the battery reaches `target_C`.
-    Full {
-        /// Heat request in kW.
-        power_kW: f64,
-        /// Cut-off temperature in °C (`None`: model default).
-        target_C: Option<f64>,
-    },
-    /// Heat pump off, PTC heater only; no battery heating (paper Table 6).
-    PtcOnly,
-    /// No HVAC at all; no battery heating.
-    NoHvac,
-    /// Piecewise-constant battery heat request, one value per stage.
+    /// Every control held at one value for the whole run (`values[j]` in control `j`'s unit).
+    Constant { values: Vec<f64> },
+    /// Piecewise-constant controls, one row per stage (`values[k][j]`, control `j` in stage `k`).
     Schedule {
         /// Stage length in s.
         stage_s: f64,
-        /// Heat request of each stage in kW.
-        heat_kW: Vec<f64>,
+        values: Vec<Vec<f64>>,
     },
-    /// Dynamic programming over the battery heat request (paper Sec. 5).
+    /// Dynamic programming over the declared controls (paper Sec. 5).
     Dp(DpSpec),
-    /// Constant-current discharge of the soaked battery (paper Sec. 4.1).
-    Capacity {
-        /// Discharge rate in 1/h.
-        c_rate: f64,
-    },
     /// Every control sequence of a DP case, each simulated continuously and scored with the
     /// DP's re-simulated cost: the true optimum and the DP schedule's rank.
     Exhaustive(ExhaustiveSpec),
@@ -293,13 +383,9 @@ impl Strategy {
     /// The strategy keyword as written in files and in `kpis.csv`.
     pub fn keyword(&self) -> &'static str {
         match self {
-            Strategy::None => "none",
-            Strategy::Full { .. } => "full",
-            Strategy::PtcOnly => "ptc_only",
-            Strategy::NoHvac => "no_hvac",
+            Strategy::Constant { .. } => "constant",
             Strategy::Schedule { .. } => "schedule",
             Strategy::Dp(_) => "dp",
-            Strategy::Capacity { .. } => "capacity",
             Strategy::Exhaustive(_) => "exhaustive",
         }
     }
@@ -310,12 +396,14 @@ impl Strategy {
 pub struct GridSpec {
     /// Model variable (passed to [`crate::Backend::grid_x`] and [`crate::Backend::reinit`]).
     pub var: String,
-    /// Grid step in K.
-    pub step_K: f64,
-    /// Lower bound in °C; `None`: from the bound cases, rounded down to the step.
-    pub lo_C: Option<f64>,
-    /// Upper bound in °C; `None`: from the bound cases, rounded up to the step.
-    pub hi_C: Option<f64>,
+    /// The unit of `step`, `lo`, `hi` and of the grid in outputs.
+    pub unit: Unit,
+    /// Grid step in `unit`.
+    pub step: f64,
+    /// Lower bound in `unit`; `None`: from the bound cases, rounded down to the step.
+    pub lo: Option<f64>,
+    /// Upper bound in `unit`; `None`: from the bound cases, rounded up to the step.
+    pub hi: Option<f64>,
     /// Model variables that follow this state when a stage is re-initialised under
     /// [`ReinitRule::Follow`]: each keeps its offset from the state in the profile.
     pub follow: Vec<String>,
@@ -341,27 +429,30 @@ pub enum ReinitRule {
     Follow,
 }
 
-/// A named weighting (paper Table 7): weights of j1 (energy), j2 (SOC drop), j3 (discomfort).
+/// A named weighting of the cost terms (the paper's Table 7 rows), one weight per `[cost]`
+/// term in file order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WeightSet {
     /// Name, e.g. `Neutral N`.
     pub name: String,
-    /// `[w1, w2, w3]`.
-    pub w: [f64; 3],
+    /// One weight per cost term.
+    pub w: Vec<f64>,
 }
 
 /// The DP strategy's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DpSpec {
-    /// Discrete controls (battery heat request) in kW.
-    pub controls_kW: Vec<f64>,
+    /// Levels of each control (in its unit; `[control]` order). The DP's control set is their
+    /// Cartesian product; a control the case does not list keeps its default (one level).
+    pub levels: Vec<Vec<f64>>,
     /// Stage length in s.
     pub stage_s: f64,
     /// Grid states.
     pub states: Vec<GridSpec>,
     /// Grid steps added beyond the bounds taken from the bound cases.
     pub margin_steps: u32,
-    /// Case (strategy `none`) supplying the normalisation (Eq. 16).
+    /// Case whose whole-run cost terms normalise the terms declared `normalise = "baseline"`
+    /// (paper Eq. 16).
     pub baseline: String,
     /// Drive case whose snapshots at the stage starts supply the "static parameters" of Sec. 5.1
     /// (default: `baseline`; the paper does not say which Step-1 run it used).
@@ -395,6 +486,24 @@ impl DpSpec {
     pub fn n_stages(&self, t_end: f64) -> usize {
         (t_end / self.stage_s).round() as usize
     }
+
+    /// The control set: every combination of the levels, the last control varying fastest.
+    pub fn control_set(&self) -> Vec<Vec<f64>> {
+        let mut out: Vec<Vec<f64>> = vec![vec![]];
+        for levels in &self.levels {
+            out = out
+                .into_iter()
+                .flat_map(|prefix| {
+                    levels.iter().map(move |l| {
+                        let mut v = prefix.clone();
+                        v.push(*l);
+                        v
+                    })
+                })
+                .collect();
+        }
+        out
+    }
 }
 
 /// `[outputs]`.
@@ -404,6 +513,9 @@ pub struct Outputs {
     pub series: Vec<String>,
     /// Sampling interval in s.
     pub interval: f64,
+    /// Where `series` is written.
+    #[serde(skip)]
+    pub series_span: Option<Span>,
 }
 
 /// Parses and validates an experiment file. `source` is the caller's source id, put into every
@@ -413,6 +525,7 @@ pub fn parse_experiment(source: u32, text: &str) -> Result<Experiment, Vec<Diagn
     let mut exp = r.document(text);
     if let Some(e) = &mut exp {
         e.override_spans = std::mem::take(&mut r.override_spans);
+        e.override_units = std::mem::take(&mut r.override_units);
     }
     r.finish(exp, "experiment")
 }
@@ -422,22 +535,21 @@ type K<'i> = Spanned<Cow<'i, str>>;
 
 struct Reader {
     source: u32,
+    /// The file's text, for the places inside formula strings.
+    text: String,
     diags: Vec<Diagnostic>,
+    /// Where each measured variable is first named.
+    measured_spans: Vec<Span>,
+    /// Overrides written with a unit: (parameter, the unit's dimension, place).
+    override_units: Vec<(String, kirchhoff_dae::Dimension, Span)>,
+    /// The KPI keys of a reference file's rows with their places.
+    reference_keys: Vec<(String, Span)>,
     /// Every override's parameter name with its place, for checking against the system.
     override_spans: Vec<(String, Span)>,
 }
 
-/// The Table 7 weight names (accepted as given; listed for suggestions only).
-const STRATEGIES: &[&str] = &[
-    "none",
-    "full",
-    "ptc_only",
-    "no_hvac",
-    "schedule",
-    "dp",
-    "capacity",
-    "exhaustive",
-];
+/// The strategy keywords of a case.
+const STRATEGIES: &[&str] = &["constant", "schedule", "dp", "exhaustive"];
 
 /// A "did you mean" line for the closest option within a small edit
 /// distance; the same rule as the model files use.
@@ -461,7 +573,11 @@ impl Reader {
     fn new(source: u32) -> Self {
         Reader {
             source,
+            text: String::new(),
             diags: Vec::new(),
+            measured_spans: Vec::new(),
+            override_units: Vec::new(),
+            reference_keys: Vec::new(),
             override_spans: Vec::new(),
         }
     }
@@ -658,6 +774,8 @@ impl Reader {
         Some(x as u32)
     }
 
+    /// A parameter-override table: numbers in SI, or strings with a unit (`"20 degC"`),
+    /// converted to SI; the unit's dimension is checked against the parameter's at binding.
     fn overrides(&mut self, v: &V) -> Vec<(String, f64)> {
         let DeValue::Table(t) = v.get_ref() else {
             self.type_err("a table of parameter values", v);
@@ -665,15 +783,356 @@ impl Reader {
         };
         let mut out = Vec::new();
         for (k, x) in t.iter() {
-            if let Some(x) = self.number(x) {
-                out.push((k.get_ref().to_string(), x));
-                self.override_spans.push((k.get_ref().to_string(), self.span(k.span())));
+            let name = k.get_ref().to_string();
+            let value = match x.get_ref() {
+                DeValue::String(_) => self.quantity(x).map(|(v, u)| {
+                    self.override_units
+                        .push((name.clone(), u.dimension, self.span(x.span())));
+                    v
+                }),
+                _ => self.number(x),
+            };
+            if let Some(x) = value {
+                out.push((name.clone(), x));
+                self.override_spans.push((name, self.span(k.span())));
             }
         }
         out
     }
 
+    /// Unit text (`kW`, `degC`, `Wh/km`; empty or `1` for dimensionless).
+    fn unit(&mut self, v: &V) -> Option<Unit> {
+        let text = self.string(v)?;
+        self.unit_text(&text, self.span(v.span()))
+    }
+
+    fn unit_text(&mut self, text: &str, span: Span) -> Option<Unit> {
+        let t = text.trim();
+        if t.is_empty() || t == "1" {
+            return Some(Unit::one());
+        }
+        match kirchhoff_syntax::units::parse_unit(t) {
+            Ok(u) => Some(Unit {
+                text: t.to_string(),
+                dimension: u.dimension,
+                scale: u.scale,
+                offset: u.offset,
+            }),
+            Err(e) => {
+                self.err(
+                    codes::BAD_UNIT,
+                    format!("`{t}` is not a unit: {}", e.message),
+                    span,
+                    Some("units are written as in model files: kW, degC, km/h, kJ/(kg*K), Wh/km".into()),
+                );
+                None
+            }
+        }
+    }
+
+    /// A quantity: a number (dimensionless) or `"value unit"` text, as an SI value.
+    fn quantity(&mut self, v: &V) -> Option<(f64, Unit)> {
+        match v.get_ref() {
+            DeValue::String(s) => {
+                let s = s.trim();
+                let span = self.span(v.span());
+                let (num, unit) = s.split_once(char::is_whitespace).unwrap_or((s, ""));
+                let Ok(x) = num.parse::<f64>() else {
+                    self.invalid(
+                        format!("`{s}` is not a quantity"),
+                        span,
+                        "write a number and a unit separated by a space, e.g. \"48 kWh\" or \"22 degC\"",
+                    );
+                    return None;
+                };
+                let u = self.unit_text(unit, span)?;
+                Some((u.to_si(x), u))
+            }
+            _ => Some((self.number(v)?, Unit::one())),
+        }
+    }
+
+    /// The position of a TOML string's characters in the file, for spans inside it.
+    fn str_pos(&self, v: &V) -> StrPos {
+        let r = v.span();
+        let whole = self.span(r.clone());
+        let raw = self.text.get(r.clone()).unwrap_or("");
+        let exact = raw.len() >= 2
+            && (raw.starts_with('"') || raw.starts_with('\''))
+            && !raw.starts_with("\"\"\"")
+            && !raw.starts_with("'''")
+            && !raw.contains('\\');
+        if exact {
+            StrPos {
+                source: self.source,
+                offset: r.start as u32 + 1,
+                exact: true,
+                whole,
+            }
+        } else {
+            StrPos::detached(whole)
+        }
+    }
+
+    fn formula(&mut self, v: &V, consts: &Constants, measured: &mut Vec<String>) -> Option<Formula> {
+        let text = self.string(v)?;
+        let pos = self.str_pos(v);
+        let n = measured.len();
+        let f = crate::formula::parse(&text, &pos, consts, measured, &mut self.diags)?;
+        // The first place each new variable is named, for binding diagnostics.
+        for (i, span) in &f.var_spans {
+            if *i >= n && self.measured_spans.len() <= *i {
+                self.measured_spans.push(*span);
+            }
+        }
+        Some(f)
+    }
+
+    fn constants(&mut self, v: Option<&V>) -> Constants {
+        let mut c = Constants::default();
+        let Some(v) = v else { return c };
+        let DeValue::Table(t) = v.get_ref() else {
+            self.type_err("a table of named quantities", v);
+            return c;
+        };
+        for (k, x) in t.iter() {
+            if let Some((value, unit)) = self.quantity(x) {
+                c.names.push(k.get_ref().to_string());
+                c.values.push(value);
+                c.dims.push(unit.dimension);
+            }
+        }
+        c
+    }
+
+    fn kpis(&mut self, v: Option<&V>, consts: &Constants, measured: &mut Vec<String>) -> Vec<Kpi> {
+        let mut out = Vec::new();
+        let Some(v) = v else { return out };
+        let DeValue::Table(t) = v.get_ref() else {
+            self.type_err("a table of KPIs (name = { expr = ..., unit = ... })", v);
+            return out;
+        };
+        for (k, x) in t.iter() {
+            let ctx = format!("[kpi] {}", k.get_ref());
+            let Some(f) = self.fields(x, &ctx, &["expr", "unit", "doc", "digits"]) else {
+                continue;
+            };
+            let formula = self.required(&f, "expr", &ctx, |r, v| r.formula(v, consts, measured));
+            let unit = match f.get("unit") {
+                Some((_, v)) => self.unit(v),
+                None => Some(Unit::one()),
+            };
+            let doc = f.get("doc").and_then(|(_, v)| self.string(v));
+            let digits = match f.get("digits") {
+                Some((_, v)) => self.number(v).and_then(|d| {
+                    if d.fract() == 0.0 && (0.0..=12.0).contains(&d) {
+                        Some(d as usize)
+                    } else {
+                        let span = self.span(v.span());
+                        self.invalid("digits must be an integer in 0..=12", span, "use e.g. 1");
+                        None
+                    }
+                }),
+                None => Some(1),
+            };
+            if let (Some(formula), Some(unit), Some(digits)) = (formula, unit, digits) {
+                out.push(Kpi {
+                    name: k.get_ref().to_string(),
+                    unit,
+                    formula,
+                    doc,
+                    digits,
+                });
+            }
+        }
+        out
+    }
+
+    fn costs(&mut self, v: Option<&V>, consts: &Constants, measured: &mut Vec<String>) -> Vec<CostTerm> {
+        let mut out = Vec::new();
+        let Some(v) = v else { return out };
+        let DeValue::Table(t) = v.get_ref() else {
+            self.type_err("a table of cost terms (name = { expr = ..., normalise = ... })", v);
+            return out;
+        };
+        for (k, x) in t.iter() {
+            let ctx = format!("[cost] {}", k.get_ref());
+            let Some(f) = self.fields(x, &ctx, &["expr", "unit", "normalise", "terminal", "doc"]) else {
+                continue;
+            };
+            let formula = self.required(&f, "expr", &ctx, |r, v| r.formula(v, consts, measured));
+            let unit = match f.get("unit") {
+                Some((_, v)) => self.unit(v),
+                None => Some(Unit::one()),
+            };
+            let normalise = match f.get("normalise") {
+                None => Some(Normalise::None),
+                Some((_, v)) => match v.get_ref() {
+                    DeValue::String(s) if s.as_ref() == "baseline" => Some(Normalise::Baseline),
+                    DeValue::String(s) if s.as_ref() == "none" => Some(Normalise::None),
+                    DeValue::String(s) if s.trim().starts_with(|c: char| c.is_ascii_digit()) => {
+                        self.quantity(v).map(|(x, _)| Normalise::By(x))
+                    }
+                    DeValue::String(s) => {
+                        let span = self.span(v.span());
+                        let help = suggest(s, &["baseline", "none"]).unwrap_or_else(|| {
+                            "use \"baseline\" (divide by the DP baseline's whole run), \"none\", or a quantity such as \"3.6 MJ\"".into()
+                        });
+                        self.invalid(format!("unknown normalisation `{s}`"), span, help);
+                        None
+                    }
+                    _ => self.positive(v, "normalise").map(Normalise::By),
+                },
+            };
+            if let Some(Normalise::By(x)) = normalise {
+                if !(x.is_finite() && x > 0.0) {
+                    let span = f.get("normalise").map_or(f.span, |(_, v)| self.span(v.span()));
+                    self.invalid("a normalisation constant must be positive", span, "use e.g. \"3.6 MJ\"");
+                }
+            }
+            let terminal = match f.get("terminal") {
+                Some((_, v)) => match v.get_ref() {
+                    DeValue::Boolean(b) => Some(*b),
+                    _ => {
+                        self.type_err("true or false for `terminal`", v);
+                        None
+                    }
+                },
+                None => Some(false),
+            };
+            let doc = f.get("doc").and_then(|(_, v)| self.string(v));
+            if let (Some(formula), Some(unit), Some(normalise), Some(terminal)) = (formula, unit, normalise, terminal) {
+                out.push(CostTerm {
+                    name: k.get_ref().to_string(),
+                    unit,
+                    formula,
+                    normalise,
+                    terminal,
+                    doc,
+                });
+            }
+        }
+        out
+    }
+
+    fn controls(&mut self, v: Option<&V>) -> Vec<Control> {
+        let mut out = Vec::new();
+        let Some(v) = v else { return out };
+        let DeValue::Table(t) = v.get_ref() else {
+            self.type_err("a table of controls (name = { table = ..., unit = ... })", v);
+            return out;
+        };
+        for (k, x) in t.iter() {
+            let ctx = format!("[control] {}", k.get_ref());
+            let span = self.span(k.span());
+            let Some(f) = self.fields(x, &ctx, &["table", "param", "unit", "default", "min", "max", "doc"]) else {
+                continue;
+            };
+            let target = match (f.get("table"), f.get("param")) {
+                (Some((_, v)), None) => self.string(v).map(ControlTarget::Table),
+                (None, Some((_, v))) => self.string(v).map(ControlTarget::Param),
+                (Some(_), Some((_, v))) => {
+                    let s = self.span(v.span());
+                    self.invalid(
+                        "a control sets either a `table` or a `param`, not both",
+                        s,
+                        "drop one of them",
+                    );
+                    None
+                }
+                (None, None) => {
+                    self.missing("table", &ctx, f.span);
+                    None
+                }
+            };
+            let unit = match f.get("unit") {
+                Some((_, v)) => self.unit(v),
+                None => Some(Unit::one()),
+            };
+            let num = |r: &mut Reader, key: &str, default: f64| match f.get(key) {
+                Some((_, v)) => r.number(v),
+                None => Some(default),
+            };
+            let default = num(self, "default", 0.0);
+            let min = num(self, "min", f64::NEG_INFINITY);
+            let max = num(self, "max", f64::INFINITY);
+            let doc = f.get("doc").and_then(|(_, v)| self.string(v));
+            if let (Some(lo), Some(hi), Some(d)) = (min, max, default) {
+                if !(lo <= d && d <= hi) {
+                    self.invalid(
+                        format!("control `{}`: default {d} is outside min {lo} .. max {hi}", k.get_ref()),
+                        f.span,
+                        "give `default` inside the bounds",
+                    );
+                }
+            }
+            if let (Some(target), Some(unit), Some(default), Some(min), Some(max)) = (target, unit, default, min, max) {
+                out.push(Control {
+                    name: k.get_ref().to_string(),
+                    target,
+                    unit,
+                    default,
+                    min,
+                    max,
+                    doc,
+                    span,
+                });
+            }
+        }
+        out
+    }
+
+    fn report(&mut self, v: Option<&V>, kpis: &[Kpi]) -> ReportSettings {
+        let mut r = ReportSettings::default();
+        let names: Vec<&str> = kpis.iter().map(|k| k.name.as_str()).collect();
+        let Some(v) = v else {
+            r.kpis = names.iter().map(|s| s.to_string()).collect();
+            return r;
+        };
+        let Some(f) = self.fields(v, "[report]", &["kpis", "capacity"]) else {
+            return r;
+        };
+        match f.get("kpis") {
+            Some((_, v)) => {
+                if let DeValue::Array(a) = v.get_ref() {
+                    for item in a.iter() {
+                        if let Some(s) = self.string(item) {
+                            self.known_kpi(&s, item, &names);
+                            r.kpis.push(s);
+                        }
+                    }
+                } else {
+                    self.type_err("an array of KPI names", v);
+                }
+            }
+            None => r.kpis = names.iter().map(|s| s.to_string()).collect(),
+        }
+        if let Some((_, v)) = f.get("capacity") {
+            if let Some(c) = self.fields(v, "[report] capacity", &["kpi", "nominal"]) {
+                let kpi = self.required(&c, "kpi", "[report] capacity", |r, v| {
+                    let s = r.string(v)?;
+                    r.known_kpi(&s, v, &names);
+                    Some(s)
+                });
+                let nominal = self.required(&c, "nominal", "[report] capacity", |r, v| r.positive(v, "nominal"));
+                if let (Some(k), Some(n)) = (kpi, nominal) {
+                    r.capacity = Some((k, n));
+                }
+            }
+        }
+        r
+    }
+
+    fn known_kpi(&mut self, s: &str, v: &V, names: &[&str]) {
+        if !names.contains(&s) {
+            let span = self.span(v.span());
+            let help = suggest(s, names).unwrap_or_else(|| format!("KPIs: {}", names.join(", ")));
+            self.err(codes::UNKNOWN_NAME, format!("no KPI `{s}` in [kpi]"), span, Some(help));
+        }
+    }
+
     fn document(&mut self, text: &str) -> Option<Experiment> {
+        self.text = text.to_string();
         let (doc, errors) = DeTable::parse_recoverable(text);
         if !errors.is_empty() {
             use kirchhoff_syntax::doc::{more_toml_errors, MAX_TOML_ERRORS};
@@ -697,8 +1156,11 @@ impl Reader {
                 "kirchhoff",
                 "experiment",
                 "scenario",
+                "constants",
                 "kpi",
-                "strategy",
+                "cost",
+                "control",
+                "report",
                 "case",
                 "outputs",
                 "model",
@@ -707,7 +1169,7 @@ impl Reader {
         )?;
         let file_start = Span::new(self.source, 0, 0);
 
-        self.version(&top, file_start, "experiment");
+        self.version(&top, file_start, "experiment", SUPPORTED_VERSION);
 
         let (mut name, mut system, mut doc_s, mut reference_file) = (None, None, None, None);
         match top.get("experiment") {
@@ -744,7 +1206,12 @@ impl Reader {
         }
 
         let scenario = self.scenario(top.get("scenario").map(|(_, v)| v), file_start);
-        let kpi = self.kpi(top.get("kpi").map(|(_, v)| v));
+        let constants = self.constants(top.get("constants").map(|(_, v)| v));
+        let mut measured = Vec::new();
+        let kpis = self.kpis(top.get("kpi").map(|(_, v)| v), &constants, &mut measured);
+        let costs = self.costs(top.get("cost").map(|(_, v)| v), &constants, &mut measured);
+        let controls = self.controls(top.get("control").map(|(_, v)| v));
+        let report = self.report(top.get("report").map(|(_, v)| v), &kpis);
         let outputs = self.outputs(top.get("outputs").map(|(_, v)| v));
         let mut solver = SolverSettings::default();
         if let Some((_, v)) = top.get("solver") {
@@ -789,34 +1256,18 @@ impl Reader {
         }
 
         let mut cases = Vec::new();
-        if let Some((_, v)) = top.get("strategy") {
-            if let Some(f) = self.fields(v, "[strategy]", STRATEGIES) {
-                for (k, v) in f.table.iter() {
-                    if !STRATEGIES.contains(&k.get_ref().as_ref()) {
-                        continue;
-                    }
-                    let span = self.span(k.span());
-                    let ctx = format!("[strategy.{}]", k.get_ref());
-                    if let Some(c) = self.case_body(v, k.get_ref(), &ctx, false, span) {
-                        cases.push(Case {
-                            name: k.get_ref().to_string(),
-                            ..c
-                        });
-                    }
-                }
-            }
-        }
         if let Some((_, v)) = top.get("case") {
             match v.get_ref() {
-                DeValue::Array(a) => {
-                    for item in a.iter() {
-                        let span = self.span(item.span());
-                        if let Some(c) = self.case_body(item, "", "[[case]]", true, span) {
+                DeValue::Table(t) => {
+                    for (k, item) in t.iter() {
+                        let span = self.span(k.span());
+                        let ctx = format!("[case.{}]", k.get_ref());
+                        if let Some(c) = self.case_body(item, k.get_ref(), &ctx, span, &controls, costs.len()) {
                             cases.push(c);
                         }
                     }
                 }
-                _ => self.type_err("an array of tables (`[[case]]`)", v),
+                _ => self.type_err("a table of cases (`[case.NAME]`)", v),
             }
         }
         if cases.is_empty() && self.diags.is_empty() {
@@ -824,10 +1275,18 @@ impl Reader {
                 codes::MISSING_KEY,
                 "the experiment has no cases",
                 root_span,
-                Some("add `[strategy.none]` or a `[[case]]` entry".into()),
+                Some("add a case, e.g. `[case.baseline]` with `strategy = \"constant\"`".into()),
             );
         }
-        self.check_cases(&cases, &scenario);
+        if kpis.is_empty() && self.diags.is_empty() {
+            self.err(
+                codes::MISSING_KEY,
+                "the experiment declares no KPIs",
+                root_span,
+                Some("add `[kpi]` with e.g. `energy = { expr = \"change(E)\", unit = \"kWh\" }`".into()),
+            );
+        }
+        self.check_cases(&cases, &scenario, &costs, &controls);
 
         Some(Experiment {
             name: name?,
@@ -836,25 +1295,32 @@ impl Reader {
             reference_file,
             reference: None,
             scenario: scenario?,
-            kpi,
+            constants,
+            measured,
+            measured_spans: std::mem::take(&mut self.measured_spans),
+            kpis,
+            costs,
+            controls,
+            report,
             cases,
             outputs,
             model,
             model_spans,
             model_table,
             override_spans: Vec::new(),
+            override_units: Vec::new(),
             solver,
         })
     }
 
     /// The `[kirchhoff] version` of a file of the kind `what` (experiment, reference).
-    fn version(&mut self, top: &Fields, file_start: Span, what: &str) {
+    fn version(&mut self, top: &Fields, file_start: Span, what: &str, supported: i64) {
         let Some((_, v)) = top.get("kirchhoff") else {
             self.err(
                 codes::MISSING_VERSION,
                 "missing `[kirchhoff]` table with the format version",
                 file_start,
-                Some("start the file with `[kirchhoff]` and `version = 1`".into()),
+                Some(format!("start the file with `[kirchhoff]` and `version = {supported}`")),
             );
             return;
         };
@@ -866,13 +1332,13 @@ impl Reader {
             return;
         };
         if let Some(n) = self.number(v) {
-            if n != SUPPORTED_VERSION as f64 {
+            if n != supported as f64 {
                 let span = self.span(v.span());
                 self.err(
                     codes::MISSING_VERSION,
                     format!("unsupported {what} format version {n}"),
                     span,
-                    Some("this build reads `version = 1`".into()),
+                    Some(format!("this build reads `version = {supported}`")),
                 );
             }
         }
@@ -923,41 +1389,18 @@ impl Reader {
         })
     }
 
-    fn kpi(&mut self, v: Option<&V>) -> KpiSettings {
-        let mut k = KpiSettings {
-            capacity_kWh: 48.0,
-            distance_km: Some(23.25),
-            comfort_target_C: 22.0,
-        };
-        let Some(v) = v else { return k };
-        let Some(f) = self.fields(v, "[kpi]", &["capacity_kWh", "distance_km", "comfort_target_C"]) else {
-            return k;
-        };
-        if let Some((_, v)) = f.get("capacity_kWh") {
-            k.capacity_kWh = self.positive(v, "capacity_kWh").unwrap_or(k.capacity_kWh);
-        }
-        if let Some((_, v)) = f.get("distance_km") {
-            match v.get_ref() {
-                DeValue::String(s) if s == "simulated" => k.distance_km = None,
-                _ => k.distance_km = self.positive(v, "distance_km").or(k.distance_km),
-            }
-        }
-        if let Some((_, v)) = f.get("comfort_target_C") {
-            k.comfort_target_C = self.number(v).unwrap_or(k.comfort_target_C);
-        }
-        k
-    }
-
     fn outputs(&mut self, v: Option<&V>) -> Outputs {
         let mut o = Outputs {
             series: Vec::new(),
             interval: 10.0,
+            series_span: None,
         };
         let Some(v) = v else { return o };
         let Some(f) = self.fields(v, "[outputs]", &["series", "interval"]) else {
             return o;
         };
         if let Some((_, v)) = f.get("series") {
+            o.series_span = Some(self.span(v.span()));
             o.series = self.strings(v).unwrap_or_default();
         }
         if let Some((_, v)) = f.get("interval") {
@@ -966,51 +1409,48 @@ impl Reader {
         o
     }
 
-    /// Reads a case table. In `[[case]]` form the table carries `name` and `strategy`; in
-    /// `[strategy.X]` form the strategy is the key.
-    fn case_body(&mut self, v: &V, keyword: &str, ctx: &str, explicit: bool, span: Span) -> Option<Case> {
-        const COMMON: &[&str] = &["ambient_C", "overrides", "doc"];
+    /// Reads a `[case.NAME]` table.
+    fn case_body(
+        &mut self,
+        v: &V,
+        name: &str,
+        ctx: &str,
+        span: Span,
+        controls: &[Control],
+        n_costs: usize,
+    ) -> Option<Case> {
+        const COMMON: &[&str] = &["strategy", "ambient_C", "overrides", "duration_s", "doc"];
         let DeValue::Table(t) = v.get_ref() else {
             self.type_err(&format!("a table for {ctx}"), v);
             return None;
         };
-        let (mut name, mut keyword) = (String::new(), keyword.to_string());
-        if explicit {
-            let find = |n: &str| t.iter().find(|(k, _)| k.get_ref() == n);
-            match find("name") {
-                Some((_, v)) => name = self.string(v)?,
-                None => {
-                    self.missing("name", ctx, span);
+        let keyword = match t.iter().find(|(k, _)| k.get_ref() == "strategy") {
+            Some((_, v)) => {
+                let keyword = self.string(v)?;
+                if !STRATEGIES.contains(&keyword.as_str()) {
+                    let vspan = self.span(v.span());
+                    let help = suggest(&keyword, STRATEGIES)
+                        .unwrap_or_else(|| format!("strategies: {}", STRATEGIES.join(", ")));
+                    self.err(
+                        codes::UNKNOWN_STRATEGY,
+                        format!("unknown strategy `{keyword}`"),
+                        vspan,
+                        Some(help),
+                    );
                     return None;
                 }
+                keyword
             }
-            match find("strategy") {
-                Some((_, v)) => {
-                    keyword = self.string(v)?;
-                    if !STRATEGIES.contains(&keyword.as_str()) {
-                        let vspan = self.span(v.span());
-                        let help = suggest(&keyword, STRATEGIES)
-                            .unwrap_or_else(|| format!("strategies: {}", STRATEGIES.join(", ")));
-                        self.err(
-                            codes::UNKNOWN_STRATEGY,
-                            format!("unknown strategy `{keyword}`"),
-                            vspan,
-                            Some(help),
-                        );
-                        return None;
-                    }
-                }
-                None => {
-                    self.missing("strategy", ctx, span);
-                    return None;
-                }
+            None => {
+                self.missing("strategy", ctx, span);
+                return None;
             }
-        }
+        };
         let specific: &[&str] = match keyword.as_str() {
-            "full" => &["power_kW", "target_C"],
-            "schedule" => &["stage_s", "heat_kW"],
+            "constant" => &["controls"],
+            "schedule" => &["stage_s", "controls"],
             "dp" => &[
-                "controls_kW",
+                "controls",
                 "stage_s",
                 "states",
                 "margin_steps",
@@ -1025,66 +1465,70 @@ impl Reader {
                 "on_solver_failure",
                 "prune",
             ],
-            "capacity" => &["c_rate"],
             "exhaustive" => &["of", "weights", "max_schedules"],
             _ => &[],
         };
         let mut allowed: Vec<&str> = COMMON.to_vec();
         allowed.extend_from_slice(specific);
-        if explicit {
-            allowed.extend_from_slice(&["name", "strategy"]);
-        }
         let f = self.fields(v, ctx, &allowed)?;
         let ambient_C = match f.get("ambient_C") {
             Some((_, v)) => Some(self.number_list(v, "ambient_C")?),
             None => None,
         };
         let overrides = f.get("overrides").map(|(_, v)| self.overrides(v)).unwrap_or_default();
+        let duration_s = match f.get("duration_s") {
+            Some((_, v)) => Some(self.positive(v, "duration_s")?),
+            None => None,
+        };
         let doc = match f.get("doc") {
             Some((_, v)) => Some(self.string(v)?),
             None => None,
         };
         let strategy = match keyword.as_str() {
-            "none" => Strategy::None,
-            "ptc_only" => Strategy::PtcOnly,
-            "no_hvac" => Strategy::NoHvac,
-            "full" => {
-                let power_kW = match f.get("power_kW") {
-                    Some((_, v)) => self.positive(v, "power_kW")?,
-                    None => 10.0,
+            "constant" => {
+                let values = match f.get("controls") {
+                    Some((_, v)) => self.control_values(v, controls, false)?,
+                    None => vec![],
                 };
-                let target_C = match f.get("target_C") {
-                    Some((_, v)) => Some(self.number(v)?),
-                    None => None,
-                };
-                Strategy::Full { power_kW, target_C }
+                let values = controls
+                    .iter()
+                    .enumerate()
+                    .map(|(j, c)| values.iter().find(|(i, _)| *i == j).map_or(c.default, |(_, x)| x[0]))
+                    .collect();
+                Strategy::Constant { values }
             }
             "schedule" => {
                 let stage_s = self.required(&f, "stage_s", ctx, |r, v| r.positive(v, "stage_s"));
-                let heat_kW = self.required(&f, "heat_kW", ctx, |r, v| r.number_list(v, "heat_kW"));
-                let heat_kW = heat_kW?;
-                if let (Some(i), Some((_, v))) = (heat_kW.iter().position(|x| *x < 0.0), f.get("heat_kW")) {
-                    let span = self.span(v.span());
+                let given = self.required(&f, "controls", ctx, |r, v| r.control_values(v, controls, true))?;
+                let n = given.iter().map(|(_, x)| x.len()).max().unwrap_or(0);
+                if let (Some((_, v)), Some((j, x))) = (f.get("controls"), given.iter().find(|(_, x)| x.len() != n)) {
+                    let s = self.span(v.span());
                     self.invalid(
-                        format!("heat request {} of stage {i} is negative", heat_kW[i]),
-                        span,
-                        "battery heat requests are ≥ 0 kW",
+                        format!(
+                            "control `{}` has {} stage values, another has {n}",
+                            controls[*j].name,
+                            x.len()
+                        ),
+                        s,
+                        "give every scheduled control one value per stage",
                     );
                     return None;
                 }
+                let values = (0..n)
+                    .map(|k| {
+                        controls
+                            .iter()
+                            .enumerate()
+                            .map(|(j, c)| given.iter().find(|(i, _)| *i == j).map_or(c.default, |(_, x)| x[k]))
+                            .collect()
+                    })
+                    .collect();
                 Strategy::Schedule {
                     stage_s: stage_s?,
-                    heat_kW,
+                    values,
                 }
             }
-            "capacity" => {
-                let c_rate = match f.get("c_rate") {
-                    Some((_, v)) => self.positive(v, "c_rate")?,
-                    None => 0.1,
-                };
-                Strategy::Capacity { c_rate }
-            }
-            "dp" => Strategy::Dp(self.dp(&f, ctx)?),
+            "dp" => Strategy::Dp(self.dp(&f, ctx, controls, n_costs)?),
             "exhaustive" => {
                 let of = match f.get("of") {
                     Some((_, v)) => self.string(v)?,
@@ -1122,23 +1566,89 @@ impl Reader {
             _ => return None,
         };
         Some(Case {
-            name,
+            name: name.to_string(),
             strategy,
             ambient_C,
             overrides,
+            duration_s,
             doc,
             span,
         })
     }
 
-    fn dp(&mut self, f: &Fields, ctx: &str) -> Option<DpSpec> {
-        let controls_kW = self.required(f, "controls_kW", ctx, |r, v| r.number_list(v, "controls_kW"));
-        if let (Some(c), Some((_, v))) = (&controls_kW, f.get("controls_kW")) {
-            if c.iter().any(|x| *x < 0.0) {
-                let span = self.span(v.span());
-                self.invalid("controls must be ≥ 0 kW", span, "battery heat requests are ≥ 0 kW");
+    /// A `controls = { NAME = value | [values] }` table: `(control index, values)` per named
+    /// control; each name must be declared in `[control]` and each value within its bounds.
+    fn control_values(&mut self, v: &V, controls: &[Control], lists: bool) -> Option<Vec<(usize, Vec<f64>)>> {
+        let DeValue::Table(t) = v.get_ref() else {
+            self.type_err("a table of control values (name = value)", v);
+            return None;
+        };
+        let names: Vec<&str> = controls.iter().map(|c| c.name.as_str()).collect();
+        let mut out = Vec::new();
+        let mut ok = true;
+        for (k, x) in t.iter() {
+            let Some(j) = names.iter().position(|n| *n == k.get_ref().as_ref()) else {
+                let span = self.span(k.span());
+                let help = suggest(k.get_ref(), &names).unwrap_or_else(|| {
+                    if names.is_empty() {
+                        "declare the control first: `[control] NAME = { table = \"...\", unit = \"...\" }`".into()
+                    } else {
+                        format!("controls: {}", names.join(", "))
+                    }
+                });
+                self.err(
+                    codes::UNKNOWN_NAME,
+                    format!("no control `{}` in [control]", k.get_ref()),
+                    span,
+                    Some(help),
+                );
+                ok = false;
+                continue;
+            };
+            let values = if lists {
+                self.number_list(x, k.get_ref())
+            } else {
+                self.number(x).map(|n| vec![n])
+            };
+            let Some(values) = values else {
+                ok = false;
+                continue;
+            };
+            let c = &controls[j];
+            if let Some(bad) = values.iter().find(|u| !(c.min..=c.max).contains(*u)) {
+                let span = self.span(x.span());
+                self.invalid(
+                    format!("control `{}` = {bad} is outside min {} .. max {}", c.name, c.min, c.max),
+                    span,
+                    format!(
+                        "give values of `{}` between {} and {}{}",
+                        c.name,
+                        c.min,
+                        c.max,
+                        c.unit.suffix()
+                    ),
+                );
+                ok = false;
+                continue;
             }
+            out.push((j, values));
         }
+        ok.then_some(out)
+    }
+
+    fn dp(&mut self, f: &Fields, ctx: &str, controls: &[Control], n_costs: usize) -> Option<DpSpec> {
+        let given = self.required(f, "controls", ctx, |r, v| r.control_values(v, controls, true));
+        let levels = given.map(|g| {
+            controls
+                .iter()
+                .enumerate()
+                .map(|(j, c)| {
+                    g.iter()
+                        .find(|(i, _)| *i == j)
+                        .map_or(vec![c.default], |(_, x)| x.clone())
+                })
+                .collect::<Vec<_>>()
+        });
         let stage_s = match f.get("stage_s") {
             Some((_, v)) => self.positive(v, "stage_s"),
             None => Some(300.0),
@@ -1159,17 +1669,14 @@ impl Reader {
             }),
             None => Some(1),
         };
-        let baseline = match f.get("baseline") {
-            Some((_, v)) => self.string(v),
-            None => Some("none".to_string()),
-        };
+        let baseline = self.required(f, "baseline", ctx, |r, v| r.string(v));
         let profile = match f.get("profile") {
             Some((_, v)) => self.string(v),
             None => baseline.clone(),
         };
         let bounds_from = match f.get("bounds_from") {
             Some((_, v)) => self.strings(v),
-            None => Some(vec!["none".to_string(), "full".to_string()]),
+            None => baseline.clone().map(|b| vec![b]),
         };
         let forward = self.choice(
             f,
@@ -1216,18 +1723,27 @@ impl Reader {
         };
         let states = self.required(f, "states", ctx, |r, v| r.grid_specs(v));
         if let (Some(b), Some(st)) = (&bounds_from, &states) {
-            if b.is_empty() && st.iter().any(|g| g.lo_C.is_none() || g.hi_C.is_none()) {
+            if b.is_empty() && st.iter().any(|g| g.lo.is_none() || g.hi.is_none()) {
                 let span = f.get("bounds_from").map_or(f.span, |(_, v)| self.span(v.span()));
                 self.invalid(
-                    "no cases bound the grid and some states have no `lo_C`/`hi_C`",
+                    "no cases bound the grid and some states have no `lo`/`hi`",
                     span,
-                    "list bound cases (e.g. [\"none\", \"full\"]) or give every state `lo_C` and `hi_C`",
+                    "list bound cases (e.g. [\"none\", \"full\"]) or give every state `lo` and `hi`",
                 );
             }
         }
-        let weights = self.required(f, "weights", ctx, |r, v| r.weight_sets(v));
+        if n_costs == 0 {
+            self.err(
+                codes::MISSING_KEY,
+                format!("{ctx} needs cost terms, and the experiment declares none"),
+                f.span,
+                Some("add `[cost]` with e.g. `energy = { expr = \"change(E)\", unit = \"J\", normalise = \"baseline\" }`".into()),
+            );
+            return None;
+        }
+        let weights = self.required(f, "weights", ctx, |r, v| r.weight_sets(v, n_costs));
         Some(DpSpec {
-            controls_kW: controls_kW?,
+            levels: levels?,
             stage_s: stage_s?,
             states: states?,
             margin_steps: margin_steps?,
@@ -1251,25 +1767,33 @@ impl Reader {
         };
         if a.is_empty() {
             let span = self.span(v.span());
-            self.invalid("no DP states", span, "add e.g. `{ var = \"cabin.T\", step_K = 1.0 }`");
+            self.invalid(
+                "no DP states",
+                span,
+                "add e.g. `{ var = \"cabin.T\", step = 1.0, unit = \"degC\" }`",
+            );
             return None;
         }
         let mut out = Vec::new();
         for item in a.iter() {
             let ctx = "a DP state";
-            let f = self.fields(item, ctx, &["var", "step_K", "lo_C", "hi_C", "follow"])?;
+            let f = self.fields(item, ctx, &["var", "step", "unit", "lo", "hi", "follow"])?;
             let var = self.required(&f, "var", ctx, |r, v| r.string(v));
-            let step_K = self.required(&f, "step_K", ctx, |r, v| r.positive(v, "step_K"));
-            let lo_C = f.get("lo_C").and_then(|(_, v)| self.number(v));
-            let hi_C = f.get("hi_C").and_then(|(_, v)| self.number(v));
+            let step = self.required(&f, "step", ctx, |r, v| r.positive(v, "step"));
+            let unit = match f.get("unit") {
+                Some((_, v)) => self.unit(v),
+                None => Some(Unit::one()),
+            };
+            let lo = f.get("lo").and_then(|(_, v)| self.number(v));
+            let hi = f.get("hi").and_then(|(_, v)| self.number(v));
             let follow = match f.get("follow") {
                 Some((_, v)) => self.strings(v),
                 None => Some(Vec::new()),
             };
-            if let (Some(lo), Some(hi)) = (lo_C, hi_C) {
+            if let (Some(lo), Some(hi)) = (lo, hi) {
                 if hi <= lo {
                     self.invalid(
-                        format!("hi_C {hi} is not above lo_C {lo}"),
+                        format!("hi {hi} is not above lo {lo}"),
                         f.span,
                         "swap or widen the bounds",
                     );
@@ -1277,30 +1801,31 @@ impl Reader {
             }
             out.push(GridSpec {
                 var: var?,
-                step_K: step_K?,
-                lo_C,
-                hi_C,
+                unit: unit?,
+                step: step?,
+                lo,
+                hi,
                 follow: follow?,
             });
         }
         Some(out)
     }
 
-    fn weight_sets(&mut self, v: &V) -> Option<Vec<WeightSet>> {
+    fn weight_sets(&mut self, v: &V, n: usize) -> Option<Vec<WeightSet>> {
         let DeValue::Table(t) = v.get_ref() else {
-            self.type_err("a table of weight sets (name = [w1, w2, w3])", v);
+            self.type_err("a table of weight sets (name = [w1, w2, ...])", v);
             return None;
         };
         let mut out = Vec::new();
         for (k, wv) in t.iter() {
             let span = self.span(wv.span());
             let w = self.numbers(wv)?;
-            if w.len() != 3 {
+            if w.len() != n {
                 self.err(
                     codes::BAD_WEIGHTS,
-                    format!("weight set `{}` has {} weights, expected 3", k.get_ref(), w.len()),
+                    format!("weight set `{}` has {} weights, expected {n}", k.get_ref(), w.len()),
                     span,
-                    Some("give [w1 energy, w2 SOC drop, w3 discomfort]".into()),
+                    Some(format!("give one weight per [cost] term ({n}), in their order")),
                 );
                 continue;
             }
@@ -1309,13 +1834,13 @@ impl Reader {
                     codes::BAD_WEIGHTS,
                     format!("weight set `{}` must be non-negative and not all zero", k.get_ref()),
                     span,
-                    Some("Table 7 weights are fractions summing to 1".into()),
+                    Some("weights are non-negative fractions, usually summing to 1".into()),
                 );
                 continue;
             }
             out.push(WeightSet {
                 name: k.get_ref().to_string(),
-                w: [w[0], w[1], w[2]],
+                w,
             });
         }
         if out.is_empty() && self.diags.is_empty() {
@@ -1330,38 +1855,32 @@ impl Reader {
         Some(out)
     }
 
-    /// Cross-case checks: unique names, DP references, schedule lengths.
-    fn check_cases(&mut self, cases: &[Case], scenario: &Option<Scenario>) {
-        for (i, c) in cases.iter().enumerate() {
-            if let Some(first) = cases[..i].iter().find(|o| o.name == c.name) {
-                let d = Diagnostic::error(
-                    codes::DUPLICATE_CASE,
-                    format!("duplicate case name `{}`", c.name),
-                    c.span,
-                )
-                .with_label(first.span, "first defined here")
-                .with_help("give every case a unique name");
-                self.diags.push(d);
-            }
-        }
+    /// Cross-case checks: unique names, DP references, schedule lengths, controls a DP varies.
+    fn check_cases(&mut self, cases: &[Case], scenario: &Option<Scenario>, costs: &[CostTerm], controls: &[Control]) {
         let Some(scenario) = scenario else { return };
         let t_end = scenario.t_end();
         for c in cases {
             match &c.strategy {
-                Strategy::Schedule { stage_s, heat_kW } if heat_kW.len() as f64 * stage_s < t_end - 1e-9 => {
-                    self.err(
-                        codes::SCHEDULE_GAP,
-                        format!(
-                            "schedule `{}` covers {} s of the {} s run",
-                            c.name,
-                            heat_kW.len() as f64 * stage_s,
-                            t_end
-                        ),
-                        c.span,
-                        Some(format!("give {} stage values", (t_end / stage_s).ceil())),
-                    );
+                Strategy::Schedule { stage_s, values } => {
+                    if (values.len() as f64) * stage_s < t_end - 1e-9 {
+                        self.err(
+                            codes::SCHEDULE_GAP,
+                            format!(
+                                "schedule `{}` covers {} s of the {} s run",
+                                c.name,
+                                values.len() as f64 * stage_s,
+                                t_end
+                            ),
+                            c.span,
+                            Some(format!("give {} stage values", (t_end / stage_s).ceil())),
+                        );
+                    }
+                    self.check_staged(c, controls, values.first().map(|_| ()).is_some(), |j| {
+                        values.iter().any(|row| row[j] != values[0][j])
+                    });
                 }
                 Strategy::Dp(dp) => {
+                    self.check_staged(c, controls, true, |j| dp.levels[j].len() > 1);
                     let n = t_end / dp.stage_s;
                     if (n - n.round()).abs() > 1e-9 || n.round() < 1.0 {
                         self.err(
@@ -1371,14 +1890,15 @@ impl Reader {
                             Some("choose a stage length that divides duration_s × repeat".into()),
                         );
                     }
-                    let mut refs = vec![(dp.baseline.as_str(), "none"), (dp.profile.as_str(), "")];
-                    refs.extend(dp.bounds_from.iter().map(|b| (b.as_str(), "")));
-                    for (r, want) in refs {
+                    let mut refs = vec![dp.baseline.as_str(), dp.profile.as_str()];
+                    refs.extend(dp.bounds_from.iter().map(|b| b.as_str()));
+                    for r in refs {
                         match cases.iter().find(|o| o.name == r) {
                             None => {
                                 let names: Vec<&str> = cases.iter().map(|o| o.name.as_str()).collect();
-                                let help = suggest(r, &names)
-                                    .unwrap_or_else(|| format!("add a case named `{r}` (e.g. `[strategy.{r}]`)"));
+                                let help = suggest(r, &names).unwrap_or_else(|| {
+                                    format!("add a case named `{r}` (e.g. `[case.{r}]` with `strategy = \"constant\"`)")
+                                });
                                 self.err(
                                     codes::UNKNOWN_CASE,
                                     format!("DP case `{}` refers to unknown case `{r}`", c.name),
@@ -1386,39 +1906,50 @@ impl Reader {
                                     Some(help),
                                 );
                             }
-                            Some(o) if !want.is_empty() && o.strategy.keyword() != want => {
-                                self.err(
-                                    codes::UNKNOWN_CASE,
-                                    format!(
-                                        "DP baseline `{r}` must have strategy `{want}`, it has `{}`",
-                                        o.strategy.keyword()
-                                    ),
-                                    o.span,
-                                    Some("the normalisation of Eq. 16 uses the no-heating run".into()),
-                                );
-                            }
                             Some(o)
-                                if matches!(
-                                    o.strategy,
-                                    Strategy::Dp(_) | Strategy::Capacity { .. } | Strategy::Exhaustive(_)
-                                ) =>
+                                if matches!(o.strategy, Strategy::Dp(_) | Strategy::Exhaustive(_))
+                                    || o.duration_s.is_some() =>
                             {
                                 self.err(
                                     codes::UNKNOWN_CASE,
                                     format!(
-                                        "case `{r}` cannot serve as a DP baseline, profile or bound (strategy `{}`)",
-                                        o.strategy.keyword()
+                                        "case `{r}` cannot serve as a DP baseline, profile or bound (strategy `{}`{})",
+                                        o.strategy.keyword(),
+                                        if o.duration_s.is_some() { ", own duration" } else { "" }
                                     ),
                                     o.span,
-                                    Some("use drive cases such as `none` and `full`".into()),
+                                    Some("use a constant or schedule case over the scenario's run".into()),
                                 );
                             }
                             Some(_) => {}
                         }
                     }
+                    let _ = costs;
                 }
                 Strategy::Exhaustive(ex) => self.check_exhaustive(c, ex, cases, t_end),
                 _ => {}
+            }
+        }
+    }
+
+    /// A staged strategy can vary only time-table controls within a run.
+    fn check_staged(&mut self, c: &Case, controls: &[Control], any: bool, varies: impl Fn(usize) -> bool) {
+        if !any {
+            return;
+        }
+        for (j, ctl) in controls.iter().enumerate() {
+            if let ControlTarget::Param(p) = &ctl.target {
+                if varies(j) {
+                    self.err(
+                        codes::INVALID_VALUE,
+                        format!(
+                            "case `{}` varies control `{}` between stages, but it sets the parameter `{p}`, which is constant over a run",
+                            c.name, ctl.name
+                        ),
+                        ctl.span,
+                        Some("bind the control to a time table (`table = \"...\"`) to schedule it".into()),
+                    );
+                }
             }
         }
     }
@@ -1470,13 +2001,14 @@ impl Reader {
                 );
             }
         }
-        let n = (dp.controls_kW.len() as f64).powf(dp.n_stages(t_end) as f64);
+        let n_controls = dp.control_set().len();
+        let n = (n_controls as f64).powf(dp.n_stages(t_end) as f64);
         if n > ex.max_schedules as f64 {
             self.invalid(
                 format!(
                     "`{}` would simulate {n} schedules ({} controls over {} stages), more than max_schedules = {}",
                     c.name,
-                    dp.controls_kW.len(),
+                    n_controls,
                     dp.n_stages(t_end),
                     ex.max_schedules
                 ),

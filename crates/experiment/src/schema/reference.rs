@@ -51,17 +51,26 @@ pub struct Reference {
     pub notes: Vec<ReferenceNote>,
     /// Capacity factor by battery temperature, `(°C, factor)`, for the discharge tests.
     pub capacity_factor: Vec<(f64, f64)>,
+    /// Every KPI key of the rows where it is written, checked against an experiment's KPIs.
+    #[serde(skip)]
+    pub kpi_keys: Vec<(String, Span)>,
 }
 
 /// One reference row; a KPI the source does not give is `None`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReferenceKpis {
     pub ambient_C: f64,
-    /// A baseline strategy (`none`, `full`, `no_hvac`, `ptc_only`, ...) or a DP weighting.
+    /// A case name (`none`, `full`, ...) or a DP weighting.
     pub row: String,
-    pub energy_Wh_per_km: Option<f64>,
-    pub range_km: Option<f64>,
-    pub mean_cabin_C: Option<f64>,
+    /// KPI values by the experiment's KPI names, in the KPIs' declared units.
+    pub values: Vec<(String, f64)>,
+}
+
+impl ReferenceKpis {
+    /// The reference value of a KPI, if the source gives it.
+    pub fn value(&self, kpi: &str) -> Option<f64> {
+        self.values.iter().find(|(k, _)| k == kpi).map(|(_, v)| *v)
+    }
 }
 
 /// Recommended levels (start, middle and end third of the run) for some weightings.
@@ -115,11 +124,12 @@ impl Reference {
 /// Parses a reference file. `source` is the caller's source id, put into every span.
 pub fn parse_reference(source: u32, text: &str) -> Result<Reference, Vec<Diagnostic>> {
     let mut r = Reader::new(source);
-    let out = r.reference_document(text);
+    let mut out = r.reference_document(text);
+    if let Some(o) = &mut out {
+        o.kpi_keys = std::mem::take(&mut r.reference_keys);
+    }
     r.finish(out, "reference")
 }
-
-const KPI_KEYS: &[&str] = &["ambient_C", "row", "energy_Wh_per_km", "range_km", "mean_cabin_C"];
 
 impl Reader {
     fn reference_document(&mut self, text: &str) -> Option<Reference> {
@@ -133,7 +143,7 @@ impl Reader {
         let root = Spanned::new(doc.span(), DeValue::Table(doc.into_inner()));
         let top = self.fields(&root, "the reference file", &["kirchhoff", "reference"])?;
         let file_start = Span::new(self.source, 0, 0);
-        self.version(&top, file_start, "reference");
+        self.version(&top, file_start, "reference", super::REFERENCE_VERSION);
         let Some((_, v)) = top.get("reference") else {
             self.missing("reference", "the reference file", file_start);
             return None;
@@ -252,29 +262,41 @@ impl Reader {
 
     fn reference_kpis(&mut self, item: &V) -> Option<ReferenceKpis> {
         let ctx = "[[reference.kpis]]";
-        let g = self.fields(item, ctx, KPI_KEYS)?;
+        // Every key besides `ambient_C` and `row` is a KPI of the experiment, checked against
+        // its `[kpi]` names where both are known (`kirchhoff check`, a run).
+        let DeValue::Table(t) = item.get_ref() else {
+            self.type_err(&format!("a table for {ctx}"), item);
+            return None;
+        };
+        let g = super::Fields {
+            table: t,
+            span: self.span(item.span()),
+        };
         let ambient_C = self.required(&g, "ambient_C", ctx, |r, v| r.number(v));
         let row = self.required(&g, "row", ctx, |r, v| r.string(v));
-        let mut opt = |key: &str| g.get(key).and_then(|(_, v)| self.number(v));
-        let energy_Wh_per_km = opt("energy_Wh_per_km");
-        let range_km = opt("range_km");
-        let mean_cabin_C = opt("mean_cabin_C");
-        // A row with a misspelt KPI already has its error; the row is not also "empty".
-        let misspelt = g.table.iter().any(|(k, _)| !KPI_KEYS.contains(&k.get_ref().as_ref()));
-        if energy_Wh_per_km.is_none() && range_km.is_none() && mean_cabin_C.is_none() && !misspelt {
+        let mut values = Vec::new();
+        for (k, v) in t.iter() {
+            let key = k.get_ref().as_ref();
+            if key == "ambient_C" || key == "row" {
+                continue;
+            }
+            if let Some(x) = self.number(v) {
+                values.push((key.to_string(), x));
+                self.reference_keys.push((key.to_string(), self.span(k.span())));
+            }
+        }
+        if values.is_empty() && t.len() <= 2 {
             self.err(
                 codes::MISSING_KEY,
                 "a reference row gives no KPI",
                 g.span,
-                Some("give at least one of `energy_Wh_per_km`, `range_km`, `mean_cabin_C`".into()),
+                Some("give KPI values by the experiment's KPI names, e.g. `range_km = 111.1`".into()),
             );
         }
         Some(ReferenceKpis {
             ambient_C: ambient_C?,
             row: row?,
-            energy_Wh_per_km,
-            range_km,
-            mean_cabin_C,
+            values,
         })
     }
 }
@@ -316,8 +338,8 @@ text = "a claim"
         )
         .unwrap();
         assert_eq!(r.label, "paper");
-        assert_eq!(r.row(-7.0, "none").and_then(|k| k.range_km), Some(111.1));
-        assert!(r.row(-7.0, "none").unwrap().energy_Wh_per_km.is_none());
+        assert_eq!(r.row(-7.0, "none").and_then(|k| k.value("range_km")), Some(111.1));
+        assert!(r.row(-7.0, "none").unwrap().value("energy_Wh_per_km").is_none());
         assert!(r.row(0.0, "none").is_none());
         assert_eq!(r.schedule(-7.0, "B").map(|t| t[2].as_str()), Some("High"));
         assert_eq!(r.notes_at(-7.0), vec!["a claim"]);
