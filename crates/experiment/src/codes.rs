@@ -16,11 +16,11 @@ pub const MISSING_VERSION: &str = "experiment::E005";
 pub const INVALID_VALUE: &str = "experiment::E006";
 /// A strategy that is not known.
 pub const UNKNOWN_STRATEGY: &str = "experiment::E007";
-/// Two cases of the same name.
+/// Two entries of the same name where TOML cannot catch it (reference rows).
 pub const DUPLICATE_CASE: &str = "experiment::E008";
 /// A DP or exhaustive case that refers to a case that does not exist or has the wrong strategy.
 pub const UNKNOWN_CASE: &str = "experiment::E009";
-/// A weight set without three finite weights.
+/// A weight set without one finite, non-negative weight per `[cost]` term.
 pub const BAD_WEIGHTS: &str = "experiment::E010";
 /// A schedule that does not cover the run, or a DP stage length that does not divide it.
 pub const SCHEDULE_GAP: &str = "experiment::E011";
@@ -40,7 +40,8 @@ pub const INCONSISTENT: &str = "experiment::E105";
 pub const LOCKED: &str = "experiment::E106";
 /// Shards that cannot be merged: missing, duplicated, unfinished or from another study.
 pub const SHARD: &str = "experiment::E107";
-/// A KPI or cost formula that does not parse, names something unknown, or mixes dimensions.
+/// A KPI or cost formula that names something unknown or misuses `start`/`final`/`change` (a
+/// formula that does not parse has the expression language's own `syntax::E1nn` code).
 pub const BAD_FORMULA: &str = "experiment::E013";
 /// Unit text that is not a unit.
 pub const BAD_UNIT: &str = "experiment::E014";

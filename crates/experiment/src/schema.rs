@@ -2,50 +2,51 @@
 //!
 //! ```toml
 //! [kirchhoff]
-//! version = 1
+//! version = 2
 //!
 //! [experiment]
 //! name = "paper_m7"
 //! system = "../model.toml"          # relative to the experiment file
-//! doc = "Table 8 at -7 °C"
+//! reference = "paper_reference.toml" # optional published values, shown beside the KPIs
 //!
 //! [scenario]
 //! ambient_C = [-7.0]                # a list runs every case at every temperature
 //! cycle = "wltc_class3b"           # or "udds", "hwfet", "us06", "path/to/cycle.csv", or "none"
 //! duration_s = 1800.0               # optional: the first part of the cycle (default: all of it)
 //! repeat = 1                        # the (part of the) cycle driven this many times in a row
-//! overrides = { "battery.SOC_init" = 0.9 }
+//! overrides = { "batt.SOC_start" = 0.9, T_batt_target = "20 degC" }
 //!
-//! [kpi]
-//! capacity_kWh = 48.0               # E_cap of Eq. 9
-//! distance_km = 23.25               # D_WLTP of Eqs. 8-9; omit to use the simulated distance
-//! comfort_target_C = 22.0           # Eq. 14
+//! [constants]                       # named quantities of the formulas
+//! E_cap = "48 kWh"
 //!
-//! [strategy.none]                   # a case named after its strategy
-//! [strategy.full]
-//! power_kW = 10.0
-//! target_C = 20.0
+//! [kpi]                             # formulas over start(x), final(x), change(x), constants, metadata
+//! energy_Wh_per_km = { expr = "change(E_ocv) / change(cycle.dist)", unit = "Wh/km" }
 //!
-//! [[case]]                          # or explicit cases
-//! name = "ptc_6k5"
-//! strategy = "ptc_only"
-//! ambient_C = [-15.0, 23.0]
-//! overrides = { "ptc.P_max" = 6500.0 }
+//! [cost]                            # DP cost terms, weighted in this order
+//! j1 = { expr = "change(E_ocv)", unit = "J", normalise = "baseline" }
 //!
-//! [outputs]
-//! series = ["cabin.T", "battery.T"]
-//! interval = 10.0
+//! [control]                         # what strategies set: a time table or a parameter
+//! heat = { table = "batt_heat", unit = "kW", min = 0.0, max = 10.0 }
 //!
-//! [model]                           # roles of the system's names (see model_backend)
+//! [case.none]
+//! strategy = "constant"             # constant | schedule | dp | exhaustive
+//!
+//! [case.dp]
+//! strategy = "dp"
+//! controls = { heat = [0.0, 5.0, 10.0] }
+//! states = [{ var = "batt.T", step = 2.0, unit = "degC" }]
+//! baseline = "none"
+//! weights = { "energy only" = [1.0] }
+//!
+//! [model]                           # the scenario's bindings
 //! ambient = "T_amb"
 //! cycle = "cycle.speed"             # the speed table the scenario's cycle fills
-//! # ...
 //! ```
 //!
 //! The facade resolves `cycle` before compiling (`kirchhoff::cycles`): the table bound
 //! as `[model] cycle` gets the cycle's first `duration_s`, `repeat` times, so the
 //! simulated car drives what the scenario names; without that binding only the
-//! model's own (WLTC) cycle is accepted.
+//! model's own (WLTC) cycle is accepted. `docs/experiments.md` is the full reference.
 //!
 //! Unknown keys are errors with a close-match suggestion. Every diagnostic has a code
 //! `experiment::E0nn`, the span of the offending key or value and, where useful, a help line.
@@ -457,7 +458,7 @@ pub struct DpSpec {
     /// Drive case whose snapshots at the stage starts supply the "static parameters" of Sec. 5.1
     /// (default: `baseline`; the paper does not say which Step-1 run it used).
     pub profile: String,
-    /// Cases whose state ranges bound the grid (default `["none", "full"]`).
+    /// Cases whose state ranges bound the grid (default: the baseline alone).
     pub bounds_from: Vec<String>,
     /// Forward pass mode.
     pub forward: ForwardMode,
@@ -896,11 +897,14 @@ impl Reader {
             return c;
         };
         for (k, x) in t.iter() {
-            if let Some((value, unit)) = self.quantity(x) {
-                c.names.push(k.get_ref().to_string());
-                c.values.push(value);
-                c.dims.push(unit.dimension);
-            }
+            // A constant with a bad value keeps its name (as NaN), so the formulas that use it
+            // get no second, misleading "unknown name".
+            let (value, dim) = self
+                .quantity(x)
+                .map_or((f64::NAN, kirchhoff_dae::Dimension::NONE), |(v, u)| (v, u.dimension));
+            c.names.push(k.get_ref().to_string());
+            c.values.push(value);
+            c.dims.push(dim);
         }
         c
     }
@@ -1286,7 +1290,7 @@ impl Reader {
                 Some("add `[kpi]` with e.g. `energy = { expr = \"change(E)\", unit = \"kWh\" }`".into()),
             );
         }
-        self.check_cases(&cases, &scenario, &costs, &controls);
+        self.check_cases(&cases, &scenario, &controls);
 
         Some(Experiment {
             name: name?,
@@ -1856,7 +1860,7 @@ impl Reader {
     }
 
     /// Cross-case checks: unique names, DP references, schedule lengths, controls a DP varies.
-    fn check_cases(&mut self, cases: &[Case], scenario: &Option<Scenario>, costs: &[CostTerm], controls: &[Control]) {
+    fn check_cases(&mut self, cases: &[Case], scenario: &Option<Scenario>, controls: &[Control]) {
         let Some(scenario) = scenario else { return };
         let t_end = scenario.t_end();
         for c in cases {
@@ -1924,7 +1928,6 @@ impl Reader {
                             Some(_) => {}
                         }
                     }
-                    let _ = costs;
                 }
                 Strategy::Exhaustive(ex) => self.check_exhaustive(c, ex, cases, t_end),
                 _ => {}
