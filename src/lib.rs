@@ -374,16 +374,19 @@ pub struct ExperimentSummary {
     pub dp_solutions: usize,
     pub wall: Duration,
     pub results: kirchhoff_experiment::Results,
+    /// The experiment as run: its KPI, cost and control declarations name the results' columns.
+    pub experiment: kirchhoff_experiment::Experiment,
 }
 
 impl ExperimentSummary {
-    fn new(name: &str, results: kirchhoff_experiment::Results, started: Instant) -> Self {
+    fn new(exp: &kirchhoff_experiment::Experiment, results: kirchhoff_experiment::Results, started: Instant) -> Self {
         ExperimentSummary {
-            name: name.to_string(),
+            name: exp.name.clone(),
             runs: results.runs.len(),
             dp_solutions: results.dp.len(),
             wall: started.elapsed(),
             results,
+            experiment: exp.clone(),
         }
     }
 }
@@ -484,7 +487,7 @@ impl Session {
         let options = run_options(&p, file, out.as_ref(), settings, progress);
         let t = Instant::now();
         let results = kirchhoff_experiment::run_experiment(&p.exp, &backend, &options)?;
-        Ok(ExperimentSummary::new(&p.exp.name, results, t))
+        Ok(ExperimentSummary::new(&p.exp, results, t))
     }
 
     /// Merges the finished shards of a study (the output directories of `kirchhoff run
@@ -517,7 +520,7 @@ impl Session {
         let options = run_options(&p, &file, out.as_ref(), &whole, progress);
         let t = Instant::now();
         let results = kirchhoff_experiment::merge_shards(&p.exp, &backend, shards, &options)?;
-        Ok(ExperimentSummary::new(&p.exp.name, results, t))
+        Ok(ExperimentSummary::new(&p.exp, results, t))
     }
 
     /// Checks a library file (connectors and components, no `[system]`): every

@@ -268,8 +268,12 @@ pub fn dimension(node: &Node, vars: &[Dimension], consts: &Constants) -> Result<
             Dimension::NONE
         }
         Node::Bin(op, a, b) => {
-            let da = dimension(a, vars, consts)?;
-            let db = dimension(b, vars, consts)?;
+            // A literal 0 fits any dimension only where the operands must agree.
+            let (da, db) = if matches!(op, BinOp::Add | BinOp::Sub) || op.is_relation() {
+                zero_fits(a, b, vars, consts)?
+            } else {
+                (dimension(a, vars, consts)?, dimension(b, vars, consts)?)
+            };
             match op {
                 BinOp::Add | BinOp::Sub => same(da, db, "a sum")?,
                 BinOp::Mul => da.checked_mul(db).ok_or(DimError {
@@ -307,6 +311,10 @@ pub fn dimension(node: &Node, vars: &[Dimension], consts: &Constants) -> Result<
                 _ => Dimension::NONE,
             }
         }
+        Node::Call(f, args) if args.len() == 2 => {
+            let (da, db) = zero_fits(&args[0], &args[1], vars, consts)?;
+            same(da, db, &format!("`{f}`"))?
+        }
         Node::Call(f, args) => {
             let d: Vec<Dimension> = args
                 .iter()
@@ -334,6 +342,19 @@ pub fn dimension(node: &Node, vars: &[Dimension], consts: &Constants) -> Result<
             let da = dimension(a, vars, consts)?;
             same(da, dimension(b, vars, consts)?, "an if-expression's branches")?
         }
+    })
+}
+
+/// The dimensions of two operands that must agree, where a literal 0 takes the other's
+/// dimension (`max(T_min - final(T), 0)` needs no `0 K`).
+fn zero_fits(a: &Node, b: &Node, vars: &[Dimension], consts: &Constants) -> Result<(Dimension, Dimension), DimError> {
+    let zero = |n: &Node| matches!(n, Node::Num(x) if *x == 0.0);
+    let da = dimension(a, vars, consts)?;
+    let db = dimension(b, vars, consts)?;
+    Ok(match (zero(a), zero(b)) {
+        (true, false) => (db, db),
+        (false, true) => (da, da),
+        _ => (da, db),
     })
 }
 
