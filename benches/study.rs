@@ -18,8 +18,8 @@
 //! that differ.
 
 use kirchhoff::experiment::{
-    parse_experiment, run_experiment, Backend, BackendError, Hvac, ModelBackend, Results, RunOptions, RunOutcome,
-    RunRequest, Strategy, Test, ZERO_C,
+    parse_experiment, run_experiment, Backend, BackendError, ModelBackend, Results, RunOptions, RunOutcome, RunRequest,
+    Strategy, ZERO_C,
 };
 use kirchhoff::sim::System;
 use kirchhoff::Session;
@@ -133,18 +133,14 @@ fn resimulation(exp: &kirchhoff::experiment::Experiment, heat_kw: &[f64], stage_
     let t_end = s.t_end();
     let n = (t_end / sample_s + 1e-9).floor() as usize;
     RunRequest {
-        cycle: s.cycle.clone(),
-        repeat: s.repeat,
         ambient_K: s.ambient_C[0] + ZERO_C,
         t0: 0.0,
         t_end,
-        test: Test::Drive { hvac: Hvac::HeatPump },
         schedule: heat_kw
             .iter()
             .enumerate()
-            .map(|(k, q)| (k as f64 * stage_s, *q))
+            .map(|(k, q)| (k as f64 * stage_s, vec![q * 1e3]))
             .collect(),
-        heat_cutoff_K: None,
         start: None,
         overrides: s.overrides.clone(),
         series: (!exp.outputs.series.is_empty()).then(|| (exp.outputs.series.clone(), exp.outputs.interval)),
@@ -189,17 +185,8 @@ impl<B: Backend> Backend for Segmented<'_, B> {
             total = Some(match total {
                 None => o,
                 Some(mut acc) => {
-                    let (a, n) = (&mut acc.integrals, &o.integrals);
-                    a.ocv_energy_J += n.ocv_energy_J;
-                    a.soc_end = n.soc_end;
-                    a.cabin_T_integral_Ks += n.cabin_T_integral_Ks;
-                    a.final_battery_K = n.final_battery_K;
-                    a.final_c_eff = n.final_c_eff;
-                    a.distance_m += n.distance_m;
-                    a.hvac_energy_J += n.hvac_energy_J;
-                    a.heat_to_battery_J += n.heat_to_battery_J;
-                    a.heat_to_cabin_J += n.heat_to_cabin_J;
-                    a.charge_Ah += n.charge_Ah;
+                    // The measured values of the whole run: the first piece's start, the last's end.
+                    acc.measured.end = o.measured.end.clone();
                     if let (Some(s), Some(ns)) = (acc.series.as_mut(), o.series) {
                         for (k, t) in ns.t.iter().enumerate() {
                             if s.t.last().is_some_and(|l| (l - t).abs() < 1e-12) {
@@ -275,7 +262,12 @@ fn main() {
     println!("compiled {} in {:.2} s", exp.system, t.elapsed().as_secs_f64());
     // Solver settings as `kirchhoff run` derives them.
     let opts = exp.solver.sim_options();
-    let backend = ModelBackend::new(model.compiled(), &exp.model, opts.clone()).expect("model roles bind");
+    let backend = ModelBackend::new(model.compiled(), &exp, opts.clone()).expect("names bind");
+    // The change of a measured variable over a run.
+    let change = |o: &RunOutcome, var: &str| {
+        let i = exp.measured.iter().position(|v| v == var).expect("measured variable");
+        o.measured.end[i] - o.measured.start[i]
+    };
 
     let dp = exp
         .cases
@@ -326,7 +318,7 @@ fn main() {
         .or_else(|| {
             runs.first()
                 .and_then(|r| r.results.dp.first())
-                .map(|d| d.heat_kW.clone())
+                .map(|d| d.values.iter().map(|v| v[0]).collect())
         })
         .expect("the study has a DP solution");
     let req = resimulation(&exp, &heat_kw, dp.stage_s, dp.sample_s);
@@ -377,26 +369,25 @@ fn main() {
         "  continuous vs segmented: final state max rel. difference {dy:.1e} (`{}`), snapshots {snap_dy:.1e}; \
          battery heat {:.6e} J vs {:.6e} J, OCV energy {:.6e} J vs {:.6e} J",
         m.y_names()[worst],
-        new.integrals.heat_to_battery_J,
-        old.integrals.heat_to_battery_J,
-        new.integrals.ocv_energy_J,
-        old.integrals.ocv_energy_J,
+        change(&new, "Q_batt_in"),
+        change(&old, "Q_batt_in"),
+        change(&new, "E_ocv"),
+        change(&old, "E_ocv"),
     );
     // Which is closer to the truth: both against a continuous run at a 1000 times tighter tolerance.
     let mut tight = opts.clone();
     tight.rtol *= 1e-3;
     tight.atol_scale *= 1e-3;
-    let reference_backend = ModelBackend::new(m, &exp.model, tight).expect("model roles bind");
+    let reference_backend = ModelBackend::new(m, &exp, tight).expect("names bind");
     let mut ref_sim = reference_backend.new_sim().expect("simulator");
     let reference = reference_backend.run(&mut ref_sim, &req).expect("reference runs");
     let err = |o: &RunOutcome| {
-        let r = &reference.integrals;
-        let i = &o.integrals;
+        let d = |v: &str| ((change(o, v) - change(&reference, v)) / change(&reference, v)).abs();
         (
             rel(&o.final_state.y, &reference.final_state.y).1,
-            ((i.ocv_energy_J - r.ocv_energy_J) / r.ocv_energy_J).abs(),
-            ((i.heat_to_battery_J - r.heat_to_battery_J) / r.heat_to_battery_J).abs(),
-            ((i.cabin_T_integral_Ks - r.cabin_T_integral_Ks) / r.cabin_T_integral_Ks).abs(),
+            d("E_ocv"),
+            d("Q_batt_in"),
+            d("T_cab_int_K"),
         )
     };
     for (name, o) in [("continuous", &new), ("segmented", &old)] {

@@ -233,7 +233,7 @@ fn run_experiment<'py>(
         for r in &mut s.results.runs {
             r.series = None;
         }
-        let json = serde_json_runs(&s.results.runs)?;
+        let json = serde_json_runs(&s.experiment, &s.results.runs)?;
         Ok((s, json))
     })?;
     let d = PyDict::new(py);
@@ -245,8 +245,25 @@ fn run_experiment<'py>(
     Ok(d)
 }
 
-fn serde_json_runs(runs: &[kirchhoff::experiment::RunRecord]) -> Result<String, Failure> {
-    serde_json::to_string(runs).map_err(|e| Failure::new(codes::ENCODE, format!("{}: {e}", codes::ENCODE)))
+/// The runs as JSON, each run's KPIs as an object keyed by the experiment's KPI names.
+fn serde_json_runs(
+    exp: &kirchhoff::experiment::Experiment,
+    runs: &[kirchhoff::experiment::RunRecord],
+) -> Result<String, Failure> {
+    let encode = |e: serde_json::Error| Failure::new(codes::ENCODE, format!("{}: {e}", codes::ENCODE));
+    let mut out = Vec::new();
+    for r in runs {
+        let mut v = serde_json::to_value(r).map_err(encode)?;
+        let kpis: serde_json::Map<String, serde_json::Value> = exp
+            .kpis
+            .iter()
+            .zip(&r.kpis)
+            .map(|(k, x)| (k.name.clone(), serde_json::json!(x)))
+            .collect();
+        v["kpis"] = serde_json::Value::Object(kpis);
+        out.push(v);
+    }
+    serde_json::to_string(&out).map_err(encode)
 }
 
 /// A compiled model. Parameter changes never recompile it.

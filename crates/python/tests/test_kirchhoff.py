@@ -275,7 +275,7 @@ def test_run_experiment_writes_results(tmp_path):
     assert (out / "manifest.json").is_file()
     assert (out / "kpis.csv").is_file()
     runs = summary["runs"]
-    assert {r["strategy"] for r in runs} >= {"none", "full", "dp"}
+    assert {r["case"] for r in runs} >= {"none", "full", "dp"}
     for r in runs:
         assert 0.0 < r["kpis"]["range_km"] < 1000.0
 
