@@ -214,6 +214,10 @@ pub struct ExperimentCheck {
     pub duration_s: f64,
     pub repeat: u32,
     pub stats: kirchhoff_codegen::Stats,
+    /// The declared KPIs, cost terms and controls, each as `name [unit]`.
+    pub kpis: Vec<String>,
+    pub costs: Vec<String>,
+    pub controls: Vec<String>,
 }
 
 /// An experiment parsed with its system compiled, before its bindings are checked.
@@ -546,6 +550,24 @@ impl Session {
             duration_s: p.exp.scenario.duration_s,
             repeat: p.exp.scenario.repeat,
             stats: p.model.compiled().stats(),
+            kpis: p
+                .exp
+                .kpis
+                .iter()
+                .map(|k| kirchhoff_experiment::output::titled(&k.name, &k.unit))
+                .collect(),
+            costs: p
+                .exp
+                .costs
+                .iter()
+                .map(|c| kirchhoff_experiment::output::titled(&c.name, &c.unit))
+                .collect(),
+            controls: p
+                .exp
+                .controls
+                .iter()
+                .map(|c| kirchhoff_experiment::output::titled(&c.name, &c.unit))
+                .collect(),
         })
     }
 

@@ -268,7 +268,14 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             );
             println!("  states              {}", c.stats.n_states);
             println!("  algebraic unknowns  {}", c.stats.n_algebraic);
-            println!("  bindings            ok");
+            println!("  KPIs                {}", c.kpis.join(", "));
+            if !c.costs.is_empty() {
+                println!("  cost terms          {}", c.costs.join(", "));
+            }
+            if !c.controls.is_empty() {
+                println!("  controls            {}", c.controls.join(", "));
+            }
+            println!("  bindings            ok (names and units)");
             Ok(())
         }
         Command::Check { file } if is_reference(file) => {

@@ -493,15 +493,17 @@ fn check_validates_a_reference_file() {
         out.contains("KPI rows            35") && out.contains("schedules           9"),
         "{out}"
     );
-    let bad = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/corpus/bindings/references/misspelt_kpi.toml"
-    );
-    let e = fails(&["check", bad], "experiment::E003");
-    assert!(
-        e.contains("misspelt_kpi.toml:11:1") && e.contains("did you mean `range_km`?"),
-        "{e}"
-    );
+    // A reference file alone is checked for its structure; its KPI names are checked against
+    // an experiment that uses it (`tests/corpus/bindings/reference_bad_key.toml`).
+    let dir = temp_dir("check-ref");
+    let bad = dir.join("bad_reference.toml");
+    std::fs::write(
+        &bad,
+        "[kirchhoff]\nversion = 1\n[reference]\nlabel = \"bench\"\n[[reference.kpis]]\nambient_C = -7.0\nrow = \"none\"\nrange_km = \"111.1\"\n",
+    )
+    .unwrap();
+    let e = fails(&["check", bad.to_str().unwrap()], "experiment::E002");
+    assert!(e.contains("bad_reference.toml:8:12"), "{e}");
 }
 
 /// `kirchhoff check` on an experiment compiles its system with the scenario's
@@ -513,7 +515,9 @@ fn check_validates_an_experiment_without_running_it() {
     let out = ok(&["check", exp]);
     assert!(out.contains("ok (experiment `mini_dp`)"), "{out}");
     assert!(
-        out.contains("wltc_class3b (600 s) x 1 = 600 s") && out.contains("bindings            ok"),
+        out.contains("wltc_class3b (600 s) x 1 = 600 s")
+            && out.contains("controls            heat [kW]")
+            && out.contains("bindings            ok (names and units)"),
         "{out}"
     );
     let dir = temp_dir("check-exp");
@@ -523,7 +527,7 @@ fn check_validates_an_experiment_without_running_it() {
             "../../systems",
             &relative_to(&dir, concat!(env!("CARGO_MANIFEST_DIR"), "/systems")),
         )
-        .replace("heat_to_cabin = \"Q_cab_in\"", "heat_to_cabin = \"Q_cab_inn\"");
+        .replace("change(Q_cab_in)", "change(Q_cab_inn)");
     let bad = dir.join("bad.toml");
     std::fs::write(&bad, text).unwrap();
     let err = fails(&["check", bad.to_str().unwrap()], "cli::E017");

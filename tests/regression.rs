@@ -488,7 +488,7 @@ fn an_experiment_case_compares_the_kpi_table_cell_by_cell() {
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
     // The drive at 23 degC without HVAC uses the auxiliary load's energy too.
     assert!(
-        md.contains("| `no_hvac_23C/no_hvac/23 energy_Wh_per_km` |") && md.contains("**differs**"),
+        md.contains("| `no_hvac_23C/constant/23 energy_Wh_per_km` |") && md.contains("**differs**"),
         "{md}"
     );
     // The distance driven is the cycle's, whatever the load.

@@ -380,7 +380,17 @@ fn evaluate_entry<F: StageFn + ?Sized>(problem: &Problem, stage_fn: &F, e: usize
 /// Describes the first difference between two problems, comparing floats by bit pattern.
 fn mismatch(stored: &Problem, wanted: &Problem) -> Option<String> {
     if stored.tag() != wanted.tag() {
-        return Some(format!("tag is {:?}, expected {:?}", stored.tag(), wanted.tag()));
+        // The tags are long JSON; their hashes tell a person that they differ.
+        let h = |t: &str| {
+            t.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+                (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+            })
+        };
+        return Some(format!(
+            "its problem tag (model, case, grid, costs, controls) differs: {:016x} on file, {:016x} here; delete the checkpoint to recompute it",
+            h(stored.tag()),
+            h(wanted.tag())
+        ));
     }
     if stored.n_stages() != wanted.n_stages() {
         return Some(format!("{} stages, expected {}", stored.n_stages(), wanted.n_stages()));
