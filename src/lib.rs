@@ -257,6 +257,7 @@ impl PreparedExperiment {
                 .with_help(help)
             })
             .collect();
+        diagnostics.extend(self.calibration_problems());
         if !problems.is_empty() || !diagnostics.is_empty() {
             let start = kirchhoff_dae::Span::new(self.source, 0, 0);
             let bindings: Vec<Diagnostic> = problems
@@ -294,6 +295,79 @@ impl PreparedExperiment {
                 )
             },
         )
+    }
+}
+
+impl PreparedExperiment {
+    /// The calibration's free parameters checked against the system: each must be a runtime
+    /// parameter (`cli::E005`, with a close name), other than the ambient temperature the cases
+    /// set (`cli::E017`), and its declared unit must have the parameter's dimension (`cli::E004`).
+    fn calibration_problems(&self) -> Vec<Diagnostic> {
+        let Some(cal) = &self.exp.calibration else {
+            return Vec::new();
+        };
+        let params = self.model.params();
+        let dae = self.model.dae();
+        let ambient = self.exp.model.iter().find(|(r, _)| r == "ambient").map(|(_, n)| n.as_str());
+        let note = format!("the calibration is checked against the system `{}`", self.exp.system);
+        let mut out = Vec::new();
+        for p in &cal.parameters {
+            if params.get(&p.name).is_none() {
+                let help = kirchhoff_syntax::doc::suggest(&p.name, params.names().iter().map(|s| s.as_str()))
+                    .unwrap_or_else(|| "`kirchhoff simulate SYSTEM --list-vars` lists the system's parameters".into());
+                out.push(
+                    Diagnostic::error(
+                        codes::UNKNOWN_PARAMETER,
+                        format!("free parameter `{}`: the system has no runtime parameter of that name", p.name),
+                        p.name_span,
+                    )
+                    .with_note(note.clone())
+                    .with_help(help),
+                );
+                continue;
+            }
+            if ambient == Some(p.name.as_str()) {
+                out.push(
+                    Diagnostic::error(
+                        codes::BAD_BINDING,
+                        format!("free parameter `{}` is the ambient temperature, which every case sets", p.name),
+                        p.name_span,
+                    )
+                    .with_note(note.clone())
+                    .with_help("fit another parameter; the targets' `ambient_C` choose the ambient"),
+                );
+                continue;
+            }
+            let declared = dae.parameters.iter().find(|q| q.name == p.name).map(|q| q.unit.dimension);
+            let given = kirchhoff_syntax::units::parse_unit(&p.unit).map(|u| u.dimension).ok();
+            if let (Some(want), Some(got)) = (declared, given) {
+                if want != got {
+                    let text = |d: kirchhoff_dae::Dimension| {
+                        if d.is_none() {
+                            "dimensionless".to_string()
+                        } else {
+                            kirchhoff_syntax::units::si_text(d)
+                        }
+                    };
+                    out.push(
+                        Diagnostic::error(
+                            codes::UNIT_MISMATCH,
+                            format!(
+                                "free parameter `{}` is given in `{}` ({}), but the system declares it in {}",
+                                p.name,
+                                if p.unit.is_empty() { "SI" } else { &p.unit },
+                                text(got),
+                                text(want)
+                            ),
+                            p.unit_span,
+                        )
+                        .with_note(note.clone())
+                        .with_help(format!("give `unit` with the dimension {}", text(want))),
+                    );
+                }
+            }
+        }
+        out
     }
 }
 

@@ -26,6 +26,18 @@ pub const BAD_WEIGHTS: &str = "experiment::E010";
 pub const SCHEDULE_GAP: &str = "experiment::E011";
 /// A reference-values file (`[experiment] reference`) that cannot be read.
 pub const REFERENCE_FILE: &str = "experiment::E012";
+/// A calibration parameter whose bounds, start or prior do not fit together.
+pub const CALIBRATION_BOUNDS: &str = "experiment::E020";
+/// A calibration parameter's unit that is not valid unit text.
+pub const CALIBRATION_UNIT: &str = "experiment::E021";
+/// A calibration target naming a KPI that does not exist.
+pub const UNKNOWN_KPI: &str = "experiment::E022";
+/// A calibration target at an ambient temperature its case does not run at (or none given).
+pub const CALIBRATION_AMBIENT: &str = "experiment::E023";
+/// A free parameter declared twice.
+pub const CALIBRATION_DUPLICATE: &str = "experiment::E024";
+/// Fewer residuals (targets and priors) than free parameters.
+pub const CALIBRATION_UNDERDETERMINED: &str = "experiment::E025";
 /// The back end (a simulation) failed in a case.
 pub const BACKEND: &str = "experiment::E101";
 /// The DP engine failed in a case (its own code follows in the message).
@@ -40,3 +52,5 @@ pub const INCONSISTENT: &str = "experiment::E105";
 pub const LOCKED: &str = "experiment::E106";
 /// Shards that cannot be merged: missing, duplicated, unfinished or from another study.
 pub const SHARD: &str = "experiment::E107";
+/// A calibration that cannot be completed (a run failed during the fit, or the solver stopped on a usage error).
+pub const CALIBRATION: &str = "experiment::E120";

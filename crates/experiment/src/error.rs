@@ -48,6 +48,9 @@ pub enum ExperimentError {
         ambient_C: f64,
         reason: String,
     },
+    /// A calibration that cannot be completed.
+    #[error("{code}: calibration: {reason}", code = codes::CALIBRATION)]
+    Calibration { reason: String },
 }
 
 impl ExperimentError {
@@ -61,6 +64,7 @@ impl ExperimentError {
             ExperimentError::Inconsistent { .. } => codes::INCONSISTENT,
             ExperimentError::Locked { .. } => codes::LOCKED,
             ExperimentError::Shard { .. } => codes::SHARD,
+            ExperimentError::Calibration { .. } => codes::CALIBRATION,
         }
     }
 }

@@ -74,3 +74,41 @@ pub fn kpis(i: &Integrals, duration_s: f64, settings: &KpiSettings) -> Kpis {
         charge_Ah: i.charge_Ah,
     }
 }
+
+/// The KPI names a calibration target may use: the `kpis.csv` column names of [`Kpis`].
+pub const KPI_NAMES: &[&str] = &[
+    "energy_Wh_per_km",
+    "range_km",
+    "mean_cabin_C",
+    "final_battery_C",
+    "final_soc",
+    "j1_ocv_energy_J",
+    "j2_soc_drop",
+    "j3_discomfort_Ks",
+    "hvac_energy_J",
+    "heat_to_battery_J",
+    "heat_to_cabin_J",
+    "distance_m",
+    "charge_Ah",
+];
+
+/// A KPI of a run by its `kpis.csv` column name; `None` for a name not in [`KPI_NAMES`]. The one
+/// place where calibration reads KPIs, so that declared KPIs can replace the fixed struct.
+pub fn kpi_value(k: &Kpis, name: &str) -> Option<f64> {
+    Some(match name {
+        "energy_Wh_per_km" => k.energy_Wh_per_km,
+        "range_km" => k.range_km,
+        "mean_cabin_C" => k.mean_cabin_C,
+        "final_battery_C" => k.final_battery_C,
+        "final_soc" => k.final_soc,
+        "j1_ocv_energy_J" => k.j1_ocv_energy_J,
+        "j2_soc_drop" => k.j2_soc_drop,
+        "j3_discomfort_Ks" => k.j3_discomfort_Ks,
+        "hvac_energy_J" => k.hvac_energy_J,
+        "heat_to_battery_J" => k.heat_to_battery_J,
+        "heat_to_cabin_J" => k.heat_to_cabin_J,
+        "distance_m" => k.distance_m,
+        "charge_Ah" => k.charge_Ah,
+        _ => return None,
+    })
+}

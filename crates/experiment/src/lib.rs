@@ -22,6 +22,7 @@
 #![allow(non_snake_case)]
 
 pub mod backend;
+pub mod calibration;
 pub mod codes;
 mod crashpoint;
 mod error;
@@ -38,7 +39,7 @@ pub use backend::{Backend, BackendError, Hvac, Integrals, RunOutcome, RunRequest
 pub use error::ExperimentError;
 /// DP settings that appear in [`DpSpec`].
 pub use kirchhoff_dp::{ForwardMode, OutOfGrid};
-pub use kpi::{cost_terms, kpis, Kpis, ZERO_C};
+pub use kpi::{cost_terms, kpi_value, kpis, Kpis, KPI_NAMES, ZERO_C};
 pub use model_backend::ModelBackend;
 pub use runner::{
     amb_tag, file_stem, run_experiment, DpRecord, ExhaustiveRecord, MatrixRecord, ProfileRecord, ProgressEvent,

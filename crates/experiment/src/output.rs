@@ -427,7 +427,12 @@ pub fn write_all(
     for (name, svg) in report::plots(exp, results)? {
         out.write(&format!("plots/{name}"), svg.into_bytes())?;
     }
-    out.write("report.md", report::report_md(exp, model_id, results).into_bytes())?;
+    let mut report_text = report::report_md(exp, model_id, results);
+    if let Some(c) = &results.calibration {
+        report_text += &crate::calibration::report_section(c);
+        crate::calibration::write(out, c)?;
+    }
+    out.write("report.md", report_text.into_bytes())?;
     // Inputs: the resolved experiment, versions and the caller's verbatim files.
     let resolved = serde_json::to_string_pretty(exp).map_err(|e| ExperimentError::Io {
         path: PathBuf::from("inputs/experiment.json"),

@@ -264,6 +264,9 @@ pub struct Results {
     /// Exhaustive searches, in case order, then ambient order, then weighting order.
     #[serde(default)]
     pub exhaustive: Vec<ExhaustiveRecord>,
+    /// The calibration's fit, if the experiment has `[calibration]`.
+    #[serde(default)]
+    pub calibration: Option<crate::calibration::CalibrationRecord>,
 }
 
 /// Runs an experiment and writes its outputs to `options.out_dir`.
@@ -284,8 +287,27 @@ pub fn run_experiment<B: Backend>(
         };
     let mut out = crate::output::OutputDir::begin(&options.out_dir)?;
     let work = || -> Result<Results, ExperimentError> {
+        // A calibration fits first; the cases then run at the fitted values.
+        let (fitted, record) = match &exp.calibration {
+            Some(cal) => {
+                if let Some(cb) = options.progress {
+                    cb(&ProgressEvent::Step(format!(
+                        "calibration: {} parameters, {} targets",
+                        cal.parameters.len(),
+                        cal.targets.len()
+                    )));
+                }
+                let record = crate::calibration::calibrate(exp, cal, backend)?;
+                let mut e = exp.clone();
+                for c in &mut e.cases {
+                    c.overrides.extend(record.overrides());
+                }
+                (Some(e), Some(record))
+            }
+            None => (None, None),
+        };
         let runner = Runner {
-            exp,
+            exp: fitted.as_ref().unwrap_or(exp),
             backend,
             pool: SimPool {
                 backend,
@@ -294,7 +316,9 @@ pub fn run_experiment<B: Backend>(
             options,
             checkpoint_dir: out.checkpoint_dir().to_path_buf(),
         };
-        runner.run_all()
+        let mut results = runner.run_all()?;
+        results.calibration = record;
+        Ok(results)
     };
     let results = match &pool {
         Some(p) => p.install(work)?,
@@ -1171,4 +1195,28 @@ pub fn amb_tag(a: f64) -> String {
     } else {
         format!("{s}C")
     }
+}
+
+/// The request and KPI constants of one single run of `case` at `ambient_C`, built as
+/// [`run_experiment`] builds them, without series (the calibration's runs).
+pub(crate) fn single_request<B: Backend>(
+    exp: &Experiment,
+    backend: &B,
+    case: &Case,
+    ambient_C: f64,
+) -> (RunRequest, KpiSettings) {
+    let options = RunOptions::new(PathBuf::new());
+    let runner = Runner {
+        exp,
+        backend,
+        pool: SimPool {
+            backend,
+            idle: Mutex::new(Vec::new()),
+        },
+        options: &options,
+        checkpoint_dir: PathBuf::new(),
+    };
+    let mut req = runner.request(case, ambient_C);
+    req.series = None;
+    (req, runner.kpi_settings(&case.strategy))
 }

@@ -61,7 +61,9 @@ use toml::Spanned;
 
 use crate::codes;
 
+mod calibration;
 mod reference;
+pub use calibration::{Calibration, FreeParameter, Target};
 pub use reference::{parse_reference, Reference, ReferenceKpis, ReferenceNote, ReferenceSchedule};
 
 /// File format versions this crate reads.
@@ -107,6 +109,9 @@ pub struct Experiment {
     pub override_spans: Vec<(String, Span)>,
     /// `[solver]`: integration settings for every run of the experiment.
     pub solver: SolverSettings,
+    /// `[calibration]`: parameters fitted to KPI targets before the cases run.
+    #[serde(default)]
+    pub calibration: Option<Calibration>,
 }
 
 /// `[solver]` of an experiment; unset fields keep the simulator's defaults.
@@ -703,6 +708,7 @@ impl Reader {
                 "outputs",
                 "model",
                 "solver",
+                "calibration",
             ],
         )?;
         let file_start = Span::new(self.source, 0, 0);
@@ -828,6 +834,13 @@ impl Reader {
             );
         }
         self.check_cases(&cases, &scenario);
+        let calibration = match top.get("calibration") {
+            Some((k, v)) => {
+                let span = self.span(k.span());
+                self.calibration(span, v, &cases, &scenario)
+            }
+            None => None,
+        };
 
         Some(Experiment {
             name: name?,
@@ -844,6 +857,7 @@ impl Reader {
             model_table,
             override_spans: Vec::new(),
             solver,
+            calibration,
         })
     }
 
