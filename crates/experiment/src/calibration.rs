@@ -631,16 +631,23 @@ fn statistics(js: &DMatrix<f64>, scale: &[f64], s2: f64) -> Stats {
     let smax = singular_values.first().copied().unwrap_or(0.0);
     // cov (relative) = s² V Σ⁻² Vᵀ over the singular values that are not zero; a parameter with a
     // part in a dropped direction has an infinite standard error.
+    // The correlations use the dropped directions too, with their singular value raised to the
+    // cutoff, so that a pair the targets see only together is correlated ±1 rather than undefined.
     let mut cov = vec![vec![0.0; n]; n];
     let mut unseen = vec![false; n];
     for (sv, d) in singular_values.iter().zip(&directions) {
-        if smax == 0.0 || *sv <= RANK_CUTOFF * smax {
+        let mut sv = *sv;
+        if smax == 0.0 {
+            unseen.iter_mut().for_each(|u| *u = true);
+            break;
+        }
+        if sv <= RANK_CUTOFF * smax {
             for j in 0..n {
                 if d[j].abs() > 1e-8 {
                     unseen[j] = true;
                 }
             }
-            continue;
+            sv = RANK_CUTOFF * smax;
         }
         for a in 0..n {
             for b in 0..n {
@@ -650,10 +657,13 @@ fn statistics(js: &DMatrix<f64>, scale: &[f64], s2: f64) -> Stats {
     }
     // Directions beyond the SVD's rank (more parameters than residuals cannot happen: the schema
     // refuses it) are covered by `k == n`.
-    let std_rel: Vec<f64> = (0..n)
-        .map(|j| if unseen[j] { f64::INFINITY } else { cov[j][j].max(0.0).sqrt() })
+    let std_rel: Vec<f64> = (0..n).map(|j| cov[j][j].max(0.0).sqrt()).collect();
+    let std_error: Vec<f64> = std_rel
+        .iter()
+        .zip(scale)
+        .zip(&unseen)
+        .map(|((s, x), u)| if *u { f64::INFINITY } else { s * x })
         .collect();
-    let std_error: Vec<f64> = std_rel.iter().zip(scale).map(|(s, x)| s * x).collect();
     let correlation = (0..n)
         .map(|a| {
             (0..n)
