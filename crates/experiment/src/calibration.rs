@@ -687,10 +687,13 @@ fn statistics(js: &DMatrix<f64>, scale: &[f64], s2: f64) -> Stats {
     }
 }
 
-/// Formats a float for CSV and Markdown: as [`csv_f`], and `inf` for an infinite value.
+/// Formats a float for CSV: the shortest representation that reads back exactly, with an
+/// exponent for very small and very large magnitudes, empty for NaN and `inf` for infinity.
 fn num(x: f64) -> String {
     if x.is_infinite() {
         if x > 0.0 { "inf".into() } else { "-inf".into() }
+    } else if x != 0.0 && (x.abs() < 1e-4 || x.abs() >= 1e15) {
+        format!("{x:e}")
     } else {
         csv_f(x)
     }
@@ -835,7 +838,7 @@ pub fn report_section(c: &CalibrationRecord) -> String {
     for r in &c.residuals {
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {:+.4} |",
+            "| {} | {} | {} | {} | {} | {} | {:+.3e} |",
             r.target,
             r.case,
             if r.ambient_C.is_nan() { String::new() } else { g6(r.ambient_C) },

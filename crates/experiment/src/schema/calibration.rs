@@ -299,10 +299,13 @@ impl Reader {
             _ => None,
         };
         if let Some(msg) = bounds_msg {
+            // At the value that is out of place: `hi` for reversed bounds, else `start`.
+            let key = if lo.zip(hi).is_some_and(|(l, h)| h <= l) { "hi" } else { "start" };
+            let span = f.get(key).map(|(_, v)| self.span(v.span())).unwrap_or(f.span);
             self.err(
                 codes::CALIBRATION_BOUNDS,
                 msg,
-                f.span,
+                span,
                 Some("the start must lie strictly inside the bounds (on a bound the transformed problem has no gradient)".into()),
             );
             return None;
