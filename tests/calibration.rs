@@ -2,9 +2,33 @@
 //! (`tests/experiments/calibration_toy.toml`) recovers the parameters that generated its
 //! targets, and a pair that the targets see only through a ratio is reported unidentifiable.
 
+#![allow(non_snake_case)]
+
 use kirchhoff::experiment::{kpi_value, parse_experiment, Results};
 use kirchhoff::{ExperimentSettings, Session};
 use std::path::{Path, PathBuf};
+
+/// A scratch directory removed when dropped (the root package has no `tempfile`).
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(tag: &str) -> TempDir {
+        let p = std::env::temp_dir().join(format!("kirchhoff-calibration-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&p);
+        std::fs::create_dir_all(&p).expect("scratch directory");
+        TempDir(p)
+    }
+
+    fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
 
 const DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/experiments");
 
@@ -46,9 +70,8 @@ fn kpi(r: &Results, case: &str, ambient_C: f64, kpi: &str) -> f64 {
 }
 
 #[test]
-#[allow(non_snake_case)]
 fn the_toy_example_recovers_the_parameters_that_made_its_targets() {
-    let dir = tempfile::tempdir().expect("tempdir");
+    let dir = TempDir::new("recover");
     // The targets are the model's own KPIs at its defaults: check the committed values against
     // a fresh run, so that the example stays synthetic when the model or the solver changes.
     let truth = run(dir.path(), &head(), 1);
@@ -88,7 +111,7 @@ fn the_toy_example_recovers_the_parameters_that_made_its_targets() {
 
 #[test]
 fn a_ratio_seen_only_together_is_reported_unidentifiable() {
-    let dir = tempfile::tempdir().expect("tempdir");
+    let dir = TempDir::new("ratio");
     let truth = run(dir.path(), &head(), 1);
     // The SOC of the toy falls as P_drive / E_cap: two targets on the final SOC alone cannot
     // separate the drive power from the battery capacity.

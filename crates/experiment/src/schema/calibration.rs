@@ -136,6 +136,7 @@ impl Reader {
                 "singular_limit",
             ],
         )?;
+        let errors_before = self.diags.len();
         let max_evaluations = match f.get("max_evaluations") {
             Some((_, v)) => self.count(v, "max_evaluations").map(|n| n as usize),
             None => Some(200),
@@ -204,9 +205,11 @@ impl Reader {
                 _ => self.type_err("an array of tables (`[[calibration.targets]]`)", v),
             },
         }
-        // Levenberg-Marquardt needs at least as many residuals as unknowns; a prior is one.
+        // Levenberg-Marquardt needs at least as many residuals as unknowns; a prior is one. Only
+        // counted when every entry was read, so a broken target does not also report this.
         let residuals = targets.len() + parameters.iter().filter(|p| p.prior.is_some()).count();
-        if !parameters.is_empty() && !targets.is_empty() && residuals < parameters.len() {
+        let complete = self.diags.len() == errors_before;
+        if complete && !parameters.is_empty() && !targets.is_empty() && residuals < parameters.len() {
             self.err(
                 codes::CALIBRATION_UNDERDETERMINED,
                 format!(
@@ -300,13 +303,18 @@ impl Reader {
         };
         if let Some(msg) = bounds_msg {
             // At the value that is out of place: `hi` for reversed bounds, else `start`.
-            let key = if lo.zip(hi).is_some_and(|(l, h)| h <= l) { "hi" } else { "start" };
+            let reversed = lo.zip(hi).is_some_and(|(l, h)| h <= l);
+            let key = if reversed { "hi" } else { "start" };
             let span = f.get(key).map(|(_, v)| self.span(v.span())).unwrap_or(f.span);
             self.err(
                 codes::CALIBRATION_BOUNDS,
                 msg,
                 span,
-                Some("the start must lie strictly inside the bounds (on a bound the transformed problem has no gradient)".into()),
+                Some(if reversed {
+                    "give `lo` below `hi`".into()
+                } else {
+                    "the start must lie strictly inside the bounds (on a bound the transformed problem has no gradient)".into()
+                }),
             );
             return None;
         }
