@@ -308,7 +308,12 @@ impl PreparedExperiment {
         };
         let params = self.model.params();
         let dae = self.model.dae();
-        let ambient = self.exp.model.iter().find(|(r, _)| r == "ambient").map(|(_, n)| n.as_str());
+        let ambient = self
+            .exp
+            .model
+            .iter()
+            .find(|(r, _)| r == "ambient")
+            .map(|(_, n)| n.as_str());
         let note = format!("the calibration is checked against the system `{}`", self.exp.system);
         let mut out = Vec::new();
         for p in &cal.parameters {
@@ -318,7 +323,10 @@ impl PreparedExperiment {
                 out.push(
                     Diagnostic::error(
                         codes::UNKNOWN_PARAMETER,
-                        format!("free parameter `{}`: the system has no runtime parameter of that name", p.name),
+                        format!(
+                            "free parameter `{}`: the system has no runtime parameter of that name",
+                            p.name
+                        ),
                         p.name_span,
                     )
                     .with_note(note.clone())
@@ -330,7 +338,10 @@ impl PreparedExperiment {
                 out.push(
                     Diagnostic::error(
                         codes::BAD_BINDING,
-                        format!("free parameter `{}` is the ambient temperature, which every case sets", p.name),
+                        format!(
+                            "free parameter `{}` is the ambient temperature, which every case sets",
+                            p.name
+                        ),
                         p.name_span,
                     )
                     .with_note(note.clone())
@@ -338,7 +349,11 @@ impl PreparedExperiment {
                 );
                 continue;
             }
-            let declared = dae.parameters.iter().find(|q| q.name == p.name).map(|q| q.unit.dimension);
+            let declared = dae
+                .parameters
+                .iter()
+                .find(|q| q.name == p.name)
+                .map(|q| q.unit.dimension);
             let given = kirchhoff_syntax::units::parse_unit(&p.unit).map(|u| u.dimension).ok();
             if let (Some(want), Some(got)) = (declared, given) {
                 if want != got {

@@ -45,7 +45,11 @@ fn head() -> String {
 
 /// Writes `text` as an experiment beside a copy of the toy system and runs it.
 fn run(dir: &Path, text: &str, threads: usize) -> Results {
-    std::fs::copy(Path::new(DIR).join("toy_dp_system.toml"), dir.join("toy_dp_system.toml")).expect("copy");
+    std::fs::copy(
+        Path::new(DIR).join("toy_dp_system.toml"),
+        dir.join("toy_dp_system.toml"),
+    )
+    .expect("copy");
     let file = dir.join("experiment.toml");
     std::fs::write(&file, text).expect("write");
     let settings = ExperimentSettings {
@@ -95,8 +99,15 @@ fn the_toy_example_recovers_the_parameters_that_made_its_targets() {
     for (p, (name, x)) in c.parameters.iter().zip(want) {
         assert_eq!(p.name, name);
         let rel = ((p.fitted - x) / x).abs();
-        assert!(rel < 1e-4, "{name}: fitted {} vs {x} (relative {rel:.1e})\n{c:#?}", p.fitted);
-        eprintln!("{name}: fitted {} (true {x}, relative error {rel:.2e}) ± {}", p.fitted, p.std_error);
+        assert!(
+            rel < 1e-4,
+            "{name}: fitted {} vs {x} (relative {rel:.1e})\n{c:#?}",
+            p.fitted
+        );
+        eprintln!(
+            "{name}: fitted {} (true {x}, relative error {rel:.2e}) ± {}",
+            p.fitted, p.std_error
+        );
     }
     assert!(c.warnings.is_empty(), "{:?}", c.warnings);
     eprintln!(

@@ -207,7 +207,12 @@ impl<B: Backend> Evaluator<'_, B> {
                 .zip(x)
                 .map(|(p, v)| format!("{} = {}", p.name, p.from_si(*v)))
                 .collect();
-            format!("case `{}` at {} °C failed at {}: {e}", g.case, g.ambient_C, at.join(", "))
+            format!(
+                "case `{}` at {} °C failed at {}: {e}",
+                g.case,
+                g.ambient_C,
+                at.join(", ")
+            )
         })?;
         Ok(kpis(&out.integrals, out.final_state.t - req.t0, &g.kpi))
     }
@@ -216,8 +221,10 @@ impl<B: Backend> Evaluator<'_, B> {
     fn values(&self, xs: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, String> {
         let ng = self.groups.len();
         let jobs: Vec<(usize, usize)> = (0..xs.len()).flat_map(|i| (0..ng).map(move |g| (i, g))).collect();
-        let results: Vec<Result<Kpis, String>> =
-            jobs.par_iter().map(|&(i, g)| self.run(&self.groups[g], &xs[i])).collect();
+        let results: Vec<Result<Kpis, String>> = jobs
+            .par_iter()
+            .map(|&(i, g)| self.run(&self.groups[g], &xs[i]))
+            .collect();
         // The first failure in job order, not in completion order, so the message is deterministic.
         let k: Vec<Kpis> = results.into_iter().collect::<Result<_, _>>()?;
         (0..xs.len())
@@ -227,12 +234,14 @@ impl<B: Backend> Evaluator<'_, B> {
                     .iter()
                     .zip(&self.target_group)
                     .map(|(t, &g)| {
-                        kpi_value(&k[i * ng + g], &t.kpi).filter(|v| v.is_finite()).ok_or_else(|| {
-                            format!(
-                                "target `{}`: the KPI `{}` is not defined for case `{}` (no distance or energy?)",
-                                t.name, t.kpi, t.case
-                            )
-                        })
+                        kpi_value(&k[i * ng + g], &t.kpi)
+                            .filter(|v| v.is_finite())
+                            .ok_or_else(|| {
+                                format!(
+                                    "target `{}`: the KPI `{}` is not defined for case `{}` (no distance or energy?)",
+                                    t.name, t.kpi, t.case
+                                )
+                            })
                     })
                     .collect()
             })
@@ -362,7 +371,11 @@ impl<B: Backend> LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_, '_, B> {
 }
 
 /// Fits the calibration of `exp` on `backend`, on the current rayon pool.
-pub fn calibrate<B: Backend>(exp: &Experiment, cal: &Calibration, backend: &B) -> Result<CalibrationRecord, ExperimentError> {
+pub fn calibrate<B: Backend>(
+    exp: &Experiment,
+    cal: &Calibration,
+    backend: &B,
+) -> Result<CalibrationRecord, ExperimentError> {
     let err = |reason: String| ExperimentError::Calibration { reason };
     let mut groups: Vec<Group> = Vec::new();
     let mut target_group = Vec::new();
@@ -500,12 +513,18 @@ pub fn calibrate<B: Backend>(exp: &Experiment, cal: &Calibration, backend: &B) -
     }
     for (j, p) in cal.parameters.iter().enumerate() {
         if js.column(j).iter().all(|v| *v == 0.0) {
-            warnings.push(format!("`{}` changes no target: it is not identifiable from them", p.name));
+            warnings.push(format!(
+                "`{}` changes no target: it is not identifiable from them",
+                p.name
+            ));
         }
         if let (Some(lo), Some(hi)) = (p.lo, p.hi) {
             let near = 1e-6 * (hi - lo);
             if x[j] - lo < near || hi - x[j] < near {
-                warnings.push(format!("`{}` ends at a bound: the targets push it beyond its range", p.name));
+                warnings.push(format!(
+                    "`{}` ends at a bound: the targets push it beyond its range",
+                    p.name
+                ));
             }
         }
     }
@@ -614,14 +633,21 @@ fn statistics(js: &DMatrix<f64>, scale: &[f64], s2: f64) -> Stats {
     // nalgebra does not promise an order; sort largest first, ties by index.
     let k = svd.singular_values.len();
     let mut order: Vec<usize> = (0..k).collect();
-    order.sort_by(|a, b| svd.singular_values[*b].total_cmp(&svd.singular_values[*a]).then(a.cmp(b)));
+    order.sort_by(|a, b| {
+        svd.singular_values[*b]
+            .total_cmp(&svd.singular_values[*a])
+            .then(a.cmp(b))
+    });
     let singular_values: Vec<f64> = order.iter().map(|&i| svd.singular_values[i]).collect();
     let directions: Vec<Vec<f64>> = order
         .iter()
         .map(|&i| {
             let mut d: Vec<f64> = (0..n).map(|j| v_t[(i, j)]).collect();
             // A fixed sign: the largest component positive.
-            let big = d.iter().copied().fold(0.0f64, |a, b| if b.abs() > a.abs() { b } else { a });
+            let big = d
+                .iter()
+                .copied()
+                .fold(0.0f64, |a, b| if b.abs() > a.abs() { b } else { a });
             if big < 0.0 {
                 d.iter_mut().for_each(|c| *c = -*c);
             }
@@ -691,7 +717,11 @@ fn statistics(js: &DMatrix<f64>, scale: &[f64], s2: f64) -> Stats {
 /// exponent for very small and very large magnitudes, empty for NaN and `inf` for infinity.
 fn num(x: f64) -> String {
     if x.is_infinite() {
-        if x > 0.0 { "inf".into() } else { "-inf".into() }
+        if x > 0.0 {
+            "inf".into()
+        } else {
+            "-inf".into()
+        }
     } else if x != 0.0 && (x.abs() < 1e-4 || x.abs() >= 1e15) {
         format!("{x:e}")
     } else {
@@ -808,9 +838,16 @@ pub fn report_section(c: &CalibrationRecord) -> String {
     for p in &c.parameters {
         let bounds = match (p.lo, p.hi) {
             (None, None) => String::new(),
-            (lo, hi) => format!("{} … {}", lo.map(g6).unwrap_or_default(), hi.map(g6).unwrap_or_default()),
+            (lo, hi) => format!(
+                "{} … {}",
+                lo.map(g6).unwrap_or_default(),
+                hi.map(g6).unwrap_or_default()
+            ),
         };
-        let prior = p.prior.map(|(m, sd)| format!("{} ± {}", g6(m), g6(sd))).unwrap_or_default();
+        let prior = p
+            .prior
+            .map(|(m, sd)| format!("{} ± {}", g6(m), g6(sd)))
+            .unwrap_or_default();
         let _ = writeln!(
             s,
             "| `{}` | {} | {} | {} | {} | {bounds} | {prior} |",
@@ -841,7 +878,11 @@ pub fn report_section(c: &CalibrationRecord) -> String {
             "| {} | {} | {} | {} | {} | {} | {:+.3e} |",
             r.target,
             r.case,
-            if r.ambient_C.is_nan() { String::new() } else { g6(r.ambient_C) },
+            if r.ambient_C.is_nan() {
+                String::new()
+            } else {
+                g6(r.ambient_C)
+            },
             r.kpi,
             g6(r.model),
             g6(r.value),

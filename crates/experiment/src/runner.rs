@@ -265,7 +265,8 @@ pub struct Results {
     #[serde(default)]
     pub exhaustive: Vec<ExhaustiveRecord>,
     /// The calibration's fit, if the experiment has `[calibration]`.
-    #[serde(default)]
+    // Left out when absent, so that the recorded inputs of other experiments keep their bytes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<crate::calibration::CalibrationRecord>,
 }
 

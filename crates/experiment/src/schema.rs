@@ -110,7 +110,8 @@ pub struct Experiment {
     /// `[solver]`: integration settings for every run of the experiment.
     pub solver: SolverSettings,
     /// `[calibration]`: parameters fitted to KPI targets before the cases run.
-    #[serde(default)]
+    // Left out when absent, so that the recorded inputs of other experiments keep their bytes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<Calibration>,
 }
 

@@ -188,7 +188,13 @@ start = 3.0
 "#;
 
 fn fitted(r: &Results) -> Vec<f64> {
-    r.calibration.as_ref().unwrap().parameters.iter().map(|p| p.fitted).collect()
+    r.calibration
+        .as_ref()
+        .unwrap()
+        .parameters
+        .iter()
+        .map(|p| p.fitted)
+        .collect()
 }
 
 #[test]
@@ -277,13 +283,11 @@ hi = 500.0
     assert!(c.correlation[0][1].abs() > 0.95, "{:?}", c.correlation);
     let smin = c.singular_values.last().unwrap() / c.singular_values[0];
     assert!(smin < 1e-3, "{:?}", c.singular_values);
+    assert!(c.warnings.iter().any(|w| w.contains("`m` and `k`")), "{:?}", c.warnings);
     assert!(
-        c.warnings.iter().any(|w| w.contains("`m` and `k`")),
-        "{:?}",
         c.warnings
-    );
-    assert!(
-        c.warnings.iter().any(|w| w.contains("singular value") && w.contains("·m") && w.contains("·k")),
+            .iter()
+            .any(|w| w.contains("singular value") && w.contains("·m") && w.contains("·k")),
         "{:?}",
         c.warnings
     );

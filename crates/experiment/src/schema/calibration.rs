@@ -313,7 +313,8 @@ impl Reader {
                 Some(if reversed {
                     "give `lo` below `hi`".into()
                 } else {
-                    "the start must lie strictly inside the bounds (on a bound the transformed problem has no gradient)".into()
+                    "the start must lie strictly inside the bounds (on a bound the transformed problem has no gradient)"
+                        .into()
                 }),
             );
             return None;
@@ -334,7 +335,11 @@ impl Reader {
 
     fn target(&mut self, v: &V, cases: &[Case], scenario: &Option<Scenario>) -> Option<Target> {
         let ctx = "a calibration target";
-        let f = self.fields(v, ctx, &["name", "case", "ambient_C", "kpi", "value", "tolerance", "weight"])?;
+        let f = self.fields(
+            v,
+            ctx,
+            &["name", "case", "ambient_C", "kpi", "value", "tolerance", "weight"],
+        )?;
         let span = f.span;
         let label = match f.get("name") {
             Some((_, v)) => Some(self.string(v)?),
@@ -385,7 +390,9 @@ impl Reader {
                     case.strategy.keyword()
                 ),
                 cspan,
-                Some("targets take KPIs of single-run cases (none, full, schedule, ptc_only, no_hvac, capacity)".into()),
+                Some(
+                    "targets take KPIs of single-run cases (none, full, schedule, ptc_only, no_hvac, capacity)".into(),
+                ),
             );
             return None;
         }
