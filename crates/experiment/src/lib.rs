@@ -24,6 +24,7 @@
 #![allow(non_snake_case)]
 
 pub mod backend;
+pub mod calibration;
 pub mod codes;
 mod crashpoint;
 mod error;

@@ -64,7 +64,9 @@ use crate::codes;
 use crate::formula::{Constants, Formula};
 use kirchhoff_syntax::expr::StrPos;
 
+mod calibration;
 mod reference;
+pub use calibration::{Calibration, FreeParameter, Target};
 pub use reference::{parse_reference, Reference, ReferenceKpis, ReferenceNote, ReferenceSchedule};
 
 /// File format versions this crate reads.
@@ -130,6 +132,10 @@ pub struct Experiment {
     pub override_units: Vec<(String, kirchhoff_dae::Dimension, Span)>,
     /// `[solver]`: integration settings for every run of the experiment.
     pub solver: SolverSettings,
+    /// `[calibration]`: parameters fitted to KPI targets before the cases run.
+    // Left out when absent, so that the recorded inputs of other experiments keep their bytes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<Calibration>,
 }
 
 /// A unit as written, with its SI conversion (value in SI = value × scale + offset).
@@ -1169,6 +1175,7 @@ impl Reader {
                 "outputs",
                 "model",
                 "solver",
+                "calibration",
             ],
         )?;
         let file_start = Span::new(self.source, 0, 0);
@@ -1291,6 +1298,13 @@ impl Reader {
             );
         }
         self.check_cases(&cases, &scenario, &controls);
+        let calibration = match top.get("calibration") {
+            Some((k, v)) => {
+                let span = self.span(k.span());
+                self.calibration(span, v, &cases, &scenario, &kpis)
+            }
+            None => None,
+        };
 
         Some(Experiment {
             name: name?,
@@ -1314,6 +1328,7 @@ impl Reader {
             override_spans: Vec::new(),
             override_units: Vec::new(),
             solver,
+            calibration,
         })
     }
 
