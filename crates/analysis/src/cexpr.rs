@@ -306,6 +306,12 @@ pub fn time_derivative(e: &CExpr, is_state: &[bool], is_discrete: &[bool]) -> Op
     })
 }
 
+/// The coefficient of `u` in `lhs - rhs` if `u` occurs linearly.
+pub(crate) fn coefficient(lhs: &CExpr, rhs: &CExpr, u: Unknown) -> Option<CExpr> {
+    let (l, r) = (linear(lhs, u)?, linear(rhs, u)?);
+    Some(sub(l.a, r.a))
+}
+
 /// Solves `lhs = rhs` for `u` if `u` occurs linearly with a coefficient that
 /// is not structurally zero. The coefficient may still vanish numerically
 /// (it is the user's model); it is kept as written.

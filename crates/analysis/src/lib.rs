@@ -19,6 +19,7 @@
 pub mod alias;
 pub mod cexpr;
 pub mod codes;
+mod mass;
 pub mod matching;
 // Test support (a panicking equation parser) only for the tests that enable it.
 #[cfg(feature = "testing")]
@@ -101,6 +102,12 @@ pub struct CausalModel {
     /// differentiated once; derivative `k` is equation number
     /// `FlatDae::equations.len() + k` in the blocks.
     pub differentiated: Vec<usize>,
+    /// Equations replaced by a linear combination that cancels their
+    /// derivatives (a singular constant mass matrix): each list holds
+    /// indices into `FlatDae::equations`, the replaced equation first, then
+    /// the others combined into it.
+    #[serde(default)]
+    pub combined: Vec<Vec<usize>>,
     /// Eliminated variables and what they equal.
     pub aliases: Vec<Alias>,
     /// Effective start of every variable (indexed by `VarId`).
@@ -441,6 +448,18 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
     // a dummy state (from index reduction) contributes both x and der(x).
     // The loop repeats after each index-reduction step.
     let mut eqs = eqs;
+    // A singular constant mass matrix: rows whose derivatives cancel in a
+    // linear combination are replaced by that combination (see `mass`).
+    let mut combined = Vec::new();
+    let combos = {
+        let rows: Vec<(&CExpr, &CExpr)> = eqs.iter().map(|e| (&e.lhs, &e.rhs)).collect();
+        mass::combinations(dae, &rows, &is_state)
+    };
+    for c in combos {
+        combined.push(c.rows.iter().map(|&r| eqs[r].origin).collect());
+        eqs[c.row].lhs = c.lhs;
+        eqs[c.row].rhs = c.rhs;
+    }
     let mut is_dummy = vec![false; nv];
     let mut dummies: Vec<VarId> = Vec::new();
     // For each dummy, the other states of the constraint that made it one.
@@ -809,6 +828,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
         discrete,
         dummy_states: dummies,
         differentiated,
+        combined,
         aliases: ar.aliases,
         starts: ar.starts,
         blocks,

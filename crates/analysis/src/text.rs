@@ -11,11 +11,20 @@ fn origin(cm: &CausalModel, dae: &FlatDae, eq: usize) -> String {
         Some(e) => format!("{} = {}", p.to_string(&e.lhs), p.to_string(&e.rhs)),
         None => String::from("?"),
     };
+    // An equation replaced by a combination that cancels derivatives is
+    // named by the equations combined.
+    let label = |i: usize| match cm.combined.iter().find(|c| c.first() == Some(&i)) {
+        Some(c) => {
+            let parts: Vec<String> = c.iter().map(|&k| text(k)).collect();
+            format!("combination of {}", parts.join(" and "))
+        }
+        None => text(i),
+    };
     if eq < dae.equations.len() {
-        text(eq)
+        label(eq)
     } else {
         match cm.differentiated.get(eq - dae.equations.len()) {
-            Some(&i) => format!("d/dt of {}", text(i)),
+            Some(&i) => format!("d/dt of {}", label(i)),
             None => String::from("?"),
         }
     }

@@ -578,3 +578,55 @@ fn reinit_of_dummy_state_points_at_the_action() {
     assert_eq!(err[0].span, *span);
     assert_ne!(err[0].span, dae.whens[0].span);
 }
+
+/// A capacitor between two non-ground nodes, written per node: the two node
+/// equations' derivative terms cancel in their sum (a singular constant mass
+/// matrix), so the circuit has one state, not two.
+fn floating_capacitor(c2: &str) -> FlatDae {
+    let mut b = DaeBuilder::new("per_node");
+    b.param("C", 1e-3);
+    b.param_text("C2", c2);
+    b.param("R1", 100.0);
+    b.param("R2", 200.0);
+    b.state("v1", 1.0);
+    b.guess("v2", 0.0);
+    b.eq("C * (der(v1) - der(v2)) = (sin(time) - v1) / R1");
+    b.eq("C2 * (der(v2) - der(v1)) = -v2 / R2");
+    b.build()
+}
+
+#[test]
+fn floating_capacitor_per_node_combines_its_node_equations() {
+    let dae = floating_capacitor("C");
+    let cm = analyse(&dae).expect("the singular mass matrix is eliminated");
+    assert_eq!(cm.states.len(), 1, "one state: the capacitor voltage");
+    assert_eq!(cm.dummy_states.len(), 1);
+    assert_eq!(cm.combined.len(), 1);
+    let mut rows = cm.combined[0].clone();
+    rows.sort_unstable();
+    assert_eq!(rows, vec![0, 1]);
+    insta::assert_snapshot!("floating_capacitor_blt", blt_text(&cm, &dae));
+}
+
+#[test]
+fn singular_mass_matrix_with_parameter_ratio_is_combined() {
+    // C2 = 2 C: the rows are still multiples of each other.
+    let cm = analyse(&floating_capacitor("2 * C")).unwrap();
+    assert_eq!(cm.combined.len(), 1);
+    assert_eq!(cm.states.len(), 1);
+}
+
+#[test]
+fn regular_mass_matrix_is_left_alone() {
+    let mut b = DaeBuilder::new("grounded");
+    b.param("C", 1e-3);
+    b.param("R", 100.0);
+    b.state("v1", 1.0);
+    b.state("v2", 0.0);
+    // A second capacitor from node 2 to ground makes the mass matrix regular.
+    b.eq("C * (der(v1) - der(v2)) = (sin(time) - v1) / R");
+    b.eq("C * (der(v2) - der(v1)) + C * der(v2) = -v2 / R");
+    let cm = analyse(&b.build()).unwrap();
+    assert!(cm.combined.is_empty());
+    assert_eq!(cm.states.len(), 2);
+}

@@ -13,6 +13,8 @@ pub const BAD_PARAMETER_VALUE: &str = "codegen::E004";
 pub const BAD_START_VALUE: &str = "codegen::E005";
 /// A table whose breakpoints do not increase strictly, or whose value count does not fit.
 pub const BAD_TABLE: &str = "codegen::E006";
+/// A torn block whose Jacobian is singular at the start values and near them.
+pub const SINGULAR_BLOCK: &str = "codegen::E007";
 /// An internal error of the code generator (a bug).
 pub const INTERNAL: &str = "codegen::E099";
 /// No parameter of that name in a parameter set.

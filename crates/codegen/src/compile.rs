@@ -786,5 +786,9 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
         fixed,
     };
     model.bind(registry)?;
+    let singular = crate::singular::check(&model, dae, cm);
+    if !singular.is_empty() {
+        return Err(singular);
+    }
     Ok(model)
 }

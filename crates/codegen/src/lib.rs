@@ -19,6 +19,7 @@ pub mod codes;
 pub mod compile;
 mod jac;
 pub mod model;
+mod singular;
 pub mod system;
 mod tables;
 mod tape;

@@ -563,3 +563,37 @@ fn start_values_follow_parameters() {
     // The nominal comes from the default start value.
     assert_eq!(m.nominal(), [280.0]);
 }
+
+#[test]
+fn numerically_singular_block_is_named_at_compile_time() {
+    let mut b = DaeBuilder::new("singular");
+    b.guess("x", 1.0);
+    b.guess("y", 2.0);
+    let e1 = b.eq("x + y = sin(time)");
+    let e2 = b.eq("2 * x + 2 * y = 1");
+    let dae = b.build();
+    let err = compile_dae(&dae, &registry()).unwrap_err();
+    assert_eq!(err.len(), 1, "{err:?}");
+    let d = &err[0];
+    assert_eq!(d.code, "codegen::E007");
+    assert!(d.message.contains("`x + y = sin(time)`"), "{}", d.message);
+    assert!(d.message.contains("`2.0 * x + 2.0 * y = 1.0`"), "{}", d.message);
+    assert!(d.message.contains("`x`") && d.message.contains("`y`"), "{}", d.message);
+    let spans: Vec<_> = std::iter::once(d.span).chain(d.labels.iter().map(|l| l.span)).collect();
+    for s in [
+        dae.equations[e1].span,
+        dae.equations[e2].span,
+        dae.var(kirchhoff_dae::VarId(0)).span,
+    ] {
+        assert!(spans.contains(&s), "{s:?} not pointed at");
+    }
+}
+
+#[test]
+fn block_singular_only_at_its_start_value_is_not_reported() {
+    // d/dx (x^3) vanishes at the start guess x = 0 only; Newton leaves it.
+    let mut b = DaeBuilder::new("fold");
+    b.guess("x", 0.0);
+    b.eq("x ^ 3 = 2");
+    compiled(&b.build());
+}
