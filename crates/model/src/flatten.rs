@@ -291,13 +291,19 @@ impl<'a> Flattener<'a> {
         for (k, p) in t.ports.iter().enumerate() {
             let pprefix = join(&prefix, &p.name);
             let mut vars = Vec::with_capacity(p.vars.len());
-            for pv in &p.vars {
+            for (j, pv) in p.vars.iter().enumerate() {
                 let vid = VarId(self.dae.variables.len() as u32);
+                // An instance's `port.var.start` wins over the connector's.
+                let start =
+                    match self.override_of(id, |o| matches!(o, OverTarget::PortStart(q, r) if *q == k && *r == j)) {
+                        Some((e, pctx)) => self.tr_or_report(e, pctx, id),
+                        None => pv.start.map(Expr::Const),
+                    };
                 self.dae.variables.push(Variable {
                     name: join(&pprefix, &pv.name),
                     kind: VarKind::Continuous,
                     unit: pv.unit.clone(),
-                    start: None,
+                    start,
                     fixed: false,
                     irreducible: false,
                     nominal: pv.nominal,

@@ -17,6 +17,39 @@ use std::path::{Path, PathBuf};
 /// A dimension, or `None` for a numeric literal that adopts its context.
 pub(crate) type Dim = Option<Dimension>;
 
+/// Built-in constants (the names of Modelica.Constants where they do not
+/// collide with common variable names): value in SI and dimension as
+/// exponents of m, kg, s, A, K, mol, cd. A declaration of the same name in
+/// the component shadows the constant, so adding one never breaks a model.
+pub(crate) const CONSTANTS: [(&str, f64, [i8; 7], &str); 7] = [
+    ("pi", std::f64::consts::PI, [0; 7], "π"),
+    ("e", std::f64::consts::E, [0; 7], "Euler's number"),
+    (
+        "g_n",
+        9.80665,
+        [1, 0, -2, 0, 0, 0, 0],
+        "standard acceleration of gravity, m/s^2",
+    ),
+    (
+        "sigma",
+        5.670374419e-8,
+        [0, 1, -3, 0, -4, 0, 0],
+        "Stefan-Boltzmann constant, W/(m^2*K^4)",
+    ),
+    (
+        "R_gas",
+        8.314462618,
+        [2, 1, -2, 0, -1, -1, 0],
+        "molar gas constant, J/(mol*K)",
+    ),
+    ("k_B", 1.380649e-23, [2, 1, -2, 0, -1, 0, 0], "Boltzmann constant, J/K"),
+    ("N_A", 6.02214076e23, [0, 0, 0, 0, 0, -1, 0], "Avogadro constant, 1/mol"),
+];
+
+fn constant(name: &str) -> Option<(f64, [i8; 7])> {
+    CONSTANTS.iter().find(|c| c.0 == name).map(|c| (c.1, c.2))
+}
+
 /// An expression template: names resolved to paths through the instance tree.
 #[derive(Clone, Debug)]
 pub(crate) enum TExpr {
@@ -65,7 +98,11 @@ pub(crate) struct PortVarT {
     pub name: String,
     pub kind: ConnVarKind,
     pub unit: Unit,
+    /// The declared unit, in which start values are given.
+    pub ud: UnitDef,
     pub nominal: Option<f64>,
+    /// The connector's start guess, in SI.
+    pub start: Option<f64>,
 }
 
 #[derive(Clone, Debug)]
@@ -122,6 +159,8 @@ pub(crate) enum OverTarget {
     Param(usize),
     Start(usize),
     Fixed(usize),
+    /// The start value of variable `.1` of port `.0`.
+    PortStart(usize, usize),
 }
 
 #[derive(Clone, Debug)]
@@ -570,7 +609,9 @@ impl<'a> Env<'a> {
                     name: v.name.name.clone(),
                     kind: v.kind,
                     unit,
+                    ud,
                     nominal: v.nominal.as_ref().map(|n| ud.to_si(n.value)),
+                    start: v.start.as_ref().map(|n| ud.to_si(n.value)),
                 });
             }
             for (n, _) in &p.units {
@@ -837,6 +878,49 @@ impl<'a> Env<'a> {
             let mut overs = Vec::new();
             for o in &inst.overrides {
                 let target = match (child.syms.get(&o.target.name), o.attr.as_ref().map(|a| a.name.as_str())) {
+                    (Some(&Sym::Port(p)), attr) if o.member.is_some() => {
+                        let m = o.member.as_ref().expect("checked");
+                        let port = &child.ports[p];
+                        match (port.vars.iter().position(|v| v.name == m.name), attr) {
+                            (Some(k), Some("start")) => {
+                                let pv = &port.vars[k];
+                                Some((OverTarget::PortStart(p, k), pv.ud, pv.unit.dimension))
+                            }
+                            (Some(_), _) => {
+                                let span = o.attr.as_ref().map(|a| a.span).unwrap_or(o.span);
+                                diags.push(
+                                    Diagnostic::error(
+                                        codes::UNKNOWN_OVERRIDE,
+                                        format!(
+                                            "cannot set `{}` of port variable `{}.{}`",
+                                            attr.unwrap_or(""),
+                                            o.target.name,
+                                            m.name
+                                        ),
+                                        span,
+                                    )
+                                    .with_help("instances may set `start` of a port variable"),
+                                );
+                                None
+                            }
+                            (None, _) => {
+                                let vars: Vec<&str> = port.vars.iter().map(|v| v.name.as_str()).collect();
+                                diags.push(
+                                    Diagnostic::error(
+                                        codes::UNKNOWN_OVERRIDE,
+                                        format!("port `{}` has no variable `{}`", o.target.name, m.name),
+                                        m.span,
+                                    )
+                                    .with_help(format!(
+                                        "variables of `{}`: {}",
+                                        port.connector,
+                                        vars.join(", ")
+                                    )),
+                                );
+                                None
+                            }
+                        }
+                    }
                     (Some(&Sym::Param(p)), None) => Some((
                         OverTarget::Param(p),
                         child.params[p].unit,
@@ -1621,6 +1705,10 @@ impl<'a> Env<'a> {
                         seg.ident.span,
                     ));
                     return None;
+                }
+                None if i == 0 && segs.len() == 1 && seg.index.is_none() && constant(&seg.ident.name).is_some() => {
+                    let (value, dim) = constant(&seg.ident.name)?;
+                    return Some((TExpr::Const(value), Some(Dimension(dim)), None));
                 }
                 None => {
                     let what = if i == 0 {

@@ -336,3 +336,66 @@ fn warnings_are_kept_apart_from_errors() {
     assert_eq!(fe.warnings()[0].code, "model::W001");
     assert!(!fe.warnings()[0].is_error());
 }
+
+#[test]
+fn built_in_constants_have_values_and_units_and_declarations_shadow_them() {
+    let text = r#"[kirchhoff]
+version = 1
+[system]
+name = "s"
+parameters.L = { unit = "m", default = 2.0 }
+parameters.T0 = { unit = "s", default = 'pi * sqrt(L / g_n)' }
+parameters.e = { unit = "1", default = 0.5 }
+variables.x = { unit = "1", start = 0.0 }
+equations = ['x = 2 * pi + e']
+"#;
+    let dae = load(text).unwrap_or_else(|(_, r)| panic!("{r}"));
+    let pr = kirchhoff_dae::print::ExprPrinter::new(&dae);
+    let t0 = dae.param_by_name("T0").unwrap();
+    let v = pr.to_string(&dae.param(t0).value);
+    assert!(v.contains("3.14159265358979") && v.contains("9.80665"), "{v}");
+    // `e` is the parameter, not Euler's number.
+    let eq = &dae.equations[0];
+    assert_eq!(
+        pr.to_string(&eq.rhs),
+        format!("2.0 * {} + e", kirchhoff_dae::print::fmt_f64(std::f64::consts::PI))
+    );
+    // g_n is an acceleration: adding it to a length is a unit error.
+    let bad = text.replace("'x = 2 * pi + e'", "'x = g_n + L'");
+    let (d, r) = load(&bad).expect_err("unit mismatch");
+    assert!(d.iter().any(|d| d.code == "model::E007"), "{r}");
+}
+
+#[test]
+fn connector_variables_take_start_values_from_the_connector_and_the_instance() {
+    let text = r#"[kirchhoff]
+version = 1
+[connectors.Port]
+potential.p = { unit = "bar", start = 2.0 }
+flow.m = { unit = "kg/s" }
+[components.Tank]
+ports.a = "Port"
+parameters.k = { unit = "kg/(s*Pa)", default = 1e-6 }
+equations = ['a.m = k * a.p']
+[components.Source]
+ports.b = "Port"
+equations = ['b.p = 3e5']
+[system]
+name = "s"
+instances.t1 = "Tank"
+instances.t2 = { type = "Tank", a.p.start = { value = 1.5, unit = "bar" } }
+instances.t3 = { type = "Tank", a.m.start = 0.25 }
+instances.s = "Source"
+connect = [["t1.a", "s.b"], ["t2.a", "t3.a"]]
+"#;
+    let dae = load(text).unwrap_or_else(|(_, r)| panic!("{r}"));
+    let start = |n: &str| dae.var(dae.var_by_name(n).unwrap()).start.clone();
+    assert_eq!(start("t1.a.p"), Some(Expr::Const(2e5)));
+    assert_eq!(start("t2.a.p"), Some(Expr::Const(1.5e5)));
+    assert_eq!(start("t3.a.m"), Some(Expr::Const(0.25)));
+    assert_eq!(start("t1.a.m"), None);
+    let bad = text.replace("a.m.start = 0.25", "a.q.start = 0.25");
+    let (d, r) = load(&bad).expect_err("unknown port variable");
+    assert!(d.iter().any(|d| d.code == "model::E004"), "{r}");
+    assert!(r.contains("port `a` has no variable `q`"), "{r}");
+}

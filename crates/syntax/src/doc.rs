@@ -50,6 +50,8 @@ pub struct ConnVarAst {
     pub kind: ConnVarKind,
     pub unit: Option<Sp<String>>,
     pub nominal: Option<Sp<f64>>,
+    /// A start guess for the variable of every port of this connector.
+    pub start: Option<Sp<f64>>,
     pub span: Span,
 }
 
@@ -132,10 +134,13 @@ pub struct TableAst {
     pub span: Span,
 }
 
-/// `name = value` or `name.attr = value` in an instance declaration.
+/// `name = value`, `name.attr = value` or `port.var.attr = value` in an
+/// instance declaration.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OverrideAst {
     pub target: Ident,
+    /// The variable of the port `target` (`port.T.start`).
+    pub member: Option<Ident>,
     pub attr: Option<Ident>,
     pub value: ValueAst,
     pub span: Span,
@@ -605,6 +610,7 @@ impl<'a> Reader<'a> {
                     kind,
                     unit: None,
                     nominal: None,
+                    start: None,
                     span: self.span(vk.span()),
                 };
                 if let Some(vt) = self.table(vv, "{ unit = \"...\" }") {
@@ -612,10 +618,11 @@ impl<'a> Reader<'a> {
                         match ak.get_ref().as_ref() {
                             "unit" => var.unit = self.string(av),
                             "nominal" => var.nominal = self.number(av),
+                            "start" => var.start = self.number(av),
                             "doc" => {
                                 self.string(av);
                             }
-                            _ => self.unknown_key(ak, &["unit", "nominal", "doc"], "a connector variable"),
+                            _ => self.unknown_key(ak, &["unit", "nominal", "start", "doc"], "a connector variable"),
                         }
                     }
                 }
@@ -860,10 +867,31 @@ impl<'a> Reader<'a> {
                         if !at.contains_key("value") && !at.contains_key("unit") {
                             for (ak, av) in at.iter() {
                                 let attr = self.key_ident(ak);
+                                // `port.T.start = ...`: a table of a port
+                                // variable's attributes.
+                                if let DeValue::Table(mt) = av.get_ref() {
+                                    if !mt.contains_key("value") && !mt.contains_key("unit") {
+                                        for (mk, mv) in mt.iter() {
+                                            let mattr = self.key_ident(mk);
+                                            if let Some(value) = self.value(mv) {
+                                                let end = value.span().end.max(kspan.end);
+                                                inst.overrides.push(OverrideAst {
+                                                    target: target.clone(),
+                                                    member: Some(attr.clone()),
+                                                    attr: Some(mattr),
+                                                    value,
+                                                    span: Span::new(self.source, kspan.start, end),
+                                                });
+                                            }
+                                        }
+                                        continue;
+                                    }
+                                }
                                 if let Some(value) = self.value(av) {
                                     let span = Span::new(self.source, kspan.start, value.span().end.max(kspan.end));
                                     inst.overrides.push(OverrideAst {
                                         target: target.clone(),
+                                        member: None,
                                         attr: Some(attr),
                                         value,
                                         span,
@@ -877,6 +905,7 @@ impl<'a> Reader<'a> {
                         let span = Span::new(self.source, kspan.start, value.span().end.max(kspan.end));
                         inst.overrides.push(OverrideAst {
                             target,
+                            member: None,
                             attr: None,
                             value,
                             span,
