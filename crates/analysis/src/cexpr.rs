@@ -312,13 +312,45 @@ pub(crate) fn coefficient(lhs: &CExpr, rhs: &CExpr, u: Unknown) -> Option<CExpr>
     Some(sub(l.a, r.a))
 }
 
+/// True if `a` cannot vanish: a nonzero constant; an expression of
+/// constants and parameters only (their values are the modeller's, as in
+/// `C * der(T)`); a product, quotient or power whose factors (numerators)
+/// cannot vanish; `exp` and `cosh` of anything; a variable that `bounded`
+/// declares away from zero (a `min` above or a `max` below it); an `if`
+/// whose branches cannot vanish. Anything else, a flow or a temperature
+/// difference, may pass through zero.
+pub fn nonvanishing(a: &CExpr, bounded: &dyn Fn(VarId) -> bool) -> bool {
+    let rec = |x: &CExpr| nonvanishing(x, bounded);
+    match a {
+        CExpr::Const(c) => *c != 0.0,
+        CExpr::Var(v) => bounded(*v),
+        CExpr::Param(_) => true,
+        CExpr::Neg(x) => rec(x),
+        CExpr::Bin(BinOp::Mul, x, y) => rec(x) && rec(y),
+        CExpr::Bin(BinOp::Div | BinOp::Pow, x, _) => rec(x),
+        CExpr::Call(Builtin::Exp | Builtin::Cosh, _) => true,
+        CExpr::If(_, x, y) => rec(x) && rec(y),
+        e => {
+            let mut params_only = true;
+            e.visit(&mut |x| {
+                params_only &= matches!(x, CExpr::Const(_) | CExpr::Param(_) | CExpr::Neg(_) | CExpr::Call(..))
+                    || matches!(
+                        x,
+                        CExpr::Bin(BinOp::Add | BinOp::Sub | BinOp::Mul | BinOp::Div | BinOp::Pow, ..)
+                    );
+            });
+            params_only
+        }
+    }
+}
+
 /// Solves `lhs = rhs` for `u` if `u` occurs linearly with a coefficient that
-/// is not structurally zero. The coefficient may still vanish numerically
-/// (it is the user's model); it is kept as written.
-pub fn solve_for(lhs: &CExpr, rhs: &CExpr, u: Unknown) -> Option<CExpr> {
+/// cannot vanish ([`nonvanishing`]); otherwise the equation stays a residual
+/// that Newton's method solves, which never divides by zero.
+pub fn solve_for(lhs: &CExpr, rhs: &CExpr, u: Unknown, bounded: &dyn Fn(VarId) -> bool) -> Option<CExpr> {
     let (l, r) = (linear(lhs, u)?, linear(rhs, u)?);
     let a = sub(l.a, r.a);
-    if a.is_const(0.0) {
+    if a.is_const(0.0) || !nonvanishing(&a, bounded) {
         return None;
     }
     // a*u + b = 0 with b = l.b - r.b, so u = (r.b - l.b) / a.

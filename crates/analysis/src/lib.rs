@@ -4,7 +4,10 @@
 //! detection, conversion to [`CExpr`] with event extraction, maximum matching
 //! of equations to unknowns ([`matching`]) with structural diagnostics, BLT
 //! ordering of the matched dependency graph, explicit solving of scalar
-//! linear blocks and tearing of the rest.
+//! linear blocks and tearing of the rest. An equation is solved explicitly
+//! only for an unknown whose coefficient cannot vanish
+//! ([`cexpr::nonvanishing`]); rows whose derivatives cancel with constant
+//! coefficients are combined first (`mass`).
 //!
 //! Diagnostic codes are in [`codes`].
 //!
@@ -795,6 +798,11 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
     // Irreducible variables are never assigned explicitly, so they end up as
     // tears: DAE unknowns whose error the integrator controls.
     let keep = |u: Unknown| matches!(u, Unknown::Var(v) if dae.var(v).irreducible);
+    // Variables declared away from zero may be divided by when solving.
+    let bounded = |v: VarId| {
+        let var = dae.var(v);
+        var.min.is_some_and(|m| m > 0.0) || var.max.is_some_and(|m| m < 0.0)
+    };
     let mut blocks = Vec::with_capacity(sccs.len());
     let mut algebraics = Vec::new();
     for scc in sccs {
@@ -803,7 +811,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
         if rows.len() == 1 {
             let r = rows[0];
             let u = unknowns[mr[r] as usize];
-            if let Some(value) = cexpr::solve_for(&eqs[r].lhs, &eqs[r].rhs, u).filter(|_| !keep(u)) {
+            if let Some(value) = cexpr::solve_for(&eqs[r].lhs, &eqs[r].rhs, u, &bounded).filter(|_| !keep(u)) {
                 blocks.push(Block::Explicit(Assign {
                     unknown: u,
                     value,
@@ -812,7 +820,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                 continue;
             }
         }
-        let block = tear(&rows, &g, &mr, &unknowns, &keep, &|r| {
+        let block = tear(&rows, &g, &mr, &unknowns, &keep, &bounded, &|r| {
             (&eqs[r].lhs, &eqs[r].rhs, eqs[r].index)
         });
         if let Block::Torn { tears, .. } = &block {
@@ -873,6 +881,7 @@ fn tear<'a>(
     mr: &[u32],
     unknowns: &[Unknown],
     keep: &dyn Fn(Unknown) -> bool,
+    bounded: &dyn Fn(VarId) -> bool,
     eq: &dyn Fn(usize) -> (&'a CExpr, &'a CExpr, usize),
 ) -> Block {
     const LOOKAHEAD_MAX: usize = 200;
@@ -898,7 +907,7 @@ fn tear<'a>(
                 .iter()
                 .map(|&v| {
                     let u = unknowns[cols[v] as usize];
-                    !keep(u) && cexpr::solve_for(lhs, rhs, u).is_some()
+                    !keep(u) && cexpr::solve_for(lhs, rhs, u, bounded).is_some()
                 })
                 .collect()
         })
@@ -1011,7 +1020,7 @@ fn tear<'a>(
         match w {
             Some(w) => {
                 let u = unknowns[cols[w] as usize];
-                let value = cexpr::solve_for(lhs, rhs, u).expect("checked solvable");
+                let value = cexpr::solve_for(lhs, rhs, u, bounded).expect("checked solvable");
                 assigns.push(Assign {
                     unknown: u,
                     value,

@@ -630,3 +630,55 @@ fn regular_mass_matrix_is_left_alone() {
     assert!(cm.combined.is_empty());
     assert_eq!(cm.states.len(), 2);
 }
+
+/// `m_flow * cp * (T_out - T_in) = Q` with `T_out` matched to it: solving
+/// explicitly would divide by a flow that may be zero.
+fn heated_flow() -> FlatDae {
+    let mut b = DaeBuilder::new("heater");
+    b.param("cp", 4180.0);
+    b.var("m_flow");
+    b.guess("T_out", 300.0);
+    b.var("Q");
+    b.eq("m_flow = 0.1 * sin(time)");
+    b.eq("Q = 1000");
+    b.eq("m_flow * cp * (T_out - 300) = Q");
+    b.build()
+}
+
+#[test]
+fn tearing_never_divides_by_a_coefficient_that_can_vanish() {
+    let dae = heated_flow();
+    let t_out = dae.var_by_name("T_out").unwrap();
+    let cm = analyse(&dae).unwrap();
+    // `Q = 1000` is a binding, eliminated; the flow's equation is explicit.
+    let torn: Vec<&Block> = cm.blocks.iter().filter(|b| matches!(b, Block::Torn { .. })).collect();
+    assert_eq!(torn.len(), 1, "{}", blt_text(&cm, &dae));
+    let Block::Torn { tears, residuals, .. } = torn[0] else {
+        unreachable!()
+    };
+    assert_eq!(tears, &vec![Unknown::Var(t_out)]);
+    assert_eq!(residuals.len(), 1);
+    // Declared away from zero, the flow may be divided by.
+    let mut dae = heated_flow();
+    let m = dae.var_by_name("m_flow").unwrap();
+    dae.variables[m.index()].min = Some(1e-3);
+    let cm = analyse(&dae).unwrap();
+    assert!(
+        cm.blocks.iter().all(|b| matches!(b, Block::Explicit(_))),
+        "{}",
+        blt_text(&cm, &dae)
+    );
+}
+
+#[test]
+fn parameter_and_exp_coefficients_are_still_divided_by() {
+    let mut b = DaeBuilder::new("m");
+    b.param("C", 2.0);
+    b.param("k", 3.0);
+    b.state("T", 300.0);
+    b.var("x");
+    b.eq("C * k * der(T) = 10 - T");
+    b.eq("exp(T / 300) * x = T");
+    let cm = analyse(&b.build()).unwrap();
+    assert!(cm.blocks.iter().all(|b| matches!(b, Block::Explicit(_))));
+}
