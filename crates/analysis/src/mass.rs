@@ -199,9 +199,40 @@ fn der_coefficients(lhs: &CExpr, rhs: &CExpr, is_state: &[bool]) -> Option<Vec<(
 pub(crate) fn combinations(dae: &FlatDae, rows: &[(&CExpr, &CExpr)], is_state: &[bool]) -> Vec<Combination> {
     // Coefficients of every row with derivatives; derivatives that enter any
     // row nonlinearly (or with a variable coefficient) taint their group.
+    // Only derivatives that share a row can cancel: a cheap pass finds them,
+    // so that models with one derivative per row (the common case) pay one
+    // traversal and nothing else.
+    let mut shared: std::collections::HashSet<VarId> = std::collections::HashSet::new();
+    let mut ders: Vec<VarId> = Vec::new();
+    for (lhs, rhs) in rows {
+        ders.clear();
+        for side in [*lhs, *rhs] {
+            side.visit(&mut |x| {
+                if let CExpr::Der(v) = x {
+                    if is_state.get(v.index()) == Some(&true) && !ders.contains(v) {
+                        ders.push(*v);
+                    }
+                }
+            });
+        }
+        if ders.len() >= 2 {
+            shared.extend(ders.iter().copied());
+        }
+    }
+    if shared.is_empty() {
+        return Vec::new();
+    }
     let mut coefs: Vec<Option<Vec<(VarId, CExpr)>>> = Vec::with_capacity(rows.len());
     let mut tainted: Vec<VarId> = Vec::new();
     for (lhs, rhs) in rows {
+        let mut touches = false;
+        for side in [*lhs, *rhs] {
+            side.visit(&mut |x| touches |= matches!(x, CExpr::Der(v) if shared.contains(v)));
+        }
+        if !touches {
+            coefs.push(None);
+            continue;
+        }
         match der_coefficients(lhs, rhs, is_state) {
             Some(c) => coefs.push(Some(c)),
             None => {
