@@ -453,12 +453,14 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
     let mut eqs = eqs;
     // A singular constant mass matrix: rows whose derivatives cancel in a
     // linear combination are replaced by that combination (see `mass`).
-    let mut combined = Vec::new();
+    let mut combined: Vec<Vec<usize>> = Vec::new();
     let combos = {
         let rows: Vec<(&CExpr, &CExpr)> = eqs.iter().map(|e| (&e.lhs, &e.rhs)).collect();
         mass::combinations(dae, &rows, &is_state)
     };
+    let mut combined_rows: Vec<usize> = Vec::new();
     for c in combos {
+        combined_rows.push(c.row);
         combined.push(c.rows.iter().map(|&r| eqs[r].origin).collect());
         eqs[c.row].lhs = c.lhs;
         eqs[c.row].rhs = c.rhs;
@@ -654,6 +656,44 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
     let eq_span = |r: usize| dae.equations.get(eqs[r].origin).map_or(Span::DUMMY, |e| e.span);
     let balance_note = format!("after alias elimination: {} equations, {} unknowns", g.n_rows, g.n_cols);
     if !free_rows.is_empty() || free_cols > 0 {
+        // A combination whose constraint still leaves the model singular
+        // reads algebraic variables, which index reduction cannot
+        // differentiate: name the combined equations first.
+        let pr = Printer {
+            dae,
+            relations: &conv.relations,
+        };
+        for (c, &row) in combined.iter().zip(&combined_rows) {
+            let texts: Vec<String> = c
+                .iter()
+                .filter_map(|&i| dae.equations.get(i))
+                .map(|e| format!("`{} = {}`", printer.to_string(&e.lhs), printer.to_string(&e.rhs)))
+                .collect();
+            let span = c
+                .first()
+                .and_then(|&i| dae.equations.get(i))
+                .map_or(Span::DUMMY, |e| e.span);
+            let mut d = Diagnostic::error(
+                codes::HIGH_INDEX,
+                format!(
+                    "the derivative terms of {} cancel in a linear combination (a singular mass matrix); \
+                     the constraint left, `{} = {}`, reads algebraic variables and needs an index \
+                     reduction that is not implemented",
+                    list(&texts, 6),
+                    pr.print(&eqs[row].lhs),
+                    pr.print(&eqs[row].rhs)
+                ),
+                span,
+            );
+            for e in c.iter().skip(1).filter_map(|&i| dae.equations.get(i)).take(8) {
+                d = d.with_label(e.span, "combined with this equation");
+            }
+            errors.push(d.with_help(
+                "write the element between the two nodes as a component with a state of its own \
+                 (`C * der(v) = i` with `v = p.v - n.v`), or write the node equations with the \
+                 currents as expressions of the states",
+            ));
+        }
         let mut high_index = false;
         let mut over_rows: Vec<u32> = Vec::new();
         for &r in free_rows.iter() {

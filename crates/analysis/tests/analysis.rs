@@ -682,3 +682,29 @@ fn parameter_and_exp_coefficients_are_still_divided_by() {
     let cm = analyse(&b.build()).unwrap();
     assert!(cm.blocks.iter().all(|b| matches!(b, Block::Explicit(_))));
 }
+
+#[test]
+fn combination_that_reads_algebraic_currents_is_rejected_naming_the_block() {
+    let mut b = DaeBuilder::new("per_node_currents");
+    b.param("C", 1e-3);
+    b.param("R1", 100.0);
+    b.param("R2", 200.0);
+    b.state("v1", 1.0);
+    b.guess("v2", 0.0);
+    b.var("i1");
+    b.var("i2");
+    b.eq("i1 = (sin(time) - v1) / R1");
+    b.eq("i2 = v2 / R2");
+    let n1 = b.eq("C * (der(v1) - der(v2)) = i1");
+    let n2 = b.eq("C * (der(v2) - der(v1)) = -i2");
+    let dae = b.build();
+    let err = analyse(&dae).unwrap_err();
+    let d = err
+        .iter()
+        .find(|d| d.code == "analysis::E003")
+        .expect("a high-index diagnostic");
+    assert_eq!(d.span, dae.equations[n1].span);
+    assert!(d.labels.iter().any(|l| l.span == dae.equations[n2].span));
+    assert!(d.message.contains("`C * (der(v1) - der(v2)) = i1`"), "{}", d.message);
+    assert!(d.message.contains("`0.0 = i1 - i2`"), "{}", d.message);
+}
