@@ -667,7 +667,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
             let texts: Vec<String> = c
                 .iter()
                 .filter_map(|&i| dae.equations.get(i))
-                .map(|e| format!("`{} = {}`", printer.to_string(&e.lhs), printer.to_string(&e.rhs)))
+                .map(|e| format!("{} = {}", printer.to_string(&e.lhs), printer.to_string(&e.rhs)))
                 .collect();
             let span = c
                 .first()
@@ -705,6 +705,12 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                 }
                 st.sort_unstable();
                 st.dedup();
+            }
+            // The combination's own diagnostic above already names it.
+            let origin = eqs[r as usize].origin;
+            if !st.is_empty() && combined.iter().any(|c| c.contains(&origin)) {
+                high_index = true;
+                continue;
             }
             if !st.is_empty() {
                 high_index = true;
