@@ -4,7 +4,10 @@
 //! detection, conversion to [`CExpr`] with event extraction, maximum matching
 //! of equations to unknowns ([`matching`]) with structural diagnostics, BLT
 //! ordering of the matched dependency graph, explicit solving of scalar
-//! linear blocks and tearing of the rest.
+//! linear blocks and tearing of the rest. An equation is solved explicitly
+//! only for an unknown whose coefficient cannot vanish
+//! ([`cexpr::nonvanishing`]); rows whose derivatives cancel with constant
+//! coefficients are combined first (`mass`).
 //!
 //! Diagnostic codes are in [`codes`].
 //!
@@ -19,6 +22,7 @@
 pub mod alias;
 pub mod cexpr;
 pub mod codes;
+mod mass;
 pub mod matching;
 // Test support (a panicking equation parser) only for the tests that enable it.
 #[cfg(feature = "testing")]
@@ -101,6 +105,12 @@ pub struct CausalModel {
     /// differentiated once; derivative `k` is equation number
     /// `FlatDae::equations.len() + k` in the blocks.
     pub differentiated: Vec<usize>,
+    /// Equations replaced by a linear combination that cancels their
+    /// derivatives (a singular constant mass matrix): each list holds
+    /// indices into `FlatDae::equations`, the replaced equation first, then
+    /// the others combined into it.
+    #[serde(default)]
+    pub combined: Vec<Vec<usize>>,
     /// Eliminated variables and what they equal.
     pub aliases: Vec<Alias>,
     /// Effective start of every variable (indexed by `VarId`).
@@ -441,6 +451,20 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
     // a dummy state (from index reduction) contributes both x and der(x).
     // The loop repeats after each index-reduction step.
     let mut eqs = eqs;
+    // A singular constant mass matrix: rows whose derivatives cancel in a
+    // linear combination are replaced by that combination (see `mass`).
+    let mut combined: Vec<Vec<usize>> = Vec::new();
+    let combos = {
+        let rows: Vec<(&CExpr, &CExpr)> = eqs.iter().map(|e| (&e.lhs, &e.rhs)).collect();
+        mass::combinations(dae, &rows, &is_state)
+    };
+    let mut combined_rows: Vec<usize> = Vec::new();
+    for c in combos {
+        combined_rows.push(c.row);
+        combined.push(c.rows.iter().map(|&r| eqs[r].origin).collect());
+        eqs[c.row].lhs = c.lhs;
+        eqs[c.row].rhs = c.rhs;
+    }
     let mut is_dummy = vec![false; nv];
     let mut dummies: Vec<VarId> = Vec::new();
     // For each dummy, the other states of the constraint that made it one.
@@ -632,6 +656,44 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
     let eq_span = |r: usize| dae.equations.get(eqs[r].origin).map_or(Span::DUMMY, |e| e.span);
     let balance_note = format!("after alias elimination: {} equations, {} unknowns", g.n_rows, g.n_cols);
     if !free_rows.is_empty() || free_cols > 0 {
+        // A combination whose constraint still leaves the model singular
+        // reads algebraic variables, which index reduction cannot
+        // differentiate: name the combined equations first.
+        let pr = Printer {
+            dae,
+            relations: &conv.relations,
+        };
+        for (c, &row) in combined.iter().zip(&combined_rows) {
+            let texts: Vec<String> = c
+                .iter()
+                .filter_map(|&i| dae.equations.get(i))
+                .map(|e| format!("{} = {}", printer.to_string(&e.lhs), printer.to_string(&e.rhs)))
+                .collect();
+            let span = c
+                .first()
+                .and_then(|&i| dae.equations.get(i))
+                .map_or(Span::DUMMY, |e| e.span);
+            let mut d = Diagnostic::error(
+                codes::HIGH_INDEX,
+                format!(
+                    "the derivative terms of {} cancel in a linear combination (a singular mass matrix); \
+                     the constraint left, `{} = {}`, reads algebraic variables and needs an index \
+                     reduction that is not implemented",
+                    list(&texts, 6),
+                    pr.print(&eqs[row].lhs),
+                    pr.print(&eqs[row].rhs)
+                ),
+                span,
+            );
+            for e in c.iter().skip(1).filter_map(|&i| dae.equations.get(i)).take(8) {
+                d = d.with_label(e.span, "combined with this equation");
+            }
+            errors.push(d.with_help(
+                "write the element between the two nodes as a component with a state of its own \
+                 (`C * der(v) = i` with `v = p.v - n.v`), or write the node equations with the \
+                 currents as expressions of the states",
+            ));
+        }
         let mut high_index = false;
         let mut over_rows: Vec<u32> = Vec::new();
         for &r in free_rows.iter() {
@@ -643,6 +705,12 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                 }
                 st.sort_unstable();
                 st.dedup();
+            }
+            // The combination's own diagnostic above already names it.
+            let origin = eqs[r as usize].origin;
+            if !st.is_empty() && combined.iter().any(|c| c.contains(&origin)) {
+                high_index = true;
+                continue;
             }
             if !st.is_empty() {
                 high_index = true;
@@ -776,6 +844,11 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
     // Irreducible variables are never assigned explicitly, so they end up as
     // tears: DAE unknowns whose error the integrator controls.
     let keep = |u: Unknown| matches!(u, Unknown::Var(v) if dae.var(v).irreducible);
+    // Variables declared away from zero may be divided by when solving.
+    let bounded = |v: VarId| {
+        let var = dae.var(v);
+        var.min.is_some_and(|m| m > 0.0) || var.max.is_some_and(|m| m < 0.0)
+    };
     let mut blocks = Vec::with_capacity(sccs.len());
     let mut algebraics = Vec::new();
     for scc in sccs {
@@ -784,7 +857,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
         if rows.len() == 1 {
             let r = rows[0];
             let u = unknowns[mr[r] as usize];
-            if let Some(value) = cexpr::solve_for(&eqs[r].lhs, &eqs[r].rhs, u).filter(|_| !keep(u)) {
+            if let Some(value) = cexpr::solve_for(&eqs[r].lhs, &eqs[r].rhs, u, &bounded).filter(|_| !keep(u)) {
                 blocks.push(Block::Explicit(Assign {
                     unknown: u,
                     value,
@@ -793,7 +866,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                 continue;
             }
         }
-        let block = tear(&rows, &g, &mr, &unknowns, &keep, &|r| {
+        let block = tear(&rows, &g, &mr, &unknowns, &keep, &bounded, &|r| {
             (&eqs[r].lhs, &eqs[r].rhs, eqs[r].index)
         });
         if let Block::Torn { tears, .. } = &block {
@@ -809,6 +882,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
         discrete,
         dummy_states: dummies,
         differentiated,
+        combined,
         aliases: ar.aliases,
         starts: ar.starts,
         blocks,
@@ -853,6 +927,7 @@ fn tear<'a>(
     mr: &[u32],
     unknowns: &[Unknown],
     keep: &dyn Fn(Unknown) -> bool,
+    bounded: &dyn Fn(VarId) -> bool,
     eq: &dyn Fn(usize) -> (&'a CExpr, &'a CExpr, usize),
 ) -> Block {
     const LOOKAHEAD_MAX: usize = 200;
@@ -878,7 +953,7 @@ fn tear<'a>(
                 .iter()
                 .map(|&v| {
                     let u = unknowns[cols[v] as usize];
-                    !keep(u) && cexpr::solve_for(lhs, rhs, u).is_some()
+                    !keep(u) && cexpr::solve_for(lhs, rhs, u, bounded).is_some()
                 })
                 .collect()
         })
@@ -991,7 +1066,7 @@ fn tear<'a>(
         match w {
             Some(w) => {
                 let u = unknowns[cols[w] as usize];
-                let value = cexpr::solve_for(lhs, rhs, u).expect("checked solvable");
+                let value = cexpr::solve_for(lhs, rhs, u, bounded).expect("checked solvable");
                 assigns.push(Assign {
                     unknown: u,
                     value,

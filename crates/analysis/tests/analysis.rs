@@ -578,3 +578,133 @@ fn reinit_of_dummy_state_points_at_the_action() {
     assert_eq!(err[0].span, *span);
     assert_ne!(err[0].span, dae.whens[0].span);
 }
+
+/// A capacitor between two non-ground nodes, written per node: the two node
+/// equations' derivative terms cancel in their sum (a singular constant mass
+/// matrix), so the circuit has one state, not two.
+fn floating_capacitor(c2: &str) -> FlatDae {
+    let mut b = DaeBuilder::new("per_node");
+    b.param("C", 1e-3);
+    b.param_text("C2", c2);
+    b.param("R1", 100.0);
+    b.param("R2", 200.0);
+    b.state("v1", 1.0);
+    b.guess("v2", 0.0);
+    b.eq("C * (der(v1) - der(v2)) = (sin(time) - v1) / R1");
+    b.eq("C2 * (der(v2) - der(v1)) = -v2 / R2");
+    b.build()
+}
+
+#[test]
+fn floating_capacitor_per_node_combines_its_node_equations() {
+    let dae = floating_capacitor("C");
+    let cm = analyse(&dae).expect("the singular mass matrix is eliminated");
+    assert_eq!(cm.states.len(), 1, "one state: the capacitor voltage");
+    assert_eq!(cm.dummy_states.len(), 1);
+    assert_eq!(cm.combined.len(), 1);
+    let mut rows = cm.combined[0].clone();
+    rows.sort_unstable();
+    assert_eq!(rows, vec![0, 1]);
+    insta::assert_snapshot!("floating_capacitor_blt", blt_text(&cm, &dae));
+}
+
+#[test]
+fn singular_mass_matrix_with_parameter_ratio_is_combined() {
+    // C2 = 2 C: the rows are still multiples of each other.
+    let cm = analyse(&floating_capacitor("2 * C")).unwrap();
+    assert_eq!(cm.combined.len(), 1);
+    assert_eq!(cm.states.len(), 1);
+}
+
+#[test]
+fn regular_mass_matrix_is_left_alone() {
+    let mut b = DaeBuilder::new("grounded");
+    b.param("C", 1e-3);
+    b.param("R", 100.0);
+    b.state("v1", 1.0);
+    b.state("v2", 0.0);
+    // A second capacitor from node 2 to ground makes the mass matrix regular.
+    b.eq("C * (der(v1) - der(v2)) = (sin(time) - v1) / R");
+    b.eq("C * (der(v2) - der(v1)) + C * der(v2) = -v2 / R");
+    let cm = analyse(&b.build()).unwrap();
+    assert!(cm.combined.is_empty());
+    assert_eq!(cm.states.len(), 2);
+}
+
+/// `m_flow * cp * (T_out - T_in) = Q` with `T_out` matched to it: solving
+/// explicitly would divide by a flow that may be zero.
+fn heated_flow() -> FlatDae {
+    let mut b = DaeBuilder::new("heater");
+    b.param("cp", 4180.0);
+    b.var("m_flow");
+    b.guess("T_out", 300.0);
+    b.var("Q");
+    b.eq("m_flow = 0.1 * sin(time)");
+    b.eq("Q = 1000");
+    b.eq("m_flow * cp * (T_out - 300) = Q");
+    b.build()
+}
+
+#[test]
+fn tearing_never_divides_by_a_coefficient_that_can_vanish() {
+    let dae = heated_flow();
+    let t_out = dae.var_by_name("T_out").unwrap();
+    let cm = analyse(&dae).unwrap();
+    // `Q = 1000` is a binding, eliminated; the flow's equation is explicit.
+    let torn: Vec<&Block> = cm.blocks.iter().filter(|b| matches!(b, Block::Torn { .. })).collect();
+    assert_eq!(torn.len(), 1, "{}", blt_text(&cm, &dae));
+    let Block::Torn { tears, residuals, .. } = torn[0] else {
+        unreachable!()
+    };
+    assert_eq!(tears, &vec![Unknown::Var(t_out)]);
+    assert_eq!(residuals.len(), 1);
+    // Declared away from zero, the flow may be divided by.
+    let mut dae = heated_flow();
+    let m = dae.var_by_name("m_flow").unwrap();
+    dae.variables[m.index()].min = Some(1e-3);
+    let cm = analyse(&dae).unwrap();
+    assert!(
+        cm.blocks.iter().all(|b| matches!(b, Block::Explicit(_))),
+        "{}",
+        blt_text(&cm, &dae)
+    );
+}
+
+#[test]
+fn parameter_and_exp_coefficients_are_still_divided_by() {
+    let mut b = DaeBuilder::new("m");
+    b.param("C", 2.0);
+    b.param("k", 3.0);
+    b.state("T", 300.0);
+    b.var("x");
+    b.eq("C * k * der(T) = 10 - T");
+    b.eq("exp(T / 300) * x = T");
+    let cm = analyse(&b.build()).unwrap();
+    assert!(cm.blocks.iter().all(|b| matches!(b, Block::Explicit(_))));
+}
+
+#[test]
+fn combination_that_reads_algebraic_currents_is_rejected_naming_the_block() {
+    let mut b = DaeBuilder::new("per_node_currents");
+    b.param("C", 1e-3);
+    b.param("R1", 100.0);
+    b.param("R2", 200.0);
+    b.state("v1", 1.0);
+    b.guess("v2", 0.0);
+    b.var("i1");
+    b.var("i2");
+    b.eq("i1 = (sin(time) - v1) / R1");
+    b.eq("i2 = v2 / R2");
+    let n1 = b.eq("C * (der(v1) - der(v2)) = i1");
+    let n2 = b.eq("C * (der(v2) - der(v1)) = -i2");
+    let dae = b.build();
+    let err = analyse(&dae).unwrap_err();
+    let d = err
+        .iter()
+        .find(|d| d.code == "analysis::E003")
+        .expect("a high-index diagnostic");
+    assert_eq!(d.span, dae.equations[n1].span);
+    assert!(d.labels.iter().any(|l| l.span == dae.equations[n2].span));
+    assert!(d.message.contains("`C * (der(v1) - der(v2)) = i1`"), "{}", d.message);
+    assert!(d.message.contains("`0.0 = i1 - i2`"), "{}", d.message);
+}
