@@ -926,7 +926,11 @@ pub fn report_section(c: &CalibrationRecord) -> String {
     }
     s += "Fitted values as TOML (in the declared units):\n\n```toml\n";
     for p in &c.parameters {
-        let _ = writeln!(s, "{} = {}  # {}", p.name, g6(p.fitted), p.unit);
+        if p.unit.is_empty() {
+            let _ = writeln!(s, "{} = {}", p.name, g6(p.fitted));
+        } else {
+            let _ = writeln!(s, "{} = {}  # {}", p.name, g6(p.fitted), p.unit);
+        }
     }
     s += "```\n";
     s
