@@ -52,6 +52,21 @@ fn mini_dp_study_on_the_ev_model() {
             d.resimulated_cost
         );
     }
+    // `[report] compare`: each DP row's change against the named cases, from the KPIs above.
+    let report = std::fs::read_to_string(out.join("report.md")).expect("report.md");
+    let none = results.runs.iter().find(|r| r.case == "none").expect("none");
+    let battery = results
+        .runs
+        .iter()
+        .find(|r| r.weights == "Battery R")
+        .expect("Battery R");
+    let range = exp.kpi_index("range_km").expect("range KPI");
+    let change = (battery.kpis[range] / none.kpis[range] - 1.0) * 100.0;
+    assert!(
+        report.contains("| weights | range_km vs none | mean_cabin_C vs full |")
+            && report.contains(&format!("| Battery R | {change:+.1} % |")),
+        "{report}"
+    );
     let kpis = std::fs::read_to_string(out.join("kpis.md")).expect("kpis.md");
     let schedules = std::fs::read_to_string(out.join("schedules.csv")).expect("schedules.csv");
     let mut settings = insta::Settings::clone_current();

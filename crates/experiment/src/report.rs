@@ -335,6 +335,7 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
         }
 
         let units: Vec<String> = exp.controls.iter().map(|c| c.unit.text.clone()).collect();
+        compare_md(&mut s, exp, results, &dps, a, rows_here);
         let _ = writeln!(
             s,
             "### DP reconstruction vs continuous re-simulation (Figs. 19–20 analogue)\n\nSchedule per stage (controls {} in {}, separated by `/`); gaps in each state's unit.\n\n| weights | schedule | J predicted | J forward | J re-simulated | max / mean gap per state |\n|---|---|---:|---:|---:|---|",
@@ -395,6 +396,73 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
         }
     }
     s
+}
+
+/// `[report] compare`: each DP row's KPI against the same KPI of a named case, in %, computed
+/// the same way for the reference's rows where it gives both.
+fn compare_md(
+    s: &mut String,
+    exp: &Experiment,
+    results: &Results,
+    dps: &[&DpRecord],
+    a: f64,
+    reference: Option<&Reference>,
+) {
+    if exp.report.compare.is_empty() {
+        return;
+    }
+    let here = |case: &str, weights: &str| {
+        results
+            .runs
+            .iter()
+            .find(|r| (r.ambient_C - a).abs() < 1e-9 && r.case == case && r.weights == weights)
+    };
+    let theirs = |row: &str, kpi: &str| reference.and_then(|rf| rf.row(a, row)).and_then(|r| r.value(kpi));
+    let pct = |x: f64, base: f64| {
+        let v = (x / base - 1.0) * 100.0;
+        if v.is_finite() {
+            format!("{v:+.1} %")
+        } else {
+            "–".into()
+        }
+    };
+    let titles: Vec<String> = exp
+        .report
+        .compare
+        .iter()
+        .map(|(k, to)| format!("{k} vs {to}"))
+        .collect();
+    let with_ref = reference.filter(|_| {
+        exp.report
+            .compare
+            .iter()
+            .any(|(k, to)| theirs(to, k).is_some() && dps.iter().any(|d| theirs(&d.weights, k).is_some()))
+    });
+    s.push_str(
+        "### Changes against the compared cases
+
+",
+    );
+    let mut cols: Vec<Col> = vec![("weights", false, false)];
+    cols.extend(titles.iter().map(|t| (t.as_str(), true, true)));
+    s.push_str(&table_head(&cols, with_ref.map(|rf| rf.label.as_str())));
+    for d in dps {
+        let Some(row) = here(&d.case, &d.weights) else { continue };
+        let mut cells = vec![(d.weights.clone(), None)];
+        for (k, to) in &exp.report.compare {
+            let (Some(i), Some(base)) = (exp.kpi_index(k), here(to, "")) else {
+                cells.push(("–".into(), Some("–".into())));
+                continue;
+            };
+            let ref_cell = match (theirs(&d.weights, k), theirs(to, k)) {
+                (Some(x), Some(b)) => pct(x, b),
+                _ => "–".into(),
+            };
+            cells.push((pct(row.kpis[i], base.kpis[i]), Some(ref_cell)));
+        }
+        s.push_str(&table_row(&cells, with_ref.is_some()));
+    }
+    s.push('\n');
 }
 
 /// A schedule for a table cell: stages separated by commas, a stage's controls by `/`.

@@ -248,6 +248,13 @@ pub struct ReportSettings {
     /// Which KPI's value the report's capacity table compares with the reference's
     /// capacity factor (`[report] capacity = { kpi = ..., nominal = ... }`), if any.
     pub capacity: Option<(String, f64)>,
+    /// Relative changes the report shows for every DP row: `(KPI, case)` pairs, the KPI of the
+    /// row against the same KPI of the case (`[report] compare = [{ kpi, to }]`).
+    #[serde(default)]
+    pub compare: Vec<(String, String)>,
+    /// Where each `compare` case is named.
+    #[serde(skip)]
+    pub compare_spans: Vec<Span>,
 }
 
 /// `[solver]` of an experiment; unset fields keep the simulator's defaults.
@@ -1099,7 +1106,7 @@ impl Reader {
             r.kpis = names.iter().map(|s| s.to_string()).collect();
             return r;
         };
-        let Some(f) = self.fields(v, "[report]", &["kpis", "capacity"]) else {
+        let Some(f) = self.fields(v, "[report]", &["kpis", "capacity", "compare"]) else {
             return r;
         };
         match f.get("kpis") {
@@ -1116,6 +1123,27 @@ impl Reader {
                 }
             }
             None => r.kpis = names.iter().map(|s| s.to_string()).collect(),
+        }
+        if let Some((_, v)) = f.get("compare") {
+            if let DeValue::Array(a) = v.get_ref() {
+                for item in a.iter() {
+                    let Some(c) = self.fields(item, "[report] compare", &["kpi", "to"]) else {
+                        continue;
+                    };
+                    let kpi = self.required(&c, "kpi", "[report] compare", |r, v| {
+                        let s = r.string(v)?;
+                        r.known_kpi(&s, v, &names);
+                        Some(s)
+                    });
+                    let to = self.required(&c, "to", "[report] compare", |r, v| r.string(v));
+                    if let (Some(k), Some(t), Some((_, tv))) = (kpi, to, c.get("to")) {
+                        r.compare.push((k, t));
+                        r.compare_spans.push(self.span(tv.span()));
+                    }
+                }
+            } else {
+                self.type_err("an array of { kpi, to } tables", v);
+            }
         }
         if let Some((_, v)) = f.get("capacity") {
             if let Some(c) = self.fields(v, "[report] capacity", &["kpi", "nominal"]) {
@@ -1298,6 +1326,18 @@ impl Reader {
             );
         }
         self.check_cases(&cases, &scenario, &controls);
+        for ((_, to), span) in report.compare.iter().zip(&report.compare_spans) {
+            if !cases.iter().any(|c| &c.name == to) {
+                let names: Vec<&str> = cases.iter().map(|c| c.name.as_str()).collect();
+                let help = suggest(to, &names).unwrap_or_else(|| format!("cases: {}", names.join(", ")));
+                self.err(
+                    codes::UNKNOWN_CASE,
+                    format!("[report] compare: no case `{to}`"),
+                    *span,
+                    Some(help),
+                );
+            }
+        }
         let calibration = match top.get("calibration") {
             Some((k, v)) => {
                 let span = self.span(k.span());
