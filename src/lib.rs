@@ -386,13 +386,7 @@ impl PreparedExperiment {
             let given = kirchhoff_syntax::units::parse_unit(&p.unit).map(|u| u.dimension).ok();
             if let (Some(want), Some(got)) = (declared, given) {
                 if want != got {
-                    let text = |d: kirchhoff_dae::Dimension| {
-                        if d.is_none() {
-                            "dimensionless".to_string()
-                        } else {
-                            kirchhoff_syntax::units::si_text(d)
-                        }
-                    };
+                    let text = kirchhoff_syntax::units::dimension_text;
                     out.push(
                         Diagnostic::error(
                             codes::UNIT_MISMATCH,

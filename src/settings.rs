@@ -6,7 +6,7 @@
 use crate::{codes, Error, Model, ParamSet};
 use kirchhoff_dae::{Dimension, TableData, VarKind};
 use kirchhoff_syntax::doc::suggest;
-use kirchhoff_syntax::units::{parse_unit, si_text, UnitDef};
+use kirchhoff_syntax::units::{parse_unit, UnitDef};
 use std::path::Path;
 
 /// Bare numbers below this for an absolute temperature in K are refused:
@@ -70,11 +70,7 @@ fn kelvin() -> Dimension {
 }
 
 fn unit_name(dim: Dimension) -> String {
-    if dim.is_none() {
-        "dimensionless".to_string()
-    } else {
-        si_text(dim)
-    }
+    kirchhoff_syntax::units::dimension_text(dim)
 }
 
 /// Splits `-7degC` into `(-7.0, "degC")` and `1e3` into `(1000.0, "")`.

@@ -92,15 +92,11 @@ pub(crate) fn eval_const(e: &CExpr, param: &mut dyn FnMut(usize) -> Option<f64>)
         CExpr::Param(p) => param(p.index())?,
         CExpr::Neg(a) => -eval_const(a, param)?,
         CExpr::Bin(op, a, b) => {
-            let (x, y) = (eval_const(a, param)?, eval_const(b, param)?);
-            match op {
-                BinOp::Add => x + y,
-                BinOp::Sub => x - y,
-                BinOp::Mul => x * y,
-                BinOp::Div => x / y,
-                BinOp::Pow => x.powf(y),
-                _ => return None,
+            // Arithmetic only: a relation or logic is no coefficient.
+            if op.is_relation() || op.is_logical() {
+                return None;
             }
+            op.apply(eval_const(a, param)?, eval_const(b, param)?)
         }
         CExpr::Call(f, args) => {
             let a: Vec<f64> = args.iter().map(|x| eval_const(x, param)).collect::<Option<_>>()?;

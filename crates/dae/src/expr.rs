@@ -38,6 +38,27 @@ impl BinOp {
         matches!(self, BinOp::And | BinOp::Or)
     }
 
+    /// The operator on two values; relations and logic give 1 or 0, and a value is true when
+    /// it is not 0.
+    pub fn apply(self, a: f64, b: f64) -> f64 {
+        let t = |c: bool| f64::from(c);
+        match self {
+            BinOp::Add => a + b,
+            BinOp::Sub => a - b,
+            BinOp::Mul => a * b,
+            BinOp::Div => a / b,
+            BinOp::Pow => a.powf(b),
+            BinOp::Lt => t(a < b),
+            BinOp::Le => t(a <= b),
+            BinOp::Gt => t(a > b),
+            BinOp::Ge => t(a >= b),
+            BinOp::Eq => t(a == b),
+            BinOp::Ne => t(a != b),
+            BinOp::And => t(a != 0.0 && b != 0.0),
+            BinOp::Or => t(a != 0.0 || b != 0.0),
+        }
+    }
+
     pub fn symbol(self) -> &'static str {
         match self {
             BinOp::Add => "+",

@@ -237,13 +237,7 @@ pub struct DimError {
     pub message: String,
 }
 
-fn dim_text(d: Dimension) -> String {
-    if d.is_none() {
-        "dimensionless".into()
-    } else {
-        kirchhoff_syntax::units::si_text(d)
-    }
-}
+use kirchhoff_syntax::units::dimension_text as dim_text;
 
 /// The SI dimension of `node`, given the dimensions of the measured variables and constants.
 pub fn dimension(node: &Node, vars: &[Dimension], consts: &Constants) -> Result<Dimension, DimError> {
@@ -381,26 +375,7 @@ pub fn eval(node: &Node, env: &Env) -> f64 {
         },
         Node::Neg(x) => -eval(x, env),
         Node::Not(x) => (!truth(eval(x, env))) as u8 as f64,
-        Node::Bin(op, a, b) => {
-            let x = eval(a, env);
-            let y = eval(b, env);
-            let bool = |b: bool| b as u8 as f64;
-            match op {
-                BinOp::Add => x + y,
-                BinOp::Sub => x - y,
-                BinOp::Mul => x * y,
-                BinOp::Div => x / y,
-                BinOp::Pow => x.powf(y),
-                BinOp::Lt => bool(x < y),
-                BinOp::Le => bool(x <= y),
-                BinOp::Gt => bool(x > y),
-                BinOp::Ge => bool(x >= y),
-                BinOp::Eq => bool(x == y),
-                BinOp::Ne => bool(x != y),
-                BinOp::And => bool(truth(x) && truth(y)),
-                BinOp::Or => bool(truth(x) || truth(y)),
-            }
-        }
+        Node::Bin(op, a, b) => op.apply(eval(a, env), eval(b, env)),
         Node::Call(f, args) => {
             let x = eval(&args[0], env);
             match f.as_str() {

@@ -44,13 +44,7 @@ pub struct BindingProblem {
     pub help: Option<String>,
 }
 
-fn dim_text(d: Dimension) -> String {
-    if d.is_none() {
-        "dimensionless".into()
-    } else {
-        kirchhoff_syntax::units::si_text(d)
-    }
-}
+use kirchhoff_syntax::units::dimension_text as dim_text;
 
 /// Every name of the experiment checked against the model at once: `[model] ambient` a
 /// parameter, each control's table or parameter (with its unit's dimension), each measured
@@ -66,8 +60,7 @@ pub fn check_bindings(
     let outputs = model.output_names();
     let states = model.y_names();
     let mut problems = Vec::new();
-    let names = |v: &[String]| v.iter().map(|s| s.clone()).collect::<Vec<_>>();
-    let params = names(base.names());
+    let params = base.names().to_vec();
     let tables: Vec<String> = base.table_names().map(|s| s.to_string()).collect();
     let missing =
         |problems: &mut Vec<BindingProblem>, span: Option<Span>, what: String, name: &str, candidates: &[String]| {

@@ -506,22 +506,7 @@ impl<'a> Flattener<'a> {
             TExpr::Unary(UnOp::Not, a) => f64::from(ev(a)? == 0.0),
             TExpr::Binary(op, a, b) => {
                 let (a, b) = (ev(a)?, ev(b)?);
-                let t = |c: bool| f64::from(c);
-                match op {
-                    BinOp::Add => a + b,
-                    BinOp::Sub => a - b,
-                    BinOp::Mul => a * b,
-                    BinOp::Div => a / b,
-                    BinOp::Pow => a.powf(b),
-                    BinOp::Lt => t(a < b),
-                    BinOp::Le => t(a <= b),
-                    BinOp::Gt => t(a > b),
-                    BinOp::Ge => t(a >= b),
-                    BinOp::Eq => t(a == b),
-                    BinOp::Ne => t(a != b),
-                    BinOp::And => t(a != 0.0 && b != 0.0),
-                    BinOp::Or => t(a != 0.0 || b != 0.0),
-                }
+                op.apply(a, b)
             }
             TExpr::If(c, a, b) => {
                 if ev(c)? != 0.0 {

@@ -332,6 +332,15 @@ impl UnitParser<'_> {
     }
 }
 
+/// A dimension for messages: its SI text, or "dimensionless".
+pub fn dimension_text(dim: Dimension) -> String {
+    if dim.is_none() {
+        "dimensionless".to_string()
+    } else {
+        si_text(dim)
+    }
+}
+
 /// Canonical SI text for a dimension, preferring common derived names
 /// (`W/K`, `J/(kg*K)`) over base-unit products.
 pub fn si_text(dim: Dimension) -> String {

@@ -8,20 +8,6 @@ use std::sync::Mutex;
 use common::*;
 use kirchhoff_dp::*;
 
-/// A nonlinear 2-D stage function whose floats exercise rounding (sin, exp, division).
-fn wavy(q: &StageQuery) -> Result<StageOutcome, String> {
-    let (a, b, u) = (q.x[0], q.x[1], q.u[0]);
-    let k = q.stage as f64;
-    let na = 0.8 * a + 0.3 * (b + k).sin() + 0.2 * u;
-    let nb = 0.9 * b - 0.1 * a + 0.05 * u * u;
-    let feasible = !(na > 1.5 && nb < -0.5);
-    Ok(StageOutcome {
-        next_x: vec![na, nb],
-        cost_terms: vec![(a * a + 1.0).ln(), (-b).exp() / 3.0, u.abs()],
-        feasible,
-    })
-}
-
 fn wavy_problem() -> Problem {
     Problem::new(
         vec![

@@ -10,20 +10,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use common::*;
 use kirchhoff_dp::*;
 
-/// A nonlinear 2-D stage function with an infeasible region and next states that leave the
-/// grid (from `determinism.rs`, on a finer grid so that reachability prunes).
-fn wavy(q: &StageQuery) -> Result<StageOutcome, String> {
-    let (a, b, u) = (q.x[0], q.x[1], q.u[0]);
-    let k = q.stage as f64;
-    let na = 0.8 * a + 0.3 * (b + k).sin() + 0.2 * u;
-    let nb = 0.9 * b - 0.1 * a + 0.05 * u * u;
-    let feasible = !(na > 1.5 && nb < -0.5);
-    Ok(StageOutcome {
-        next_x: vec![na, nb],
-        cost_terms: vec![(a * a + 1.0).ln(), (-b).exp() / 3.0, u.abs()],
-        feasible,
-    })
-}
+// `wavy` (common): the nonlinear stage function of `determinism.rs`, here on a finer grid so
+// that reachability prunes.
 
 fn wavy_problem() -> Problem {
     Problem::new(
