@@ -34,7 +34,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::backend::{Backend, RunRequest};
 use crate::error::ExperimentError;
-use crate::kpi::{kpi_value, kpis, Kpis};
+use crate::kpi::{kpis, Kpis};
 use crate::output::{csv_f, OutputDir};
 use crate::schema::{Calibration, Experiment, FreeParameter};
 
@@ -181,6 +181,8 @@ struct Evaluator<'a, B: Backend> {
     groups: Vec<Group>,
     /// The group of each target.
     target_group: Vec<usize>,
+    /// The KPI index of each target, resolved once (the schema checked the names).
+    target_kpi: Vec<usize>,
     idle: Mutex<Vec<B::Sim>>,
     runs: AtomicUsize,
 }
@@ -238,16 +240,14 @@ impl<B: Backend> Evaluator<'_, B> {
                 self.cal
                     .targets
                     .iter()
-                    .zip(&self.target_group)
-                    .map(|(t, &g)| {
-                        kpi_value(self.exp, &k[i * ng + g], &t.kpi)
-                            .filter(|v| v.is_finite())
-                            .ok_or_else(|| {
-                                format!(
-                                    "target `{}`: the KPI `{}` is not defined for case `{}` (no distance or energy?)",
-                                    t.name, t.kpi, t.case
-                                )
-                            })
+                    .zip(self.target_group.iter().zip(&self.target_kpi))
+                    .map(|(t, (&g, &j))| {
+                        Some(k[i * ng + g][j]).filter(|v| v.is_finite()).ok_or_else(|| {
+                            format!(
+                                "target `{}`: the KPI `{}` is not defined for case `{}` (no distance or energy?)",
+                                t.name, t.kpi, t.case
+                            )
+                        })
                     })
                     .collect()
             })
@@ -414,6 +414,14 @@ pub fn calibrate<B: Backend>(
         backend,
         groups,
         target_group,
+        target_kpi: cal
+            .targets
+            .iter()
+            .map(|t| {
+                exp.kpi_index(&t.kpi)
+                    .ok_or_else(|| err(format!("target `{}` names no KPI `{}`", t.name, t.kpi)))
+            })
+            .collect::<Result<_, _>>()?,
         idle: Mutex::new(Vec::new()),
         runs: AtomicUsize::new(0),
     };
