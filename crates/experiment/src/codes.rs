@@ -38,6 +38,9 @@ pub const CALIBRATION_AMBIENT: &str = "experiment::E023";
 pub const CALIBRATION_DUPLICATE: &str = "experiment::E024";
 /// Fewer residuals (targets and priors) than free parameters.
 pub const CALIBRATION_UNDERDETERMINED: &str = "experiment::E025";
+/// A sweep that cannot be expanded: no values, mixed units, a repeated value, a parameter
+/// also overridden or swept twice, or a DP's reference swept on its own.
+pub const SWEEP: &str = "experiment::E026";
 /// The back end (a simulation) failed in a case.
 pub const BACKEND: &str = "experiment::E101";
 /// The DP engine failed in a case (its own code follows in the message).

@@ -99,6 +99,30 @@ pub fn parse(
     measured: &mut Vec<String>,
     diags: &mut Vec<Diagnostic>,
 ) -> Option<Formula> {
+    parse_in(text, pos, consts, measured, diags, false)
+}
+
+/// Parses the condition of a rule (`strategy = "rule"`): as [`parse`], but a bare name that
+/// is no constant or metadata is a model variable's value at the sample instant (its `final`
+/// over the sample period just simulated), and `time` is that instant.
+pub fn parse_condition(
+    text: &str,
+    pos: &StrPos,
+    consts: &Constants,
+    measured: &mut Vec<String>,
+    diags: &mut Vec<Diagnostic>,
+) -> Option<Formula> {
+    parse_in(text, pos, consts, measured, diags, true)
+}
+
+fn parse_in(
+    text: &str,
+    pos: &StrPos,
+    consts: &Constants,
+    measured: &mut Vec<String>,
+    diags: &mut Vec<Diagnostic>,
+    bare: bool,
+) -> Option<Formula> {
     let ast = match parse_expr(text, pos) {
         Ok(a) => a,
         Err(d) => {
@@ -108,7 +132,7 @@ pub fn parse(
     };
     let mut var_spans = Vec::new();
     let n0 = diags.len();
-    let node = lower(&ast, consts, measured, &mut var_spans, diags);
+    let node = lower(&ast, consts, measured, &mut var_spans, diags, bare);
     (diags.len() == n0).then(|| Formula {
         text: text.to_string(),
         span: pos.whole,
@@ -130,10 +154,12 @@ fn lower(
     measured: &mut Vec<String>,
     vars: &mut Vec<(usize, Span)>,
     diags: &mut Vec<Diagnostic>,
+    bare: bool,
 ) -> Option<Node> {
-    let mut rec = |a: &Ast, d: &mut Vec<Diagnostic>| lower(a, consts, measured, vars, d);
+    let mut rec = |a: &Ast, d: &mut Vec<Diagnostic>| lower(a, consts, measured, vars, d, bare);
     Some(match &a.kind {
         AstKind::Num(v) => Node::Num(*v),
+        AstKind::Time if bare => Node::Meta(Meta::TEnd),
         AstKind::Time => {
             return bad(
                 diags,
@@ -148,6 +174,10 @@ fn lower(
                 Node::Const(i)
             } else if let Some((_, m)) = META.iter().find(|(k, _)| *k == name) {
                 Node::Meta(*m)
+            } else if bare {
+                let i = measure(measured, name);
+                vars.push((i, n.span));
+                Node::Var(Access::Final, i)
             } else {
                 let mut options: Vec<&str> = consts.names.iter().map(|s| s.as_str()).collect();
                 options.extend(META.iter().map(|(k, _)| *k));
@@ -194,14 +224,7 @@ fn lower(
                         None,
                     );
                 };
-                let name = n.text();
-                let i = match measured.iter().position(|m| *m == name) {
-                    Some(i) => i,
-                    None => {
-                        measured.push(name);
-                        measured.len() - 1
-                    }
-                };
+                let i = measure(measured, n.text());
                 vars.push((i, n.span));
                 return Some(Node::Var(access, i));
             }
@@ -229,6 +252,17 @@ fn lower(
             Node::Call(f.name.clone(), out.into_iter().collect::<Option<_>>()?)
         }
     })
+}
+
+/// The index of `name` in the measured list, appended if it is not there yet.
+fn measure(measured: &mut Vec<String>, name: String) -> usize {
+    match measured.iter().position(|m| *m == name) {
+        Some(i) => i,
+        None => {
+            measured.push(name);
+            measured.len() - 1
+        }
+    }
 }
 
 /// Why a formula's dimensions do not agree.

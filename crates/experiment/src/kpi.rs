@@ -73,3 +73,9 @@ pub fn cost_terms(exp: &Experiment, m: &Measured, meta: &RunMeta, last: bool) ->
 pub fn kpi_value(exp: &Experiment, k: &Kpis, name: &str) -> Option<f64> {
     exp.kpi_index(name).and_then(|i| k.get(i).copied())
 }
+
+/// Whether a rule's condition holds at a sample instant: `m.end` holds the variables' values
+/// at the instant (the bare names of a condition), `meta.t_end` the instant (`time`).
+pub fn condition_holds(exp: &Experiment, f: &crate::formula::Formula, m: &Measured, meta: &RunMeta) -> bool {
+    eval(&f.node, &env(exp, m, meta)) != 0.0
+}

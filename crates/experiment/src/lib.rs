@@ -51,6 +51,6 @@ pub use runner::{
 pub use schema::{
     parse_experiment, parse_reference, Case, Control, ControlTarget, CostTerm, DpSpec, ExhaustiveSpec, Experiment,
     GridSpec, Kpi, Normalise, OnFailure, Outputs, Reference, ReferenceKpis, ReferenceNote, ReferenceSchedule,
-    ReinitRule, ReportSettings, Scenario, SolverSettings, Strategy, Unit, WeightSet,
+    ReinitRule, ReportSettings, Scenario, SolverSettings, Strategy, SweepParam, SweepPoint, Unit, WeightSet,
 };
 pub use shard::{merge_shards, Shard, ShardManifest};

@@ -234,6 +234,14 @@ pub fn check_bindings(
         for c in &exp.costs {
             check(format!("cost term `{}`", c.name), &c.formula, &c.unit);
         }
+        let one = crate::schema::Unit::one();
+        for case in &exp.cases {
+            if let crate::schema::Strategy::Rule(r) = &case.strategy {
+                for (k, rule) in r.rules.iter().enumerate() {
+                    check(format!("rule {} of case `{}`", k + 1, case.name), &rule.when, &one);
+                }
+            }
+        }
     }
     problems
 }

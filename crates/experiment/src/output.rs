@@ -277,13 +277,25 @@ pub fn titled(name: &str, unit: &crate::schema::Unit) -> String {
 /// `kpis.csv`: one row per run, one column per declared KPI (named as declared, in its unit).
 pub fn kpis_csv(exp: &Experiment, results: &Results) -> String {
     let mut s = String::from("case,strategy,weights,ambient_C");
+    // One column per swept parameter (in the unit of its sweep), when there are sweeps.
+    let swept = exp.swept_params();
+    for p in &swept {
+        s += ",";
+        s += &csv_s(&p.title());
+    }
     for k in &exp.kpis {
         s += ",";
         s += &csv_s(&k.name);
     }
     s += "\n";
     for r in &results.runs {
+        let case = exp.cases.iter().find(|c| c.name == r.case);
+        let point = swept.iter().map(|p| {
+            case.and_then(|c| c.sweep.iter().find(|q| q.name == p.name))
+                .map_or(f64::NAN, |q| p.unit.from_si(q.si))
+        });
         let nums: Vec<String> = std::iter::once(r.ambient_C)
+            .chain(point)
             .chain(r.kpis.iter().copied())
             .map(csv_f)
             .collect();
@@ -298,7 +310,8 @@ pub fn kpis_csv(exp: &Experiment, results: &Results) -> String {
     s
 }
 
-/// `schedules.csv`: staged strategies (`schedule`, `dp`) only, one column per control.
+/// `schedules.csv`: strategies whose controls change during a run (`schedule`, `dp`, `rule`:
+/// one row per change) only, one column per control.
 pub fn schedules_csv(exp: &Experiment, results: &Results, t_end: f64) -> String {
     let mut s = String::from("case,weights,ambient_C,stage,start_s");
     for c in &exp.controls {
@@ -309,7 +322,7 @@ pub fn schedules_csv(exp: &Experiment, results: &Results, t_end: f64) -> String 
     for r in results
         .runs
         .iter()
-        .filter(|r| r.strategy == "dp" || r.strategy == "schedule")
+        .filter(|r| matches!(r.strategy.as_str(), "dp" | "schedule" | "rule"))
     {
         for (k, (t, q)) in r.schedule.iter().enumerate().filter(|(_, (t, _))| *t < t_end) {
             let q: Vec<String> = q.iter().map(|x| csv_f(*x)).collect();

@@ -321,7 +321,7 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
                 let p = sched_ref.map(|rf| rf.schedule(a, &d.weights).map_or("–".to_string(), |p| p.join(" / ")));
                 s += &table_row(
                     &[
-                        (d.weights.clone(), None),
+                        (dp_row_label(&dps, d), None),
                         (lv[0].to_string(), None),
                         (lv[1].to_string(), None),
                         (lv[2].to_string(), None),
@@ -448,9 +448,16 @@ fn compare_md(
     s.push_str(&table_head(&cols, with_ref.map(|rf| rf.label.as_str())));
     for d in dps {
         let Some(row) = here(&d.case, &d.weights) else { continue };
-        let mut cells = vec![(d.weights.clone(), None)];
+        // Under a scenario sweep the compared case is the one at the DP row's point.
+        let label = exp
+            .cases
+            .iter()
+            .find(|c| c.name == d.case && c.scenario_sweep)
+            .and_then(|c| c.swept_from.as_ref().map(|f| c.name[f.len()..].to_string()))
+            .unwrap_or_default();
+        let mut cells = vec![(dp_row_label(dps, d), None)];
         for (k, to) in &exp.report.compare {
-            let (Some(i), Some(base)) = (exp.kpi_index(k), here(to, "")) else {
+            let (Some(i), Some(base)) = (exp.kpi_index(k), here(&format!("{to}{label}"), "")) else {
                 cells.push(("–".into(), Some("–".into())));
                 continue;
             };
@@ -463,6 +470,16 @@ fn compare_md(
         s.push_str(&table_row(&cells, with_ref.is_some()));
     }
     s.push('\n');
+}
+
+/// A DP row's label in the tables of one ambient: its weighting, and its case when the
+/// ambient has DP rows of several cases (a swept study).
+fn dp_row_label(dps: &[&DpRecord], d: &DpRecord) -> String {
+    if dps.iter().all(|o| o.case == d.case) {
+        d.weights.clone()
+    } else {
+        format!("{} ({})", d.weights, d.case)
+    }
 }
 
 /// A schedule for a table cell: stages separated by commas, a stage's controls by `/`.

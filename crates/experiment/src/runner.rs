@@ -15,7 +15,7 @@ use tracing::info;
 
 use crate::backend::{Backend, BackendError, Measured, RunOutcome, RunRequest, Series, StateSnapshot};
 use crate::error::ExperimentError;
-use crate::kpi::{cost_terms, kpis, Kpis, RunMeta, ZERO_C};
+use crate::kpi::{condition_holds, cost_terms, kpis, Kpis, RunMeta, ZERO_C};
 use crate::schema::{Case, DpSpec, ExhaustiveSpec, Experiment, Normalise, OnFailure, ReinitRule, Strategy, Unit};
 
 /// Progress reported to the caller (the CLI draws bars from it).
@@ -434,6 +434,7 @@ impl<B: Backend> Runner<'_, B> {
                 .enumerate()
                 .map(|(k, v)| (k as f64 * stage_s, v.clone()))
                 .collect(),
+            Strategy::Rule(r) => vec![(0.0, r.initial.clone())],
             Strategy::Dp(_) | Strategy::Exhaustive(_) => vec![(0.0, defaults())],
         }
     }
@@ -517,7 +518,10 @@ impl<B: Backend> Runner<'_, B> {
                 if case.duration_s.is_none() {
                     req.snapshot_times = times.clone();
                 }
-                let outcome = self.pool.run(&req).map_err(Self::backend_err(&case.name, a))?;
+                let (outcome, schedule) = match &case.strategy {
+                    Strategy::Rule(rule) => self.run_rule(rule, &req, a).map_err(Self::backend_err(&case.name, a))?,
+                    _ => (self.pool.run(&req).map_err(Self::backend_err(&case.name, a))?, schedule),
+                };
                 info!(case = %case.name, ambient_C = a, "run finished");
                 let record = RunRecord {
                     case: case.name.clone(),
@@ -566,6 +570,112 @@ impl<B: Backend> Runner<'_, B> {
             }
         }
         Ok(results)
+    }
+
+    /// A rule-based run: the sampled controller of [`crate::schema::RuleSpec`]. Each sample
+    /// period is one back-end run from the state the previous one reached; the rules are
+    /// evaluated on the values at its end. At the start they are evaluated on the initial
+    /// state, and the first period is run again if they change the controls. Returns the
+    /// joined outcome (measured at the first start and the last end, series and snapshots in
+    /// order) and the schedule of control changes (in the controls' units).
+    fn run_rule(
+        &self,
+        rule: &crate::schema::RuleSpec,
+        req: &RunRequest,
+        ambient_C: f64,
+    ) -> Result<(RunOutcome, Vec<(f64, Vec<f64>)>), BackendError> {
+        let exp = self.exp;
+        let decide = |u: &mut Vec<f64>, m: &Measured, t0: f64, t: f64| {
+            let meta = self.meta(t0, t, ambient_C);
+            if let Some(r) = rule.rules.iter().find(|r| condition_holds(exp, &r.when, m, &meta)) {
+                for (j, x) in &r.set {
+                    u[*j] = *x;
+                }
+            }
+        };
+        let on_grid = |t: f64| match &req.series {
+            Some((_, dt)) => ((t / dt) - (t / dt).round()).abs() < 1e-9,
+            None => false,
+        };
+        let mut u = rule.initial.clone();
+        let mut schedule: Vec<(f64, Vec<f64>)> = Vec::new();
+        let mut state = req.start.clone();
+        let mut t = req.t0;
+        let mut start: Option<Vec<f64>> = None;
+        let mut series: Option<Series> = None;
+        let mut snapshots = Vec::new();
+        loop {
+            let t1 = (t + rule.sample_s).min(req.t_end);
+            let mut seg = req.clone();
+            seg.t0 = t;
+            seg.t_end = t1;
+            seg.start = state.clone();
+            seg.snapshot_times = req
+                .snapshot_times
+                .iter()
+                .copied()
+                .filter(|s| *s >= t - 1e-9 && *s < t1 - 1e-9)
+                .collect();
+            seg.schedule = vec![(t, self.si(&u))];
+            let mut out = self.pool.run(&seg)?;
+            if start.is_none() {
+                // The rules at the start, on the initial state.
+                let before = u.clone();
+                let at_start = Measured {
+                    start: out.measured.start.clone(),
+                    end: out.measured.start.clone(),
+                };
+                decide(&mut u, &at_start, t, t);
+                if u != before {
+                    seg.schedule = vec![(t, self.si(&u))];
+                    out = self.pool.run(&seg)?;
+                }
+                start = Some(out.measured.start.clone());
+            }
+            if schedule.last().is_none_or(|(_, v)| *v != u) {
+                schedule.push((t, u.clone()));
+            }
+            snapshots.extend(out.snapshots.drain(..));
+            if let Some(s) = out.series.take() {
+                match &mut series {
+                    None => series = Some(s),
+                    Some(acc) => {
+                        // The period's first row is the previous one's last (the same
+                        // state); a boundary off the output grid is dropped altogether.
+                        let skip = usize::from(
+                            s.t.first()
+                                .is_some_and(|f| acc.t.last().is_some_and(|l| (l - f).abs() < 1e-9)),
+                        );
+                        if acc.t.last().is_some_and(|l| !on_grid(*l)) {
+                            acc.t.pop();
+                            acc.values.iter_mut().for_each(|c| {
+                                c.pop();
+                            });
+                        }
+                        acc.t.extend_from_slice(&s.t[skip..]);
+                        for (c, v) in acc.values.iter_mut().zip(&s.values) {
+                            c.extend_from_slice(&v[skip..]);
+                        }
+                    }
+                }
+            }
+            let ended = out.final_state.t < t1 - 1e-9 || t1 >= req.t_end - 1e-9;
+            if ended {
+                let outcome = RunOutcome {
+                    measured: Measured {
+                        start: start.expect("set on the first period"),
+                        end: out.measured.end,
+                    },
+                    final_state: out.final_state,
+                    series,
+                    snapshots,
+                };
+                return Ok((outcome, schedule));
+            }
+            decide(&mut u, &out.measured, t, t1);
+            t = t1;
+            state = Some(out.final_state);
+        }
     }
 
     /// The divisor of each cost term (Eq. 16 for `normalise = "baseline"`: the term over the

@@ -132,6 +132,10 @@ pub struct Experiment {
     pub override_units: Vec<(String, kirchhoff_dae::Dimension, Span)>,
     /// `[solver]`: integration settings for every run of the experiment.
     pub solver: SolverSettings,
+    /// Every sweep as written: the scenario's, then each case's in case order (the cases are
+    /// already expanded; this is for the columns of the outputs).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sweeps: Vec<SweepParam>,
     /// `[calibration]`: parameters fitted to KPI targets before the cases run.
     // Left out when absent, so that the recorded inputs of other experiments keep their bytes.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -304,6 +308,18 @@ impl Experiment {
             .join(&self.system)
     }
 
+    /// Every swept parameter, the scenario's first, then the cases' in case order (each once,
+    /// in the unit of its first sweep).
+    pub fn swept_params(&self) -> Vec<SweepParam> {
+        let mut out: Vec<SweepParam> = Vec::new();
+        for p in &self.sweeps {
+            if !out.iter().any(|q| q.name == p.name) {
+                out.push(p.clone());
+            }
+        }
+        out
+    }
+
     /// Index of a KPI by name.
     pub fn kpi_index(&self, name: &str) -> Option<usize> {
         self.kpis.iter().position(|k| k.name == name)
@@ -326,6 +342,40 @@ pub struct Scenario {
     pub repeat: u32,
     /// Parameter overrides for every case, in SI units.
     pub overrides: Vec<(String, f64)>,
+    /// `[scenario] sweep`: every case runs at every point of this sweep (already expanded
+    /// into [`Experiment::cases`]; kept for the record).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sweep: Vec<SweepParam>,
+}
+
+/// One swept parameter: its values in SI and as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepParam {
+    /// Model parameter.
+    pub name: String,
+    /// The unit the values are written in (dimensionless for plain numbers).
+    pub unit: Unit,
+    /// Values in `unit`, in file order.
+    pub values: Vec<f64>,
+}
+
+impl SweepParam {
+    /// `name [unit]`, the column title of the swept values.
+    pub fn title(&self) -> String {
+        if self.unit.text.is_empty() {
+            self.name.clone()
+        } else {
+            format!("{} [{}]", self.name, self.unit.text)
+        }
+    }
+}
+
+/// The point of a sweep a case runs at: `(parameter, value in SI, value as written)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepPoint {
+    pub name: String,
+    pub si: f64,
+    pub value: f64,
 }
 
 impl Scenario {
@@ -351,6 +401,18 @@ pub struct Case {
     pub duration_s: Option<f64>,
     /// Free-text description.
     pub doc: Option<String>,
+    /// The sweep point this case runs at, if it was expanded from a sweep (its overrides
+    /// already hold the values).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sweep: Vec<SweepPoint>,
+    /// The case as written, for a case expanded from a sweep (`name` is then
+    /// `written[param=value, ...]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub swept_from: Option<String>,
+    /// Whether the sweep that expanded this case is the scenario's (every case at the same
+    /// point, so a DP's references are to cases at its point).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub scenario_sweep: bool,
     /// Where the case is defined.
     #[serde(skip, default = "dummy_span")]
     pub span: Span,
@@ -372,11 +434,36 @@ pub enum Strategy {
         stage_s: f64,
         values: Vec<Vec<f64>>,
     },
+    /// Thresholds with hysteresis on model variables, evaluated by a sampled controller.
+    Rule(RuleSpec),
     /// Dynamic programming over the declared controls (paper Sec. 5).
     Dp(DpSpec),
     /// Every control sequence of a DP case, each simulated continuously and scored with the
     /// DP's re-simulated cost: the true optimum and the DP schedule's rank.
     Exhaustive(ExhaustiveSpec),
+}
+
+/// One rule of a rule-based strategy: when `when` holds at a sample instant, the controls in
+/// `set` take their values (in the controls' units).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Rule {
+    pub when: Formula,
+    /// `(control index, value)`.
+    pub set: Vec<(usize, f64)>,
+}
+
+/// A sampled-data controller: every `sample_s` from the run's start, the rules are evaluated
+/// in order on the model's values at that instant and the first that holds sets its controls;
+/// when none holds the controls keep their values (which is what makes a pair of thresholds a
+/// hysteresis). The controls are held between samples; the integration restarts at each
+/// sample from the state it reached.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RuleSpec {
+    /// Sample period in s.
+    pub sample_s: f64,
+    /// Control values before the first rule fires (in the controls' units, `[control]` order).
+    pub initial: Vec<f64>,
+    pub rules: Vec<Rule>,
 }
 
 /// The exhaustive strategy's settings.
@@ -399,6 +486,7 @@ impl Strategy {
         match self {
             Strategy::Constant { .. } => "constant",
             Strategy::Schedule { .. } => "schedule",
+            Strategy::Rule(_) => "rule",
             Strategy::Dp(_) => "dp",
             Strategy::Exhaustive(_) => "exhaustive",
         }
@@ -563,7 +651,7 @@ struct Reader {
 }
 
 /// The strategy keywords of a case.
-const STRATEGIES: &[&str] = &["constant", "schedule", "dp", "exhaustive"];
+const STRATEGIES: &[&str] = &["constant", "schedule", "rule", "dp", "exhaustive"];
 
 /// A "did you mean" line for the closest option within a small edit
 /// distance; the same rule as the model files use.
@@ -814,6 +902,205 @@ impl Reader {
         out
     }
 
+    /// A `sweep = { PARAM = [values] }` table. Values are numbers or quantities in one unit
+    /// per parameter, distinct, at least one. A parameter also fixed by an override in `fixed`,
+    /// or swept by `outer` (the scenario's sweep), is `experiment::E026`.
+    fn sweep_table(&mut self, v: &V, fixed: &[(String, f64)], outer: &[SweepParam]) -> Option<Vec<SweepParam>> {
+        let DeValue::Table(t) = v.get_ref() else {
+            self.type_err("a table of parameters and their values (`sweep = { NAME = [...] }`)", v);
+            return None;
+        };
+        let mut out = Vec::new();
+        for (k, x) in t.iter() {
+            let name = k.get_ref().to_string();
+            let kspan = self.span(k.span());
+            if fixed.iter().any(|(n, _)| *n == name) {
+                self.err(
+                    codes::SWEEP,
+                    format!("`{name}` is both overridden and swept"),
+                    kspan,
+                    Some("remove it from `overrides` (the sweep sets it) or from the sweep".into()),
+                );
+                continue;
+            }
+            if outer.iter().any(|p| p.name == name) {
+                self.err(
+                    codes::SWEEP,
+                    format!("`{name}` is already swept by [scenario] sweep"),
+                    kspan,
+                    Some("sweep a parameter in one place only".into()),
+                );
+                continue;
+            }
+            let DeValue::Array(a) = x.get_ref() else {
+                self.type_err(&format!("an array of values for the sweep of `{name}`"), x);
+                continue;
+            };
+            if a.is_empty() {
+                let span = self.span(x.span());
+                self.err(
+                    codes::SWEEP,
+                    format!("the sweep of `{name}` has no values"),
+                    span,
+                    Some("give at least one value, e.g. [\"40 kWh\", \"60 kWh\"]".into()),
+                );
+                continue;
+            }
+            let mut unit: Option<Unit> = None;
+            let mut values = Vec::new();
+            let mut ok = true;
+            for item in a.iter() {
+                let Some((si, u)) = self.quantity(item) else {
+                    ok = false;
+                    continue;
+                };
+                let ispan = self.span(item.span());
+                match &unit {
+                    None => unit = Some(u),
+                    Some(first) if first.text != u.text => {
+                        self.err(
+                            codes::SWEEP,
+                            format!(
+                                "the sweep of `{name}` mixes units: `{}` and `{}`",
+                                if first.text.is_empty() { "1" } else { &first.text },
+                                if u.text.is_empty() { "1" } else { &u.text }
+                            ),
+                            ispan,
+                            Some("write every value of one sweep in the same unit".into()),
+                        );
+                        ok = false;
+                        continue;
+                    }
+                    Some(_) => {}
+                }
+                let written = unit.as_ref().expect("set").from_si(si);
+                if values
+                    .iter()
+                    .any(|w: &f64| (*w - written).abs() <= 1e-12 * written.abs().max(1.0))
+                {
+                    self.err(
+                        codes::SWEEP,
+                        format!("the sweep of `{name}` repeats the value {written}"),
+                        ispan,
+                        Some("every value of a sweep gives one case; list each once".into()),
+                    );
+                    ok = false;
+                    continue;
+                }
+                values.push(written);
+            }
+            let Some(unit) = unit else { continue };
+            if !ok {
+                continue;
+            }
+            if !unit.text.is_empty() {
+                self.override_units
+                    .push((name.clone(), unit.dimension, self.span(x.span())));
+            }
+            self.override_spans.push((name.clone(), kspan));
+            out.push(SweepParam { name, unit, values });
+        }
+        Some(out)
+    }
+
+    /// Expands the sweeps into cases: a case with its own sweep becomes one case per point
+    /// (case by case, points in order, the last parameter varying fastest); the scenario's
+    /// sweep makes a copy of every case per point (point by point), with the references of DP
+    /// and exhaustive cases renamed to the cases at the same point.
+    fn expand_sweeps(
+        &mut self,
+        cases: Vec<Case>,
+        case_sweeps: &[Vec<SweepParam>],
+        scenario: &[SweepParam],
+        report: &ReportSettings,
+    ) -> Vec<Case> {
+        // Cases swept on their own cannot be a DP's reference or a DP themselves.
+        let swept: Vec<&str> = cases
+            .iter()
+            .zip(case_sweeps)
+            .filter(|(_, s)| !s.is_empty())
+            .map(|(c, _)| c.name.as_str())
+            .collect();
+        for (c, s) in cases.iter().zip(case_sweeps) {
+            if !s.is_empty() && matches!(c.strategy, Strategy::Dp(_) | Strategy::Exhaustive(_)) {
+                self.err(
+                    codes::SWEEP,
+                    format!(
+                        "{} case `{}` cannot have its own sweep",
+                        c.strategy.keyword(),
+                        c.name
+                    ),
+                    c.span,
+                    Some("sweep the whole study with `[scenario] sweep`, so that its baseline and profile cases are swept with it".into()),
+                );
+            }
+            let refs: Vec<&str> = match &c.strategy {
+                Strategy::Dp(dp) => [dp.baseline.as_str(), dp.profile.as_str()]
+                    .into_iter()
+                    .chain(dp.bounds_from.iter().map(|b| b.as_str()))
+                    .collect(),
+                Strategy::Exhaustive(ex) => vec![ex.of.as_str()],
+                _ => vec![],
+            };
+            for r in refs.into_iter().filter(|r| swept.contains(r)) {
+                self.err(
+                    codes::SWEEP,
+                    format!(
+                        "case `{}` refers to `{r}`, which has its own sweep and so is several runs",
+                        c.name
+                    ),
+                    c.span,
+                    Some("sweep the whole study with `[scenario] sweep` instead".into()),
+                );
+            }
+        }
+        for (_, to) in &report.compare {
+            if swept.contains(&to.as_str()) {
+                self.err(
+                    codes::SWEEP,
+                    format!("[report] compare names `{to}`, which has its own sweep and so is several runs"),
+                    report.compare_spans.first().copied().unwrap_or(Span::DUMMY),
+                    Some("compare against a case that is not swept on its own".into()),
+                );
+            }
+        }
+        let mut expanded = Vec::new();
+        for (c, s) in cases.into_iter().zip(case_sweeps) {
+            if s.is_empty() {
+                expanded.push(c);
+            } else {
+                for point in sweep_points(s) {
+                    let mut e = c.clone();
+                    apply_point(&mut e, &point, s, false);
+                    expanded.push(e);
+                }
+            }
+        }
+        if scenario.is_empty() {
+            return expanded;
+        }
+        let mut out = Vec::new();
+        for point in sweep_points(scenario) {
+            let label = point_label(&point, scenario);
+            for c in &expanded {
+                let mut e = c.clone();
+                let rename = |n: &mut String| *n = format!("{n}{label}");
+                match &mut e.strategy {
+                    Strategy::Dp(dp) => {
+                        rename(&mut dp.baseline);
+                        rename(&mut dp.profile);
+                        dp.bounds_from.iter_mut().for_each(rename);
+                    }
+                    Strategy::Exhaustive(ex) => rename(&mut ex.of),
+                    _ => {}
+                }
+                apply_point(&mut e, &point, scenario, true);
+                out.push(e);
+            }
+        }
+        out
+    }
+
     /// Unit text (`kW`, `degC`, `Wh/km`; empty or `1` for dimensionless).
     fn unit(&mut self, v: &V) -> Option<Unit> {
         let text = self.string(v)?;
@@ -889,10 +1176,23 @@ impl Reader {
     }
 
     fn formula(&mut self, v: &V, consts: &Constants, measured: &mut Vec<String>) -> Option<Formula> {
+        self.formula_in(v, consts, measured, false)
+    }
+
+    /// A rule's condition: bare model variables are their values at the sample instant.
+    fn condition(&mut self, v: &V, consts: &Constants, measured: &mut Vec<String>) -> Option<Formula> {
+        self.formula_in(v, consts, measured, true)
+    }
+
+    fn formula_in(&mut self, v: &V, consts: &Constants, measured: &mut Vec<String>, bare: bool) -> Option<Formula> {
         let text = self.string(v)?;
         let pos = self.str_pos(v);
         let n = measured.len();
-        let f = crate::formula::parse(&text, &pos, consts, measured, &mut self.diags)?;
+        let f = if bare {
+            crate::formula::parse_condition(&text, &pos, consts, measured, &mut self.diags)?
+        } else {
+            crate::formula::parse(&text, &pos, consts, measured, &mut self.diags)?
+        };
         // The first place each new variable is named, for binding diagnostics.
         for (i, span) in &f.var_spans {
             if *i >= n && self.measured_spans.len() <= *i {
@@ -1295,13 +1595,37 @@ impl Reader {
         }
 
         let mut cases = Vec::new();
+        let mut case_sweeps: Vec<Vec<SweepParam>> = Vec::new();
         if let Some((_, v)) = top.get("case") {
             match v.get_ref() {
                 DeValue::Table(t) => {
                     for (k, item) in t.iter() {
                         let span = self.span(k.span());
                         let ctx = format!("[case.{}]", k.get_ref());
-                        if let Some(c) = self.case_body(item, k.get_ref(), &ctx, span, &controls, costs.len()) {
+                        if let Some(c) = self.case_body(
+                            item,
+                            k.get_ref(),
+                            &ctx,
+                            span,
+                            &controls,
+                            costs.len(),
+                            &constants,
+                            &mut measured,
+                        ) {
+                            let sweep = match item.get_ref() {
+                                DeValue::Table(t) => match t.iter().find(|(k, _)| k.get_ref() == "sweep") {
+                                    Some((_, v)) => {
+                                        let outer = scenario.as_ref().map(|s| s.sweep.clone()).unwrap_or_default();
+                                        let mut fixed =
+                                            scenario.as_ref().map(|s| s.overrides.clone()).unwrap_or_default();
+                                        fixed.extend(c.overrides.iter().cloned());
+                                        self.sweep_table(v, &fixed, &outer).unwrap_or_default()
+                                    }
+                                    None => Vec::new(),
+                                },
+                                _ => Vec::new(),
+                            };
+                            case_sweeps.push(sweep);
                             cases.push(c);
                         }
                     }
@@ -1345,6 +1669,24 @@ impl Reader {
             }
             None => None,
         };
+        let scenario_sweep = scenario.as_ref().map(|s| s.sweep.clone()).unwrap_or_default();
+        let sweeps: Vec<SweepParam> = scenario_sweep
+            .iter()
+            .chain(case_sweeps.iter().flatten())
+            .cloned()
+            .collect();
+        if !scenario_sweep.is_empty() || case_sweeps.iter().any(|s| !s.is_empty()) {
+            if let (Some(_), Some((k, _))) = (&calibration, top.get("calibration")) {
+                let span = self.span(k.span());
+                self.err(
+                    codes::SWEEP,
+                    "an experiment with `[calibration]` cannot sweep parameters",
+                    span,
+                    Some("fit the parameters in one experiment and sweep them in another".into()),
+                );
+            }
+            cases = self.expand_sweeps(cases, &case_sweeps, &scenario_sweep, &report);
+        }
 
         Some(Experiment {
             name: name?,
@@ -1368,6 +1710,7 @@ impl Reader {
             override_spans: Vec::new(),
             override_units: Vec::new(),
             solver,
+            sweeps,
             calibration,
         })
     }
@@ -1425,7 +1768,11 @@ impl Reader {
             return None;
         };
         let ctx = "[scenario]";
-        let f = self.fields(v, ctx, &["ambient_C", "cycle", "duration_s", "repeat", "overrides"])?;
+        let f = self.fields(
+            v,
+            ctx,
+            &["ambient_C", "cycle", "duration_s", "repeat", "overrides", "sweep"],
+        )?;
         let ambient_C = self.required(&f, "ambient_C", ctx, |r, v| r.number_list(v, "ambient_C"));
         let cycle = self.required(&f, "cycle", ctx, |r, v| r.string(v));
         let duration_declared = f.get("duration_s").is_some();
@@ -1438,6 +1785,10 @@ impl Reader {
             None => Some(1),
         };
         let overrides = f.get("overrides").map(|(_, v)| self.overrides(v)).unwrap_or_default();
+        let sweep = match f.get("sweep") {
+            Some((_, v)) => self.sweep_table(v, &overrides, &[])?,
+            None => Vec::new(),
+        };
         Some(Scenario {
             ambient_C: ambient_C?,
             cycle: cycle?,
@@ -1445,6 +1796,7 @@ impl Reader {
             duration_declared,
             repeat: repeat?,
             overrides,
+            sweep,
         })
     }
 
@@ -1469,6 +1821,7 @@ impl Reader {
     }
 
     /// Reads a `[case.NAME]` table.
+    #[allow(clippy::too_many_arguments)]
     fn case_body(
         &mut self,
         v: &V,
@@ -1477,8 +1830,10 @@ impl Reader {
         span: Span,
         controls: &[Control],
         n_costs: usize,
+        consts: &Constants,
+        measured: &mut Vec<String>,
     ) -> Option<Case> {
-        const COMMON: &[&str] = &["strategy", "ambient_C", "overrides", "duration_s", "doc"];
+        const COMMON: &[&str] = &["strategy", "ambient_C", "overrides", "duration_s", "doc", "sweep"];
         let DeValue::Table(t) = v.get_ref() else {
             self.type_err(&format!("a table for {ctx}"), v);
             return None;
@@ -1508,6 +1863,7 @@ impl Reader {
         let specific: &[&str] = match keyword.as_str() {
             "constant" => &["controls"],
             "schedule" => &["stage_s", "controls"],
+            "rule" => &["controls", "sample_s", "rules"],
             "dp" => &[
                 "controls",
                 "stage_s",
@@ -1587,6 +1943,7 @@ impl Reader {
                     values,
                 }
             }
+            "rule" => Strategy::Rule(self.rule(&f, ctx, span, controls, consts, measured)?),
             "dp" => Strategy::Dp(self.dp(&f, ctx, controls, n_costs)?),
             "exhaustive" => {
                 let of = match f.get("of") {
@@ -1631,6 +1988,9 @@ impl Reader {
             overrides,
             duration_s,
             doc,
+            sweep: Vec::new(),
+            swept_from: None,
+            scenario_sweep: false,
             span,
         })
     }
@@ -1693,6 +2053,85 @@ impl Reader {
             out.push((j, values));
         }
         ok.then_some(out)
+    }
+
+    /// The settings of a rule-based case.
+    fn rule(
+        &mut self,
+        f: &Fields,
+        ctx: &str,
+        span: Span,
+        controls: &[Control],
+        consts: &Constants,
+        measured: &mut Vec<String>,
+    ) -> Option<RuleSpec> {
+        let sample_s = self.required(f, "sample_s", ctx, |r, v| r.positive(v, "sample_s"));
+        let given = match f.get("controls") {
+            Some((_, v)) => self.control_values(v, controls, false)?,
+            None => vec![],
+        };
+        let initial: Vec<f64> = controls
+            .iter()
+            .enumerate()
+            .map(|(j, c)| given.iter().find(|(i, _)| *i == j).map_or(c.default, |(_, x)| x[0]))
+            .collect();
+        let Some((_, list)) = f.get("rules") else {
+            self.missing("rules", ctx, span);
+            return None;
+        };
+        let DeValue::Array(items) = list.get_ref() else {
+            self.type_err(
+                "an array of rules (`rules = [{ when = \"...\", set = { ... } }]`)",
+                list,
+            );
+            return None;
+        };
+        if items.is_empty() {
+            let s = self.span(list.span());
+            self.invalid(
+                "`rules` is empty",
+                s,
+                "give at least one rule, e.g. { when = \"batt.T < T_on\", set = { heat = 4 } }",
+            );
+            return None;
+        }
+        let mut rules = Vec::new();
+        let mut ok = true;
+        for item in items.iter() {
+            let Some(rf) = self.fields(item, &format!("a rule of {ctx}"), &["when", "set"]) else {
+                ok = false;
+                continue;
+            };
+            let when = self.required(&rf, "when", "a rule", |r, v| r.condition(v, consts, measured));
+            let set = self.required(&rf, "set", "a rule", |r, v| r.control_values(v, controls, false));
+            let (Some(when), Some(set)) = (when, set) else {
+                ok = false;
+                continue;
+            };
+            for (j, _) in &set {
+                if let ControlTarget::Param(p) = &controls[*j].target {
+                    let s = self.span(rf.get("set").expect("read").1.span());
+                    self.invalid(
+                        format!(
+                            "a rule sets control `{}`, but it sets the parameter `{p}`, which is constant over a run",
+                            controls[*j].name
+                        ),
+                        s,
+                        "bind the control to a time table (`table = \"...\"`) to switch it during a run",
+                    );
+                    ok = false;
+                }
+            }
+            rules.push(Rule {
+                when,
+                set: set.into_iter().map(|(j, x)| (j, x[0])).collect(),
+            });
+        }
+        (ok).then_some(RuleSpec {
+            sample_s: sample_s?,
+            initial,
+            rules,
+        })
     }
 
     fn dp(&mut self, f: &Fields, ctx: &str, controls: &[Control], n_costs: usize) -> Option<DpSpec> {
@@ -2075,4 +2514,57 @@ impl Reader {
             );
         }
     }
+}
+
+/// Every point of a sweep (the Cartesian product of its parameters' values, the last
+/// parameter varying fastest), as indices into each parameter's values.
+fn sweep_points(params: &[SweepParam]) -> Vec<Vec<usize>> {
+    let mut out: Vec<Vec<usize>> = vec![vec![]];
+    for p in params {
+        out = out
+            .into_iter()
+            .flat_map(|prefix| {
+                (0..p.values.len()).map(move |i| {
+                    let mut v = prefix.clone();
+                    v.push(i);
+                    v
+                })
+            })
+            .collect();
+    }
+    out
+}
+
+/// `[name=value unit, ...]`, the suffix of a case expanded at a sweep point.
+fn point_label(point: &[usize], params: &[SweepParam]) -> String {
+    let items: Vec<String> = params
+        .iter()
+        .zip(point)
+        .map(|(p, &i)| {
+            let v = p.values[i];
+            if p.unit.text.is_empty() {
+                format!("{}={v}", p.name)
+            } else {
+                format!("{}={v} {}", p.name, p.unit.text)
+            }
+        })
+        .collect();
+    format!("[{}]", items.join(", "))
+}
+
+/// Puts `case` at a sweep point: its name gains the point's label and its overrides the
+/// point's values (after its own, which never name a swept parameter).
+fn apply_point(case: &mut Case, point: &[usize], params: &[SweepParam], scenario: bool) {
+    case.swept_from.get_or_insert_with(|| case.name.clone());
+    case.name = format!("{}{}", case.name, point_label(point, params));
+    for (p, &i) in params.iter().zip(point) {
+        let si = p.unit.to_si(p.values[i]);
+        case.overrides.push((p.name.clone(), si));
+        case.sweep.push(SweepPoint {
+            name: p.name.clone(),
+            si,
+            value: p.values[i],
+        });
+    }
+    case.scenario_sweep |= scenario;
 }
