@@ -46,11 +46,17 @@ pub struct RunRequest {
 }
 
 /// The measured variables of a run (the experiment's `measured` list, in its order) at the
-/// run's start and end, SI.
+/// run's start and end, and their extremes over it, SI.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Measured {
     pub start: Vec<f64>,
     pub end: Vec<f64>,
+    /// Least and greatest value of each over the run, when the experiment reads them
+    /// (`peak`, `trough`); empty otherwise.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub lo: Vec<f64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub hi: Vec<f64>,
 }
 
 /// Recorded time series: `t[i]` and `values[j][i]` for `names[j]`.

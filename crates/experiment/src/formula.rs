@@ -1,8 +1,10 @@
 //! KPI and cost expressions: the model language's expression syntax over the values a run
 //! measures, the experiment's constants and the run's metadata, with SI dimensions checked.
 //!
-//! A formula refers to model variables only through `start(x)`, `final(x)` and `change(x)`
-//! (`final(x) − start(x)`), evaluated over the run or the DP stage it scores. Integrals are
+//! A formula refers to model variables only through `start(x)`, `final(x)`, `change(x)`
+//! (`final(x) − start(x)`), `peak(x)` and `trough(x)` (the greatest and least value, over the
+//! output rows and the integrator's accepted steps), evaluated over the run or the DP stage it
+//! scores. Integrals are
 //! quadrature states of the model (`der(E) = P`), so `change(E)` is ∫P dt as accurate as the
 //! integration. Bare names are the experiment's `[constants]` or run metadata: `duration` (s),
 //! `t0`, `t_end` (s), `repeat` and `ambient` (K).
@@ -19,6 +21,10 @@ pub enum Access {
     Start,
     Final,
     Change,
+    /// The greatest value over the run or stage.
+    Peak,
+    /// The least value over the run or stage.
+    Trough,
 }
 
 /// Run metadata a formula can name.
@@ -40,7 +46,9 @@ const META: &[(&str, Meta)] = &[
 ];
 
 /// Functions a formula may call (besides `start`, `final`, `change`).
-const FUNCTIONS: &[&str] = &["abs", "sqrt", "exp", "log", "min", "max", "start", "final", "change"];
+const FUNCTIONS: &[&str] = &[
+    "abs", "sqrt", "exp", "log", "min", "max", "start", "final", "change", "peak", "trough",
+];
 
 /// A compiled expression node.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -82,6 +90,9 @@ pub struct Constants {
 pub struct Env<'a> {
     pub start: &'a [f64],
     pub end: &'a [f64],
+    /// Least and greatest values over the run (empty when no formula reads them).
+    pub lo: &'a [f64],
+    pub hi: &'a [f64],
     pub consts: &'a [f64],
     pub duration: f64,
     pub t0: f64,
@@ -182,7 +193,7 @@ fn lower(
                 let mut options: Vec<&str> = consts.names.iter().map(|s| s.as_str()).collect();
                 options.extend(META.iter().map(|(k, _)| *k));
                 let help = kirchhoff_syntax::doc::suggest(&name, options.iter().copied()).unwrap_or_else(|| {
-                    format!("a model variable is read as `start({name})`, `final({name})` or `change({name})`; other names are [constants] or run metadata (duration, t0, t_end, repeat, ambient)")
+                    format!("a model variable is read as `start({name})`, `final({name})`, `change({name})`, `peak({name})` or `trough({name})`; other names are [constants] or run metadata (duration, t0, t_end, repeat, ambient)")
                 });
                 return bad(diags, format!("unknown name `{name}`"), n.span, Some(help));
             }
@@ -205,6 +216,8 @@ fn lower(
                 "start" => Some(Access::Start),
                 "final" => Some(Access::Final),
                 "change" => Some(Access::Change),
+                "peak" => Some(Access::Peak),
+                "trough" => Some(Access::Trough),
                 _ => None,
             };
             if let Some(access) = access {
@@ -406,6 +419,8 @@ pub fn eval(node: &Node, env: &Env) -> f64 {
             Access::Start => env.start[*i],
             Access::Final => env.end[*i],
             Access::Change => env.end[*i] - env.start[*i],
+            Access::Peak => env.hi.get(*i).copied().unwrap_or(f64::NAN),
+            Access::Trough => env.lo.get(*i).copied().unwrap_or(f64::NAN),
         },
         Node::Neg(x) => -eval(x, env),
         Node::Not(x) => (!truth(eval(x, env))) as u8 as f64,
@@ -428,5 +443,17 @@ pub fn eval(node: &Node, env: &Env) -> f64 {
                 eval(b, env)
             }
         }
+    }
+}
+
+/// Whether a formula reads `peak` or `trough` of a variable (the run must track extremes).
+pub fn reads_extremes(node: &Node) -> bool {
+    match node {
+        Node::Var(a, _) => matches!(a, Access::Peak | Access::Trough),
+        Node::Neg(x) | Node::Not(x) => reads_extremes(x),
+        Node::Bin(_, a, b) => reads_extremes(a) || reads_extremes(b),
+        Node::Call(_, args) => args.iter().any(reads_extremes),
+        Node::If(c, a, b) => reads_extremes(c) || reads_extremes(a) || reads_extremes(b),
+        _ => false,
     }
 }

@@ -28,6 +28,8 @@ fn env<'a>(exp: &'a Experiment, m: &'a Measured, meta: &RunMeta) -> Env<'a> {
     Env {
         start: &m.start,
         end: &m.end,
+        lo: &m.lo,
+        hi: &m.hi,
         consts: &exp.constants.values,
         duration: meta.t_end - meta.t0,
         t0: meta.t0,
@@ -78,4 +80,13 @@ pub fn kpi_value(exp: &Experiment, k: &Kpis, name: &str) -> Option<f64> {
 /// at the instant (the bare names of a condition), `meta.t_end` the instant (`time`).
 pub fn condition_holds(exp: &Experiment, f: &crate::formula::Formula, m: &Measured, meta: &RunMeta) -> bool {
     eval(&f.node, &env(exp, m, meta)) != 0.0
+}
+
+/// Whether a run or stage meets each `[constraint]`, in file order.
+pub fn constraints_met(exp: &Experiment, m: &Measured, meta: &RunMeta) -> Vec<bool> {
+    let e = env(exp, m, meta);
+    exp.constraints
+        .iter()
+        .map(|c| eval(&c.formula.node, &e) != 0.0)
+        .collect()
 }

@@ -30,6 +30,9 @@ pub struct ModelBackend<'m> {
     controls: Vec<(Slot, f64)>,
     /// Output index of each measured variable (the experiment's `measured` order).
     measured: Vec<usize>,
+    /// Whether runs track the measured variables' extremes (a formula reads `peak` or
+    /// `trough`).
+    extremes: bool,
     opts: SimOptions,
     id: String,
 }
@@ -235,6 +238,9 @@ pub fn check_bindings(
             check(format!("cost term `{}`", c.name), &c.formula, &c.unit);
         }
         let one = crate::schema::Unit::one();
+        for c in &exp.constraints {
+            check(format!("constraint `{}`", c.name), &c.formula, &one);
+        }
         for case in &exp.cases {
             if let crate::schema::Strategy::Rule(r) = &case.strategy {
                 for (k, rule) in r.rules.iter().enumerate() {
@@ -303,6 +309,7 @@ impl<'m> ModelBackend<'m> {
             ambient,
             controls,
             measured,
+            extremes: exp.reads_extremes(),
             opts,
             id,
         })
@@ -383,7 +390,11 @@ impl<'m> Backend for ModelBackend<'m> {
     type Sim = Simulator<'m, CompiledModel>;
 
     fn new_sim(&self) -> Result<Self::Sim, BackendError> {
-        Simulator::new(self.model, &self.opts).map_err(|e| failed(e.to_string()))
+        let mut sim = Simulator::new(self.model, &self.opts).map_err(|e| failed(e.to_string()))?;
+        if self.extremes {
+            sim.track_extremes(self.measured.clone());
+        }
+        Ok(sim)
     }
 
     fn run(&self, sim: &mut Self::Sim, req: &RunRequest) -> Result<RunOutcome, BackendError> {
@@ -465,9 +476,12 @@ impl<'m> Backend for ModelBackend<'m> {
         }
         let first = rows.first().ok_or_else(|| failed("the run produced no output"))?;
         let last = rows.last().expect("non-empty");
+        let (lo, hi) = r.extremes.iter().copied().unzip();
         let measured = Measured {
             start: first[..n_roles].to_vec(),
             end: last[..n_roles].to_vec(),
+            lo,
+            hi,
         };
         let series = req.series.as_ref().map(|_| Series {
             names: series_names.clone(),

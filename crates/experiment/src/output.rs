@@ -287,6 +287,11 @@ pub fn kpis_csv(exp: &Experiment, results: &Results) -> String {
         s += ",";
         s += &csv_s(&k.name);
     }
+    // One column per path constraint: 1 where the run meets it, 0 where it breaks it.
+    for c in &exp.constraints {
+        s += ",";
+        s += &csv_s(&format!("meets {}", c.name));
+    }
     s += "\n";
     for r in &results.runs {
         let case = exp.cases.iter().find(|c| c.name == r.case);
@@ -297,6 +302,7 @@ pub fn kpis_csv(exp: &Experiment, results: &Results) -> String {
         let nums: Vec<String> = std::iter::once(r.ambient_C)
             .chain(point)
             .chain(r.kpis.iter().copied())
+            .chain(r.constraints.iter().map(|m| f64::from(u8::from(*m))))
             .map(csv_f)
             .collect();
         s += &format!(

@@ -228,6 +228,19 @@ fn definitions_md(s: &mut String, exp: &Experiment) {
         }
         s.push('\n');
     }
+    if !exp.constraints.is_empty() {
+        s.push_str("| path constraint | condition | meaning |\n|---|---|---|\n");
+        for c in &exp.constraints {
+            let _ = writeln!(
+                s,
+                "| {} | `{}` | {} |",
+                c.name,
+                c.formula.text,
+                c.doc.as_deref().unwrap_or("")
+            );
+        }
+        s.push_str("\nA DP stage that breaks a path constraint is infeasible.\n\n");
+    }
 }
 
 /// `report.md`.
@@ -277,6 +290,33 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
                 ));
             }
             s += &table_row(&cells, rows_here.is_some());
+        }
+        if !exp.constraints.is_empty() {
+            let broken: Vec<String> = results
+                .runs
+                .iter()
+                .filter(|r| (r.ambient_C - a).abs() < 1e-9)
+                .filter_map(|r| {
+                    let names: Vec<&str> = exp
+                        .constraints
+                        .iter()
+                        .zip(&r.constraints)
+                        .filter(|(_, met)| !**met)
+                        .map(|(c, _)| c.name.as_str())
+                        .collect();
+                    let row = if r.weights.is_empty() {
+                        r.case.clone()
+                    } else {
+                        format!("{} ({})", r.weights, r.case)
+                    };
+                    (!names.is_empty()).then(|| format!("{row}: {}", names.join(", ")))
+                })
+                .collect();
+            if broken.is_empty() {
+                s += "\nEvery run meets every path constraint.\n";
+            } else {
+                let _ = write!(s, "\nRuns that break a path constraint: {}.\n", broken.join("; "));
+            }
         }
         if let Some(rf) = reference {
             let notes = rf.notes_at(a);

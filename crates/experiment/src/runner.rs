@@ -15,7 +15,7 @@ use tracing::info;
 
 use crate::backend::{Backend, BackendError, Measured, RunOutcome, RunRequest, Series, StateSnapshot};
 use crate::error::ExperimentError;
-use crate::kpi::{condition_holds, cost_terms, kpis, Kpis, RunMeta, ZERO_C};
+use crate::kpi::{condition_holds, constraints_met, cost_terms, kpis, Kpis, RunMeta, ZERO_C};
 use crate::schema::{Case, DpSpec, ExhaustiveSpec, Experiment, Normalise, OnFailure, ReinitRule, Strategy, Unit};
 
 /// Progress reported to the caller (the CLI draws bars from it).
@@ -92,6 +92,9 @@ pub struct RunRecord {
     pub schedule: Vec<(f64, Vec<f64>)>,
     /// Recorded series (`[outputs] series`).
     pub series: Option<Series>,
+    /// Whether the run meets each `[constraint]`, in file order (empty without constraints).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub constraints: Vec<bool>,
 }
 
 /// A DP state trajectory sampled at fixed times: `x[i]` (one entry per grid state, each in its
@@ -523,14 +526,16 @@ impl<B: Backend> Runner<'_, B> {
                     _ => (self.pool.run(&req).map_err(Self::backend_err(&case.name, a))?, schedule),
                 };
                 info!(case = %case.name, ambient_C = a, "run finished");
+                let meta = self.meta(req.t0, outcome.final_state.t, a);
                 let record = RunRecord {
                     case: case.name.clone(),
                     strategy: case.strategy.keyword().to_string(),
                     weights: String::new(),
                     ambient_C: a,
-                    kpis: kpis(exp, &outcome.measured, &self.meta(req.t0, outcome.final_state.t, a)),
+                    kpis: kpis(exp, &outcome.measured, &meta),
                     schedule,
                     series: outcome.series.clone(),
+                    constraints: constraints_met(exp, &outcome.measured, &meta),
                 };
                 Ok(Single {
                     case: i,
@@ -604,6 +609,7 @@ impl<B: Backend> Runner<'_, B> {
         let mut start: Option<Vec<f64>> = None;
         let mut series: Option<Series> = None;
         let mut snapshots = Vec::new();
+        let (mut lo, mut hi): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
         loop {
             let t1 = (t + rule.sample_s).min(req.t_end);
             let mut seg = req.clone();
@@ -624,6 +630,16 @@ impl<B: Backend> Runner<'_, B> {
                 let at_start = Measured {
                     start: out.measured.start.clone(),
                     end: out.measured.start.clone(),
+                    lo: if out.measured.lo.is_empty() {
+                        vec![]
+                    } else {
+                        out.measured.start.clone()
+                    },
+                    hi: if out.measured.hi.is_empty() {
+                        vec![]
+                    } else {
+                        out.measured.start.clone()
+                    },
                 };
                 decide(&mut u, &at_start, t, t);
                 if u != before {
@@ -634,6 +650,13 @@ impl<B: Backend> Runner<'_, B> {
             }
             if schedule.last().is_none_or(|(_, v)| *v != u) {
                 schedule.push((t, u.clone()));
+            }
+            // The extremes of the whole run are those of its periods.
+            if lo.is_empty() {
+                (lo, hi) = (out.measured.lo.clone(), out.measured.hi.clone());
+            } else {
+                lo.iter_mut().zip(&out.measured.lo).for_each(|(a, b)| *a = a.min(*b));
+                hi.iter_mut().zip(&out.measured.hi).for_each(|(a, b)| *a = a.max(*b));
             }
             snapshots.extend(out.snapshots.drain(..));
             if let Some(s) = out.series.take() {
@@ -665,6 +688,8 @@ impl<B: Backend> Runner<'_, B> {
                     measured: Measured {
                         start: start.expect("set on the first period"),
                         end: out.measured.end,
+                        lo,
+                        hi,
                     },
                     final_state: out.final_state,
                     series,
@@ -796,6 +821,13 @@ impl<B: Backend> Runner<'_, B> {
                 // solver stops); only the measured values are kept.
                 let (req, _) = self.resimulation_request(dp_case, dp, a, &values);
                 let r = match self.pool.run(&req) {
+                    // A schedule that breaks a path constraint is infeasible.
+                    Ok(o)
+                        if constraints_met(self.exp, &o.measured, &self.meta(req.t0, o.final_state.t, a))
+                            .contains(&false) =>
+                    {
+                        Ok(None)
+                    }
                     Ok(o) => Ok(Some(o.measured)),
                     Err(BackendError::Infeasible(_)) => Ok(None),
                     Err(e) => Err(Self::backend_err(name, a)(e)),
@@ -1180,14 +1212,16 @@ impl<B: Backend> Runner<'_, B> {
             let resimulated = self.samples(&o.snapshots, &vars, &units, dp.sample_s).map_err(&berr)?;
             let (max_gap, mean_gap) = gaps(&reconstructed, &resimulated, vars.len());
             let resimulated_cost = self.continuous_cost(&weighting, &o.measured, a);
+            let meta = self.meta(req.t0, o.final_state.t, a);
             results.runs.push(RunRecord {
                 case: name.to_string(),
                 strategy: "dp".into(),
                 weights: ws.name.clone(),
                 ambient_C: a,
-                kpis: kpis(exp, &o.measured, &self.meta(req.t0, o.final_state.t, a)),
+                kpis: kpis(exp, &o.measured, &meta),
                 schedule,
                 series: o.series.clone(),
+                constraints: constraints_met(exp, &o.measured, &meta),
             });
             results.dp.push(DpRecord {
                 case: name.to_string(),
@@ -1268,6 +1302,11 @@ impl<B: Backend> Runner<'_, B> {
                     ambient_K: template.ambient_K,
                 };
                 let terms = cost_terms(self.exp, &o.measured, &meta, last);
+                // A stage that breaks a path constraint is infeasible, like one that leaves
+                // the grid.
+                if constraints_met(self.exp, &o.measured, &meta).contains(&false) {
+                    return Ok((StageOutcome::infeasible(vars.len(), self.exp.costs.len()), o));
+                }
                 Ok((StageOutcome::feasible(next, terms), o))
             }
             Err(e @ (BackendError::Infeasible(_) | BackendError::Failed(_))) => {

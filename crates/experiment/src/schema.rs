@@ -108,6 +108,9 @@ pub struct Experiment {
     pub costs: Vec<CostTerm>,
     /// `[control]`: what strategies set, in file order.
     pub controls: Vec<Control>,
+    /// `[constraint]`: path constraints, in file order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub constraints: Vec<Constraint>,
     /// `[report]`.
     pub report: ReportSettings,
     /// Cases in file order.
@@ -218,6 +221,16 @@ pub struct CostTerm {
     pub doc: Option<String>,
 }
 
+/// A path constraint: a condition every run and every DP stage must meet (`peak(x) <= c`,
+/// `trough(x) >= c`, or any relation over a run's values). A DP stage that breaks it is
+/// infeasible; other runs report whether they meet it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Constraint {
+    pub name: String,
+    pub formula: Formula,
+    pub doc: Option<String>,
+}
+
 /// What a control sets in the model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum ControlTarget {
@@ -318,6 +331,18 @@ impl Experiment {
             }
         }
         out
+    }
+
+    /// Whether a formula reads a variable's `peak` or `trough`, so that runs must track extremes.
+    pub fn reads_extremes(&self) -> bool {
+        use crate::formula::reads_extremes as r;
+        self.kpis.iter().any(|k| r(&k.formula.node))
+            || self.costs.iter().any(|c| r(&c.formula.node))
+            || self.constraints.iter().any(|c| r(&c.formula.node))
+            || self.cases.iter().any(|c| match &c.strategy {
+                Strategy::Rule(rule) => rule.rules.iter().any(|x| r(&x.when.node)),
+                _ => false,
+            })
     }
 
     /// Index of a KPI by name.
@@ -1202,6 +1227,35 @@ impl Reader {
         Some(f)
     }
 
+    /// `[constraint] NAME = { expr = "...", doc = "..." }` (or `NAME = "..."`).
+    fn constraints(&mut self, v: Option<&V>, consts: &Constants, measured: &mut Vec<String>) -> Vec<Constraint> {
+        let mut out = Vec::new();
+        let Some(v) = v else { return out };
+        let DeValue::Table(t) = v.get_ref() else {
+            self.type_err("a table of constraints (`[constraint] NAME = { expr = \"...\" }`)", v);
+            return out;
+        };
+        for (k, item) in t.iter() {
+            let name = k.get_ref().to_string();
+            let ctx = format!("[constraint] {name}");
+            let (formula, doc) = match item.get_ref() {
+                DeValue::String(_) => (self.formula(item, consts, measured), None),
+                _ => {
+                    let Some(f) = self.fields(item, &ctx, &["expr", "doc"]) else {
+                        continue;
+                    };
+                    let formula = self.required(&f, "expr", &ctx, |r, v| r.formula(v, consts, measured));
+                    let doc = f.get("doc").and_then(|(_, v)| self.string(v));
+                    (formula, doc)
+                }
+            };
+            if let Some(formula) = formula {
+                out.push(Constraint { name, formula, doc });
+            }
+        }
+        out
+    }
+
     fn constants(&mut self, v: Option<&V>) -> Constants {
         let mut c = Constants::default();
         let Some(v) = v else { return c };
@@ -1498,6 +1552,7 @@ impl Reader {
                 "kpi",
                 "cost",
                 "control",
+                "constraint",
                 "report",
                 "case",
                 "outputs",
@@ -1550,6 +1605,7 @@ impl Reader {
         let kpis = self.kpis(top.get("kpi").map(|(_, v)| v), &constants, &mut measured);
         let costs = self.costs(top.get("cost").map(|(_, v)| v), &constants, &mut measured);
         let controls = self.controls(top.get("control").map(|(_, v)| v));
+        let constraints = self.constraints(top.get("constraint").map(|(_, v)| v), &constants, &mut measured);
         let report = self.report(top.get("report").map(|(_, v)| v), &kpis);
         let outputs = self.outputs(top.get("outputs").map(|(_, v)| v));
         let mut solver = SolverSettings::default();
@@ -1701,6 +1757,7 @@ impl Reader {
             kpis,
             costs,
             controls,
+            constraints,
             report,
             cases,
             outputs,

@@ -54,6 +54,7 @@ impl Backend for Lumped {
             measured: Measured {
                 start: pairs.iter().map(|p| p.0).collect(),
                 end: pairs.iter().map(|p| p.1).collect(),
+                ..Default::default()
             },
             final_state: StateSnapshot {
                 t: req.t_end,

@@ -246,7 +246,7 @@ fn unknown_key_without_close_match_lists_allowed_keys() {
     assert_eq!((d.code.as_str(), covered.as_str()), ("experiment::E003", "zzz"));
     assert_eq!(
         d.help.as_deref(),
-        Some("allowed keys: strategy, ambient_C, overrides, duration_s, doc, controls")
+        Some("allowed keys: strategy, ambient_C, overrides, duration_s, doc, sweep, controls")
     );
 }
 
@@ -341,7 +341,7 @@ fn unknown_strategy_is_e007_with_suggestion() {
     assert_eq!(d.code, "experiment::E007");
     assert_eq!(
         d.help.as_deref(),
-        Some("strategies: constant, schedule, dp, exhaustive")
+        Some("strategies: constant, schedule, rule, dp, exhaustive")
     );
 }
 

@@ -452,6 +452,7 @@ fn measured_of(exp: &Experiment, start: &[(&str, f64)], end: &[(&str, f64)]) -> 
     Measured {
         start: pick(start),
         end: pick(end),
+        ..Default::default()
     }
 }
 

@@ -72,6 +72,8 @@ pub struct Simulator<'m, S: System> {
     problem: OdeSolverProblem<Adapter<'m, S>>,
     work: Work,
     opts: SimOptions,
+    /// Outputs whose least and greatest values each run tracks ([`Simulator::track_extremes`]).
+    extremes: Vec<usize>,
 }
 
 /// Outcome of the stepping loop before statistics are attached.
@@ -88,6 +90,38 @@ struct Recorded {
     warnings: Vec<DomainWarning>,
     /// `SimOptions::strict_domains`: a new warning is an error.
     strict_domains: bool,
+    /// Tracked outputs and their `(least, greatest)` values so far.
+    ext_vars: Vec<usize>,
+    ext: Vec<(f64, f64)>,
+}
+
+impl Recorded {
+    /// Updates the tracked extremes from the full output vector at one point.
+    fn track(&mut self, outs: &[f64]) {
+        for (e, &i) in self.ext.iter_mut().zip(&self.ext_vars) {
+            let v = outs[i];
+            e.0 = e.0.min(v);
+            e.1 = e.1.max(v);
+        }
+    }
+}
+
+/// Updates the tracked extremes at an accepted point that is not a recorded row.
+fn track_point<S: System>(
+    a: &Adapter<'_, S>,
+    w: &mut Work,
+    t: f64,
+    y: Option<&[f64]>,
+    rec: &mut Recorded,
+) -> Result<(), SimError> {
+    if rec.ext_vars.is_empty() {
+        return Ok(());
+    }
+    let d = a.d.borrow();
+    let y = y.unwrap_or(&w.y);
+    a.model.outputs(t, y, &d, &a.p, &mut a.ws.borrow_mut(), &mut w.outs)?;
+    rec.track(&w.outs);
+    Ok(())
 }
 
 /// The domain checks of the model's external calls at an accepted point: an error far
@@ -172,11 +206,19 @@ impl<'m, S: System> Simulator<'m, S> {
             problem,
             work,
             opts: opts.clone(),
+            extremes: Vec::new(),
         })
     }
 
     pub fn model(&self) -> &'m S {
         self.model
+    }
+
+    /// Makes every following run track the least and greatest values of these outputs
+    /// (indices into `System::output_names()`) over its recorded rows and accepted steps, in
+    /// [`SimResult::extremes`]. Empty (the default) tracks nothing and costs nothing.
+    pub fn track_extremes(&mut self, outputs: Vec<usize>) {
+        self.extremes = outputs;
     }
 
     /// Replaces the parameter vector (length `n_params`).
@@ -252,6 +294,7 @@ impl<'m, S: System> Simulator<'m, S> {
             snapshots: rec.snapshots,
             event_times: rec.event_times,
             warnings: rec.warnings,
+            extremes: rec.ext,
             stats,
         })
     }
@@ -340,6 +383,8 @@ impl<'m, S: System> Simulator<'m, S> {
             snapshots: Vec::with_capacity(out.snapshots.len()),
             warnings: Vec::new(),
             strict_domains: self.opts.strict_domains,
+            ext_vars: self.extremes.clone(),
+            ext: vec![(f64::INFINITY, f64::NEG_INFINITY); self.extremes.len()],
         };
         event_iteration(a, w, &self.opts, mode, t)?;
         if mode == EventMode::Initial && model.has_initial_conditions() {
@@ -664,6 +709,7 @@ fn push_row<S: System>(
         None => w.outs.clone(),
         Some(v) => v.iter().map(|&i| w.outs[i]).collect(),
     };
+    rec.track(&w.outs);
     rec.t.push(t);
     rec.values.push(row);
     Ok(())
@@ -748,11 +794,15 @@ fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
                 if sched.steps {
                     let y = solver.state().y.inner().col_as_slice(0).to_vec();
                     push_row(a, w, out, tn, Some(&y), rec)?;
+                } else if !rec.ext_vars.is_empty() {
+                    let y = solver.state().y.inner().col_as_slice(0).to_vec();
+                    track_point(a, w, tn, Some(&y), rec)?;
                 }
             }
             OdeSolverStopReason::TstopReached => {
                 emit_interpolated(&solver, a, w, out, sched, tn, false, rec)?;
                 w.y.copy_from_slice(solver.state().y.inner().col_as_slice(0));
+                track_point(a, w, tn, None, rec)?;
                 *t = tn;
                 if tn >= t_end {
                     sched.emit_at(a, w, out, tn, rec)?;

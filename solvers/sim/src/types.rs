@@ -159,6 +159,9 @@ pub struct SimResult {
     /// External calls that extrapolated slightly outside their declared
     /// range at accepted steps or recorded points, one per call site.
     pub warnings: Vec<kirchhoff_codegen::DomainWarning>,
+    /// `(least, greatest)` value of each output of `Simulator::track_extremes`, over the
+    /// recorded rows and the end of every accepted step.
+    pub extremes: Vec<(f64, f64)>,
     pub stats: Stats,
 }
 

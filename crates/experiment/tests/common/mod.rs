@@ -208,6 +208,7 @@ impl Backend for Toy {
                 measured: Measured {
                     start,
                     end: self.measure(&y, soc, &q)?,
+                    ..Default::default()
                 },
                 final_state: StateSnapshot {
                     t,
@@ -301,6 +302,7 @@ impl Backend for Toy {
             measured: Measured {
                 start,
                 end: self.measure(&y, soc, &integ)?,
+                ..Default::default()
             },
             final_state: StateSnapshot {
                 t,
