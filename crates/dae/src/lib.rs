@@ -161,6 +161,10 @@ pub enum EquationKind {
     ConnectFlow,
     /// A flow variable of an unconnected port is zero.
     UnconnectedFlow,
+    /// Stream mixing of a connection set: `inStream` of a port as the mixture of what the
+    /// other ports of its set deliver, or the outflow of a composite's port from the ports
+    /// inside it.
+    ConnectStream,
     /// A binding made by a system or experiment (an input set to a value).
     Binding,
 }

@@ -62,8 +62,6 @@ pub const SIGNAL_UNIT: &str = "model::E029";
 pub const NOT_A_PORT: &str = "model::E030";
 /// An instance count or `for` range that is not a whole number in range, or too many instances.
 pub const STRUCT_EVAL: &str = "model::E031";
-/// A stream variable in a connection set of more than two ports.
-pub const STREAM_SET: &str = "model::E032";
 /// A start or parameter value that depends on variables or time.
 pub const BAD_START: &str = "model::E033";
 /// A component that contains itself.
@@ -82,5 +80,9 @@ pub const FOR_DEPTH: &str = "model::E039";
 pub const NOT_A_LIBRARY: &str = "model::E040";
 /// An instance of a `partial` component (a base meant only to be extended).
 pub const PARTIAL_INSTANCE: &str = "model::E041";
+/// A connector with stream variables that has no flow variable or several.
+pub const STREAM_FLOW: &str = "model::E042";
+/// `inStream` or `actualStream` of something that is not a stream variable of a port.
+pub const NOT_A_STREAM: &str = "model::E043";
 /// Warning: a variable that is `fixed` but has no start value.
 pub const FIXED_WITHOUT_START: &str = "model::W001";

@@ -70,6 +70,11 @@ pub(crate) struct Flattener<'a> {
     elem_owner: Vec<u32>,
     /// The connect statement that first named each element.
     elem_span: Vec<Span>,
+    /// The variable of `inStream` of each (port, stream variable) an equation reads, created
+    /// on first use; `connections` gives each its mixing equation.
+    instream: HashMap<(u32, u32), VarId>,
+    /// The keys of `instream` in the order they were created.
+    instream_order: Vec<(u32, u32)>,
 }
 
 /// Union-find root with path halving.
@@ -143,6 +148,8 @@ impl<'a> Flattener<'a> {
             seen_flag: Vec::new(),
             elem_owner: Vec::new(),
             elem_span: Vec::new(),
+            instream: HashMap::new(),
+            instream_order: Vec::new(),
         }
     }
 
@@ -540,7 +547,14 @@ impl<'a> Flattener<'a> {
                 }
             }
             TExpr::NoEvent(a) => ev(a)?,
-            TExpr::Time | TExpr::Initial | TExpr::Der(_) | TExpr::Pre(_) | TExpr::Table(..) | TExpr::External(..) => {
+            TExpr::Time
+            | TExpr::Initial
+            | TExpr::Der(_)
+            | TExpr::Pre(_)
+            | TExpr::Table(..)
+            | TExpr::External(..)
+            | TExpr::InStream(_)
+            | TExpr::ActualStream(_) => {
                 return Err(Some(Diagnostic::error(
                     codes::NOT_STRUCTURAL,
                     "this value must be known while building the model",
@@ -609,7 +623,156 @@ impl<'a> Flattener<'a> {
                 Expr::External(id, args.iter().map(|a| self.tr(a, ctx)).collect::<Result<_, _>>()?)
             }
             TExpr::NoEvent(a) => Expr::NoEvent(Box::new(self.tr(a, ctx)?)),
+            TExpr::InStream(r) => {
+                let (pi, k) = self.stream_of(r, ctx)?;
+                Expr::Var(self.instream_var(pi, k))
+            }
+            TExpr::ActualStream(r) => {
+                let (pi, k) = self.stream_of(r, ctx)?;
+                self.actual_stream(pi, k)
+            }
         })
+    }
+
+    /// The port (global index) and the variable of a stream reference.
+    fn stream_of(&self, r: &RefT, ctx: Ctx) -> Result<(usize, usize), Option<Diagnostic>> {
+        let t = self.walk(ctx.0, &r.hops, ctx.1)?;
+        match r.item {
+            Item::PortVar(p, k) => Ok((*self.insts[t].ports.get(p).ok_or(None)?, k)),
+            _ => Err(None),
+        }
+    }
+
+    /// The type's declaration of port `pi`.
+    fn port_type(&self, pi: usize) -> &'a crate::types::PortT {
+        let types = self.types;
+        let p = &self.ports[pi];
+        &types[self.insts[p.inst].ty].ports[p.local]
+    }
+
+    /// The variable that stands for `inStream` of variable `k` of port `pi` (created on
+    /// first use; its equation comes from the port's connection set).
+    fn instream_var(&mut self, pi: usize, k: usize) -> VarId {
+        let key = (pi as u32, k as u32);
+        if let Some(&v) = self.instream.get(&key) {
+            return v;
+        }
+        let own = self.dae.variables[self.ports[pi].vars[k].index()].clone();
+        let vid = VarId(self.dae.variables.len() as u32);
+        self.dae.variables.push(Variable {
+            name: format!("inStream({})", own.name),
+            start: None,
+            doc: format!(
+                "the mixture of `{}` flowing into the port from its connection set",
+                own.name
+            ),
+            ..own
+        });
+        self.instream.insert(key, vid);
+        self.instream_order.push(key);
+        vid
+    }
+
+    /// `actualStream` of variable `k` of port `pi`: inStream for inflow (m > 0), the port's
+    /// own outflow value for outflow, blended smoothly over |m| < eps:
+    /// (in + h)/2 + m (in - h) / (2 sqrt(m^2 + eps^2)). For a two-port connection the
+    /// products m actualStream of the two sides cancel exactly.
+    fn actual_stream(&mut self, pi: usize, k: usize) -> Expr {
+        let pt = self.port_type(pi);
+        let (Some(fk), eps) = (pt.stream_flow, pt.eps) else {
+            return Expr::Const(0.0);
+        };
+        let inflow = Expr::Var(self.instream_var(pi, k));
+        let h = Expr::Var(self.ports[pi].vars[k]);
+        let m = Expr::Var(self.ports[pi].vars[fk]);
+        let mean = Expr::binary(
+            BinOp::Div,
+            Expr::binary(BinOp::Add, inflow.clone(), h.clone()),
+            Expr::Const(2.0),
+        );
+        let s = Expr::Call(
+            kirchhoff_dae::Builtin::Sqrt,
+            vec![Expr::binary(
+                BinOp::Add,
+                Expr::binary(BinOp::Pow, m.clone(), Expr::Const(2.0)),
+                Expr::binary(BinOp::Pow, Expr::Const(eps), Expr::Const(2.0)),
+            )],
+        );
+        let blend = Expr::binary(
+            BinOp::Div,
+            Expr::binary(BinOp::Mul, m, Expr::binary(BinOp::Sub, inflow, h)),
+            Expr::binary(BinOp::Mul, Expr::Const(2.0), s),
+        );
+        Expr::binary(BinOp::Add, mean, blend)
+    }
+
+    /// What element `e` of a connection set delivers into the set for stream variable
+    /// `k` when fluid enters the set through it, and the flow through it into the set. A
+    /// port seen from outside delivers its own outflow value, with the flow -m (m being
+    /// its flow into its component); a composite's port seen from inside delivers what
+    /// flows into the composite, which is the port's `inStream` in the set above, with m.
+    fn delivery(&mut self, e: u32, k: usize) -> (Expr, Expr) {
+        let pi = (e / 2) as usize;
+        let fk = self.port_type(pi).stream_flow.unwrap_or(0);
+        let m = Expr::Var(self.ports[pi].vars[fk]);
+        if e % 2 == 1 {
+            (Expr::Var(self.instream_var(pi, k)), m)
+        } else {
+            (Expr::Var(self.ports[pi].vars[k]), Expr::neg(m))
+        }
+    }
+
+    /// The mixture of stream variable `k` flowing out of set `g` into element `except`.
+    /// With one other element it is exactly what that one delivers. With n >= 2 others,
+    /// whose inflows into the set are w_j = max(f_j, 0) with D = sum w_j, it is
+    /// (D^2 sum w_j h_j + eps^3 sum h_j) / (D^3 + n eps^3): the inflow-weighted mean of
+    /// the deliveries h_j up to a relative eps^3/D^3, blending smoothly into their plain
+    /// mean when nothing flows in. An element without inflow gets no weight while others
+    /// flow, so a port at rest (a pressure reference, a sensor) does not disturb the
+    /// mixture. `None` for a set of `except` alone.
+    fn mixture(&mut self, g: &[u32], except: u32, k: usize, eps: f64) -> Option<Expr> {
+        let others: Vec<u32> = g.iter().copied().filter(|&e| e != except).collect();
+        match others.len() {
+            0 => return None,
+            1 => return Some(self.delivery(others[0], k).0),
+            _ => {}
+        }
+        let add = |acc: Option<Expr>, x: Expr| {
+            Some(match acc {
+                None => x,
+                Some(a) => Expr::binary(BinOp::Add, a, x),
+            })
+        };
+        let (mut weighted, mut plain, mut total) = (None, None, None);
+        let n = others.len();
+        for e in others {
+            let (value, inflow) = self.delivery(e, k);
+            let w = Expr::NoEvent(Box::new(Expr::Call(
+                kirchhoff_dae::Builtin::Max,
+                vec![inflow, Expr::Const(0.0)],
+            )));
+            weighted = add(weighted, Expr::binary(BinOp::Mul, w.clone(), value.clone()));
+            plain = add(plain, value);
+            total = add(total, w);
+        }
+        let (weighted, plain, total) = (weighted?, plain?, total?);
+        // Written as powers of eps, so that the printed equation shows the connector's eps.
+        let eps3 = || Expr::binary(BinOp::Pow, Expr::Const(eps), Expr::Const(3.0));
+        let num = Expr::binary(
+            BinOp::Add,
+            Expr::binary(
+                BinOp::Mul,
+                Expr::binary(BinOp::Pow, total.clone(), Expr::Const(2.0)),
+                weighted,
+            ),
+            Expr::binary(BinOp::Mul, eps3(), plain),
+        );
+        let den = Expr::binary(
+            BinOp::Add,
+            Expr::binary(BinOp::Pow, total, Expr::Const(3.0)),
+            Expr::binary(BinOp::Mul, Expr::Const(n as f64), eps3()),
+        );
+        Some(Expr::binary(BinOp::Div, num, den))
     }
 
     /// Translates, reporting failures with the instance note.
@@ -880,7 +1043,9 @@ impl<'a> Flattener<'a> {
             });
             groups[g].push(e);
         }
-        for g in &groups {
+        // The owner and the connect statement of each set, for the stream equations below.
+        let mut set_of: Vec<(usize, Span)> = vec![(0, Span::DUMMY); groups.len()];
+        for (gi, g) in groups.iter().enumerate() {
             if g.len() < 2 {
                 continue;
             }
@@ -895,9 +1060,14 @@ impl<'a> Flattener<'a> {
             // part of the set (as it does when nothing reaches into it), and
             // the owner that many fewer, so that connecting a port from
             // outside leaves inner balances unchanged.
+            // A set gives one equation per flow and, per potential, one fewer than its
+            // members; per stream, one for each composite port seen from inside (its
+            // outflow, the mixture of what the inside delivers), none for the others.
             let flows = pt.vars.iter().filter(|v| v.kind == ConnVarKind::Flow).count();
-            let others = pt.vars.len() - flows;
+            let streams = pt.vars.iter().filter(|v| v.kind == ConnVarKind::Stream).count();
+            let others = pt.vars.len() - flows - streams;
             let mut natural: Vec<(usize, u32)> = Vec::new();
+            let mut inside_of: Vec<usize> = Vec::new();
             for &e in g {
                 let inst = self.ports[(e / 2) as usize].inst;
                 let n = if e % 2 == 1 {
@@ -907,6 +1077,9 @@ impl<'a> Flattener<'a> {
                 };
                 if n != owner {
                     natural.push((n, find_in(&mut self.uf_local, e)));
+                    if e % 2 == 1 {
+                        inside_of.push(n);
+                    }
                 }
             }
             natural.sort_unstable();
@@ -922,9 +1095,14 @@ impl<'a> Flattener<'a> {
                     }
                     i += 1;
                 }
-                credits.push((n, (flows * sets + others * (members - sets)) as isize));
+                let inside = inside_of.iter().filter(|&&x| x == n).count();
+                credits.push((
+                    n,
+                    (flows * sets + others * (members - sets) + streams * inside) as isize,
+                ));
             }
             let span = self.elem_span[g[0] as usize];
+            set_of[gi] = (owner, span);
             for (k, pv) in pt.vars.iter().enumerate() {
                 let var = |f: &Self, e: u32| f.ports[(e / 2) as usize].vars[k];
                 match pv.kind {
@@ -944,19 +1122,20 @@ impl<'a> Flattener<'a> {
                             self.push_eq(l, Expr::Const(0.0), EquationKind::ConnectFlow, owner, span);
                         }
                     }
-                    ConnVarKind::Stream if g.len() > 2 => {
-                        let names: Vec<String> = g
-                            .iter()
-                            .map(|&e| self.dae.variables[var(self, e).index()].name.clone())
-                            .collect();
-                        let d = Diagnostic::error(
-                            codes::STREAM_SET,
-                            format!("stream variable `{}` is connected at {} ports; stream connections join exactly two ports", pv.name, g.len()),
-                            span,
-                        )
-                        .with_note(format!("the ports: {}", names.join(", ")))
-                        .with_help("join branches through an explicit mixing-volume component");
-                        self.push_at(d, owner);
+                    ConnVarKind::Stream => {
+                        // Stream variables are not equated: only a composite's port seen
+                        // from inside gets an equation, its outflow value.
+                        let eps = pt.eps;
+                        if pt.stream_flow.is_none() {
+                            continue;
+                        }
+                        for &e in g.iter().filter(|&&e| e % 2 == 1) {
+                            let Some(mix) = self.mixture(g, e, k, eps) else {
+                                continue;
+                            };
+                            let v = Expr::Var(var(self, e));
+                            self.push_eq(v, mix, EquationKind::ConnectStream, owner, span);
+                        }
                     }
                     _ => {
                         let first = var(self, g[0]);
@@ -978,6 +1157,12 @@ impl<'a> Flattener<'a> {
                 self.insts[owner].own_eqs -= c;
             }
         }
+        let set_index: HashMap<u32, usize> = groups
+            .iter()
+            .enumerate()
+            .filter(|(_, g)| g.len() >= 2)
+            .flat_map(|(gi, g)| g.iter().map(move |&e| (e, gi)))
+            .collect();
         // Unconnected outside flows are zero (the parent owns the equation).
         for p in 0..self.ports.len() {
             if self.seen_flag[p * 2] {
@@ -998,6 +1183,45 @@ impl<'a> Flattener<'a> {
                     );
                 }
             }
+        }
+        // `inStream` of each port an equation reads, including those the equations above
+        // asked for (which may ask for more): the mixture its set delivers into it, or for
+        // a port outside every set its own outflow value. These variables and equations
+        // are generated in pairs, so they are left out of the balance counts.
+        let mut i = 0;
+        while i < self.instream_order.len() {
+            let (pi, k) = self.instream_order[i];
+            i += 1;
+            let (pi, k) = (pi as usize, k as usize);
+            let aux = self.instream[&(pi as u32, k as u32)];
+            let e = (pi * 2) as u32;
+            let eps = self.port_type(pi).eps;
+            let (rhs, owner, span) = match set_index.get(&e) {
+                Some(&gi) => {
+                    let (owner, span) = set_of[gi];
+                    let mix = self.mixture(&groups[gi], e, k, eps);
+                    if groups[gi].len() > 2 {
+                        // A mixture is a guess's worth away from the port's own value.
+                        let own = self.ports[pi].vars[k];
+                        self.dae.variables[aux.index()].start = self.dae.variables[own.index()].start.clone();
+                    }
+                    (mix, owner, span)
+                }
+                None => {
+                    let inst = self.ports[pi].inst;
+                    let owner = self.insts[inst].parent.unwrap_or(inst);
+                    (None, owner, self.port_type(pi).span)
+                }
+            };
+            let rhs = rhs.unwrap_or(Expr::Var(self.ports[pi].vars[k]));
+            let origin = self.origin(owner);
+            self.dae.equations.push(Equation {
+                lhs: Expr::Var(aux),
+                rhs,
+                kind: EquationKind::ConnectStream,
+                origin,
+                span,
+            });
         }
     }
 
@@ -1100,7 +1324,10 @@ impl<'a> Flattener<'a> {
                 .map(|p| {
                     p.vars
                         .iter()
-                        .filter(|v| v.kind == ConnVarKind::Flow || (v.kind == ConnVarKind::Signal && p.output))
+                        .filter(|v| {
+                            matches!(v.kind, ConnVarKind::Flow | ConnVarKind::Stream)
+                                || (v.kind == ConnVarKind::Signal && p.output)
+                        })
                         .count()
                 })
                 .sum();
@@ -1135,13 +1362,15 @@ impl<'a> Flattener<'a> {
                             t.vars.iter().filter(|v| !v.discrete).map(|v| v.name.clone()).collect();
                         for p in &t.ports {
                             for v in &p.vars {
-                                if v.kind == ConnVarKind::Flow || (v.kind == ConnVarKind::Signal && p.output) {
+                                if matches!(v.kind, ConnVarKind::Flow | ConnVarKind::Stream)
+                                    || (v.kind == ConnVarKind::Signal && p.output)
+                                {
                                     unknowns.push(format!("{}.{}", p.name, v.name));
                                 }
                             }
                         }
                         d = d.with_note(format!("unknowns: {}", unknowns.join(", ")));
-                        d = d.with_note("a component provides one equation per variable and per flow (and output signal) of its ports; potentials are set by connections");
+                        d = d.with_note("a component provides one equation per variable and per flow, stream (its outflow value) and output signal of its ports; potentials are set by connections");
                     } else {
                         d = d.with_note("counted over its own equations, its instances and its connections, against its variables, its instances' unknowns and the flows of its ports");
                     }

@@ -69,6 +69,10 @@ pub(crate) enum TExpr {
     Table(usize, Vec<TExpr>),
     External(String, Vec<TExpr>),
     NoEvent(Box<TExpr>),
+    /// `inStream(port.h)` of a stream variable of a port.
+    InStream(Box<RefT>),
+    /// `actualStream(port.h)` of a stream variable of a port.
+    ActualStream(Box<RefT>),
 }
 
 /// A step into a child instance, with the array index if the child is an array.
@@ -112,6 +116,11 @@ pub(crate) struct PortT {
     pub vars: Vec<PortVarT>,
     /// Signal variables of an output port are unknowns the component must define.
     pub output: bool,
+    /// The flow variable that carries the port's stream variables (a stream connector has
+    /// exactly one flow variable).
+    pub stream_flow: Option<usize>,
+    /// The flow below which stream mixing is regularised, in SI.
+    pub eps: f64,
     pub span: Span,
 }
 
@@ -381,6 +390,9 @@ pub(crate) struct Env<'a> {
     pub by_name: HashMap<String, usize>,
     in_progress: Vec<String>,
     csv: HashMap<PathBuf, Result<Csv, CsvError>>,
+    /// Connectors whose stream declaration was already reported, so that each is reported
+    /// once however many ports use it.
+    stream_reported: std::collections::HashSet<String>,
 }
 
 /// How deep `for` blocks may nest (the index values travel in a fixed array).
@@ -403,6 +415,7 @@ impl<'a> Env<'a> {
             by_name: HashMap::new(),
             in_progress: Vec::new(),
             csv: HashMap::new(),
+            stream_reported: std::collections::HashSet::new(),
         }
     }
 
@@ -614,6 +627,7 @@ impl<'a> Env<'a> {
                     start: v.start.as_ref().map(|n| ud.to_si(n.value)),
                 });
             }
+            let (stream_flow, eps) = self.stream_flow(conn, &vars, diags);
             for (n, _) in &p.units {
                 if !conn.vars.iter().any(|v| v.name.name == n.name) {
                     diags.push(Diagnostic::error(
@@ -643,6 +657,8 @@ impl<'a> Env<'a> {
                     connector: conn.name.name.clone(),
                     vars,
                     output,
+                    stream_flow,
+                    eps,
                     span: p.name.span,
                 });
             }
@@ -1025,6 +1041,94 @@ impl<'a> Env<'a> {
             .collect();
         t.whens = whens;
         t
+    }
+
+    /// The flow variable that carries a connector's streams and the regularisation flow
+    /// `eps` of its mixing (in SI: the flow's `eps`, or 1e-4 of its `nominal`, or 1e-4).
+    /// A connector with streams needs exactly one flow variable; that and a misplaced or
+    /// non-positive `eps` are reported once per connector.
+    fn stream_flow(
+        &mut self,
+        conn: &kirchhoff_syntax::doc::ConnectorAst,
+        vars: &[PortVarT],
+        diags: &mut Vec<Diagnostic>,
+    ) -> (Option<usize>, f64) {
+        let flows: Vec<usize> = (0..vars.len()).filter(|&i| vars[i].kind == ConnVarKind::Flow).collect();
+        let has_stream = vars.iter().any(|v| v.kind == ConnVarKind::Stream);
+        let first = self.stream_reported.insert(conn.name.name.clone());
+        let mut eps = 1.0e-4;
+        for (v, ast) in vars.iter().zip(&conn.vars) {
+            let Some(e) = &ast.eps else { continue };
+            if v.kind != ConnVarKind::Flow || !has_stream {
+                if first {
+                    diags.push(
+                        Diagnostic::error(
+                            codes::BAD_VALUE,
+                            format!(
+                                "`eps` of `{}`: only the flow variable of a stream connector has one",
+                                v.name
+                            ),
+                            e.span,
+                        )
+                        .with_help("`eps` is the flow below which the mixing of stream variables is regularised"),
+                    );
+                }
+            } else if !(e.value > 0.0 && e.value.is_finite()) {
+                if first {
+                    diags.push(Diagnostic::error(
+                        codes::BAD_VALUE,
+                        format!("`eps` must be a positive flow, not {}", e.value),
+                        e.span,
+                    ));
+                }
+            } else {
+                eps = v.ud.to_si(e.value) - v.ud.to_si(0.0);
+            }
+        }
+        if !has_stream {
+            return (None, eps);
+        }
+        if flows.len() == 1 {
+            let f = &vars[flows[0]];
+            if conn.vars[flows[0]].eps.is_none() {
+                eps = 1.0e-4 * f.nominal.unwrap_or(1.0).abs();
+                if eps == 0.0 {
+                    eps = 1.0e-4;
+                }
+            }
+            return (Some(flows[0]), eps);
+        }
+        if first {
+            let streams: Vec<String> = vars
+                .iter()
+                .filter(|v| v.kind == ConnVarKind::Stream)
+                .map(|v| format!("`{}`", v.name))
+                .collect();
+            let mut d = Diagnostic::error(
+                codes::STREAM_FLOW,
+                format!(
+                    "connector `{}` has stream variables but {} flow variables; a stream connector has exactly one",
+                    conn.name.name,
+                    if flows.is_empty() {
+                        "no".to_string()
+                    } else {
+                        flows.len().to_string()
+                    }
+                ),
+                conn.name.span,
+            )
+            .with_note(format!("its streams: {}", streams.join(", ")));
+            for &i in &flows {
+                d = d.with_label(conn.vars[i].span, "a flow variable");
+            }
+            d = d.with_help(if flows.is_empty() {
+                "declare the flow that carries the streams, e.g. flow.m_flow = { unit = \"kg/s\" }"
+            } else {
+                "keep one flow per stream connector (an enthalpy flow follows from m_flow * actualStream(h))"
+            });
+            diags.push(d);
+        }
+        (None, eps)
     }
 
     /// Compiles a `for` block inside the blocks whose indices are `outer`.
@@ -1955,6 +2059,73 @@ impl<'a> Env<'a> {
         }
     }
 
+    /// The argument of `inStream`/`actualStream`: a stream variable of a port whose
+    /// connector has its one flow variable.
+    fn stream_arg(&self, sc: &Scope, f: &str, arg: &Ast, diags: &mut Vec<Diagnostic>) -> Option<(RefT, Dim)> {
+        let not_stream = |what: String| {
+            Diagnostic::error(codes::NOT_A_STREAM, format!("`{f}()` of {what}"), arg.span).with_help(format!(
+                "`{f}` takes a stream variable of a port, such as `{f}(a.h_outflow)`"
+            ))
+        };
+        let AstKind::Name(n) = &arg.kind else {
+            diags.push(not_stream("an expression".into()));
+            return None;
+        };
+        let (e, d, _) = self.name(sc, n, diags)?;
+        let TExpr::Ref(r) = e else {
+            diags.push(not_stream(format!("`{}`, which is not a variable", n.text())));
+            return None;
+        };
+        // The port's type is that of the last instance the reference walks into.
+        let mut t = sc.t;
+        for h in &r.hops {
+            t = &self.types[t.insts[h.child].ty];
+        }
+        let Item::PortVar(p, k) = r.item else {
+            diags.push(not_stream(format!("`{}`, which is not a port variable", n.text())));
+            return None;
+        };
+        let port = &t.ports[p];
+        let v = &port.vars[k];
+        if v.kind != ConnVarKind::Stream {
+            let kind = match v.kind {
+                ConnVarKind::Potential => "a potential",
+                ConnVarKind::Flow => "a flow",
+                ConnVarKind::Signal => "a signal",
+                ConnVarKind::Stream => "a stream",
+            };
+            let streams: Vec<&str> = port
+                .vars
+                .iter()
+                .filter(|v| v.kind == ConnVarKind::Stream)
+                .map(|v| v.name.as_str())
+                .collect();
+            let mut d = Diagnostic::error(
+                codes::NOT_A_STREAM,
+                format!(
+                    "`{f}()` of `{}`, {kind} variable of connector `{}`",
+                    n.text(),
+                    port.connector
+                ),
+                arg.span,
+            );
+            d = if streams.is_empty() {
+                d.with_help(format!("connector `{}` has no stream variables", port.connector))
+            } else {
+                d.with_help(format!(
+                    "stream variables of `{}`: {}",
+                    port.connector,
+                    streams.join(", ")
+                ))
+            };
+            diags.push(d);
+            return None;
+        }
+        // A connector without its one flow was reported where it is declared.
+        port.stream_flow?;
+        Some((*r, d))
+    }
+
     fn call(
         &self,
         sc: &Scope,
@@ -2001,6 +2172,19 @@ impl<'a> Env<'a> {
                 }
                 let (e, d) = self.expr(sc, &args[0], diags)?;
                 return Some((TExpr::NoEvent(Box::new(e)), d));
+            }
+            "inStream" | "actualStream" => {
+                if !self.arity(f, a, args, 1, diags) {
+                    return None;
+                }
+                let (r, d) = self.stream_arg(sc, &f.name, &args[0], diags)?;
+                let r = Box::new(r);
+                let e = if f.name == "inStream" {
+                    TExpr::InStream(r)
+                } else {
+                    TExpr::ActualStream(r)
+                };
+                return Some((e, d));
             }
             "reinit" => {
                 diags.push(
@@ -2129,7 +2313,7 @@ impl<'a> Env<'a> {
             ));
         }
         let mut names: Vec<&str> = Builtin::ALL.iter().map(|b| b.name()).collect();
-        names.extend(["der", "pre", "initial", "noEvent"]);
+        names.extend(["der", "pre", "initial", "noEvent", "inStream", "actualStream"]);
         names.extend(sc.t.tables.iter().map(|t| t.name.as_str()));
         names.extend(self.registry.names());
         let mut d = Diagnostic::error(
@@ -2246,7 +2430,7 @@ fn not_constant(span: Span, what: &str) -> Diagnostic {
 fn refers_to_vars(e: &TExpr) -> bool {
     match e {
         TExpr::Ref(r) => !matches!(r.item, Item::Param(_)),
-        TExpr::Der(_) | TExpr::Pre(_) => true,
+        TExpr::Der(_) | TExpr::Pre(_) | TExpr::InStream(_) | TExpr::ActualStream(_) => true,
         TExpr::Time | TExpr::Initial => true,
         TExpr::Const(_) | TExpr::ForIndex(_) => false,
         TExpr::Unary(_, a) | TExpr::NoEvent(a) => refers_to_vars(a),

@@ -52,6 +52,9 @@ pub struct ConnVarAst {
     pub nominal: Option<Sp<f64>>,
     /// A start guess for the variable of every port of this connector.
     pub start: Option<Sp<f64>>,
+    /// On the flow variable of a stream connector: the flow below which stream mixing is
+    /// regularised (in the variable's unit).
+    pub eps: Option<Sp<f64>>,
     pub span: Span,
 }
 
@@ -611,6 +614,7 @@ impl<'a> Reader<'a> {
                     unit: None,
                     nominal: None,
                     start: None,
+                    eps: None,
                     span: self.span(vk.span()),
                 };
                 if let Some(vt) = self.table(vv, "{ unit = \"...\" }") {
@@ -619,10 +623,15 @@ impl<'a> Reader<'a> {
                             "unit" => var.unit = self.string(av),
                             "nominal" => var.nominal = self.number(av),
                             "start" => var.start = self.number(av),
+                            "eps" => var.eps = self.number(av),
                             "doc" => {
                                 self.string(av);
                             }
-                            _ => self.unknown_key(ak, &["unit", "nominal", "start", "doc"], "a connector variable"),
+                            _ => self.unknown_key(
+                                ak,
+                                &["unit", "nominal", "start", "eps", "doc"],
+                                "a connector variable",
+                            ),
                         }
                     }
                 }
