@@ -507,17 +507,11 @@ fn loop_stays_well_posed_through_zero_and_reversed_flow() {
     // The flow really reverses in the main path.
     let m_main = &runs[1].series[3];
     assert!(m_main.iter().any(|&m| m < -0.1) && m_main.iter().any(|&m| m > 0.1));
-    // Stopped: the heat stays in the heated pipe. The tank gains only what the zero-flow
-    // regularisation conducts (upwind blending over m_eps = 1e-4 kg/s: at most
-    // m_eps cp ΔT_pipe per port), bounded here by the pipe's final rise over the whole run.
+    // Stopped: the heat stays in the heated pipe. Stream connectors carry heat only with
+    // the flow, so nothing is conducted through the stagnant fluid to the tank.
     let still = &runs[2];
-    let rise_pipe = still.last(0) - still.series[0][0];
     let rise_tank = still.last(1) - still.series[1][0];
-    let bound = 1.0e-4 * cp * rise_pipe * t_end / (rho * cp * 5.0e-3);
-    assert!(
-        rise_tank >= 0.0 && rise_tank < bound,
-        "tank rise {rise_tank} K, bound {bound} K"
-    );
+    assert!(rise_tank.abs() < 1e-9, "tank rise {rise_tank} K with the pump stopped");
     assert_rel(
         "pipe heated alone",
         rho * cp * 2.0e-3 * (still.last(0) - still.series[0][0]),
@@ -585,8 +579,8 @@ fn heat_exchangers_match_epsilon_ntu_closed_forms() {
         1.0,
         &[
             "hx.Q_flow",
-            "hx.b1.h",
-            "hx.b2.h",
+            "hx.b1.h_outflow",
+            "hx.b2.h_outflow",
             "wallhx.Q_flow",
             "airhx.Q_flow",
             "airhx.T_air_out.u",
@@ -748,7 +742,7 @@ fn counterflow_with_balanced_capacity_rates() {
         &[("m1", 0.25), ("m2", 0.25)],
         5.0,
         1.0,
-        &["hx.Q_flow", "hx.Cr", "hx.b2.h"],
+        &["hx.Q_flow", "hx.Cr", "hx.b2.h_outflow"],
     );
     let c = 0.25 * cp;
     let ntu = 500.0 / c;

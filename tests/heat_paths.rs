@@ -2,7 +2,8 @@
 //! heat moves from the warmer side to the colder one unless work drives it, and no
 //! exchanger outlet overshoots the temperature of the other side. Checked at every
 //! output point of a loop shaped like the paper's HTC (tests/components/coolant_loop.toml),
-//! with the heat balance of the whole loop and the flow split of the battery branch.
+//! with the heat balance of the whole loop and the flow split of the battery branch; and
+//! the mixing of stream connectors at a junction (tests/stream/tee.toml).
 
 use kirchhoff::{Model, ParamSet, Session, SimOutput, SimSpec};
 
@@ -218,5 +219,37 @@ fn opening_the_battery_branch_takes_flow_and_heat_from_the_heater_core() {
         assert!((q[k] - 8000.0).abs() < 1e-6 * 8000.0, "delivered {} of 8000 W", q[k]);
     } else {
         assert!((q[k] - lim[k].max(0.0)).abs() < 1e-6 * 8000.0);
+    }
+}
+
+/// Mixing at a stream junction (tests/stream/tee.toml: two sources at 350 K and 290 K, a
+/// volume and a sensor on one connection set) never leaves the range of what flows in: the
+/// mixture lies between the inflows' temperatures for any split, and a source that draws
+/// from the junction gets the other's fluid, never a hotter or colder one.
+#[test]
+fn stream_mixing_stays_between_its_inflows() {
+    let tee = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/stream/tee.toml");
+    let model = Session::new()
+        .compile_file(tee)
+        .unwrap_or_else(|e| panic!("{tee} does not compile:\n{e}"));
+    for (m1, m2) in [(0.2, 0.05), (0.01, 0.3), (1e-7, 0.2), (0.2, -0.05), (0.3, 1e-7)] {
+        let out = sim(&model, &[("m1", m1), ("m2", m2)], 10.0);
+        let (lo, hi) = match (m1 > 0.0, m2 > 0.0) {
+            (true, true) => (290.0, 350.0),
+            (true, false) => (350.0, 350.0),
+            _ => unreachable!("source 1 always feeds"),
+        };
+        for (k, t) in s(&out, "sensor.T.u").iter().enumerate() {
+            assert!(
+                *t >= lo - SLACK && *t <= hi + SLACK,
+                "m1 {m1}, m2 {m2}: mixture {t} K outside [{lo}, {hi}] at point {k}"
+            );
+        }
+        for t in s(&out, "mixer.T") {
+            assert!(
+                t >= 290.0 - SLACK && t <= 350.0 + SLACK,
+                "m1 {m1}, m2 {m2}: volume {t} K"
+            );
+        }
     }
 }
