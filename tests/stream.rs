@@ -320,3 +320,25 @@ fn a_stream_connector_needs_exactly_one_flow_and_says_so_once() {
     );
     assert!(codes_of(&text).contains(&"model::E035".to_string()));
 }
+
+#[test]
+fn a_composite_port_passes_streams_between_inside_and_outside() {
+    // HeatPump's port `ea` is joined inside to its evaporator's `a` and outside to a pump:
+    // seen from outside, the composite delivers what its inside delivers, and the part
+    // inside receives what flows into the composite (Modelica's inside/outside rule).
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/components/heatpump_loops.toml");
+    let dae = Session::new().flatten_file(path).unwrap_or_else(|e| panic!("{e}"));
+    let p = kirchhoff_dae::print::ExprPrinter::new(&dae);
+    let generated: Vec<String> = dae
+        .equations
+        .iter()
+        .filter(|e| e.kind == kirchhoff_dae::EquationKind::ConnectStream)
+        .map(|e| format!("{} = {}", p.to_string(&e.lhs), p.to_string(&e.rhs)))
+        .collect();
+    for want in [
+        "hp.ea.h_outflow = hp.evaporator.a.h_outflow",
+        "inStream(hp.evaporator.a.h_outflow) = inStream(hp.ea.h_outflow)",
+    ] {
+        assert!(generated.iter().any(|g| g == want), "no `{want}` among {generated:#?}");
+    }
+}
