@@ -100,6 +100,41 @@ impl Unit {
     }
 }
 
+/// How strongly a variable should stay a state when index reduction picks
+/// dummy derivatives (Modelica's `stateSelect`): `Never` and `Avoid` are
+/// made dummies first, `Prefer` and `Always` last (`Always` only if no other
+/// choice gives a non-singular selection).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StateSelect {
+    Never,
+    Avoid,
+    #[default]
+    Default,
+    Prefer,
+    Always,
+}
+
+impl StateSelect {
+    /// The values as written in a model file, in order of preference.
+    pub const NAMES: [&'static str; 5] = ["never", "avoid", "default", "prefer", "always"];
+
+    pub fn is_default(&self) -> bool {
+        *self == StateSelect::Default
+    }
+
+    pub fn parse(s: &str) -> Option<StateSelect> {
+        Some(match s {
+            "never" => StateSelect::Never,
+            "avoid" => StateSelect::Avoid,
+            "default" => StateSelect::Default,
+            "prefer" => StateSelect::Prefer,
+            "always" => StateSelect::Always,
+            _ => return None,
+        })
+    }
+}
+
 /// One scalar unknown of the flat model.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Variable {
@@ -117,6 +152,10 @@ pub struct Variable {
     /// integrator's error norm (like ModelingToolkit's `irreducible`).
     #[serde(default)]
     pub irreducible: bool,
+    /// Preference of index reduction when it chooses which variables stay
+    /// states (Modelica's `stateSelect`).
+    #[serde(default, skip_serializing_if = "StateSelect::is_default")]
+    pub state_select: StateSelect,
     /// Typical magnitude, used for absolute tolerances and scaling.
     pub nominal: Option<f64>,
     pub min: Option<f64>,

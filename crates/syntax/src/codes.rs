@@ -14,6 +14,8 @@ pub const MISSING_KEY: &str = "syntax::E004";
 pub const MISSING_VERSION: &str = "syntax::E005";
 /// A file format version this build does not read.
 pub const UNSUPPORTED_VERSION: &str = "syntax::E006";
+/// A variable's `state_select` that is not one of `never`, `avoid`, `default`, `prefer`, `always`.
+pub const BAD_STATE_SELECT: &str = "syntax::E007";
 /// An unexpected token in an expression (or an unmatched `)`).
 pub const UNEXPECTED_TOKEN: &str = "syntax::E101";
 /// A parenthesis that is never closed.

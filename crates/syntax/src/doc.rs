@@ -3,7 +3,7 @@
 
 use crate::codes;
 use crate::expr::{self, Ast, EquationAst, Ident, Name, RangeAst, StatementAst, StrPos};
-use kirchhoff_dae::{Diagnostic, Span};
+use kirchhoff_dae::{Diagnostic, Span, StateSelect};
 use toml::de::{DeTable, DeValue};
 use toml::Spanned;
 
@@ -95,6 +95,8 @@ pub struct VarAst {
     pub fixed: Option<bool>,
     /// Keep the variable as a solver unknown (never solved for explicitly).
     pub irreducible: Option<bool>,
+    /// Index reduction's preference for keeping the variable a state.
+    pub state_select: Option<StateSelect>,
     pub nominal: Option<Sp<f64>>,
     pub min: Option<Sp<f64>>,
     pub max: Option<Sp<f64>>,
@@ -737,6 +739,7 @@ impl<'a> Reader<'a> {
             start: None,
             fixed: None,
             irreducible: None,
+            state_select: None,
             nominal: None,
             min: None,
             max: None,
@@ -748,18 +751,47 @@ impl<'a> Reader<'a> {
                 "start" => p.start = self.value(x),
                 "fixed" => p.fixed = self.bool(x),
                 "irreducible" => p.irreducible = self.bool(x),
+                "state_select" => p.state_select = self.state_select(x),
                 "nominal" => p.nominal = self.number(x),
                 "min" => p.min = self.number(x),
                 "max" => p.max = self.number(x),
                 "doc" => p.doc = self.string(x).map(|s| s.value).unwrap_or_default(),
                 _ => self.unknown_key(
                     k,
-                    &["unit", "start", "fixed", "irreducible", "nominal", "min", "max", "doc"],
+                    &[
+                        "unit",
+                        "start",
+                        "fixed",
+                        "irreducible",
+                        "state_select",
+                        "nominal",
+                        "min",
+                        "max",
+                        "doc",
+                    ],
                     "a variable",
                 ),
             }
         }
         Some(p)
+    }
+
+    fn state_select(&mut self, v: &V) -> Option<StateSelect> {
+        let s = self.string(v)?;
+        let parsed = StateSelect::parse(&s.value);
+        if parsed.is_none() {
+            let mut d = Diagnostic::error(
+                codes::BAD_STATE_SELECT,
+                format!("`state_select = \"{}\"` is not a state selection", s.value),
+                s.span,
+            );
+            d = match suggest(&s.value, StateSelect::NAMES.iter().copied()) {
+                Some(h) => d.with_help(h),
+                None => d.with_help(format!("use one of {}", StateSelect::NAMES.join(", "))),
+            };
+            self.diags.push(d);
+        }
+        parsed
     }
 
     fn column(&mut self, v: &V) -> Option<Column> {
