@@ -252,62 +252,108 @@ fn linear(e: &CExpr, u: Unknown) -> Option<Lin> {
     }
 }
 
-/// The time derivative of an expression of states, parameters, discrete
-/// variables and time (for index reduction). `None` where it would need
-/// derivatives of algebraic variables, second derivatives, tables or
-/// external functions.
-pub fn time_derivative(e: &CExpr, is_state: &[bool], is_discrete: &[bool]) -> Option<CExpr> {
-    let d = |x: &CExpr| time_derivative(x, is_state, is_discrete);
+/// The time derivative of an expression (for index reduction). `leaf`
+/// gives the derivative of a variable, of a derivative or of a `pre()`
+/// value, or `None` where there is none. On failure the error is the
+/// sub-expression that cannot be differentiated: a table, an external
+/// function, or a leaf without a derivative.
+pub fn time_derivative(e: &CExpr, leaf: &mut dyn FnMut(&CExpr) -> Option<CExpr>) -> Result<CExpr, CExpr> {
     let b = |x: &CExpr| Box::new(x.clone());
     let call = |f: Builtin, x: &CExpr| CExpr::Call(f, vec![x.clone()]);
-    Some(match e {
+    let sq = |x: &CExpr| CExpr::Bin(BinOp::Pow, Box::new(x.clone()), Box::new(CExpr::Const(2.0)));
+    Ok(match e {
         CExpr::Const(_) | CExpr::Param(_) | CExpr::Initial | CExpr::Rel(_) | CExpr::Not(_) => CExpr::Const(0.0),
         CExpr::Time => CExpr::Const(1.0),
-        CExpr::Var(v) if is_state.get(v.index()) == Some(&true) => CExpr::Der(*v),
-        CExpr::Var(v) if is_discrete.get(v.index()) == Some(&true) => CExpr::Const(0.0),
-        CExpr::Var(_) | CExpr::Der(_) | CExpr::Pre(_) => return None,
-        CExpr::Neg(a) => neg(d(a)?),
+        CExpr::Var(_) | CExpr::Der(_) | CExpr::Pre(_) => return leaf(e).ok_or_else(|| e.clone()),
+        CExpr::Neg(a) => neg(time_derivative(a, leaf)?),
         CExpr::Bin(op, x, y) => match op {
-            BinOp::Add => add(d(x)?, d(y)?),
-            BinOp::Sub => sub(d(x)?, d(y)?),
-            BinOp::Mul => add(mul(d(x)?, (**y).clone()), mul((**x).clone(), d(y)?)),
+            BinOp::Add => add(time_derivative(x, leaf)?, time_derivative(y, leaf)?),
+            BinOp::Sub => sub(time_derivative(x, leaf)?, time_derivative(y, leaf)?),
+            BinOp::Mul => {
+                let (dx, dy) = (time_derivative(x, leaf)?, time_derivative(y, leaf)?);
+                add(mul(dx, (**y).clone()), mul((**x).clone(), dy))
+            }
             BinOp::Div => {
-                let num = sub(mul(d(x)?, (**y).clone()), mul((**x).clone(), d(y)?));
-                div(num, CExpr::Bin(BinOp::Pow, b(y), Box::new(CExpr::Const(2.0))))
+                let (dx, dy) = (time_derivative(x, leaf)?, time_derivative(y, leaf)?);
+                let num = sub(mul(dx, (**y).clone()), mul((**x).clone(), dy));
+                div(num, sq(y))
             }
-            BinOp::Pow => {
-                if !d(y)?.is_const(0.0) {
-                    return None;
-                }
-                let e1 = CExpr::Bin(BinOp::Pow, b(x), Box::new(sub((**y).clone(), CExpr::Const(1.0))));
-                mul(mul((**y).clone(), e1), d(x)?)
-            }
+            BinOp::Pow => pow_derivative(x, y, leaf)?,
+            // Relations and logic are piecewise constant.
             _ => CExpr::Const(0.0),
         },
-        CExpr::If(c, x, y) => if_((**c).clone(), d(x)?, d(y)?),
+        CExpr::If(c, x, y) => if_((**c).clone(), time_derivative(x, leaf)?, time_derivative(y, leaf)?),
         CExpr::Call(f, args) if args.len() == 1 => {
             let a = &args[0];
-            let da = d(a)?;
+            let da = time_derivative(a, leaf)?;
+            let one = CExpr::Const(1.0);
             let outer = match f {
                 Builtin::Exp => call(Builtin::Exp, a),
-                Builtin::Log => div(CExpr::Const(1.0), a.clone()),
+                Builtin::Log => div(one, a.clone()),
+                Builtin::Log10 => div(one, mul(a.clone(), CExpr::Const(std::f64::consts::LN_10))),
                 Builtin::Sqrt => div(CExpr::Const(0.5), call(Builtin::Sqrt, a)),
                 Builtin::Sin => call(Builtin::Cos, a),
                 Builtin::Cos => neg(call(Builtin::Sin, a)),
+                Builtin::Tan => div(one, sq(&call(Builtin::Cos, a))),
+                Builtin::Tanh => sub(one, sq(&call(Builtin::Tanh, a))),
                 Builtin::Sinh => call(Builtin::Cosh, a),
                 Builtin::Cosh => call(Builtin::Sinh, a),
+                Builtin::Atan => div(one, add(CExpr::Const(1.0), sq(a))),
+                Builtin::Asin => div(one, call(Builtin::Sqrt, &sub(CExpr::Const(1.0), sq(a)))),
+                Builtin::Acos => neg(div(one, call(Builtin::Sqrt, &sub(CExpr::Const(1.0), sq(a))))),
                 Builtin::Abs => call(Builtin::Sign, a),
                 Builtin::Sign | Builtin::Floor | Builtin::Ceil => CExpr::Const(0.0),
-                _ => return None,
+                _ => return Err(e.clone()),
             };
             mul(outer, da)
         }
-        CExpr::Call(..) | CExpr::Table(..) | CExpr::External(..) => return None,
+        CExpr::Call(f, args) if args.len() == 2 => {
+            let (x, y) = (&args[0], &args[1]);
+            match f {
+                // The branch is chosen without an event, as `min`/`max` inside `noEvent` are.
+                Builtin::Min | Builtin::Max => {
+                    let op = if *f == Builtin::Min { BinOp::Le } else { BinOp::Ge };
+                    let c = CExpr::Bin(op, b(x), b(y));
+                    if_(c, time_derivative(x, leaf)?, time_derivative(y, leaf)?)
+                }
+                // d/dt atan2(x, y) = (y dx - x dy) / (x^2 + y^2).
+                Builtin::Atan2 => {
+                    let (dx, dy) = (time_derivative(x, leaf)?, time_derivative(y, leaf)?);
+                    div(sub(mul(y.clone(), dx), mul(x.clone(), dy)), add(sq(x), sq(y)))
+                }
+                Builtin::Pow => pow_derivative(x, y, leaf)?,
+                _ => return Err(e.clone()),
+            }
+        }
+        CExpr::Call(..) | CExpr::Table(..) | CExpr::External(..) => return Err(e.clone()),
     })
 }
 
+/// d/dt x^y: `y x^(y-1) dx` for a constant exponent, else
+/// `x^y (dy log(x) + y dx / x)`.
+fn pow_derivative(x: &CExpr, y: &CExpr, leaf: &mut dyn FnMut(&CExpr) -> Option<CExpr>) -> Result<CExpr, CExpr> {
+    let dx = time_derivative(x, leaf)?;
+    let dy = time_derivative(y, leaf)?;
+    let p = |a: CExpr, b: CExpr| CExpr::Bin(BinOp::Pow, Box::new(a), Box::new(b));
+    if dy.is_const(0.0) {
+        return Ok(match y {
+            CExpr::Const(c) if *c == 1.0 => dx,
+            CExpr::Const(c) if *c == 2.0 => mul(mul(CExpr::Const(2.0), x.clone()), dx),
+            _ => {
+                let e1 = p(x.clone(), sub(y.clone(), CExpr::Const(1.0)));
+                mul(mul(y.clone(), e1), dx)
+            }
+        });
+    }
+    let inner = add(
+        mul(dy, CExpr::Call(Builtin::Log, vec![x.clone()])),
+        div(mul(y.clone(), dx), x.clone()),
+    );
+    Ok(mul(p(x.clone(), y.clone()), inner))
+}
+
 /// The coefficient of `u` in `lhs - rhs` if `u` occurs linearly.
-pub(crate) fn coefficient(lhs: &CExpr, rhs: &CExpr, u: Unknown) -> Option<CExpr> {
+pub fn coefficient(lhs: &CExpr, rhs: &CExpr, u: Unknown) -> Option<CExpr> {
     let (l, r) = (linear(lhs, u)?, linear(rhs, u)?);
     Some(sub(l.a, r.a))
 }

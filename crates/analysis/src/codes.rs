@@ -19,3 +19,5 @@ pub const INVALID_DAE: &str = "analysis::E007";
 pub const CONFLICTING_STARTS: &str = "analysis::W001";
 /// Warning: a start value that is unused because index reduction made the variable algebraic.
 pub const UNUSED_START: &str = "analysis::W002";
+/// Warning: every choice of dummy derivatives for the named equations is singular at the start values.
+pub const DUMMY_SINGULAR_AT_START: &str = "analysis::W003";

@@ -22,6 +22,7 @@
 pub mod alias;
 pub mod cexpr;
 pub mod codes;
+mod index;
 mod mass;
 pub mod matching;
 // Test support (a panicking equation parser) only for the tests that enable it.
@@ -34,6 +35,7 @@ pub use cexpr::{CExpr, Printer, Relation, Unknown};
 pub use text::{blt_text, dae_text};
 
 use kirchhoff_dae::{BinOp, Builtin, Diagnostic, Expr, FlatDae, Span, UnOp, VarId, VarKind, WhenAction};
+use index::CEq;
 use matching::{Bipartite, NONE};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -105,6 +107,18 @@ pub struct CausalModel {
     /// differentiated once; derivative `k` is equation number
     /// `FlatDae::equations.len() + k` in the blocks.
     pub differentiated: Vec<usize>,
+    /// How often each equation of `differentiated` was differentiated
+    /// (0 for a link `der(x) = x'` between a derivative and the
+    /// derivative variable standing for it).
+    #[serde(default)]
+    pub derivative_orders: Vec<u32>,
+    /// Variables created by index reduction, numbered after the flat
+    /// DAE's: `x'` standing for `der(x)` where a second derivative of `x`
+    /// is needed. The
+    /// blocks refer to them by those numbers; [`CausalModel::extended_dae`]
+    /// appends them to the flat DAE.
+    #[serde(default)]
+    pub derivatives: Vec<DerivativeVar>,
     /// Equations replaced by a linear combination that cancels their
     /// derivatives (a singular constant mass matrix): each list holds
     /// indices into `FlatDae::equations`, the replaced equation first, then
@@ -129,6 +143,44 @@ impl CausalModel {
     pub fn is_state(&self, v: VarId) -> bool {
         self.states.binary_search(&v).is_ok()
     }
+
+    /// The flat DAE with the derivative variables of index reduction
+    /// appended (the DAE itself when there are none), so that every
+    /// variable the blocks name has a declaration.
+    pub fn extended_dae<'a>(&self, dae: &'a FlatDae) -> std::borrow::Cow<'a, FlatDae> {
+        // A DAE that already ends with the derivative variables is extended.
+        let n = self.derivatives.len();
+        let done = dae.variables.len() >= n
+            && dae.variables[dae.variables.len() - n..]
+                .iter()
+                .zip(&self.derivatives)
+                .all(|(a, b)| *a == b.var);
+        if done {
+            return std::borrow::Cow::Borrowed(dae);
+        }
+        std::borrow::Cow::Owned(extend(dae, self.derivatives.iter().map(|d| d.var.clone())))
+    }
+
+    /// The derivative variable standing for `der(v)`, if index reduction made one.
+    pub fn derivative_var(&self, v: VarId, n_dae_vars: usize) -> Option<VarId> {
+        self.derivatives
+            .iter()
+            .position(|d| d.of == v)
+            .map(|k| VarId((n_dae_vars + k) as u32))
+    }
+}
+
+/// A variable created by index reduction: `var` stands for `der(of)`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DerivativeVar {
+    pub of: VarId,
+    pub var: kirchhoff_dae::Variable,
+}
+
+fn extend(dae: &FlatDae, extra: impl Iterator<Item = kirchhoff_dae::Variable>) -> FlatDae {
+    let mut d = dae.clone();
+    d.variables.extend(extra);
+    d
 }
 
 struct Conv<'a> {
@@ -361,17 +413,6 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
         keys: HashMap::new(),
     };
 
-    struct CEq {
-        lhs: CExpr,
-        rhs: CExpr,
-        /// The number used in blocks (see [`Assign::equation`]).
-        index: usize,
-        /// The `FlatDae` equation it comes from (itself, or the constraint a
-        /// differentiated equation was derived from), for diagnostics.
-        origin: usize,
-        /// Created by index reduction.
-        derived: bool,
-    }
     let eqs: Vec<CEq> = ar
         .kept
         .iter()
@@ -383,6 +424,10 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                 index: i,
                 origin: i,
                 derived: false,
+                order: 0,
+                parent: None,
+                diff: None,
+                link: false,
             }
         })
         .collect();
@@ -465,25 +510,186 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
         eqs[c.row].lhs = c.lhs;
         eqs[c.row].rhs = c.rhs;
     }
-    let mut is_dummy = vec![false; nv];
-    let mut dummies: Vec<VarId> = Vec::new();
-    // For each dummy, the other states of the constraint that made it one.
-    let mut dummy_peers: Vec<Vec<VarId>> = Vec::new();
-    let mut differentiated: Vec<usize> = Vec::new();
     let mut discrete = Vec::new();
     for (i, v) in dae.variables.iter().enumerate() {
         if v.kind == VarKind::Discrete {
             discrete.push(VarId(i as u32));
         }
     }
-    let (unknowns, states, g, eq_states, mr, mc) = loop {
+    // Index reduction (see `index`): Pantelides' differentiations, then the
+    // choice of dummy derivatives.
+    let mut vars = index::Vars {
+        active: (0..nv)
+            .map(|i| dae.variables[i].kind == VarKind::Continuous && ar.map[i].is_none())
+            .collect(),
+        discrete: disc.clone(),
+        has_der: vec![false; nv],
+        der_var: vec![NONE; nv],
+        base: vec![NONE; nv],
+        extra: Vec::new(),
+    };
+    for (i, st) in is_state.iter().enumerate() {
+        vars.has_der[i] = *st && vars.active[i];
+    }
+    for e in &eqs {
+        for side in [&e.lhs, &e.rhs] {
+            side.visit(&mut |x| {
+                if let CExpr::Der(v) = x {
+                    if vars.active[v.index()] {
+                        vars.has_der[v.index()] = true;
+                    }
+                }
+            });
+        }
+    }
+    let mut numbering = index::Numbering {
+        n_dae: dae.equations.len(),
+        differentiated: Vec::new(),
+        orders: Vec::new(),
+    };
+    let reduced = index::pantelides(dae, &mut eqs, &mut vars, &mut numbering);
+    let relations = std::mem::take(&mut conv.relations);
+    let nw = vars.len();
+    ar.map.resize(nw, None);
+    ar.starts.resize(nw, VarStart { value: None, fixed: false });
+    // The flat DAE with the derivative variables appended, for names.
+    let extended;
+    let dae: &FlatDae = if vars.extra.is_empty() {
+        dae
+    } else {
+        extended = extend(dae, vars.extra.iter().map(|(_, v)| v.clone()));
+        &extended
+    };
+    let orig_state = is_state.clone();
+    let printer = kirchhoff_dae::print::ExprPrinter::new(dae);
+    let dae_eq_text = |i: usize| match dae.equations.get(i) {
+        Some(e) => format!("{} = {}", printer.to_string(&e.lhs), printer.to_string(&e.rhs)),
+        None => String::from("?"),
+    };
+    let dae_eq_span = |i: usize| dae.equations.get(i).map_or(Span::DUMMY, |e| e.span);
+    // The user's states an equation reads, for messages.
+    let states_of = |e: &index::CEq| -> Vec<String> {
+        let mut st: Vec<usize> = Vec::new();
+        for side in [&e.lhs, &e.rhs] {
+            side.visit(&mut |x| {
+                if let CExpr::Var(v) | CExpr::Der(v) = x {
+                    let r = vars.root(v.index());
+                    if r < nv && orig_state[r] {
+                        st.push(r);
+                    }
+                }
+            });
+        }
+        st.sort_unstable();
+        st.dedup();
+        st.iter().map(|&v| dae.variables[v].name.clone()).collect()
+    };
+    let selection = match reduced {
+        Ok(false) => None,
+        Ok(true) => {
+            let mut pts = index::points(dae, &ar.starts, nw, &relations);
+            match index::select_dummies(dae, &eqs, &vars, &ar.starts, &mut pts) {
+                Ok(sel) => Some(sel),
+                Err(rows) => {
+                    let mut origins: Vec<usize> = rows.iter().map(|&r| eqs[r].origin).collect();
+                    origins.dedup();
+                    let texts: Vec<String> = origins.iter().map(|&i| dae_eq_text(i)).collect();
+                    let mut d = Diagnostic::error(
+                        codes::HIGH_INDEX,
+                        format!(
+                            "index reduction finds no choice of dummy derivatives that makes the \
+                             differentiated equations {} solvable",
+                            list(&texts, 6)
+                        ),
+                        dae_eq_span(origins[0]),
+                    );
+                    for &i in origins.iter().skip(1).take(8) {
+                        d = d.with_label(dae_eq_span(i), "differentiated with it");
+                    }
+                    return Err(vec![d.with_help(
+                        "the constraints are dependent where they are differentiated: remove a redundant \
+                         constraint, or write it with fewer variables",
+                    )]);
+                }
+            }
+        }
+        Err(index::Failure::Underivable { row, what, start }) => {
+            let pr = Printer {
+                dae,
+                relations: &relations,
+            };
+            let why = match &what {
+                CExpr::Table(t, _) => format!("table `{}`, whose derivative is not available", dae.tables[t.index()].name),
+                CExpr::External(x, _) => format!("external function `{}`, whose derivative is not available", dae.externals[x.index()]),
+                CExpr::Call(f, _) => format!("`{}`, which has no derivative here", f.name()),
+                _ => String::from("a value without a derivative"),
+            };
+            let origin = eqs[row].origin;
+            let input = dae.equations.get(origin).filter(|e| e.kind == kirchhoff_dae::EquationKind::Binding).and_then(|e| match &e.lhs {
+                Expr::Var(v) if dae.var(*v).input => Some(dae.var(*v).name.clone()),
+                _ => None,
+            });
+            let what_eq = match &input {
+                Some(n) => format!("the input `{n}` (`{}`)", dae_eq_text(origin)),
+                None => format!("`{}`", dae_eq_text(origin)),
+            };
+            let states = states_of(&eqs[start]);
+            let constrains = if states.is_empty() {
+                String::new()
+            } else {
+                format!(" (the constraint reads states {})", list(&states, 8))
+            };
+            let mut d = Diagnostic::error(
+                codes::HIGH_INDEX,
+                format!(
+                    "index reduction must differentiate {what_eq}{constrains}, but `{}` calls {why}",
+                    pr.print(&what)
+                ),
+                dae_eq_span(origin),
+            );
+            if eqs[start].origin != origin {
+                d = d.with_label(dae_eq_span(eqs[start].origin), "the constraint that needs the derivative");
+            }
+            return Err(vec![d.with_help(
+                "these variables are not independent: write the constraint without the table or function, \
+                 merge the coupled states into one, or put a dynamic element (a conductance, a resistance) \
+                 between them",
+            )]);
+        }
+        Err(index::Failure::Limit { start }) => {
+            let origin = eqs[start].origin;
+            return Err(vec![Diagnostic::error(
+                codes::HIGH_INDEX,
+                format!(
+                    "index reduction stopped: `{}` would need more than {} differentiations",
+                    dae_eq_text(origin),
+                    index::MAX_ORDER
+                ),
+                dae_eq_span(origin),
+            )
+            .with_help("check the constraint: a mechanism's index is at most 3")]);
+        }
+    };
+    let is_dummy: Vec<bool> = match &selection {
+        Some(sel) => sel.dummy.clone(),
+        None => vec![false; nw],
+    };
+    let is_state: Vec<bool> = (0..nw)
+        .map(|v| vars.active[v] && vars.has_der[v] && !is_dummy[v])
+        .collect();
+    let dummies: Vec<VarId> = (0..nw).filter(|&v| is_dummy[v]).map(|v| VarId(v as u32)).collect();
+    let differentiated = numbering.differentiated.clone();
+
+    // Unknowns: der(x) for states, x for other kept continuous variables;
+    // a dummy state contributes both x and der(x).
+    let (unknowns, states, g, eq_states, mr, mc) = {
         let mut unknowns: Vec<Unknown> = Vec::new();
-        let mut unk_var = vec![NONE; nv];
-        let mut unk_der = vec![NONE; nv];
+        let mut unk_var = vec![NONE; nw];
+        let mut unk_der = vec![NONE; nw];
         let mut states = Vec::new();
-        for (i, v) in dae.variables.iter().enumerate() {
+        for i in 0..nw {
             let id = VarId(i as u32);
-            if v.kind != VarKind::Continuous || ar.map[i].is_some() {
+            if !vars.active[i] {
                 continue;
             }
             if is_state[i] {
@@ -507,7 +713,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
             let mut st = Vec::new();
             for side in [&e.lhs, &e.rhs] {
                 side.visit(&mut |x| match x {
-                    CExpr::Var(v) if is_state[v.index()] && ar.map[v.index()].is_none() => st.push(*v),
+                    CExpr::Var(v) if is_state[v.index()] => st.push(*v),
                     CExpr::Var(v) if unk_var[v.index()] != NONE => row.push(unk_var[v.index()]),
                     CExpr::Der(v) if unk_der[v.index()] != NONE => row.push(unk_der[v.index()]),
                     _ => {}
@@ -528,88 +734,73 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
             cols,
         };
         let (mr, mc) = matching::hopcroft_karp(&g);
-        // Index reduction (Pantelides restricted to its first step, with
-        // dummy derivatives): every unmatched equation that reads states
-        // only is differentiated once, and one of its states becomes an
-        // algebraic dummy whose derivative is an algebraic unknown.
-        let free: Vec<usize> = (0..g.n_rows).filter(|&r| mr[r] == NONE).collect();
-        let reducible = !free.is_empty()
-            && differentiated.len() < 1000
-            && free.iter().all(|&r| g.row(r).is_empty() && !eq_states[r].is_empty());
-        let mut plan = Vec::new();
-        if reducible {
-            let mut taken = is_dummy.clone();
-            for &r in &free {
-                let dl = cexpr::time_derivative(&eqs[r].lhs, &is_state, &disc);
-                let dr = cexpr::time_derivative(&eqs[r].rhs, &is_state, &disc);
-                // The dummy: a state of the constraint, preferring one
-                // without a fixed start, then the one declared last.
-                let pick = eq_states[r]
-                    .iter()
-                    .filter(|v| !taken[v.index()])
-                    .max_by_key(|v| (!ar.starts[v.index()].fixed, v.index()))
-                    .copied();
-                match (dl, dr, pick) {
-                    (Some(dl), Some(dr), Some(d)) => {
-                        taken[d.index()] = true;
-                        let others: Vec<VarId> = eq_states[r].iter().copied().filter(|&v| v != d).collect();
-                        plan.push((r, dl, dr, d, others));
-                    }
-                    _ => {
-                        plan.clear();
-                        break;
-                    }
+        (unknowns, states, g, eq_states, mr, mc)
+    };
+    // A dummy state is no longer a state: its start value is only a guess
+    // and it cannot be re-initialised. Only a fixed start that disagrees
+    // with a state it is coupled to is reported.
+    if let Some(sel) = &selection {
+        for (d, rows) in &sel.groups {
+            let d = *d;
+            if d >= nv || !orig_state[d] {
+                continue;
+            }
+            let mut peers: Vec<VarId> = Vec::new();
+            for &r in rows {
+                for side in [&eqs[r].lhs, &eqs[r].rhs] {
+                    side.visit(&mut |x| {
+                        if let CExpr::Var(v) | CExpr::Der(v) = x {
+                            let root = vars.root(v.index());
+                            if root != d && root < nv && is_state[root] {
+                                peers.push(VarId(root as u32));
+                            }
+                        }
+                    });
                 }
             }
+            peers.sort_unstable();
+            peers.dedup();
+            let v = dae.var(VarId(d as u32));
+            let st = &ar.starts[d];
+            let conflicting = st.fixed
+                && match &st.value {
+                    Some(CExpr::Const(c)) => peers.iter().any(|p| {
+                        let ps = &ar.starts[p.index()];
+                        ps.fixed && !matches!(ps.value, Some(CExpr::Const(q)) if q == *c)
+                    }),
+                    Some(_) => true,
+                    None => false,
+                };
+            if conflicting && !ar.warnings.iter().any(|w| w.code == codes::UNUSED_START && w.span == v.span) {
+                ar.warnings.push(
+                    Diagnostic::warning(
+                        codes::UNUSED_START,
+                        format!(
+                            "the start value of `{}` is not used: index reduction made it an algebraic variable, \
+                             determined by the states it is constrained to, whose start differs",
+                            v.name
+                        ),
+                        v.span,
+                    )
+                    .with_help("give the start value on one state of the rigidly coupled group only"),
+                );
+            }
         }
-        if plan.is_empty() {
-            break (unknowns, states, g, eq_states, mr, mc);
-        }
-        for (r, dl, dr, d, others) in plan {
-            dummy_peers.push(others);
-            is_state[d.index()] = false;
-            is_dummy[d.index()] = true;
-            dummies.push(d);
-            // Differentiated equations are numbered after the DAE's own.
-            let index = dae.equations.len() + differentiated.len();
-            let origin = eqs[r].origin;
-            differentiated.push(origin);
-            eqs.push(CEq {
-                lhs: dl,
-                rhs: dr,
-                index,
-                origin,
-                derived: true,
-            });
-        }
-    };
-    // A dummy state is no longer a state: its start value is not used and
-    // it cannot be re-initialised.
-    for (&d, peers) in dummies.iter().zip(&dummy_peers) {
-        let v = dae.var(d);
-        let st = &ar.starts[d.index()];
-        // Only a fixed start that disagrees with a coupled state's start is lost.
-        let conflicting = st.fixed
-            && match &st.value {
-                Some(CExpr::Const(c)) => peers.iter().any(|p| {
-                    let ps = &ar.starts[p.index()];
-                    ps.fixed && !matches!(ps.value, Some(CExpr::Const(q)) if q == *c)
-                }),
-                Some(_) => true,
-                None => false,
-            };
-        if conflicting {
+        for rows in &sel.singular_at_start {
+            let mut origins: Vec<usize> = rows.iter().map(|&r| eqs[r].origin).collect();
+            origins.dedup();
+            let texts: Vec<String> = origins.iter().map(|&i| dae_eq_text(i)).collect();
             ar.warnings.push(
                 Diagnostic::warning(
-                    codes::UNUSED_START,
+                    codes::DUMMY_SINGULAR_AT_START,
                     format!(
-                        "the start value of `{}` is not used: index reduction made it an algebraic variable, \
-                         determined by the states it is constrained to, whose start differs",
-                        v.name
+                        "the dummy derivatives of {} are chosen structurally: every choice is singular at \
+                         the start values",
+                        list(&texts, 6)
                     ),
-                    v.span,
+                    dae_eq_span(origins[0]),
                 )
-                .with_help("give the start value on one state of the rigidly coupled group only"),
+                .with_help("give start values away from the singular configuration, or set `state_select`"),
             );
         }
     }
@@ -646,7 +837,6 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
 
     let free_rows: Vec<u32> = (0..g.n_rows as u32).filter(|&r| mr[r as usize] == NONE).collect();
     let free_cols = mc.iter().filter(|&&r| r == NONE).count();
-    let printer = kirchhoff_dae::print::ExprPrinter::new(dae);
     // Diagnostics name rows by their origin, an index into
     // `dae.equations`; `get` keeps a bad index from panicking regardless.
     let eq_text = |r: usize| match dae.equations.get(eqs[r].origin) {
@@ -661,7 +851,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
         // differentiate: name the combined equations first.
         let pr = Printer {
             dae,
-            relations: &conv.relations,
+            relations: &relations,
         };
         for (c, &row) in combined.iter().zip(&combined_rows) {
             let texts: Vec<String> = c
@@ -882,11 +1072,20 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
         discrete,
         dummy_states: dummies,
         differentiated,
+        derivative_orders: numbering.orders,
+        derivatives: vars
+            .extra
+            .iter()
+            .map(|(of, var)| DerivativeVar {
+                of: *of,
+                var: var.clone(),
+            })
+            .collect(),
         combined,
         aliases: ar.aliases,
         starts: ar.starts,
         blocks,
-        relations: conv.relations,
+        relations,
         whens,
         n_equations: eqs.len(),
         warnings,

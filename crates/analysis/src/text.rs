@@ -23,9 +23,12 @@ fn origin(cm: &CausalModel, dae: &FlatDae, eq: usize) -> String {
     if eq < dae.equations.len() {
         label(eq)
     } else {
-        match cm.differentiated.get(eq - dae.equations.len()) {
-            Some(&i) => format!("d/dt of {}", label(i)),
-            None => String::from("?"),
+        let k = eq - dae.equations.len();
+        match (cm.differentiated.get(k), cm.derivative_orders.get(k).copied().unwrap_or(1)) {
+            (Some(_), 0) => String::from("a derivative variable of index reduction"),
+            (Some(&i), 1) => format!("d/dt of {}", label(i)),
+            (Some(&i), n) => format!("d^{n}/dt^{n} of {}", label(i)),
+            (None, _) => String::from("?"),
         }
     }
 }
@@ -33,6 +36,8 @@ fn origin(cm: &CausalModel, dae: &FlatDae, eq: usize) -> String {
 /// States, algebraic unknowns, discrete values, eliminated variables, event
 /// relations and counts.
 pub fn dae_text(cm: &CausalModel, dae: &FlatDae) -> String {
+    let ext = cm.extended_dae(dae);
+    let dae: &FlatDae = &ext;
     let pr = Printer {
         dae,
         relations: &cm.relations,
@@ -124,6 +129,8 @@ pub fn dae_text(cm: &CausalModel, dae: &FlatDae) -> String {
 
 /// Blocks in evaluation order with the equation each came from.
 pub fn blt_text(cm: &CausalModel, dae: &FlatDae) -> String {
+    let ext = cm.extended_dae(dae);
+    let dae: &FlatDae = &ext;
     let pr = Printer {
         dae,
         relations: &cm.relations,

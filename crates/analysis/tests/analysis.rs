@@ -511,45 +511,69 @@ fn rigid_coupling_with_different_fixed_starts_warns() {
     assert!(cm.warnings.iter().any(|w| w.code == "analysis::W002"));
 }
 
-/// Asserts an E003 at the span of equation `c` and that nothing panicked.
-fn assert_high_index_at(dae: &FlatDae, c: usize) {
-    let err = analyse(dae).unwrap_err();
-    assert_eq!(codes(Err(err.clone())), vec!["analysis::E003"]);
-    assert_eq!(err[0].span, dae.equations[c].span, "{}", err[0].message);
-}
-
-#[test]
-fn pendulum_index_three_points_at_the_rod_constraint() {
-    // Cartesian pendulum: the rod length constrains the positions, and its
-    // derivative still constrains the state `x` (a second differentiation
-    // would be needed).
+fn pendulum(select: &[(&str, kirchhoff_dae::StateSelect)], y0: f64) -> FlatDae {
+    // Cartesian pendulum: the rod length constrains the positions (index 3).
     let mut b = DaeBuilder::new("pendulum");
     b.param("L", 1.0);
     b.param("g", 9.81);
-    b.state("x", 1.0);
-    b.state("y", 0.0);
+    b.state("x", (1.0 - y0 * y0).sqrt());
+    b.guess("y", y0);
     b.state("vx", 0.0);
-    b.state("vy", 0.0);
+    b.guess("vy", 0.0);
     b.var("lam");
     b.eq("der(x) = vx");
     b.eq("der(y) = vy");
     b.eq("der(vx) = -lam * x");
     b.eq("der(vy) = -lam * y - g");
-    let c = b.eq("x^2 + y^2 = L^2");
-    let dae = b.build();
-    assert_high_index_at(&dae, c);
-    let err = analyse(&dae).unwrap_err();
-    // The message names the user's constraint, not its derivative.
-    assert!(
-        err[0].message.contains("`x ^ 2.0 + y ^ 2.0 = L ^ 2.0`")
-            && err[0].message.contains("after one differentiation"),
-        "{}",
-        err[0].message
-    );
+    b.eq("x^2 + y^2 = L^2");
+    let mut dae = b.build();
+    for (n, s) in select {
+        let v = dae.var_by_name(n).unwrap();
+        dae.variables[v.index()].state_select = *s;
+    }
+    dae
+}
+
+fn state_names(cm: &CausalModel, dae: &FlatDae) -> Vec<String> {
+    let ext = cm.extended_dae(dae);
+    cm.states.iter().map(|v| ext.var(*v).name.clone()).collect()
 }
 
 #[test]
-fn prescribed_position_index_three_points_at_the_constraint() {
+fn pendulum_index_three_is_reduced_to_two_states() {
+    let dae = pendulum(&[], -0.8);
+    let cm = analyse(&dae).expect("Pantelides reduces the pendulum");
+    // Hanging below the pivot, `y` is far from zero, so it is the dummy and
+    // the horizontal motion keeps the states.
+    assert_eq!(state_names(&cm, &dae), ["x", "vx"], "{}", blt_text(&cm, &dae));
+    // The rod constraint is differentiated twice, the two kinematic
+    // equations once, and `der(x)`, `der(y)` become variables.
+    assert_eq!(cm.derivatives.len(), 2);
+    let mut orders = cm.derivative_orders.clone();
+    orders.sort_unstable();
+    assert_eq!(orders, [0, 0, 1, 1, 1, 2]);
+    insta::assert_snapshot!("pendulum_blt", blt_text(&cm, &dae));
+}
+
+#[test]
+fn pendulum_state_choice_follows_the_start_values_and_state_select() {
+    use kirchhoff_dae::StateSelect;
+    // Horizontal at the start: `y = 0` makes `y` a singular dummy, so the
+    // vertical motion keeps the states.
+    let dae = pendulum(&[], 0.0);
+    let cm = analyse(&dae).unwrap();
+    assert_eq!(state_names(&cm, &dae), ["y", "vy"], "{}", blt_text(&cm, &dae));
+    // `avoid` on the horizontal pair turns the default choice around.
+    let dae = pendulum(&[("x", StateSelect::Avoid), ("vx", StateSelect::Avoid)], -0.8);
+    let cm = analyse(&dae).unwrap();
+    assert_eq!(state_names(&cm, &dae), ["y", "vy"], "{}", blt_text(&cm, &dae));
+    let dae = pendulum(&[("y", StateSelect::Prefer), ("vy", StateSelect::Prefer)], -0.8);
+    let cm = analyse(&dae).unwrap();
+    assert_eq!(state_names(&cm, &dae), ["y", "vy"]);
+}
+
+#[test]
+fn prescribed_position_leaves_no_state() {
     let mut b = DaeBuilder::new("s");
     b.param("m", 2.0);
     b.param("A", 0.1);
@@ -559,8 +583,11 @@ fn prescribed_position_index_three_points_at_the_constraint() {
     b.var("F");
     b.eq("der(x) = v");
     b.eq("m * der(v) = F");
-    let c = b.eq("x = A * sin(w * time)");
-    assert_high_index_at(&b.build(), c);
+    b.eq("x = A * sin(w * time)");
+    let dae = b.build();
+    let cm = analyse(&dae).unwrap();
+    assert!(cm.states.is_empty(), "{}", blt_text(&cm, &dae));
+    insta::assert_snapshot!("prescribed_position_blt", blt_text(&cm, &dae));
 }
 
 #[test]
@@ -684,7 +711,10 @@ fn parameter_and_exp_coefficients_are_still_divided_by() {
 }
 
 #[test]
-fn combination_that_reads_algebraic_currents_is_rejected_naming_the_block() {
+fn combination_that_reads_algebraic_currents_is_index_reduced() {
+    // The node equations' sum, `0 = i1 - i2`, reads the currents, which
+    // Pantelides differentiates with their own equations: one state, as
+    // for the circuit written per component.
     let mut b = DaeBuilder::new("per_node_currents");
     b.param("C", 1e-3);
     b.param("R1", 100.0);
@@ -695,16 +725,11 @@ fn combination_that_reads_algebraic_currents_is_rejected_naming_the_block() {
     b.var("i2");
     b.eq("i1 = (sin(time) - v1) / R1");
     b.eq("i2 = v2 / R2");
-    let n1 = b.eq("C * (der(v1) - der(v2)) = i1");
-    let n2 = b.eq("C * (der(v2) - der(v1)) = -i2");
+    b.eq("C * (der(v1) - der(v2)) = i1");
+    b.eq("C * (der(v2) - der(v1)) = -i2");
     let dae = b.build();
-    let err = analyse(&dae).unwrap_err();
-    let d = err
-        .iter()
-        .find(|d| d.code == "analysis::E003")
-        .expect("a high-index diagnostic");
-    assert_eq!(d.span, dae.equations[n1].span);
-    assert!(d.labels.iter().any(|l| l.span == dae.equations[n2].span));
-    assert!(d.message.contains("`C * (der(v1) - der(v2)) = i1`"), "{}", d.message);
-    assert!(d.message.contains("`0.0 = i1 - i2`"), "{}", d.message);
+    let cm = analyse(&dae).expect("the combination is index-reduced");
+    assert_eq!(cm.combined.len(), 1);
+    assert_eq!(cm.states.len(), 1, "{}", blt_text(&cm, &dae));
+    assert_eq!(cm.differentiated.len(), 3, "{}", blt_text(&cm, &dae));
 }
