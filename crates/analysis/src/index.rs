@@ -217,7 +217,11 @@ fn derivative_var(
     } else {
         &vars.extra[v - dae.variables.len()].1
     };
-    let dimension = of.unit.dimension.checked_div(Dimension::TIME).unwrap_or(of.unit.dimension);
+    let dimension = of
+        .unit
+        .dimension
+        .checked_div(Dimension::TIME)
+        .unwrap_or(of.unit.dimension);
     let var = Variable {
         name: format!("{}'", of.name),
         kind: VarKind::Continuous,
@@ -425,7 +429,11 @@ pub(crate) fn pantelides(
                 if eqs[i].order >= MAX_ORDER || numbering.differentiated.len() >= MAX_DERIVED {
                     return Err(Failure::Limit { start });
                 }
-                differentiate(i, dae, eqs, vars, numbering).map_err(|what| Failure::Underivable { row: i, what, start })?;
+                differentiate(i, dae, eqs, vars, numbering).map_err(|what| Failure::Underivable {
+                    row: i,
+                    what,
+                    start,
+                })?;
                 changed = true;
             }
         }
@@ -586,10 +594,10 @@ impl Basis {
                 }
             }
         }
-        let (p, m) = c
-            .iter()
-            .enumerate()
-            .fold((0, 0.0f64), |(bp, bm), (i, x)| if x.abs() > bm { (i, x.abs()) } else { (bp, bm) });
+        let (p, m) = c.iter().enumerate().fold(
+            (0, 0.0f64),
+            |(bp, bm), (i, x)| if x.abs() > bm { (i, x.abs()) } else { (bp, bm) },
+        );
         if m <= 1e-9 * scale {
             return false;
         }
@@ -613,7 +621,12 @@ pub(crate) struct Selection {
 }
 
 /// Order of preference for becoming a dummy: lower first.
-fn dummy_rank(v: usize, dae: &FlatDae, vars: &Vars, starts: &[crate::VarStart]) -> (u8, bool, std::cmp::Reverse<usize>) {
+fn dummy_rank(
+    v: usize,
+    dae: &FlatDae,
+    vars: &Vars,
+    starts: &[crate::VarStart],
+) -> (u8, bool, std::cmp::Reverse<usize>) {
     let nv = dae.variables.len();
     let ss = if v < nv {
         dae.variables[v].state_select
@@ -653,7 +666,9 @@ pub(crate) fn select_dummies(
         .collect();
     // Candidate quantity per owner variable: the owner becomes a dummy.
     let mut cand: Vec<Option<Unknown>> = (0..n)
-        .map(|v| (vars.active[v] && vars.has_der[v] && vars.der_var[v] == NONE).then_some(Unknown::Der(VarId(v as u32))))
+        .map(|v| {
+            (vars.active[v] && vars.has_der[v] && vars.der_var[v] == NONE).then_some(Unknown::Der(VarId(v as u32)))
+        })
         .collect();
     while !level.is_empty() {
         // Candidates of each row of the level.

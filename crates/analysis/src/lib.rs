@@ -34,8 +34,8 @@ pub use alias::{Alias, AliasTarget, VarStart};
 pub use cexpr::{CExpr, Printer, Relation, Unknown};
 pub use text::{blt_text, dae_text};
 
-use kirchhoff_dae::{BinOp, Builtin, Diagnostic, Expr, FlatDae, Span, UnOp, VarId, VarKind, WhenAction};
 use index::CEq;
+use kirchhoff_dae::{BinOp, Builtin, Diagnostic, Expr, FlatDae, Span, UnOp, VarId, VarKind, WhenAction};
 use matching::{Bipartite, NONE};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -551,7 +551,13 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
     let relations = std::mem::take(&mut conv.relations);
     let nw = vars.len();
     ar.map.resize(nw, None);
-    ar.starts.resize(nw, VarStart { value: None, fixed: false });
+    ar.starts.resize(
+        nw,
+        VarStart {
+            value: None,
+            fixed: false,
+        },
+    );
     // The flat DAE with the derivative variables appended, for names.
     let extended;
     let dae: &FlatDae = if vars.extra.is_empty() {
@@ -568,7 +574,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
     };
     let dae_eq_span = |i: usize| dae.equations.get(i).map_or(Span::DUMMY, |e| e.span);
     // The user's states an equation reads, for messages.
-    let states_of = |e: &index::CEq| -> Vec<String> {
+    let states_of = |e: &index::CEq| -> Vec<usize> {
         let mut st: Vec<usize> = Vec::new();
         for side in [&e.lhs, &e.rhs] {
             side.visit(&mut |x| {
@@ -582,7 +588,7 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
         }
         st.sort_unstable();
         st.dedup();
-        st.iter().map(|&v| dae.variables[v].name.clone()).collect()
+        st
     };
     let selection = match reduced {
         Ok(false) => None,
@@ -619,25 +625,36 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                 relations: &relations,
             };
             let why = match &what {
-                CExpr::Table(t, _) => format!("table `{}`, whose derivative is not available", dae.tables[t.index()].name),
-                CExpr::External(x, _) => format!("external function `{}`, whose derivative is not available", dae.externals[x.index()]),
+                CExpr::Table(t, _) => format!(
+                    "table `{}`, whose derivative is not available",
+                    dae.tables[t.index()].name
+                ),
+                CExpr::External(x, _) => format!(
+                    "external function `{}`, whose derivative is not available",
+                    dae.externals[x.index()]
+                ),
                 CExpr::Call(f, _) => format!("`{}`, which has no derivative here", f.name()),
                 _ => String::from("a value without a derivative"),
             };
             let origin = eqs[row].origin;
-            let input = dae.equations.get(origin).filter(|e| e.kind == kirchhoff_dae::EquationKind::Binding).and_then(|e| match &e.lhs {
-                Expr::Var(v) if dae.var(*v).input => Some(dae.var(*v).name.clone()),
-                _ => None,
-            });
+            let input = dae
+                .equations
+                .get(origin)
+                .filter(|e| e.kind == kirchhoff_dae::EquationKind::Binding)
+                .and_then(|e| match &e.lhs {
+                    Expr::Var(v) if dae.var(*v).input => Some(dae.var(*v).name.clone()),
+                    _ => None,
+                });
             let what_eq = match &input {
                 Some(n) => format!("the input `{n}` (`{}`)", dae_eq_text(origin)),
                 None => format!("`{}`", dae_eq_text(origin)),
             };
-            let states = states_of(&eqs[start]);
+            let state_ids = states_of(&eqs[start]);
+            let states: Vec<String> = state_ids.iter().map(|&v| dae.variables[v].name.clone()).collect();
             let constrains = if states.is_empty() {
                 String::new()
             } else {
-                format!(" (the constraint reads states {})", list(&states, 8))
+                format!(", a constraint on the states {}", list(&states, 8))
             };
             let mut d = Diagnostic::error(
                 codes::HIGH_INDEX,
@@ -648,7 +665,13 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                 dae_eq_span(origin),
             );
             if eqs[start].origin != origin {
-                d = d.with_label(dae_eq_span(eqs[start].origin), "the constraint that needs the derivative");
+                d = d.with_label(
+                    dae_eq_span(eqs[start].origin),
+                    "the constraint that needs the derivative",
+                );
+            }
+            for &v in state_ids.iter().take(8) {
+                d = d.with_label(dae.variables[v].span, format!("state `{}`", dae.variables[v].name));
             }
             return Err(vec![d.with_help(
                 "these variables are not independent: write the constraint without the table or function, \
@@ -771,7 +794,12 @@ pub fn analyse(dae: &FlatDae) -> Result<CausalModel, Vec<Diagnostic>> {
                     Some(_) => true,
                     None => false,
                 };
-            if conflicting && !ar.warnings.iter().any(|w| w.code == codes::UNUSED_START && w.span == v.span) {
+            if conflicting
+                && !ar
+                    .warnings
+                    .iter()
+                    .any(|w| w.code == codes::UNUSED_START && w.span == v.span)
+            {
                 ar.warnings.push(
                     Diagnostic::warning(
                         codes::UNUSED_START,

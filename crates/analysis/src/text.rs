@@ -24,7 +24,10 @@ fn origin(cm: &CausalModel, dae: &FlatDae, eq: usize) -> String {
         label(eq)
     } else {
         let k = eq - dae.equations.len();
-        match (cm.differentiated.get(k), cm.derivative_orders.get(k).copied().unwrap_or(1)) {
+        match (
+            cm.differentiated.get(k),
+            cm.derivative_orders.get(k).copied().unwrap_or(1),
+        ) {
             (Some(_), 0) => String::from("a derivative variable of index reduction"),
             (Some(&i), 1) => format!("d/dt of {}", label(i)),
             (Some(&i), n) => format!("d^{n}/dt^{n} of {}", label(i)),

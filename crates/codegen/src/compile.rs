@@ -274,6 +274,10 @@ fn param_order(dae: &FlatDae) -> Result<Vec<usize>, Vec<Diagnostic>> {
 /// Compiles an analysed model. The registry binds the external functions
 /// (missing ones are an error).
 pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> Result<CompiledModel, Vec<Diagnostic>> {
+    // The derivative variables of index reduction are variables like the
+    // others from here on (outputs, starts, the layout of `y`).
+    let extended = cm.extended_dae(dae);
+    let dae: &FlatDae = &extended;
     let nv = dae.variables.len();
     let np = dae.parameters.len();
     let mut errs = Vec::new();
