@@ -18,8 +18,7 @@
 //! that differ.
 
 use kirchhoff::experiment::{
-    parse_experiment, run_experiment, Backend, BackendError, ModelBackend, Results, RunOptions, RunOutcome, RunRequest,
-    Strategy, ZERO_C,
+    run_experiment, Backend, BackendError, ModelBackend, Results, RunOptions, RunOutcome, RunRequest, Strategy, ZERO_C,
 };
 use kirchhoff::sim::System;
 use kirchhoff::Session;
@@ -250,11 +249,10 @@ fn main() {
         "load average before: {}",
         load.split_whitespace().take(3).collect::<Vec<_>>().join(" ")
     );
-    let text = std::fs::read_to_string(EXPERIMENT).expect("experiment file");
-    let mut sources = kirchhoff::syntax::SourceMap::new();
-    let id = sources.add(PathBuf::from(EXPERIMENT), text.clone());
-    let exp = parse_experiment(id, &text).unwrap_or_else(|d| panic!("experiment does not parse: {d:?}"));
     let mut session = Session::new();
+    let exp = session
+        .read_experiment(EXPERIMENT)
+        .unwrap_or_else(|e| panic!("experiment does not parse: {e}"));
     let t = Instant::now();
     let model = session
         .compile_file(exp.system_path(Path::new(EXPERIMENT)))

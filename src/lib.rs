@@ -177,6 +177,44 @@ fn load_reference(
     kirchhoff_experiment::parse_reference(id, &text).map_err(|d| fail(sources, d))
 }
 
+/// Reads the files an experiment's `[kirchhoff] include` names (relative to the experiment
+/// file) into `sources`: (source id, file name, text) each. An unreadable one is
+/// `experiment::E027` at its entry.
+pub fn load_includes(
+    experiment: &Path,
+    id: u32,
+    text: &str,
+    sources: &mut kirchhoff_syntax::SourceMap,
+    color: bool,
+) -> Result<Vec<(u32, String, String)>, Error> {
+    let mut out = Vec::new();
+    for (rel, span) in kirchhoff_experiment::experiment_includes(id, text) {
+        let path = experiment.parent().unwrap_or(Path::new(".")).join(&rel);
+        match std::fs::read_to_string(&path) {
+            Ok(t) => {
+                // Recorded under its file name, so an output never holds a path that climbs.
+                let name = path
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or(rel);
+                out.push((sources.add(path, t.clone()), name, t))
+            }
+            Err(e) => {
+                let mut d = kirchhoff_dae::Diagnostic::error(
+                    kirchhoff_experiment::codes::INCLUDE,
+                    format!("cannot read the included file `{}`: {e}", path.display()),
+                    span,
+                );
+                d.help = Some("write the path relative to the experiment file".into());
+                let diagnostics = vec![d];
+                let rendered = kirchhoff_syntax::render(&diagnostics, sources, color);
+                return Err(Error::Diagnostics { diagnostics, rendered });
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// An input error with the place (file, section) put in front of its message.
 fn prefix_error(e: Error, place: &str) -> Error {
     match e {
@@ -221,13 +259,25 @@ pub struct ExperimentCheck {
 }
 
 /// An experiment parsed with its system compiled, before its bindings are checked.
+/// An experiment file as read: the experiment, its text and includes, and the source map of
+/// its files.
+struct ReadExperiment {
+    exp: kirchhoff_experiment::Experiment,
+    text: String,
+    includes: Vec<(String, String)>,
+    sources: kirchhoff_syntax::SourceMap,
+    id: u32,
+}
+
 struct PreparedExperiment {
     exp: kirchhoff_experiment::Experiment,
     model: Model,
     system: std::path::PathBuf,
     text: String,
+    /// The files its `[kirchhoff] include` names: file names and texts (recorded as inputs).
+    includes: Vec<(String, String)>,
     opts: kirchhoff_sim::SimOptions,
-    /// The experiment file alone, for rendering diagnostics about its bindings.
+    /// The experiment file and its includes, for rendering diagnostics about its bindings.
     sources: kirchhoff_syntax::SourceMap,
     source: u32,
     color: bool,
@@ -450,6 +500,7 @@ fn run_options<'a>(
         ),
         ("system.toml".into(), system_text),
     ];
+    options.inputs.extend(p.includes.iter().cloned());
     options
 }
 
@@ -670,20 +721,46 @@ impl Session {
 
     /// Parses an experiment and compiles its system for the scenario; the
     /// caller's settings override the experiment's `[solver]`.
-    fn prepare_experiment(&mut self, file: &Path, settings: &ExperimentSettings) -> Result<PreparedExperiment, Error> {
+    /// Reads an experiment file with the files it includes and its reference values, without
+    /// compiling its system: for tools that drive the experiment engine themselves.
+    pub fn read_experiment(&self, file: impl AsRef<Path>) -> Result<kirchhoff_experiment::Experiment, Error> {
+        self.read_experiment_file(file.as_ref()).map(|r| r.exp)
+    }
+
+    fn read_experiment_file(&self, file: &Path) -> Result<ReadExperiment, Error> {
         let text =
             std::fs::read_to_string(file).map_err(|e| Error::Io(format!("cannot read `{}`: {e}", file.display())))?;
-        // The experiment file is parsed against its own source map, so its
-        // diagnostics render with its lines.
+        // The experiment file is parsed against its own source map (with its includes), so
+        // its diagnostics render with their lines.
         let mut sources = kirchhoff_syntax::SourceMap::new();
         let id = sources.add(file.to_path_buf(), text.clone());
-        let mut exp = kirchhoff_experiment::parse_experiment(id, &text).map_err(|diagnostics| {
+        let includes = load_includes(file, id, &text, &mut sources, self.color)?;
+        let with: Vec<(u32, &str)> = includes.iter().map(|(i, _, t)| (*i, t.as_str())).collect();
+        let mut exp = kirchhoff_experiment::parse_experiment_with(id, &text, &with).map_err(|diagnostics| {
             let rendered = kirchhoff_syntax::render(&diagnostics, &sources, self.color);
             Error::Diagnostics { diagnostics, rendered }
         })?;
+        let includes: Vec<(String, String)> = includes.into_iter().map(|(_, n, t)| (n, t)).collect();
         if let Some((rel, span)) = exp.reference_file.clone() {
             exp.reference = Some(load_reference(file, &rel, span, &mut sources, self.color)?);
         }
+        Ok(ReadExperiment {
+            exp,
+            text,
+            includes,
+            sources,
+            id,
+        })
+    }
+
+    fn prepare_experiment(&mut self, file: &Path, settings: &ExperimentSettings) -> Result<PreparedExperiment, Error> {
+        let ReadExperiment {
+            mut exp,
+            text,
+            includes,
+            sources,
+            id,
+        } = self.read_experiment_file(file)?;
         let system = exp.system_path(file);
         let t = Instant::now();
         let model = self.compile_for_scenario(&system, file, &mut exp)?;
@@ -704,6 +781,7 @@ impl Session {
             model,
             system,
             text,
+            includes,
             opts,
             sources,
             source: id,

@@ -832,8 +832,10 @@ fn run_experiment(
     bar.finish_and_clear();
     if let Some(shard) = settings.shard {
         let entries: usize = summary.results.matrix_entries.iter().map(|m| m.entries).sum();
+        // Single runs and exhaustive schedules, its share of the other independent work.
+        let runs: usize = summary.results.shard_runs.iter().map(|(_, n)| n).sum();
         eprintln!(
-            "{}: shard {shard}, {entries} cost-matrix entries in {:.1} s, in {}; assemble all shards with `kirchhoff merge DIR... --out OUT`",
+            "{}: shard {shard}, {entries} cost-matrix entries and {runs} runs in {:.1} s, in {}; assemble all shards with `kirchhoff merge DIR... --out OUT`",
             summary.name,
             summary.wall.as_secs_f64(),
             out.display()

@@ -455,6 +455,19 @@ fn run_reports_bad_settings_and_bindings_with_their_codes() {
                 )
             ),
         )
+        .replace(
+            "include = [\"paper_definitions.toml\"]",
+            &format!(
+                "include = [\"{}\"]",
+                relative_to(
+                    &dir,
+                    concat!(
+                        env!("CARGO_MANIFEST_DIR"),
+                        "/systems/ev_heat_pump/experiments/paper_definitions.toml"
+                    )
+                )
+            ),
+        )
         .replace("ambient = \"T_amb\"", "ambient = \"T_ambient\"");
     std::fs::write(&exp, text).expect("write");
     let out = dir.join("out");

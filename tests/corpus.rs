@@ -125,7 +125,16 @@ fn every_broken_experiment_gives_its_error_at_its_line() {
             let text = std::fs::read_to_string(path).expect("readable");
             let mut sources = kirchhoff::syntax::SourceMap::new();
             let id = sources.add(path.to_path_buf(), text.clone());
-            match kirchhoff::experiment::parse_experiment(id, &text) {
+            // The included files are read as `kirchhoff check` reads them.
+            let parsed = match kirchhoff::load_includes(path, id, &text, &mut sources, false) {
+                Ok(includes) => {
+                    let with: Vec<(u32, &str)> = includes.iter().map(|(i, _, t)| (*i, t.as_str())).collect();
+                    kirchhoff::experiment::parse_experiment_with(id, &text, &with)
+                }
+                Err(kirchhoff::Error::Diagnostics { diagnostics, .. }) => Err(diagnostics),
+                Err(e) => panic!("{e}"),
+            };
+            match parsed {
                 Ok(_) => Ok(()),
                 Err(diagnostics) => {
                     let found = diagnostics
@@ -134,7 +143,12 @@ fn every_broken_experiment_gives_its_error_at_its_line() {
                             let (line, col) = sources.line_col(d.span);
                             expect::Found {
                                 code: d.code.clone(),
-                                file: path.to_path_buf(),
+                                // A diagnostic in an included file is at that file.
+                                file: if (d.span.source as usize) < sources.len() {
+                                    sources.path(d.span.source).to_path_buf()
+                                } else {
+                                    path.to_path_buf()
+                                },
                                 line,
                                 col,
                             }

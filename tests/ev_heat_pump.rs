@@ -352,13 +352,13 @@ fn kpi_snapshot() {
 /// `reinit` makes the latches follow the new state.
 #[test]
 fn a_reinitialised_battery_above_the_switch_threshold_gets_no_heat() {
-    use kirchhoff::experiment::{parse_experiment, Backend, ModelBackend, RunRequest};
+    use kirchhoff::experiment::{Backend, ModelBackend, RunRequest};
     use kirchhoff::sim::{Method as M, SimOptions};
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/systems/ev_heat_pump/experiments/paper_m7.toml"
     );
-    let exp = parse_experiment(0, &std::fs::read_to_string(path).unwrap()).expect("experiment parses");
+    let exp = Session::new().read_experiment(path).expect("experiment parses");
     let model = Session::new().compile_file(MODEL).unwrap();
     let opts = SimOptions {
         rtol: 1e-4,

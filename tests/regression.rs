@@ -464,6 +464,13 @@ fn an_experiment_case_compares_the_kpi_table_cell_by_cell() {
                 relative_from(&dir, &root("systems/ev_heat_pump/experiments/paper_reference.toml"))
             ),
         )
+        .replace(
+            "include = [\"paper_definitions.toml\"]",
+            &format!(
+                "include = [\"{}\"]",
+                relative_from(&dir, &root("systems/ev_heat_pump/experiments/paper_definitions.toml"))
+            ),
+        )
         .replace("[scenario]\n", "[scenario]\noverrides = { P_aux = 404.0 }\n");
     assert_ne!(changed, text);
     std::fs::write(dir.join("validation.toml"), changed).unwrap();

@@ -41,6 +41,9 @@ pub const CALIBRATION_UNDERDETERMINED: &str = "experiment::E025";
 /// A sweep that cannot be expanded: no values, mixed units, a repeated value, a parameter
 /// also overridden or swept twice, or a DP's reference swept on its own.
 pub const SWEEP: &str = "experiment::E026";
+/// An `[kirchhoff] include` that cannot be used: unreadable, nested, holding a table other
+/// than shared definitions, or defining a name the experiment or another include defines.
+pub const INCLUDE: &str = "experiment::E027";
 /// The back end (a simulation) failed in a case.
 pub const BACKEND: &str = "experiment::E101";
 /// The DP engine failed in a case (its own code follows in the message).

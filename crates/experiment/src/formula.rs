@@ -86,6 +86,15 @@ pub struct Constants {
     pub dims: Vec<Dimension>,
 }
 
+impl Constants {
+    /// Appends `other`'s constants after these.
+    pub fn extend(&mut self, other: Constants) {
+        self.names.extend(other.names);
+        self.values.extend(other.values);
+        self.dims.extend(other.dims);
+    }
+}
+
 /// What one evaluation reads.
 pub struct Env<'a> {
     pub start: &'a [f64],

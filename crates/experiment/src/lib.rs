@@ -49,8 +49,9 @@ pub use runner::{
     Results, RunOptions, RunRecord, Samples,
 };
 pub use schema::{
-    parse_experiment, parse_reference, Case, Control, ControlTarget, CostTerm, DpSpec, ExhaustiveSpec, Experiment,
-    GridSpec, Kpi, Normalise, OnFailure, Outputs, Reference, ReferenceKpis, ReferenceNote, ReferenceSchedule,
-    ReinitRule, ReportSettings, Scenario, SolverSettings, Strategy, SweepParam, SweepPoint, Unit, WeightSet,
+    experiment_includes, parse_experiment, parse_experiment_with, parse_reference, Case, Control, ControlTarget,
+    CostTerm, DpSpec, ExhaustiveSpec, Experiment, GridSpec, Kpi, Normalise, OnFailure, Outputs, Reference,
+    ReferenceKpis, ReferenceNote, ReferenceSchedule, ReinitRule, ReportSettings, Scenario, SolverSettings, Strategy,
+    SweepParam, SweepPoint, Unit, WeightSet,
 };
 pub use shard::{merge_shards, Shard, ShardManifest};

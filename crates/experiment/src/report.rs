@@ -403,6 +403,27 @@ pub fn report_md(exp: &Experiment, model_id: &str, results: &Results) -> String 
                 gaps.join("; ")
             );
         }
+        if dps.iter().any(|d| !d.profile_schedules.is_empty()) {
+            let _ = writeln!(
+                s,
+                "\n**Iterated static profile.** Each solution after the first takes its stage-start profile from the previous one's continuous re-simulation (control indices per stage, one schedule per solution).\n\n| weights | solutions | fixed point | schedules |\n|---|---:|---|---|"
+            );
+            for d in dps.iter().filter(|d| !d.profile_schedules.is_empty()) {
+                let schedules: Vec<String> = d
+                    .profile_schedules
+                    .iter()
+                    .map(|c| c.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(""))
+                    .collect();
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {} | {} |",
+                    d.weights,
+                    d.profile_schedules.len(),
+                    if d.profile_converged == Some(true) { "yes" } else { "no" },
+                    schedules.join(" → ")
+                );
+            }
+        }
         for m in results.matrix_entries.iter().filter(|m| (m.ambient_C - a).abs() < 1e-9) {
             let (case, n) = (&m.case, m.entries);
             let _ = write!(s, "\nCost matrix of `{case}`: {n} stage simulations");

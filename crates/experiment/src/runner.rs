@@ -17,6 +17,7 @@ use crate::backend::{Backend, BackendError, Measured, RunOutcome, RunRequest, Se
 use crate::error::ExperimentError;
 use crate::kpi::{condition_holds, constraints_met, cost_terms, kpis, Kpis, RunMeta, ZERO_C};
 use crate::schema::{Case, DpSpec, ExhaustiveSpec, Experiment, Normalise, OnFailure, ReinitRule, Strategy, Unit};
+use crate::shard::RunCheckpoint;
 
 /// Progress reported to the caller (the CLI draws bars from it).
 #[derive(Debug, Clone, PartialEq)]
@@ -149,6 +150,14 @@ pub struct DpRecord {
     pub max_gap: Vec<f64>,
     /// Mean |reconstructed − re-simulated| per state, in its unit.
     pub mean_gap: Vec<f64>,
+    /// With `profile_iterations`: the schedule (control indices) of each solution, the first
+    /// from the `profile` case, each later one from the previous one's re-simulation.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub profile_schedules: Vec<Vec<usize>>,
+    /// With `profile_iterations`: whether the last solution reproduced the schedule whose
+    /// re-simulation gave its profile (a fixed point) within the allowed iterations.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub profile_converged: Option<bool>,
 }
 
 /// The size of one DP case's cost matrix and how many of its entries are infeasible.
@@ -275,6 +284,9 @@ pub struct Results {
     // Left out when absent, so that the recorded inputs of other experiments keep their bytes.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<crate::calibration::CalibrationRecord>,
+    /// A shard's run checkpoints and how many runs each holds (for its `shard.json`).
+    #[serde(skip)]
+    pub shard_runs: Vec<(String, usize)>,
 }
 
 /// Runs an experiment and writes its outputs to `options.out_dir`.
@@ -294,6 +306,10 @@ pub fn run_experiment<B: Backend>(
             None => None,
         };
     let mut out = crate::output::OutputDir::begin(&options.out_dir)?;
+    crate::shard::stamp_checkpoints(
+        out.checkpoint_dir(),
+        &crate::shard::checkpoint_stamp(exp, &backend.model_id(), &options.inputs),
+    )?;
     let work = || -> Result<Results, ExperimentError> {
         // A calibration fits first; the cases then run at the fitted values.
         let (fitted, record) = match &exp.calibration {
@@ -369,6 +385,26 @@ struct Runner<'a, B: Backend> {
 }
 
 /// A single (non-DP) run with its snapshots kept for DP cases that depend on it.
+/// What a single run gives, as a shard's checkpoint keeps it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct SingleRun {
+    outcome: RunOutcome,
+    schedule: Vec<(f64, Vec<f64>)>,
+}
+
+/// The single runs' checkpoint: keyed by the job list (case name and ambient of each).
+type SingleCheckpoint = RunCheckpoint<Vec<(String, f64)>, SingleRun>;
+
+/// One exhaustive schedule's run: infeasible, or the measured values.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+enum ScheduleRun {
+    Infeasible,
+    Feasible(Measured),
+}
+
+/// An exhaustive search's checkpoint: keyed by the stage count and the control set.
+type ExhaustiveCheckpoint = RunCheckpoint<(usize, Vec<Vec<f64>>), ScheduleRun>;
+
 struct Single {
     case: usize,
     ambient_C: f64,
@@ -509,11 +545,40 @@ impl<B: Backend> Runner<'_, B> {
                 }
             }
         }
-        self.progress(ProgressEvent::Step(format!("{} single runs", jobs.len())));
-        info!(runs = jobs.len(), "single runs");
-        let singles: Vec<Result<Single, ExperimentError>> = jobs
-            .par_iter()
+        // A shard runs its share of the jobs (job j is shard j mod N's) and the jobs its DP
+        // cases start from; a complete checkpoint (a merge's) replaces them all.
+        let needed: Vec<bool> = jobs
+            .iter()
             .map(|&(i, a)| {
+                exp.cases.iter().any(|c| match &c.strategy {
+                    Strategy::Dp(dp) => {
+                        self.ambients(c).iter().any(|b| same(*b, a))
+                            && [&dp.baseline, &dp.profile]
+                                .into_iter()
+                                .chain(&dp.bounds_from)
+                                .any(|r| *r == exp.cases[i].name)
+                    }
+                    _ => false,
+                })
+            })
+            .collect();
+        let shard = self.options.shard;
+        let mine = |j: usize| shard.is_none_or(|s| j % s.count == s.index);
+        let key: Vec<(String, f64)> = jobs.iter().map(|&(i, a)| (exp.cases[i].name.clone(), a)).collect();
+        let ckpt = self.checkpoint_dir.join(crate::shard::SINGLES_FILE);
+        let cached = SingleCheckpoint::load_complete(&ckpt, &key, jobs.len());
+        self.progress(ProgressEvent::Step(format!("{} single runs", jobs.len())));
+        info!(runs = jobs.len(), cached = cached.is_some(), "single runs");
+        let ran: Vec<Result<Option<SingleRun>, ExperimentError>> = jobs
+            .par_iter()
+            .enumerate()
+            .map(|(j, &(i, a))| {
+                if let Some(c) = &cached {
+                    return Ok(Some(c[j].clone()));
+                }
+                if !mine(j) && !needed[j] {
+                    return Ok(None);
+                }
                 let case = &exp.cases[i];
                 let (mut req, schedule) = self.request(case, a);
                 // A case with its own duration (a discharge test) is no DP's baseline or
@@ -526,6 +591,36 @@ impl<B: Backend> Runner<'_, B> {
                     _ => (self.pool.run(&req).map_err(Self::backend_err(&case.name, a))?, schedule),
                 };
                 info!(case = %case.name, ambient_C = a, "run finished");
+                Ok(Some(SingleRun { outcome, schedule }))
+            })
+            .collect();
+        let ran: Vec<Option<SingleRun>> = ran.into_iter().collect::<Result<_, _>>()?;
+        let mut shard_runs = Vec::new();
+        if shard.is_some() {
+            let computed = match &cached {
+                Some(c) => c.len(),
+                None => {
+                    let own = RunCheckpoint {
+                        key: key.clone(),
+                        runs: ran
+                            .iter()
+                            .enumerate()
+                            .map(|(j, r)| r.clone().filter(|_| mine(j)))
+                            .collect(),
+                    };
+                    own.save(&ckpt)?;
+                    own.n_computed()
+                }
+            };
+            shard_runs.push((crate::shard::SINGLES_FILE.to_string(), computed));
+        }
+        let singles: Vec<Result<Single, ExperimentError>> = jobs
+            .iter()
+            .zip(ran)
+            .filter_map(|(&(i, a), r)| r.map(|r| (i, a, r)))
+            .map(|(i, a, SingleRun { outcome, schedule })| {
+                let case = &exp.cases[i];
+                let (req, _) = self.request(case, a);
                 let meta = self.meta(req.t0, outcome.final_state.t, a);
                 let record = RunRecord {
                     case: case.name.clone(),
@@ -547,7 +642,10 @@ impl<B: Backend> Runner<'_, B> {
             .collect();
         let singles: Vec<Single> = singles.into_iter().collect::<Result<_, _>>()?;
 
-        let mut results = Results::default();
+        let mut results = Results {
+            shard_runs,
+            ..Results::default()
+        };
         for (i, c) in exp.cases.iter().enumerate() {
             match &c.strategy {
                 Strategy::Dp(dp) => {
@@ -566,8 +664,7 @@ impl<B: Backend> Runner<'_, B> {
                 }
             }
         }
-        // The exhaustive search is not divided among shards: the merge runs it whole.
-        for c in exp.cases.iter().filter(|_| self.options.shard.is_none()) {
+        for c in &exp.cases {
             if let Strategy::Exhaustive(ex) = &c.strategy {
                 for &a in self.ambients(c) {
                     self.run_exhaustive(c, ex, a, &singles, &mut results)?;
@@ -811,11 +908,26 @@ impl<B: Backend> Runner<'_, B> {
             "exhaustive `{name}` at {a} °C: {total} continuous runs"
         )));
         info!(case = name, ambient_C = a, schedules = total, "exhaustive search");
+        // A shard runs schedule i if i mod N is its index; a complete checkpoint (a merge's)
+        // replaces the search's runs.
+        let shard = self.options.shard;
+        let mine = |i: usize| shard.is_none_or(|s| i % s.count == s.index);
+        let ckpt = self
+            .checkpoint_dir
+            .join(crate::shard::exhaustive_checkpoint_name(name, a));
+        let key = (n_stages, control_set.clone());
+        let cached = ExhaustiveCheckpoint::load_complete(&ckpt, &key, total);
         let done = std::sync::atomic::AtomicUsize::new(0);
         let step = (total / 100).max(1);
-        let terms: Vec<Result<Option<Measured>, ExperimentError>> = (0..total)
+        let terms: Vec<Result<Option<ScheduleRun>, ExperimentError>> = (0..total)
             .into_par_iter()
             .map(|i| {
+                if let Some(c) = &cached {
+                    return Ok(Some(c[i].clone()));
+                }
+                if !mine(i) {
+                    return Ok(None);
+                }
                 let values: Vec<Vec<f64>> = decode(i).iter().map(|c| control_set[*c].clone()).collect();
                 // Exactly the DP's re-simulation request (series and snapshot times may place
                 // solver stops); only the measured values are kept.
@@ -826,10 +938,10 @@ impl<B: Backend> Runner<'_, B> {
                         if constraints_met(self.exp, &o.measured, &self.meta(req.t0, o.final_state.t, a))
                             .contains(&false) =>
                     {
-                        Ok(None)
+                        Ok(Some(ScheduleRun::Infeasible))
                     }
-                    Ok(o) => Ok(Some(o.measured)),
-                    Err(BackendError::Infeasible(_)) => Ok(None),
+                    Ok(o) => Ok(Some(ScheduleRun::Feasible(o.measured))),
+                    Err(BackendError::Infeasible(_)) => Ok(Some(ScheduleRun::Infeasible)),
                     Err(e) => Err(Self::backend_err(name, a)(e)),
                 };
                 let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
@@ -845,7 +957,29 @@ impl<B: Backend> Runner<'_, B> {
                 r
             })
             .collect();
-        let measured: Vec<Option<Measured>> = terms.into_iter().collect::<Result<_, _>>()?;
+        let runs: Vec<Option<ScheduleRun>> = terms.into_iter().collect::<Result<_, _>>()?;
+        if shard.is_some() {
+            // A shard stops at its share of the schedules; the merge ranks them.
+            let computed = match cached {
+                Some(c) => c.len(),
+                None => {
+                    let own = ExhaustiveCheckpoint { key, runs };
+                    own.save(&ckpt)?;
+                    own.n_computed()
+                }
+            };
+            results
+                .shard_runs
+                .push((crate::shard::exhaustive_checkpoint_name(name, a), computed));
+            return Ok(());
+        }
+        let measured: Vec<Option<Measured>> = runs
+            .into_iter()
+            .map(|r| match r {
+                Some(ScheduleRun::Feasible(m)) => Some(m),
+                _ => None,
+            })
+            .collect();
         let selected: Vec<_> = dp
             .weights
             .iter()
@@ -1030,13 +1164,14 @@ impl<B: Backend> Runner<'_, B> {
             "units": units,
         })
         .to_string();
+        let iteration_grids = grids.clone();
         let problem = Problem::new(grids, controls.clone(), n_stages, exp.costs.len())
             .map_err(|source| ExperimentError::Dp {
                 case: name.to_string(),
                 ambient_C: a,
                 source,
             })?
-            .with_tag(tag);
+            .with_tag(tag.clone());
         let dp_err = |source| ExperimentError::Dp {
             case: name.to_string(),
             ambient_C: a,
@@ -1172,7 +1307,77 @@ impl<B: Backend> Runner<'_, B> {
         );
         results.matrix_entries.push(record);
 
+        let padded = |c: &[usize]| {
+            let mut c = c.to_vec();
+            c.resize(n_stages, 0);
+            c
+        };
         for (ws, weighting, traj) in solved {
+            // The iterated static profile: solve again with the stage starts of the previous
+            // solution's continuous re-simulation as the profile, until the schedule repeats.
+            let mut traj = traj;
+            let mut ws_profiles = profiles.clone();
+            let mut profile_schedules = Vec::new();
+            let mut profile_converged = None;
+            if dp.profile_iterations > 0 {
+                profile_schedules.push(padded(&traj.controls));
+                profile_converged = Some(false);
+            }
+            for it in 1..=dp.profile_iterations {
+                let values: Vec<Vec<f64>> = padded(&traj.controls).iter().map(|c| controls[*c].clone()).collect();
+                let (mut req, _) = self.resimulation_request(case, dp, a, &values);
+                req.series = None;
+                req.snapshot_times = (0..n_stages).map(|k| k as f64 * dp.stage_s).collect();
+                let o = self.pool.run(&req).map_err(&berr)?;
+                let next: Vec<StateSnapshot> = (0..n_stages)
+                    .map(|k| {
+                        let t = k as f64 * dp.stage_s;
+                        o.snapshots
+                            .iter()
+                            .find(|s| (s.t - t).abs() < 1e-6)
+                            .cloned()
+                            .ok_or_else(|| inconsistent(format!("profile iteration {it}: no snapshot at {t} s")))
+                    })
+                    .collect::<Result<_, _>>()?;
+                let problem_it = Problem::new(iteration_grids.clone(), controls.clone(), n_stages, exp.costs.len())
+                    .map_err(dp_err)?
+                    .with_tag(format!("{tag} profile iteration {it} of `{}`", ws.name));
+                let ckpt_it = self.checkpoint_dir.join(crate::shard::checkpoint_name(
+                    &format!("{name} {} profile {it}", ws.name),
+                    a,
+                ));
+                let stage_it = |q: &StageQuery<'_>| -> Result<StageOutcome, String> {
+                    self.stage(&template, &next[q.stage], &vars, dp, q, |r| self.pool.run(r))
+                        .map(|(o, _)| o)
+                };
+                let options_it = ComputeOptions {
+                    checkpoint: Some(&ckpt_it),
+                    checkpoint_every: self.options.checkpoint_every,
+                    progress: Some(&progress_cb),
+                    shard: None,
+                };
+                info!(case = name, ambient_C = a, weights = %ws.name, iteration = it, "profile iteration");
+                let t = if dp.prune {
+                    let mut p =
+                        PrunedDp::compute(&problem_it, &stage_it, &x0, dp.out_of_grid, options_it).map_err(dp_err)?;
+                    p.solve(&stage_it, &weighting, &backward_options, &x0, dp.forward)
+                        .map_err(dp_err)?
+                        .1
+                } else {
+                    let m = compute_cost_matrix(&problem_it, &stage_it, &options_it).map_err(dp_err)?;
+                    let sol = backward(&m, &weighting, &backward_options).map_err(dp_err)?;
+                    forward(&problem_it, &sol, &x0, &stage_it, dp.forward).map_err(dp_err)?
+                };
+                let repeated = padded(&t.controls) == padded(&traj.controls);
+                traj = t;
+                ws_profiles = next;
+                profile_schedules.push(padded(&traj.controls));
+                if repeated {
+                    profile_converged = Some(true);
+                    break;
+                }
+            }
+            let profiles = &ws_profiles;
             let mut ctrl = traj.controls.clone();
             ctrl.resize(n_stages, 0);
             let values: Vec<Vec<f64>> = ctrl.iter().map(|c| controls[*c].clone()).collect();
@@ -1240,6 +1445,8 @@ impl<B: Backend> Runner<'_, B> {
                 resimulated,
                 max_gap,
                 mean_gap,
+                profile_schedules,
+                profile_converged,
             });
         }
         Ok(())

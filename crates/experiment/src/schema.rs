@@ -3,6 +3,7 @@
 //! ```toml
 //! [kirchhoff]
 //! version = 2
+//! include = ["definitions.toml"]    # optional: shared [constants], [kpi], [cost], [control], [constraint]
 //!
 //! [experiment]
 //! name = "paper_m7"
@@ -602,6 +603,12 @@ pub struct DpSpec {
     /// results identical to the full grid; `false` evaluates the full grid.
     #[serde(default = "default_prune")]
     pub prune: bool,
+    /// Iterated static profile: at most this many further DP solutions per weighting, each
+    /// with the stage-start profile taken from the previous solution's continuous
+    /// re-simulation instead of the `profile` case, until the schedule stops changing (0: the
+    /// paper's single solution).
+    #[serde(default)]
+    pub profile_iterations: u32,
 }
 
 fn default_prune() -> bool {
@@ -646,9 +653,58 @@ pub struct Outputs {
 }
 
 /// Parses and validates an experiment file. `source` is the caller's source id, put into every
-/// span. Returns all diagnostics found (errors only) if the file is not usable.
+/// span. Returns all diagnostics found (errors only) if the file is not usable. A file with
+/// `[kirchhoff] include` needs [`parse_experiment_with`].
 pub fn parse_experiment(source: u32, text: &str) -> Result<Experiment, Vec<Diagnostic>> {
+    parse_experiment_with(source, text, &[])
+}
+
+/// Table `name` of a parsed document, if present.
+fn sec<'t, 'i>(d: &'t DeTable<'i>, name: &str) -> Option<&'t V<'i>> {
+    d.iter().find(|(k, _)| k.get_ref() == name).map(|(_, v)| v)
+}
+
+/// The tables an included file may hold: the definitions several experiments share.
+const INCLUDE_TABLES: &[&str] = &["constants", "kpi", "cost", "control", "constraint"];
+
+/// The files an experiment's `[kirchhoff] include` names (paths relative to the experiment
+/// file) with their places, read before the experiment is parsed so that the caller can load
+/// them for [`parse_experiment_with`]. A malformed file or value gives none here; the parse
+/// reports it.
+pub fn experiment_includes(source: u32, text: &str) -> Vec<(String, Span)> {
+    let Ok(doc) = DeTable::parse(text) else {
+        return Vec::new();
+    };
+    let Some((_, k)) = doc.get_ref().iter().find(|(k, _)| k.get_ref() == "kirchhoff") else {
+        return Vec::new();
+    };
+    let DeValue::Table(k) = k.get_ref() else {
+        return Vec::new();
+    };
+    let Some((_, inc)) = k.iter().find(|(k, _)| k.get_ref() == "include") else {
+        return Vec::new();
+    };
+    let DeValue::Array(a) = inc.get_ref() else {
+        return Vec::new();
+    };
+    a.iter()
+        .filter_map(|v| match v.get_ref() {
+            // An empty or absolute path is the parse's to report, never a file to read.
+            DeValue::String(s) if !s.is_empty() && !s.starts_with('/') => Some((
+                s.to_string(),
+                Span::new(source, v.span().start as u32, v.span().end as u32),
+            )),
+            _ => None,
+        })
+        .collect()
+}
+
+/// [`parse_experiment`] with the files its `[kirchhoff] include` names, in that order, each
+/// as (source id, text). Their definitions come before the experiment's own, in the order
+/// written; a name defined twice is `experiment::E027` at the second definition.
+pub fn parse_experiment_with(source: u32, text: &str, includes: &[(u32, &str)]) -> Result<Experiment, Vec<Diagnostic>> {
     let mut r = Reader::new(source);
+    r.includes = includes.iter().map(|(i, t)| (*i, t.to_string())).collect();
     let mut exp = r.document(text);
     if let Some(e) = &mut exp {
         e.override_spans = std::mem::take(&mut r.override_spans);
@@ -673,6 +729,8 @@ struct Reader {
     reference_keys: Vec<(String, Span)>,
     /// Every override's parameter name with its place, for checking against the system.
     override_spans: Vec<(String, Span)>,
+    /// The included files' source ids and texts, in `[kirchhoff] include` order.
+    includes: Vec<(u32, String)>,
 }
 
 /// The strategy keywords of a case.
@@ -706,7 +764,18 @@ impl Reader {
             override_units: Vec::new(),
             reference_keys: Vec::new(),
             override_spans: Vec::new(),
+            includes: Vec::new(),
         }
+    }
+
+    /// Runs `f` with the spans and formula places of another file (an included one).
+    fn in_file<T>(&mut self, source: u32, text: &str, f: impl FnOnce(&mut Self) -> T) -> T {
+        let saved = (self.source, std::mem::replace(&mut self.text, text.to_string()));
+        self.source = source;
+        let out = f(self);
+        self.source = saved.0;
+        self.text = saved.1;
+        out
     }
 
     /// The parsed file if no diagnostic was found; otherwise every diagnostic (at least one).
@@ -1600,12 +1669,33 @@ impl Reader {
         }
 
         let scenario = self.scenario(top.get("scenario").map(|(_, v)| v), file_start);
-        let constants = self.constants(top.get("constants").map(|(_, v)| v));
+        // The shared definitions of included files come first, each read against its own file.
+        let incs = std::mem::take(&mut self.includes);
+        let docs = self.include_docs(&top, &incs);
+        self.duplicate_definitions(&docs, &top);
+        let mut constants = Constants::default();
+        for (id, text, d) in &docs {
+            let c = self.in_file(*id, text, |r| r.constants(sec(d, "constants")));
+            constants.extend(c);
+        }
+        constants.extend(self.constants(top.get("constants").map(|(_, v)| v)));
         let mut measured = Vec::new();
-        let kpis = self.kpis(top.get("kpi").map(|(_, v)| v), &constants, &mut measured);
-        let costs = self.costs(top.get("cost").map(|(_, v)| v), &constants, &mut measured);
-        let controls = self.controls(top.get("control").map(|(_, v)| v));
-        let constraints = self.constraints(top.get("constraint").map(|(_, v)| v), &constants, &mut measured);
+        let mut kpis = Vec::new();
+        let mut costs = Vec::new();
+        let mut controls = Vec::new();
+        let mut constraints = Vec::new();
+        for (id, text, d) in &docs {
+            self.in_file(*id, text, |r| {
+                kpis.extend(r.kpis(sec(d, "kpi"), &constants, &mut measured));
+                costs.extend(r.costs(sec(d, "cost"), &constants, &mut measured));
+                controls.extend(r.controls(sec(d, "control")));
+                constraints.extend(r.constraints(sec(d, "constraint"), &constants, &mut measured));
+            });
+        }
+        kpis.extend(self.kpis(top.get("kpi").map(|(_, v)| v), &constants, &mut measured));
+        costs.extend(self.costs(top.get("cost").map(|(_, v)| v), &constants, &mut measured));
+        controls.extend(self.controls(top.get("control").map(|(_, v)| v)));
+        constraints.extend(self.constraints(top.get("constraint").map(|(_, v)| v), &constants, &mut measured));
         let report = self.report(top.get("report").map(|(_, v)| v), &kpis);
         let outputs = self.outputs(top.get("outputs").map(|(_, v)| v));
         let mut solver = SolverSettings::default();
@@ -1773,6 +1863,169 @@ impl Reader {
     }
 
     /// The `[kirchhoff] version` of a file of the kind `what` (experiment, reference).
+    /// The included files, parsed, with their top level checked: only the shared definition
+    /// tables and an optional `[kirchhoff] version`. Every entry of `[kirchhoff] include`
+    /// must have been loaded by the caller.
+    fn include_docs<'a>(&mut self, top: &Fields, incs: &'a [(u32, String)]) -> Vec<(u32, &'a str, DeTable<'a>)> {
+        let listed: Vec<Span> = match top.get("kirchhoff").map(|(_, v)| v.get_ref()) {
+            Some(DeValue::Table(k)) => match k.iter().find(|(k, _)| k.get_ref() == "include") {
+                Some((_, v)) => match v.get_ref() {
+                    DeValue::Array(a) => {
+                        let mut spans = Vec::new();
+                        for x in a.iter() {
+                            match x.get_ref() {
+                                DeValue::String(p) if !p.is_empty() && !p.starts_with('/') => {
+                                    spans.push(self.span(x.span()))
+                                }
+                                DeValue::String(_) => {
+                                    let span = self.span(x.span());
+                                    self.err(
+                                        codes::INCLUDE,
+                                        "an include must be a relative path to a definitions file",
+                                        span,
+                                        Some(
+                                            "write it relative to the experiment file, e.g. \"definitions.toml\""
+                                                .into(),
+                                        ),
+                                    );
+                                }
+                                _ => self.type_err("a path (a string)", x),
+                            }
+                        }
+                        spans
+                    }
+                    _ => {
+                        self.type_err("a list of paths (`include = [\"definitions.toml\"]`)", v);
+                        Vec::new()
+                    }
+                },
+                None => Vec::new(),
+            },
+            _ => Vec::new(),
+        };
+        for span in listed.iter().skip(incs.len()) {
+            self.err(
+                codes::INCLUDE,
+                "the included file was not loaded",
+                *span,
+                Some("parse the experiment with the files `experiment_includes` names (`parse_experiment_with`), as `kirchhoff check` does".into()),
+            );
+        }
+        let mut docs = Vec::new();
+        for (id, text) in incs.iter().take(listed.len()) {
+            let (id, text) = (*id, text.as_str());
+            let parsed = self.in_file(id, text, |r| {
+                let (doc, errors) = DeTable::parse_recoverable(text);
+                if !errors.is_empty() {
+                    for e in errors.into_iter().take(kirchhoff_syntax::doc::MAX_TOML_ERRORS) {
+                        let span = e.span().map(|s| r.span(s)).unwrap_or(Span::new(r.source, 0, 0));
+                        let msg = e.message().lines().next().unwrap_or("invalid TOML").to_string();
+                        r.err(codes::TOML, format!("TOML syntax error: {msg}"), span, None);
+                    }
+                    return None;
+                }
+                let doc = doc.into_inner();
+                for (k, v) in doc.iter() {
+                    let key = k.get_ref().as_ref();
+                    let span = r.span(k.span());
+                    if key == "kirchhoff" {
+                        let DeValue::Table(t) = v.get_ref() else {
+                            r.type_err("a table for [kirchhoff]", v);
+                            continue;
+                        };
+                        for (kk, vv) in t.iter() {
+                            let span = r.span(kk.span());
+                            match kk.get_ref().as_ref() {
+                                "version" => {
+                                    if r.number(vv) != Some(SUPPORTED_VERSION as f64) {
+                                        let span = r.span(vv.span());
+                                        r.err(
+                                            codes::MISSING_VERSION,
+                                            "unsupported definitions format version",
+                                            span,
+                                            Some(format!("this build reads `version = {SUPPORTED_VERSION}`")),
+                                        );
+                                    }
+                                }
+                                "include" => r.err(
+                                    codes::INCLUDE,
+                                    "an included file cannot include others",
+                                    span,
+                                    Some(
+                                        "list every definitions file in the experiment's own `[kirchhoff] include`"
+                                            .into(),
+                                    ),
+                                ),
+                                other => r.err(
+                                    codes::UNKNOWN_KEY,
+                                    format!("unknown key `{other}` in [kirchhoff]"),
+                                    span,
+                                    Some("allowed keys: version".into()),
+                                ),
+                            }
+                        }
+                    } else if !INCLUDE_TABLES.contains(&key) {
+                        r.err(
+                            codes::INCLUDE,
+                            format!("an included file holds only shared definitions, not `[{key}]`"),
+                            span,
+                            Some(format!(
+                                "keep [{}] here and put `[{key}]` in the experiment file",
+                                INCLUDE_TABLES.join("], [")
+                            )),
+                        );
+                    }
+                }
+                Some(doc)
+            });
+            if let Some(doc) = parsed {
+                docs.push((id, text, doc));
+            }
+        }
+        docs
+    }
+
+    /// A name defined in two files (the experiment and an include, or two includes) is
+    /// `experiment::E027` at the later definition, with the first one labelled.
+    fn duplicate_definitions(&mut self, docs: &[(u32, &str, DeTable<'_>)], top: &Fields) {
+        for table in INCLUDE_TABLES {
+            let mut seen: Vec<(String, Span)> = Vec::new();
+            let mut keys: Vec<(String, Span)> = Vec::new();
+            for (id, _, d) in docs {
+                if let Some((_, DeValue::Table(t))) = d
+                    .iter()
+                    .find(|(k, _)| k.get_ref() == table)
+                    .map(|(k, v)| (k, v.get_ref()))
+                {
+                    for (k, _) in t.iter() {
+                        let r = k.span();
+                        keys.push((k.get_ref().to_string(), Span::new(*id, r.start as u32, r.end as u32)));
+                    }
+                }
+            }
+            if let Some((_, v)) = top.get(table) {
+                if let DeValue::Table(t) = v.get_ref() {
+                    for (k, _) in t.iter() {
+                        keys.push((k.get_ref().to_string(), self.span(k.span())));
+                    }
+                }
+            }
+            for (name, span) in keys {
+                if let Some((_, first)) = seen.iter().find(|(n, _)| *n == name) {
+                    let d = Diagnostic::error(codes::INCLUDE, format!("`{name}` is defined twice in [{table}]"), span)
+                        .with_label(*first, "first defined here");
+                    let mut d = d;
+                    d.help = Some(
+                        "an experiment cannot redefine an included name; rename one, or drop one of the two".into(),
+                    );
+                    self.diags.push(d);
+                } else {
+                    seen.push((name, span));
+                }
+            }
+        }
+    }
+
     fn version(&mut self, top: &Fields, file_start: Span, what: &str, supported: i64) {
         let Some((_, v)) = top.get("kirchhoff") else {
             self.err(
@@ -1783,7 +2036,13 @@ impl Reader {
             );
             return;
         };
-        let Some(f) = self.fields(v, "[kirchhoff]", &["version"]) else {
+        // Only an experiment file includes others.
+        let keys: &[&str] = if what == "experiment" {
+            &["version", "include"]
+        } else {
+            &["version"]
+        };
+        let Some(f) = self.fields(v, "[kirchhoff]", keys) else {
             return;
         };
         let Some((_, v)) = f.get("version") else {
@@ -1936,6 +2195,7 @@ impl Reader {
                 "reinit",
                 "on_solver_failure",
                 "prune",
+                "profile_iterations",
             ],
             "exhaustive" => &["of", "weights", "max_schedules"],
             _ => &[],
@@ -2260,6 +2520,22 @@ impl Reader {
             "solver-failure rule",
             &[("abort", OnFailure::Abort), ("infeasible", OnFailure::Infeasible)],
         );
+        let profile_iterations = match f.get("profile_iterations") {
+            Some((_, v)) => self.number(v).and_then(|x| {
+                if x.fract() == 0.0 && (0.0..=20.0).contains(&x) {
+                    Some(x as u32)
+                } else {
+                    let span = self.span(v.span());
+                    self.invalid(
+                        "profile_iterations must be an integer in 0..=20",
+                        span,
+                        "each iteration is a whole cost matrix per weighting; 2 to 5 usually settle",
+                    );
+                    None
+                }
+            }),
+            None => Some(0),
+        };
         let prune = match f.get("prune") {
             Some((_, v)) => match v.get_ref() {
                 DeValue::Boolean(b) => Some(*b),
@@ -2312,6 +2588,7 @@ impl Reader {
             reinit: reinit?,
             on_failure: on_failure?,
             prune: prune?,
+            profile_iterations: profile_iterations?,
         })
     }
 

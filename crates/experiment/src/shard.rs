@@ -5,6 +5,16 @@
 //! search, outputs) from the complete matrices. Because a run resumed from complete
 //! checkpoints is bit-identical to an uninterrupted one, the merged outputs are byte-identical
 //! to the unsharded run.
+//!
+//! The other independent work is shared the same way: the single runs (constant, schedule and
+//! rule cases at each ambient; job `j` belongs to shard `j mod N`, though every shard also runs
+//! those its DP cases start from) and the schedules of each exhaustive search (schedule `i` to
+//! shard `i mod N`). Each shard writes what it ran as a [`RunCheckpoint`]; the merge joins them
+//! and the whole run reads the complete ones instead of simulating.
+//!
+//! Every checkpoint directory carries a stamp of the inputs it was computed from (the model,
+//! the recorded input files and the parsed experiment): a run whose inputs differ removes the
+//! checkpoints first, so an edited parameter never reuses a stale cost matrix.
 
 use std::path::{Path, PathBuf};
 
@@ -119,6 +129,9 @@ pub struct ShardManifest {
     pub inputs_hash: String,
     /// Checkpoint files (under `checkpoints/`) with the entries this shard computed.
     pub matrices: Vec<(String, usize)>,
+    /// Run checkpoints (single runs, exhaustive schedules) with the runs this shard computed.
+    #[serde(default)]
+    pub runs: Vec<(String, usize)>,
 }
 
 fn inputs_hash(inputs: &[(String, String)]) -> String {
@@ -135,6 +148,144 @@ fn inputs_hash(inputs: &[(String, String)]) -> String {
 /// The checkpoint file of a DP case at an ambient temperature.
 pub(crate) fn checkpoint_name(case: &str, ambient_C: f64) -> String {
     format!("{}_{}.json", file_stem(case), amb_tag(ambient_C))
+}
+
+/// The file of the single runs' checkpoint.
+pub(crate) const SINGLES_FILE: &str = "singles.runs.json";
+
+/// The run checkpoint of an exhaustive search at an ambient temperature (a DP's checkpoint
+/// name has no `.` in its stem, so the two never collide).
+pub(crate) fn exhaustive_checkpoint_name(case: &str, ambient_C: f64) -> String {
+    format!("{}_{}.exhaustive.json", file_stem(case), amb_tag(ambient_C))
+}
+
+/// The file in a checkpoint directory that names the inputs its checkpoints belong to.
+const STAMP_FILE: &str = "inputs.stamp";
+
+/// What the checkpoints of a run depend on: the back end's model, the recorded input files and
+/// the parsed experiment (with any `--set` overrides).
+pub(crate) fn checkpoint_stamp(exp: &Experiment, model_id: &str, inputs: &[(String, String)]) -> String {
+    let exp_bytes = serde_json::to_vec(exp).unwrap_or_default();
+    format!(
+        "model {model_id}\ninputs {}\nexperiment {:016x}\n",
+        inputs_hash(inputs),
+        fnv1a(&exp_bytes)
+    )
+}
+
+/// Keeps the checkpoints in `dir` only if they carry `stamp`; otherwise removes them and
+/// stamps the directory, so that a run never resumes from results of other inputs.
+pub(crate) fn stamp_checkpoints(dir: &Path, stamp: &str) -> Result<(), ExperimentError> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |e: std::io::Error| ExperimentError::Io {
+            path,
+            reason: e.to_string(),
+        }
+    };
+    let path = dir.join(STAMP_FILE);
+    if std::fs::read_to_string(&path).ok().as_deref() == Some(stamp) {
+        return Ok(());
+    }
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let mut removed = 0usize;
+    for entry in std::fs::read_dir(dir).map_err(io(dir))?.flatten() {
+        let p = entry.path();
+        if p.is_file() && p.extension().is_some_and(|e| e == "json" || e == "tmp") {
+            std::fs::remove_file(&p).map_err(io(&p))?;
+            removed += 1;
+        }
+    }
+    if removed > 0 {
+        tracing::warn!(
+            dir = %dir.display(),
+            removed,
+            "checkpoints computed from other inputs were removed"
+        );
+    }
+    let tmp = dir.join(format!("{STAMP_FILE}.tmp"));
+    std::fs::write(&tmp, stamp).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, &path).map_err(io(&path))
+}
+
+/// Runs of one kind of independent work (the single runs, or the schedules of one
+/// exhaustive search): `runs[j]` is `None` until job `j` has run. `key` says which work it is
+/// (the job list, or the stage count and control set), so a checkpoint of other work is never
+/// read.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct RunCheckpoint<K, T> {
+    pub key: K,
+    pub runs: Vec<Option<T>>,
+}
+
+impl<K, T> RunCheckpoint<K, T>
+where
+    K: Serialize + serde::de::DeserializeOwned + PartialEq,
+    T: Serialize + serde::de::DeserializeOwned,
+{
+    /// The checkpoint at `path` if it exists, is readable, is of `key`'s work and is complete.
+    pub fn load_complete(path: &Path, key: &K, len: usize) -> Option<Vec<T>> {
+        let bytes = std::fs::read(path).ok()?;
+        let c: RunCheckpoint<K, T> = serde_json::from_slice(&bytes).ok()?;
+        if &c.key != key || c.runs.len() != len || c.runs.iter().any(Option::is_none) {
+            return None;
+        }
+        Some(c.runs.into_iter().flatten().collect())
+    }
+
+    /// Writes the checkpoint atomically (a temporary file renamed into place).
+    pub fn save(&self, path: &Path) -> Result<(), ExperimentError> {
+        let err = |reason: String| ExperimentError::Io {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let json = serde_json::to_vec(self).map_err(|e| err(e.to_string()))?;
+        let tmp = path.with_extension("json.tmp");
+        std::fs::write(&tmp, json).map_err(|e| err(e.to_string()))?;
+        std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))
+    }
+
+    /// How many runs are present.
+    pub fn n_computed(&self) -> usize {
+        self.runs.iter().filter(|r| r.is_some()).count()
+    }
+}
+
+/// Joins the run checkpoints `name` of the shard directories into `to` (read as JSON values,
+/// so that one function serves every kind; numbers round-trip exactly).
+fn merge_run_checkpoints(name: &str, dirs: &[PathBuf], to: &Path) -> Result<(), ExperimentError> {
+    let mut merged: Option<RunCheckpoint<serde_json::Value, serde_json::Value>> = None;
+    for d in dirs {
+        let path = d.join("checkpoints").join(name);
+        let bytes =
+            std::fs::read(&path).map_err(|e| shard_err(format!("{}: {e}", path.display()), "run that shard again"))?;
+        let c: RunCheckpoint<serde_json::Value, serde_json::Value> = serde_json::from_slice(&bytes)
+            .map_err(|e| shard_err(format!("{}: {e}", path.display()), "run that shard again"))?;
+        match &mut merged {
+            None => merged = Some(c),
+            Some(acc) => {
+                if acc.key != c.key || acc.runs.len() != c.runs.len() {
+                    return Err(shard_err(
+                        format!("{}: the shards ran different work under `{name}`", d.display()),
+                        "run every shard again with the current files",
+                    ));
+                }
+                for (a, b) in acc.runs.iter_mut().zip(c.runs) {
+                    if a.is_none() {
+                        *a = b;
+                    }
+                }
+            }
+        }
+    }
+    let merged = merged.expect("at least one shard");
+    if merged.runs.iter().any(Option::is_none) {
+        return Err(shard_err(
+            format!("the shards' runs `{name}` leave runs undone"),
+            "run every shard again with the current files",
+        ));
+    }
+    merged.save(&to.join(name))
 }
 
 /// Writes a finished shard's record (the staged result of a sharded run).
@@ -157,6 +308,7 @@ pub(crate) fn write_shard(
             .iter()
             .map(|r| (checkpoint_name(&r.case, r.ambient_C), r.entries))
             .collect(),
+        runs: results.shard_runs.clone(),
     };
     let json = serde_json::to_vec_pretty(&m).map_err(|e| ExperimentError::Io {
         path: PathBuf::from(SHARD_FILE),
@@ -257,10 +409,11 @@ pub fn merge_shards<B: Backend>(
         ));
     }
     let ckpt_dir = options.out_dir.join("checkpoints");
-    std::fs::create_dir_all(&ckpt_dir).map_err(|e| ExperimentError::Io {
-        path: ckpt_dir.clone(),
-        reason: e.to_string(),
-    })?;
+    // The merged checkpoints carry the stamp the whole run below checks.
+    stamp_checkpoints(&ckpt_dir, &checkpoint_stamp(exp, &model_id, &options.inputs))?;
+    for (name, _) in &shards[0].runs {
+        merge_run_checkpoints(name, dirs, &ckpt_dir)?;
+    }
     for (name, _) in &shards[0].matrices {
         let mut merged: Option<CostMatrix> = None;
         for d in dirs {
@@ -292,5 +445,15 @@ pub fn merge_shards<B: Backend>(
     whole.inputs = options.inputs.clone();
     whole.checkpoint_every = options.checkpoint_every;
     whole.experiment_file = options.experiment_file.clone();
-    run_experiment(exp, backend, &whole)
+    let results = run_experiment(exp, backend, &whole)?;
+    // The joined runs carried the shards' work to this run; an unsharded run leaves no such
+    // file, so neither does the merge (its directory then equals the unsharded one).
+    for (name, _) in &shards[0].runs {
+        let path = ckpt_dir.join(name);
+        std::fs::remove_file(&path).map_err(|e| ExperimentError::Io {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
+    }
+    Ok(results)
 }

@@ -58,6 +58,49 @@ fn one(text: &str) -> (Diagnostic, String) {
     (d, covered)
 }
 
+/// The paper's shared definitions, which every paper experiment includes.
+const PAPER_DEFINITIONS: &str = include_str!("../../../systems/ev_heat_pump/experiments/paper_definitions.toml");
+
+/// A paper experiment, parsed with its include.
+fn paper(text: &str) -> Result<Experiment, Vec<Diagnostic>> {
+    assert_eq!(
+        experiment_includes(0, text)
+            .iter()
+            .map(|(p, _)| p.as_str())
+            .collect::<Vec<_>>(),
+        ["paper_definitions.toml"]
+    );
+    parse_experiment_with(0, text, &[(1, PAPER_DEFINITIONS)])
+}
+
+/// Included definitions come first, in include order, then the experiment's own; their spans
+/// point into their own files; and an experiment that lists an include but is parsed without
+/// it is refused rather than parsed without the definitions.
+#[test]
+fn included_definitions_come_first_with_their_own_spans() {
+    let shared = "[kirchhoff]\nversion = 2\n\n[constants]\nT_target = \"22 degC\"\n\n[kpi]\nshared_kpi = { expr = \"final(batt.T)\", unit = \"degC\" }\n";
+    let defs = DEFS
+        .replace("[constants]\nT_target = \"22 degC\"\n", "")
+        .replace("[kpi]\n", "[kpi]\nown_kpi = { expr = \"final(batt.SOC)\" }\n");
+    let base = BASE.replace("version = 2\n", "version = 2\ninclude = [\"shared.toml\"]\n");
+    let main = format!("{base}{defs}{NONE}{FULL}");
+    let e = parse_experiment_with(7, &main, &[(8, shared)]).unwrap_or_else(|d| panic!("{d:#?}"));
+    let names: Vec<&str> = e.kpis.iter().map(|k| k.name.as_str()).collect();
+    assert_eq!(names, ["shared_kpi", "own_kpi", "energy"]);
+    assert_eq!(e.constants.names, ["T_target"]);
+    // The shared KPI's formula and the variables it reads point into the shared file.
+    let f = &e.kpis[0].formula;
+    assert_eq!(f.span.source, 8);
+    assert_eq!(&shared[f.span.start as usize..f.span.end as usize], "\"final(batt.T)\"");
+    let (_, at) = f.var_spans[0];
+    assert_eq!((at.source, &shared[at.start as usize..at.end as usize]), (8, "batt.T"));
+    assert_eq!(e.kpis[1].formula.span.source, 7);
+    assert!((e.constants.values[0] - 295.15).abs() < 1e-9);
+    let d = errors(&main);
+    assert_eq!(d[0].code, "experiment::E027", "{d:#?}");
+    assert!(d[0].message.contains("not loaded"), "{d:#?}");
+}
+
 #[test]
 fn draft_paper_experiments_parse() {
     for (name, text) in [
@@ -78,24 +121,19 @@ fn draft_paper_experiments_parse() {
             include_str!("../../../systems/ev_heat_pump/experiments/validation.toml"),
         ),
     ] {
-        let e = parse_experiment(0, text).unwrap_or_else(|d| panic!("{name}: {d:#?}"));
+        let e = paper(text).unwrap_or_else(|d| panic!("{name}: {d:#?}"));
         assert_eq!(e.name, name);
         assert_eq!(e.system, "../model.toml");
     }
-    let m7 = parse_experiment(
-        0,
-        include_str!("../../../systems/ev_heat_pump/experiments/paper_m7.toml"),
-    )
-    .unwrap();
+    let m7 = paper(include_str!("../../../systems/ev_heat_pump/experiments/paper_m7.toml")).unwrap();
     let dp = |e: &Experiment| match &e.cases.iter().find(|c| c.name == "dp").unwrap().strategy {
         Strategy::Dp(d) => d.clone(),
         _ => panic!("the dp case is a DP"),
     };
     assert_eq!(dp(&m7).reinit, ReinitRule::Profile, "paper_m7 keeps the paper's rule");
-    let follow = parse_experiment(
-        0,
-        include_str!("../../../systems/ev_heat_pump/experiments/paper_m7_follow.toml"),
-    )
+    let follow = paper(include_str!(
+        "../../../systems/ev_heat_pump/experiments/paper_m7_follow.toml"
+    ))
     .unwrap();
     assert_eq!(dp(&follow).reinit, ReinitRule::Follow);
     assert_eq!(dp(&follow).states[0].follow, ["hard.T", "soft.T"]);
@@ -148,16 +186,14 @@ fn draft_paper_experiments_parse() {
     assert_eq!(m7.report.kpis, ["energy_Wh_per_km", "range_km", "mean_cabin_C"]);
     assert_eq!(m7.cases[1].strategy, Strategy::Constant { values: vec![10.0] });
     assert!((m7.cases[1].overrides[0].1 - 293.15).abs() < 1e-9, "20 degC in K");
-    let sweep = parse_experiment(
-        0,
-        include_str!("../../../systems/ev_heat_pump/experiments/paper_sweep.toml"),
-    )
+    let sweep = paper(include_str!(
+        "../../../systems/ev_heat_pump/experiments/paper_sweep.toml"
+    ))
     .unwrap();
     assert_eq!(sweep.scenario.ambient_C, [-15.0, -7.0, 0.0]);
-    let val = parse_experiment(
-        0,
-        include_str!("../../../systems/ev_heat_pump/experiments/validation.toml"),
-    )
+    let val = paper(include_str!(
+        "../../../systems/ev_heat_pump/experiments/validation.toml"
+    ))
     .unwrap();
     // The old validation strategies (no_hvac, ptc_only, capacity) are constant cases with
     // parameter overrides; the capacity test has its own duration.
@@ -499,16 +535,11 @@ fn unbounded_grid_is_e006() {
 
 #[test]
 fn exhaustive_m7_copies_the_paper_dp_case() {
-    let ex = parse_experiment(
-        0,
-        include_str!("../../../systems/ev_heat_pump/experiments/exhaustive_m7.toml"),
-    )
+    let ex = paper(include_str!(
+        "../../../systems/ev_heat_pump/experiments/exhaustive_m7.toml"
+    ))
     .unwrap();
-    let m7 = parse_experiment(
-        0,
-        include_str!("../../../systems/ev_heat_pump/experiments/paper_m7.toml"),
-    )
-    .unwrap();
+    let m7 = paper(include_str!("../../../systems/ev_heat_pump/experiments/paper_m7.toml")).unwrap();
     let kinds: Vec<&str> = ex.cases.iter().map(|c| c.strategy.keyword()).collect();
     assert_eq!(kinds, ["constant", "constant", "dp", "exhaustive"]);
     let (Strategy::Dp(a), Strategy::Dp(b)) = (&ex.cases[2].strategy, &m7.cases[2].strategy) else {

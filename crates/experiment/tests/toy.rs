@@ -909,16 +909,32 @@ fn shard_options(dir: &Path, shard: Option<Shard>) -> RunOptions<'static> {
     o
 }
 
-/// Three shards of a cost matrix whose size is not a multiple of three, merged: outputs
-/// byte-identical to the unsharded run, each shard about a third of the work, and every way of
-/// merging the wrong set of shards refused with `experiment::E107`.
+/// A swept constant case (four single runs besides the DP's two) and an exhaustive search of
+/// the DP's 4^5 schedules, for the sharded study.
+const SHARDED_EXTRA: &str = r#"
+[case.swept]
+strategy = "constant"
+controls = { heat = 5.0 }
+sweep = { T_cut = ["18 degC", "19 degC", "21 degC", "22 degC"] }
+
+[case.exhaustive]
+strategy = "exhaustive"
+of = "dp"
+weights = ["Neutral N"]
+max_schedules = 1024
+"#;
+
+/// Three shards of a study whose work splits unevenly (a cost matrix, six single runs, 1024
+/// exhaustive schedules), merged: outputs byte-identical to the unsharded run, each shard
+/// about a third of each kind of work, and every way of merging the wrong set of shards
+/// refused with `experiment::E107`.
 #[test]
 fn merged_shards_are_byte_identical_to_the_unsharded_run() {
     // Five stages of 360 s, so the matrix (5 stages x points x 4 controls) splits unevenly.
     let text = TOY_DP.replace("stage_s = 600.0", "stage_s = 360.0").replace(
         "{ var = \"battery.T\", step = 2.0, unit = \"degC\" }",
         "{ var = \"battery.T\", step = 3.5, unit = \"degC\" }",
-    );
+    ) + SHARDED_EXTRA;
     let exp = parse(&text);
     let toy = toy(false, &exp);
     let whole = tempfile::tempdir().unwrap();
@@ -943,6 +959,13 @@ fn merged_shards_are_byte_identical_to_the_unsharded_run() {
             "shard {i}: {share} of {total}"
         );
         assert!(d.join("shard.json").exists() && !d.join("kpis.csv").exists());
+        // Its share of the single runs (job j is shard j mod 3's; every shard also runs the
+        // DP's `none` and `full`, jobs 0 and 1) and of the schedules.
+        let m = kirchhoff_experiment::shard::read_shard(&d).unwrap();
+        let runs: std::collections::BTreeMap<_, _> = m.runs.iter().cloned().collect();
+        assert_eq!(runs["singles.runs.json"], 2, "shard {i}: {:?}", m.runs);
+        let schedules = runs["exhaustive_m7C.exhaustive.json"];
+        assert_eq!(schedules, if i == 0 { 342 } else { 341 }, "shard {i}");
         dirs.push(d);
     }
     let merged = root.path().join("merged");
@@ -974,6 +997,46 @@ fn merged_shards_are_byte_identical_to_the_unsharded_run() {
     assert!(m.contains("other inputs"), "{m}");
     let (c, _) = code(&[whole.path().to_path_buf()], &text);
     assert_eq!(c, "experiment::E107");
+}
+
+/// A re-run into the same output directory after an edit that keeps the DP grid but changes
+/// its costs (the discomfort target) never reuses the stale cost matrix: its outputs equal a
+/// fresh run's byte for byte, and an unedited re-run keeps and reuses the checkpoints.
+#[test]
+fn checkpoints_of_other_inputs_are_never_reused() {
+    let edited = TOY_DP.replace("T_target = \"22 degC\"", "T_target = \"19 degC\"");
+    assert_ne!(edited, TOY_DP);
+    let (exp, exp2) = (parse(TOY_DP), parse(&edited));
+    let toy = toy(false, &exp);
+    let root = tempfile::tempdir().unwrap();
+    let (reused, fresh) = (root.path().join("reused"), root.path().join("fresh"));
+    let options = |dir: &Path, text: &str| {
+        let mut o = shard_options(dir, None);
+        o.inputs = vec![("experiment.toml".into(), text.to_string())];
+        o
+    };
+    run_experiment(&exp, &toy, &options(&reused, TOY_DP)).unwrap();
+    let ckpt = reused.join("checkpoints").join("dp_m7C.json");
+    let before = fs::read(&ckpt).unwrap();
+    // The same inputs again: the checkpoint is kept (and read, not rewritten differently).
+    run_experiment(&exp, &toy, &options(&reused, TOY_DP)).unwrap();
+    assert_eq!(fs::read(&ckpt).unwrap(), before);
+    run_experiment(&exp2, &toy, &options(&reused, &edited)).unwrap();
+    run_experiment(&exp2, &toy, &options(&fresh, &edited)).unwrap();
+    let (a, b) = (files(&reused), files(&fresh));
+    assert_eq!(a.len(), b.len());
+    for ((na, ba), (nb, bb)) in a.iter().zip(&b) {
+        assert_eq!(na, nb);
+        assert!(
+            ba == bb,
+            "{na} differs between the re-run and a fresh run of the edited study"
+        );
+    }
+    assert_ne!(
+        fs::read(&ckpt).unwrap(),
+        before,
+        "the edited study's matrix replaced the stale one"
+    );
 }
 
 #[test]
@@ -1328,4 +1391,70 @@ fn constant_and_no_normalisation() {
     // Without a positive baseline total, `none` still runs (no Eq. 16 check).
     let cold = parse(&text.replace("T_target = \"22 degC\"", "T_target = \"-20 degC\""));
     run(&cold, &toy, &dir.path().join("cold"), 2).expect("no baseline normalisation, no positivity check");
+}
+
+/// The iterated static profile (`profile_iterations`) on the toy with its heater coupled (so
+/// the profile's non-grid state matters): the first solution is the uniterated DP's, the
+/// iteration stops at a repeated schedule, and that schedule is a fixed point checked from
+/// outside: a DP whose profile case is a `schedule` case running that schedule gives it back,
+/// with the same predicted cost.
+#[test]
+fn iterated_profile_stops_at_a_fixed_point() {
+    let plain = parse(TOY_DP);
+    let iterated = parse(&TOY_DP.replace(
+        "forward = \"reevaluate\"\n",
+        "forward = \"reevaluate\"\nprofile_iterations = 4\n",
+    ));
+    let toy = toy(true, &plain);
+    let dir = tempfile::tempdir().unwrap();
+    let r_plain = run(&plain, &toy, &dir.path().join("plain"), 2).unwrap();
+    let r_it = run(&iterated, &toy, &dir.path().join("iterated"), 2).unwrap();
+    let report = fs::read_to_string(dir.path().join("iterated").join("report.md")).unwrap();
+    assert!(report.contains("**Iterated static profile.**"), "{report}");
+    let mut checked = 0;
+    for (p, d) in r_plain.dp.iter().zip(&r_it.dp) {
+        assert!(p.profile_schedules.is_empty() && p.profile_converged.is_none());
+        assert_eq!(
+            d.profile_schedules[0], p.controls,
+            "{}: the first solution is the paper's",
+            d.weights
+        );
+        assert_eq!(d.profile_schedules.last(), Some(&d.controls));
+        assert!(d.profile_schedules.len() <= 5);
+        if d.profile_converged != Some(true) {
+            continue;
+        }
+        let n = d.profile_schedules.len();
+        assert!(n >= 2 && d.profile_schedules[n - 1] == d.profile_schedules[n - 2]);
+        // From outside: the schedule as a case, and a DP that takes its profile from that case.
+        let kw = |c: &[usize]| {
+            c.iter()
+                .map(|i| ["0.0", "3.33", "6.67", "10.0"][*i])
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let text = TOY_DP
+            .replace("baseline = \"none\"\n", "baseline = \"none\"\nprofile = \"fixed\"\n")
+            .replace(
+                "[case.dp]\n",
+                &format!(
+                    "[case.fixed]\nstrategy = \"schedule\"\nstage_s = 600.0\ncontrols = {{ heat = [{}] }}\n\n[case.dp]\n",
+                    kw(&d.controls)
+                ),
+            );
+        let fixed = parse(&text);
+        let out = dir.path().join(format!("fixed{checked}"));
+        let r = run(&fixed, &toy, &out, 2).unwrap();
+        let again = r.dp.iter().find(|x| x.weights == d.weights).unwrap();
+        assert_eq!(again.controls, d.controls, "{}: not a fixed point", d.weights);
+        assert!(
+            (again.predicted_cost - d.predicted_cost).abs() <= 1e-6 * d.predicted_cost.abs(),
+            "{}: J {} vs {}",
+            d.weights,
+            again.predicted_cost,
+            d.predicted_cost
+        );
+        checked += 1;
+    }
+    assert!(checked > 0, "no weighting reached a fixed point");
 }
