@@ -205,7 +205,23 @@ pub fn load_includes(
                     format!("cannot read the included file `{}`: {e}", path.display()),
                     span,
                 );
-                d.help = Some("write the path relative to the experiment file".into());
+                // A misspelt file name gets the closest file of that folder.
+                let names: Vec<String> = path
+                    .parent()
+                    .and_then(|dir| std::fs::read_dir(dir).ok())
+                    .map(|entries| {
+                        entries
+                            .flatten()
+                            .map(|e| e.file_name().to_string_lossy().into_owned())
+                            .filter(|n| n.ends_with(".toml"))
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                let file = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+                d.help = Some(
+                    kirchhoff_syntax::doc::suggest(&file, names.iter().map(String::as_str))
+                        .unwrap_or_else(|| "write the path relative to the experiment file".into()),
+                );
                 let diagnostics = vec![d];
                 let rendered = kirchhoff_syntax::render(&diagnostics, sources, color);
                 return Err(Error::Diagnostics { diagnostics, rendered });
