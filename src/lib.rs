@@ -217,7 +217,10 @@ pub fn load_includes(
                             .collect()
                     })
                     .unwrap_or_default();
-                let file = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+                let file = path
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
                 d.help = Some(
                     kirchhoff_syntax::doc::suggest(&file, names.iter().map(String::as_str))
                         .unwrap_or_else(|| "write the path relative to the experiment file".into()),

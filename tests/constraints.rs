@@ -3,22 +3,15 @@
 //! every DP schedule meets it where the unconstrained DP does not, and the constant case that
 //! breaks it is reported as breaking it.
 
-use kirchhoff::experiment::{parse_experiment, run_experiment, Experiment, ModelBackend, Results, RunOptions};
-use kirchhoff::Session;
-use std::path::Path;
+#[path = "experiments/harness.rs"]
+mod harness;
+
+use kirchhoff::experiment::{parse_experiment, Experiment, Results};
 
 const EXPERIMENT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/experiments/toy_dp.toml");
 
 fn run(exp: &Experiment, tag: &str) -> (Results, std::path::PathBuf) {
-    let mut session = Session::new();
-    let model = session
-        .compile_file(exp.system_path(Path::new(EXPERIMENT)))
-        .expect("toy model compiles");
-    let backend = ModelBackend::new(model.compiled(), exp, exp.solver.sim_options()).expect("names bind");
-    let out = std::env::temp_dir().join(format!("kirchhoff-constraint-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let results = run_experiment(exp, &backend, &RunOptions::new(&out)).expect("study runs");
-    (results, out)
+    harness::run_study(EXPERIMENT, exp, &format!("constraint-{tag}"))
 }
 
 fn with_kpis(text: &str) -> String {

@@ -2,9 +2,10 @@
 //! checked against the same controller applied to the exact solution of the battery's linear
 //! ODE (switching instants, the final temperature), and its joined series and schedule.
 
-use kirchhoff::experiment::{parse_experiment, run_experiment, ModelBackend, RunOptions};
-use kirchhoff::Session;
-use std::path::Path;
+#[path = "experiments/harness.rs"]
+mod harness;
+
+use kirchhoff::experiment::parse_experiment;
 
 const EXPERIMENT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/experiments/toy_rule.toml");
 
@@ -12,14 +13,7 @@ const EXPERIMENT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/experiments
 fn thermostat_with_hysteresis_matches_the_exact_sampled_controller() {
     let text = std::fs::read_to_string(EXPERIMENT).expect("experiment file");
     let exp = parse_experiment(0, &text).expect("experiment parses");
-    let mut session = Session::new();
-    let model = session
-        .compile_file(exp.system_path(Path::new(EXPERIMENT)))
-        .expect("toy model compiles");
-    let backend = ModelBackend::new(model.compiled(), &exp, exp.solver.sim_options()).expect("names bind");
-    let out = std::env::temp_dir().join(format!("kirchhoff-rule-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let results = run_experiment(&exp, &backend, &RunOptions::new(&out)).expect("study runs");
+    let (results, out) = harness::run_study(EXPERIMENT, &exp, "rule");
     let run = results.runs.iter().find(|r| r.case == "thermostat").expect("rule run");
     assert_eq!(run.strategy, "rule");
 

@@ -3,22 +3,15 @@
 //! the whole study at each point, and each point's results equal those of the same study run
 //! unswept with the point's values as overrides, bit for bit.
 
-use kirchhoff::experiment::{parse_experiment, run_experiment, Experiment, ModelBackend, Results, RunOptions};
-use kirchhoff::Session;
-use std::path::Path;
+#[path = "experiments/harness.rs"]
+mod harness;
+
+use kirchhoff::experiment::{parse_experiment, Experiment, Results};
 
 const EXPERIMENT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/experiments/toy_sweep.toml");
 
 fn run(exp: &Experiment, tag: &str) -> (Results, std::path::PathBuf) {
-    let mut session = Session::new();
-    let model = session
-        .compile_file(exp.system_path(Path::new(EXPERIMENT)))
-        .expect("toy model compiles");
-    let backend = ModelBackend::new(model.compiled(), exp, exp.solver.sim_options()).expect("names bind");
-    let out = std::env::temp_dir().join(format!("kirchhoff-sweep-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let results = run_experiment(exp, &backend, &RunOptions::new(&out)).expect("study runs");
-    (results, out)
+    harness::run_study(EXPERIMENT, exp, &format!("sweep-{tag}"))
 }
 
 #[test]
