@@ -108,6 +108,10 @@ fn reversing_loop_conserves_energy_through_reversal_and_standstill() {
         let imbalance = e_heat[k] - e_loss[k] - (u[k] - u[0]);
         worst = worst.max(imbalance.abs());
     }
+    eprintln!(
+        "reversing loop: energy imbalance {:e} of the heat supplied",
+        worst / supplied
+    );
     assert!(
         worst <= 1e-8 * supplied,
         "heat in - losses - stored differs by {worst} J of {supplied} J"
@@ -154,6 +158,7 @@ fn reversing_loop_matches_a_hand_written_ode() {
         (rise - want).abs() < 1e-6 * want,
         "heater rise {rise} K at rest, want {want} K"
     );
+    eprintln!("reversing loop: largest temperature difference to the RK4 reference {worst:e} K");
     assert!(worst > 0.0, "the comparison compared something");
 }
 
