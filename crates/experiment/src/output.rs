@@ -374,6 +374,39 @@ pub fn exhaustive_csv(results: &Results) -> String {
     s
 }
 
+/// `profile_iterations.csv`: with `profile_iterations`, one row per solution of each
+/// weighting (the first from the `profile` case), its schedule as [`schedule_text`], and
+/// whether the weighting reached a fixed point.
+pub fn profile_iterations_csv(exp: &Experiment, results: &Results) -> String {
+    let mut s = String::from("case,ambient_C,weights,solution,schedule,fixed_point\n");
+    for d in results.dp.iter().filter(|d| !d.profile_schedules.is_empty()) {
+        let set = exp
+            .cases
+            .iter()
+            .find(|c| c.name == d.case)
+            .and_then(|c| match &c.strategy {
+                crate::schema::Strategy::Dp(dp) => Some(dp.control_set()),
+                _ => None,
+            });
+        for (i, controls) in d.profile_schedules.iter().enumerate() {
+            let schedule = match &set {
+                Some(set) => schedule_text(&controls.iter().map(|c| set[*c].clone()).collect::<Vec<_>>()),
+                None => controls.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(" "),
+            };
+            s += &format!(
+                "{},{},{},{},{},{}\n",
+                csv_s(&d.case),
+                csv_f(d.ambient_C),
+                csv_s(&d.weights),
+                i + 1,
+                schedule,
+                u8::from(d.profile_converged == Some(true))
+            );
+        }
+    }
+    s
+}
+
 fn run_stem(case: &str, weights: &str, ambient_C: f64) -> String {
     if weights.is_empty() {
         format!("{}_{}", file_stem(case), amb_tag(ambient_C))
@@ -437,6 +470,12 @@ pub fn write_all(
     }
     if !results.exhaustive.is_empty() {
         out.write("exhaustive.csv", exhaustive_csv(results).into_bytes())?;
+    }
+    if results.dp.iter().any(|d| !d.profile_schedules.is_empty()) {
+        out.write(
+            "profile_iterations.csv",
+            profile_iterations_csv(exp, results).into_bytes(),
+        )?;
     }
     for r in &results.runs {
         if let Some(series) = &r.series {

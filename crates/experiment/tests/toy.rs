@@ -1411,6 +1411,14 @@ fn iterated_profile_stops_at_a_fixed_point() {
     let r_it = run(&iterated, &toy, &dir.path().join("iterated"), 2).unwrap();
     let report = fs::read_to_string(dir.path().join("iterated").join("report.md")).unwrap();
     assert!(report.contains("**Iterated static profile.**"), "{report}");
+    let csv = fs::read_to_string(dir.path().join("iterated").join("profile_iterations.csv")).unwrap();
+    let solutions: usize = r_it.dp.iter().map(|d| d.profile_schedules.len()).sum();
+    assert_eq!(csv.lines().count(), 1 + solutions, "{csv}");
+    assert!(
+        csv.starts_with("case,ambient_C,weights,solution,schedule,fixed_point\n"),
+        "{csv}"
+    );
+    assert!(!dir.path().join("plain").join("profile_iterations.csv").exists());
     let mut checked = 0;
     for (p, d) in r_plain.dp.iter().zip(&r_it.dp) {
         assert!(p.profile_schedules.is_empty() && p.profile_converged.is_none());
