@@ -3,11 +3,37 @@
 //! coupled inertias, constraint drift over whole trajectories, and the
 //! diagnostics of models that cannot be reduced.
 
-use kirchhoff::{Session, SimSpec};
+use kirchhoff::{Model, Session, SimOutput, SimSpec};
 use std::path::PathBuf;
 
 fn here(file: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/index").join(file)
+}
+
+/// A model of `tests/index/`, compiled.
+fn compile(file: &str) -> Model {
+    Session::new()
+        .compile_file(here(file))
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// A model given as text (placed at `tests/index/FILE` for its paths), compiled.
+fn compile_text(file: &str, text: &str) -> Model {
+    Session::new()
+        .compile_str(here(file), text)
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The model simulated to `t_end` with output every `interval`, at rtol = atol = 1e-9.
+fn simulate_tight(model: &Model, t_end: f64, interval: f64) -> SimOutput {
+    let spec = SimSpec {
+        t_end,
+        interval: Some(interval),
+        rtol: 1e-9,
+        atol_scale: 1e-9,
+        ..SimSpec::default()
+    };
+    model.simulate(&model.params(), &spec).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// The complete elliptic integral of the first kind K(k), by the
@@ -43,21 +69,11 @@ fn downward_crossings(t: &[f64], s: &[f64]) -> Vec<f64> {
 
 #[test]
 fn cartesian_pendulum_holds_its_constraints_and_swings_with_the_elliptic_period() {
-    let mut session = Session::new();
-    let model = session
-        .compile_file(here("pendulum.toml"))
-        .unwrap_or_else(|e| panic!("{e}"));
+    let model = compile("pendulum.toml");
     // Two states out of four differential variables: index reduction made
     // the other two (and the derivatives it needed) algebraic.
     assert_eq!(model.compiled().stats().n_states, 2);
-    let spec = SimSpec {
-        t_end: 100.0,
-        interval: Some(0.002),
-        rtol: 1e-9,
-        atol_scale: 1e-9,
-        ..SimSpec::default()
-    };
-    let r = model.simulate(&model.params(), &spec).unwrap_or_else(|e| panic!("{e}"));
+    let r = simulate_tight(&model, 100.0, 0.002);
     let t = r.time();
     let (x, y) = (r.series("x").unwrap(), r.series("y").unwrap());
     let (vx, vy) = (r.series("vx").unwrap(), r.series("vy").unwrap());
@@ -119,18 +135,8 @@ fn pendulum_start_values_are_consistent_with_the_hidden_constraints() {
         "variables.vy = { unit = \"m/s\", start = 0.0 }",
         "variables.vy = { unit = \"m/s\", start = 2.0 }",
     );
-    let mut session = Session::new();
-    let model = session
-        .compile_str(here("pendulum_guess.toml"), &text)
-        .unwrap_or_else(|e| panic!("{e}"));
-    let spec = SimSpec {
-        t_end: 1.0,
-        interval: Some(0.01),
-        rtol: 1e-9,
-        atol_scale: 1e-9,
-        ..SimSpec::default()
-    };
-    let r = model.simulate(&model.params(), &spec).unwrap_or_else(|e| panic!("{e}"));
+    let model = compile_text("pendulum_guess.toml", &text);
+    let r = simulate_tight(&model, 1.0, 0.01);
     let (x, y) = (r.series("x").unwrap(), r.series("y").unwrap());
     let (vx, vy) = (r.series("vx").unwrap(), r.series("vy").unwrap());
     let theta0 = std::f64::consts::PI / 3.0;
@@ -151,19 +157,9 @@ fn pendulum_start_values_are_consistent_with_the_hidden_constraints() {
 
 #[test]
 fn rigidly_coupled_inertias_accelerate_together() {
-    let mut session = Session::new();
-    let model = session
-        .compile_file(here("coupled_inertias.toml"))
-        .unwrap_or_else(|e| panic!("{e}"));
+    let model = compile("coupled_inertias.toml");
     assert_eq!(model.compiled().stats().n_states, 2, "one angle and one speed");
-    let spec = SimSpec {
-        t_end: 2.0,
-        interval: Some(0.1),
-        rtol: 1e-9,
-        atol_scale: 1e-9,
-        ..SimSpec::default()
-    };
-    let r = model.simulate(&model.params(), &spec).unwrap_or_else(|e| panic!("{e}"));
+    let r = simulate_tight(&model, 2.0, 0.1);
     let (tau, j1, j2) = (6.0f64, 2.0f64, 3.0f64);
     let a = tau / (j1 + j2);
     let t = r.time();
@@ -270,10 +266,7 @@ fn state_select_turns_the_pendulum_choice_around() {
             "variables.vx = { unit = \"m/s\", start = 0.0, fixed = true }",
             "variables.vx = { unit = \"m/s\", start = 0.0 }",
         );
-    let mut session = Session::new();
-    let model = session
-        .compile_str(here("pendulum_y.toml"), &text)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let model = compile_text("pendulum_y.toml", &text);
     let causal = model.causal();
     let names: Vec<&str> = causal
         .states
@@ -281,14 +274,7 @@ fn state_select_turns_the_pendulum_choice_around() {
         .map(|v| model.dae().var(*v).name.as_str())
         .collect();
     assert_eq!(names, ["y", "vy"]);
-    let spec = SimSpec {
-        t_end: 0.4,
-        interval: Some(0.01),
-        rtol: 1e-9,
-        atol_scale: 1e-9,
-        ..SimSpec::default()
-    };
-    let r = model.simulate(&model.params(), &spec).unwrap_or_else(|e| panic!("{e}"));
+    let r = simulate_tight(&model, 0.4, 0.01);
     let (x, y) = (r.series("x").unwrap(), r.series("y").unwrap());
     // From 60° the bob stays right of the pivot for the first quarter
     // period (0.54 s): `x` is the positive root of the constraint there.
@@ -300,10 +286,7 @@ fn state_select_turns_the_pendulum_choice_around() {
 
 #[test]
 fn prescribed_position_gives_the_force_of_its_second_derivative() {
-    let mut session = Session::new();
-    let model = session
-        .compile_file(here("prescribed_position.toml"))
-        .unwrap_or_else(|e| panic!("{e}"));
+    let model = compile("prescribed_position.toml");
     assert_eq!(model.compiled().stats().n_states, 0, "the position is prescribed");
     let spec = SimSpec {
         t_end: 2.0,
@@ -332,19 +315,9 @@ fn per_node_capacitor_with_current_variables_charges_like_the_series_circuit() {
     // the start: the one current then puts node 2 at V0 R2 / R1, so the
     // capacitor starts at -V0 R2 / R1 and relaxes to V0 with the time
     // constant (R1 + R2) C.
-    let mut session = Session::new();
-    let model = session
-        .compile_file(here("per_node_currents.toml"))
-        .unwrap_or_else(|e| panic!("{e}"));
+    let model = compile("per_node_currents.toml");
     assert_eq!(model.compiled().stats().n_states, 1);
-    let spec = SimSpec {
-        t_end: 1.0,
-        interval: Some(0.01),
-        rtol: 1e-9,
-        atol_scale: 1e-9,
-        ..SimSpec::default()
-    };
-    let r = model.simulate(&model.params(), &spec).unwrap_or_else(|e| panic!("{e}"));
+    let r = simulate_tight(&model, 1.0, 0.01);
     let (v0, c, r1, r2) = (10.0f64, 1e-3f64, 100.0f64, 200.0f64);
     let (t, v1, v2) = (r.time(), r.series("v1").unwrap(), r.series("v2").unwrap());
     let (i1, i2) = (r.series("i1").unwrap(), r.series("i2").unwrap());

@@ -745,29 +745,25 @@ pub(crate) fn select_dummies(
                     })
                     .collect()
             };
-            let mut picked: Vec<usize> = Vec::new();
-            let mut basis = Basis { pivots: Vec::new() };
-            for &o in &owners {
-                if picked.len() == rows.len() {
-                    break;
-                }
-                if basis.try_add(column(o, &mut pts[0])) {
-                    picked.push(o);
-                }
-            }
-            if picked.len() < rows.len() {
-                // Singular at the start values: choose on the perturbed
-                // point instead, and report it.
-                picked.clear();
+            // The first owners, in rank order, whose columns at `pt` are independent.
+            let pick = |pt: &mut Point| {
+                let mut picked: Vec<usize> = Vec::new();
                 let mut basis = Basis { pivots: Vec::new() };
                 for &o in &owners {
                     if picked.len() == rows.len() {
                         break;
                     }
-                    if basis.try_add(column(o, &mut pts[1])) {
+                    if basis.try_add(column(o, pt)) {
                         picked.push(o);
                     }
                 }
+                picked
+            };
+            let mut picked = pick(&mut pts[0]);
+            if picked.len() < rows.len() {
+                // Singular at the start values: choose on the perturbed
+                // point instead, and report it.
+                picked = pick(&mut pts[1]);
                 if picked.len() < rows.len() {
                     return Err(rows);
                 }

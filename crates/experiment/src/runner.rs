@@ -388,6 +388,8 @@ struct Runner<'a, B: Backend> {
 /// What a single run gives, as a shard's checkpoint keeps it.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct SingleRun {
+    /// The run's start time (for its metadata).
+    t0: f64,
     outcome: RunOutcome,
     schedule: Vec<(f64, Vec<f64>)>,
 }
@@ -563,7 +565,7 @@ impl<B: Backend> Runner<'_, B> {
             })
             .collect();
         let shard = self.options.shard;
-        let mine = |j: usize| shard.is_none_or(|s| j % s.count == s.index);
+        let mine = |j: usize| shard.is_none_or(|s| s.owns(j));
         let key: Vec<(String, f64)> = jobs.iter().map(|&(i, a)| (exp.cases[i].name.clone(), a)).collect();
         let ckpt = self.checkpoint_dir.join(crate::shard::SINGLES_FILE);
         let cached = SingleCheckpoint::load_complete(&ckpt, &key, jobs.len());
@@ -591,37 +593,34 @@ impl<B: Backend> Runner<'_, B> {
                     _ => (self.pool.run(&req).map_err(Self::backend_err(&case.name, a))?, schedule),
                 };
                 info!(case = %case.name, ambient_C = a, "run finished");
-                Ok(Some(SingleRun { outcome, schedule }))
+                Ok(Some(SingleRun {
+                    t0: req.t0,
+                    outcome,
+                    schedule,
+                }))
             })
             .collect();
         let ran: Vec<Option<SingleRun>> = ran.into_iter().collect::<Result<_, _>>()?;
         let mut shard_runs = Vec::new();
         if shard.is_some() {
-            let computed = match &cached {
-                Some(c) => c.len(),
-                None => {
-                    let own = RunCheckpoint {
-                        key: key.clone(),
-                        runs: ran
-                            .iter()
-                            .enumerate()
-                            .map(|(j, r)| r.clone().filter(|_| mine(j)))
-                            .collect(),
-                    };
-                    own.save(&ckpt)?;
-                    own.n_computed()
-                }
+            let own = || RunCheckpoint {
+                key: key.clone(),
+                runs: ran
+                    .iter()
+                    .enumerate()
+                    .map(|(j, r)| r.clone().filter(|_| mine(j)))
+                    .collect(),
             };
-            shard_runs.push((crate::shard::SINGLES_FILE.to_string(), computed));
+            let n = RunCheckpoint::write_share(&ckpt, cached.as_ref().map(Vec::len), own)?;
+            shard_runs.push((crate::shard::SINGLES_FILE.to_string(), n));
         }
         let singles: Vec<Result<Single, ExperimentError>> = jobs
             .iter()
             .zip(ran)
             .filter_map(|(&(i, a), r)| r.map(|r| (i, a, r)))
-            .map(|(i, a, SingleRun { outcome, schedule })| {
+            .map(|(i, a, SingleRun { t0, outcome, schedule })| {
                 let case = &exp.cases[i];
-                let (req, _) = self.request(case, a);
-                let meta = self.meta(req.t0, outcome.final_state.t, a);
+                let meta = self.meta(t0, outcome.final_state.t, a);
                 let record = RunRecord {
                     case: case.name.clone(),
                     strategy: case.strategy.keyword().to_string(),
@@ -911,7 +910,7 @@ impl<B: Backend> Runner<'_, B> {
         // A shard runs schedule i if i mod N is its index; a complete checkpoint (a merge's)
         // replaces the search's runs.
         let shard = self.options.shard;
-        let mine = |i: usize| shard.is_none_or(|s| i % s.count == s.index);
+        let mine = |i: usize| shard.is_none_or(|s| s.owns(i));
         let ckpt = self
             .checkpoint_dir
             .join(crate::shard::exhaustive_checkpoint_name(name, a));
@@ -960,17 +959,13 @@ impl<B: Backend> Runner<'_, B> {
         let runs: Vec<Option<ScheduleRun>> = terms.into_iter().collect::<Result<_, _>>()?;
         if shard.is_some() {
             // A shard stops at its share of the schedules; the merge ranks them.
-            let computed = match cached {
-                Some(c) => c.len(),
-                None => {
-                    let own = ExhaustiveCheckpoint { key, runs };
-                    own.save(&ckpt)?;
-                    own.n_computed()
-                }
-            };
+            let n = RunCheckpoint::write_share(&ckpt, cached.as_ref().map(Vec::len), || ExhaustiveCheckpoint {
+                key,
+                runs,
+            })?;
             results
                 .shard_runs
-                .push((crate::shard::exhaustive_checkpoint_name(name, a), computed));
+                .push((crate::shard::exhaustive_checkpoint_name(name, a), n));
             return Ok(());
         }
         let measured: Vec<Option<Measured>> = runs
@@ -1092,14 +1087,8 @@ impl<B: Backend> Runner<'_, B> {
         let prof = self
             .single(singles, &dp.profile, a)
             .ok_or_else(|| inconsistent(format!("profile case `{}` did not run", dp.profile)))?;
-        let snap_at = |t: f64| prof.outcome.snapshots.iter().find(|s| (s.t - t).abs() < 1e-6);
-        let profiles: Vec<StateSnapshot> = (0..n_stages)
-            .map(|k| {
-                snap_at(k as f64 * dp.stage_s)
-                    .cloned()
-                    .ok_or_else(|| inconsistent(format!("profile has no snapshot at {} s", k as f64 * dp.stage_s)))
-            })
-            .collect::<Result<_, _>>()?;
+        let profiles = stage_starts(&prof.outcome.snapshots, n_stages, dp.stage_s)
+            .map_err(|t| inconsistent(format!("profile has no snapshot at {t} s")))?;
 
         let base_terms = self.normalisation(dp, base).map_err(inconsistent)?;
         // Step 1: grid bounds from the bound cases' sampled states.
@@ -1233,13 +1222,8 @@ impl<B: Backend> Runner<'_, B> {
             out_of_grid: dp.out_of_grid,
             ..BackwardOptions::default()
         };
-        let mut solver = if prune {
-            Solver::Pruned(
-                PrunedDp::compute(&problem, &matrix_fn, &x0, dp.out_of_grid, compute_options).map_err(dp_err)?,
-            )
-        } else {
-            Solver::Full(compute_cost_matrix(&problem, &matrix_fn, &compute_options).map_err(dp_err)?)
-        };
+        let mut solver =
+            Solver::compute(&problem, &matrix_fn, &x0, prune, dp.out_of_grid, compute_options).map_err(dp_err)?;
         if self.options.shard.is_some() {
             // A shard stops at its share of the matrix; the merge runs the rest.
             let m = solver.matrix();
@@ -1260,17 +1244,9 @@ impl<B: Backend> Runner<'_, B> {
             let weighting = Weighting::normalised(ws.w.clone(), &base_terms).map_err(dp_err)?;
             // Step 4: forward pass at the actual states (with pruning it evaluates, as matrix
             // entries, any row its actual states need beyond the reachable set).
-            let traj = match &mut solver {
-                Solver::Full(matrix) => {
-                    let sol = backward(matrix, &weighting, &backward_options).map_err(dp_err)?;
-                    forward(&problem, &sol, &x0, &stage_fn, dp.forward).map_err(dp_err)?
-                }
-                Solver::Pruned(p) => {
-                    p.solve(&stage_fn, &weighting, &backward_options, &x0, dp.forward)
-                        .map_err(dp_err)?
-                        .1
-                }
-            };
+            let traj = solver
+                .solve(&problem, &stage_fn, &weighting, &backward_options, &x0, dp.forward)
+                .map_err(dp_err)?;
             solved.push((ws, weighting, traj));
         }
         let record = match &solver {
@@ -1316,7 +1292,7 @@ impl<B: Backend> Runner<'_, B> {
             // The iterated static profile: solve again with the stage starts of the previous
             // solution's continuous re-simulation as the profile, until the schedule repeats.
             let mut traj = traj;
-            let mut ws_profiles = profiles.clone();
+            let mut iterated: Option<Vec<StateSnapshot>> = None;
             let mut profile_schedules = Vec::new();
             let mut profile_converged = None;
             if dp.profile_iterations > 0 {
@@ -1329,16 +1305,8 @@ impl<B: Backend> Runner<'_, B> {
                 req.series = None;
                 req.snapshot_times = (0..n_stages).map(|k| k as f64 * dp.stage_s).collect();
                 let o = self.pool.run(&req).map_err(&berr)?;
-                let next: Vec<StateSnapshot> = (0..n_stages)
-                    .map(|k| {
-                        let t = k as f64 * dp.stage_s;
-                        o.snapshots
-                            .iter()
-                            .find(|s| (s.t - t).abs() < 1e-6)
-                            .cloned()
-                            .ok_or_else(|| inconsistent(format!("profile iteration {it}: no snapshot at {t} s")))
-                    })
-                    .collect::<Result<_, _>>()?;
+                let next = stage_starts(&o.snapshots, n_stages, dp.stage_s)
+                    .map_err(|t| inconsistent(format!("profile iteration {it}: no snapshot at {t} s")))?;
                 let problem_it = Problem::new(iteration_grids.clone(), controls.clone(), n_stages, exp.costs.len())
                     .map_err(dp_err)?
                     .with_tag(format!("{tag} profile iteration {it} of `{}`", ws.name));
@@ -1357,27 +1325,19 @@ impl<B: Backend> Runner<'_, B> {
                     shard: None,
                 };
                 info!(case = name, ambient_C = a, weights = %ws.name, iteration = it, "profile iteration");
-                let t = if dp.prune {
-                    let mut p =
-                        PrunedDp::compute(&problem_it, &stage_it, &x0, dp.out_of_grid, options_it).map_err(dp_err)?;
-                    p.solve(&stage_it, &weighting, &backward_options, &x0, dp.forward)
-                        .map_err(dp_err)?
-                        .1
-                } else {
-                    let m = compute_cost_matrix(&problem_it, &stage_it, &options_it).map_err(dp_err)?;
-                    let sol = backward(&m, &weighting, &backward_options).map_err(dp_err)?;
-                    forward(&problem_it, &sol, &x0, &stage_it, dp.forward).map_err(dp_err)?
-                };
+                let t = Solver::compute(&problem_it, &stage_it, &x0, dp.prune, dp.out_of_grid, options_it)
+                    .and_then(|mut s| s.solve(&problem_it, &stage_it, &weighting, &backward_options, &x0, dp.forward))
+                    .map_err(dp_err)?;
                 let repeated = padded(&t.controls) == padded(&traj.controls);
                 traj = t;
-                ws_profiles = next;
+                iterated = Some(next);
                 profile_schedules.push(padded(&traj.controls));
                 if repeated {
                     profile_converged = Some(true);
                     break;
                 }
             }
-            let profiles = &ws_profiles;
+            let profiles = iterated.as_ref().unwrap_or(&profiles);
             let mut ctrl = traj.controls.clone();
             ctrl.resize(n_stages, 0);
             let values: Vec<Vec<f64>> = ctrl.iter().map(|c| controls[*c].clone()).collect();
@@ -1542,12 +1502,60 @@ impl<B: Backend> Runner<'_, B> {
 }
 
 /// The cost matrix of a DP case: the full grid, or pruned to what the initial state reaches.
+/// The snapshots at the starts of `n_stages` stages of `stage_s` (a DP's stage-start
+/// profile), or the first start time that has none.
+fn stage_starts(snapshots: &[StateSnapshot], n_stages: usize, stage_s: f64) -> Result<Vec<StateSnapshot>, f64> {
+    (0..n_stages)
+        .map(|k| {
+            let t = k as f64 * stage_s;
+            snapshots.iter().find(|s| (s.t - t).abs() < 1e-6).cloned().ok_or(t)
+        })
+        .collect()
+}
+
 enum Solver<'a, F: kirchhoff_dp::StageFn> {
     Full(kirchhoff_dp::CostMatrix),
     Pruned(PrunedDp<'a, F>),
 }
 
-impl<F: kirchhoff_dp::StageFn> Solver<'_, F> {
+impl<'a, F: kirchhoff_dp::StageFn> Solver<'a, F> {
+    /// The cost matrix of `problem`: pruned to the entries reachable from `x0`, or full.
+    fn compute(
+        problem: &'a Problem,
+        entry_fn: &'a F,
+        x0: &[f64],
+        prune: bool,
+        out_of_grid: kirchhoff_dp::OutOfGrid,
+        options: ComputeOptions<'a>,
+    ) -> Result<Self, kirchhoff_dp::DpError> {
+        Ok(if prune {
+            Solver::Pruned(PrunedDp::compute(problem, entry_fn, x0, out_of_grid, options)?)
+        } else {
+            Solver::Full(compute_cost_matrix(problem, entry_fn, &options)?)
+        })
+    }
+
+    /// One weighting's backward pass, then the forward pass from `x0`, which calls `stage_fn`
+    /// at the actual states (and, when pruned, evaluates the rows they need beyond the
+    /// reachable set).
+    fn solve<G: kirchhoff_dp::StageFn + ?Sized>(
+        &mut self,
+        problem: &Problem,
+        stage_fn: &G,
+        weighting: &Weighting,
+        options: &BackwardOptions<'_>,
+        x0: &[f64],
+        mode: kirchhoff_dp::ForwardMode,
+    ) -> Result<kirchhoff_dp::Trajectory, kirchhoff_dp::DpError> {
+        match self {
+            Solver::Full(matrix) => {
+                let sol = backward(matrix, weighting, options)?;
+                forward(problem, &sol, x0, stage_fn, mode)
+            }
+            Solver::Pruned(p) => Ok(p.solve(stage_fn, weighting, options, x0, mode)?.1),
+        }
+    }
+
     fn matrix(&self) -> &kirchhoff_dp::CostMatrix {
         match self {
             Solver::Full(m) => m,

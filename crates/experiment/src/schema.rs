@@ -690,13 +690,19 @@ pub fn experiment_includes(source: u32, text: &str) -> Vec<(String, Span)> {
     a.iter()
         .filter_map(|v| match v.get_ref() {
             // An empty or absolute path is the parse's to report, never a file to read.
-            DeValue::String(s) if !s.is_empty() && !s.starts_with('/') => Some((
+            DeValue::String(s) if include_path_ok(s) => Some((
                 s.to_string(),
                 Span::new(source, v.span().start as u32, v.span().end as u32),
             )),
             _ => None,
         })
         .collect()
+}
+
+/// Whether an include path may be read: relative and not empty (the parse and
+/// [`experiment_includes`] agree on it, so the loaded files pair with the listed ones).
+fn include_path_ok(path: &str) -> bool {
+    !path.is_empty() && !path.starts_with('/')
 }
 
 /// [`parse_experiment`] with the files its `[kirchhoff] include` names, in that order, each
@@ -765,6 +771,21 @@ impl Reader {
             reference_keys: Vec::new(),
             override_spans: Vec::new(),
             includes: Vec::new(),
+        }
+    }
+
+    /// The TOML syntax errors of the current file, the first few of them with a count of
+    /// the rest.
+    fn toml_errors(&mut self, errors: Vec<toml::de::Error>) {
+        use kirchhoff_syntax::doc::{more_toml_errors, MAX_TOML_ERRORS};
+        let n = errors.len();
+        for e in errors.into_iter().take(MAX_TOML_ERRORS) {
+            let span = e.span().map(|s| self.span(s)).unwrap_or(Span::new(self.source, 0, 0));
+            let msg = e.message().lines().next().unwrap_or("invalid TOML").to_string();
+            self.err(codes::TOML, format!("TOML syntax error: {msg}"), span, None);
+        }
+        if let (true, Some(last)) = (n > MAX_TOML_ERRORS, self.diags.last_mut()) {
+            last.notes.push(more_toml_errors(n - MAX_TOML_ERRORS));
         }
     }
 
@@ -1596,16 +1617,7 @@ impl Reader {
         self.text = text.to_string();
         let (doc, errors) = DeTable::parse_recoverable(text);
         if !errors.is_empty() {
-            use kirchhoff_syntax::doc::{more_toml_errors, MAX_TOML_ERRORS};
-            let n = errors.len();
-            for e in errors.into_iter().take(MAX_TOML_ERRORS) {
-                let span = e.span().map(|s| self.span(s)).unwrap_or(Span::new(self.source, 0, 0));
-                let msg = e.message().lines().next().unwrap_or("invalid TOML").to_string();
-                self.err(codes::TOML, format!("TOML syntax error: {msg}"), span, None);
-            }
-            if let (true, Some(last)) = (n > MAX_TOML_ERRORS, self.diags.last_mut()) {
-                last.notes.push(more_toml_errors(n - MAX_TOML_ERRORS));
-            }
+            self.toml_errors(errors);
             return None;
         }
         let root_span = self.span(doc.span());
@@ -1874,9 +1886,7 @@ impl Reader {
                         let mut spans = Vec::new();
                         for x in a.iter() {
                             match x.get_ref() {
-                                DeValue::String(p) if !p.is_empty() && !p.starts_with('/') => {
-                                    spans.push(self.span(x.span()))
-                                }
+                                DeValue::String(p) if include_path_ok(p) => spans.push(self.span(x.span())),
                                 DeValue::String(_) => {
                                     let span = self.span(x.span());
                                     self.err(
@@ -1917,11 +1927,7 @@ impl Reader {
             let parsed = self.in_file(id, text, |r| {
                 let (doc, errors) = DeTable::parse_recoverable(text);
                 if !errors.is_empty() {
-                    for e in errors.into_iter().take(kirchhoff_syntax::doc::MAX_TOML_ERRORS) {
-                        let span = e.span().map(|s| r.span(s)).unwrap_or(Span::new(r.source, 0, 0));
-                        let msg = e.message().lines().next().unwrap_or("invalid TOML").to_string();
-                        r.err(codes::TOML, format!("TOML syntax error: {msg}"), span, None);
-                    }
+                    r.toml_errors(errors);
                     return None;
                 }
                 let doc = doc.into_inner();
@@ -2012,9 +2018,9 @@ impl Reader {
             }
             for (name, span) in keys {
                 if let Some((_, first)) = seen.iter().find(|(n, _)| *n == name) {
-                    let d = Diagnostic::error(codes::INCLUDE, format!("`{name}` is defined twice in [{table}]"), span)
-                        .with_label(*first, "first defined here");
-                    let mut d = d;
+                    let mut d =
+                        Diagnostic::error(codes::INCLUDE, format!("`{name}` is defined twice in [{table}]"), span)
+                            .with_label(*first, "first defined here");
                     d.help = Some(
                         "an experiment cannot redefine an included name; rename one, or drop one of the two".into(),
                     );

@@ -105,6 +105,13 @@ impl Shard {
     }
 }
 
+impl Shard {
+    /// Whether job `j` of a list of independent jobs is this shard's (`j mod N`).
+    pub fn owns(&self, j: usize) -> bool {
+        j % self.count == self.index
+    }
+}
+
 impl std::fmt::Display for Shard {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "{}/{}", self.index + 1, self.count)
@@ -248,6 +255,23 @@ where
     /// How many runs are present.
     pub fn n_computed(&self) -> usize {
         self.runs.iter().filter(|r| r.is_some()).count()
+    }
+
+    /// A shard's share: writes `own()` to `path` unless a complete checkpoint of `cached`
+    /// runs was read (then it is already there), and returns how many runs the file holds.
+    pub fn write_share(
+        path: &Path,
+        cached: Option<usize>,
+        own: impl FnOnce() -> Self,
+    ) -> Result<usize, ExperimentError> {
+        match cached {
+            Some(n) => Ok(n),
+            None => {
+                let c = own();
+                c.save(path)?;
+                Ok(c.n_computed())
+            }
+        }
     }
 }
 
