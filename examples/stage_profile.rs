@@ -11,7 +11,9 @@
 //! `-- N --compare-checks` instead alternates batches of 10 stages with the
 //! external calls' domain checks (issue 17: after every accepted step and
 //! recorded point) on and off, prints both timings and their ratio, and
-//! times the check alone per accepted step.
+//! times the check alone per accepted step. `-- N --compare-hints` does the
+//! same with the remembered table intervals on and off (issue 14), and also
+//! checks that both give the same final state, bit for bit.
 
 use kirchhoff::codegen::System;
 use kirchhoff::sim::OutputSpec;
@@ -52,24 +54,38 @@ fn main() {
     let r = sim
         .run(&first.final_state, 1500.0, &OutputSpec::final_only())
         .unwrap_or_else(|e| panic!("{e}"));
-    if std::env::args().any(|a| a == "--compare-checks") {
+    let compare: Option<(&str, fn(bool))> = if std::env::args().any(|a| a == "--compare-checks") {
+        Some(("checks", kirchhoff::codegen::set_domain_checks))
+    } else if std::env::args().any(|a| a == "--compare-hints") {
+        Some(("hints", kirchhoff::codegen::set_table_hints))
+    } else {
+        None
+    };
+    if let Some((what, switch)) = compare {
         let (mut on, mut off) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        let mut finals: [Option<Vec<f64>>; 2] = [None, None];
         for k in 0..n.div_ceil(10) * 2 {
-            let checks = k % 2 == 0;
-            kirchhoff::codegen::set_domain_checks(checks);
+            let enabled = k % 2 == 0;
+            switch(enabled);
             for _ in 0..10 {
                 let t = Instant::now();
-                sim.run(&first.final_state, 1500.0, &OutputSpec::final_only())
+                let r = sim
+                    .run(&first.final_state, 1500.0, &OutputSpec::final_only())
                     .unwrap_or_else(|e| panic!("{e}"));
                 let ms = t.elapsed().as_secs_f64() * 1e3;
-                if checks {
+                if enabled {
                     on.push(ms)
                 } else {
                     off.push(ms)
                 }
+                finals[enabled as usize].get_or_insert(r.final_state.y);
             }
         }
-        kirchhoff::codegen::set_domain_checks(true);
+        switch(true);
+        let identical = finals[0]
+            .iter()
+            .zip(finals[1].iter())
+            .all(|(a, b)| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()));
         // Median, 10th percentile and minimum.
         let q = |v: &mut Vec<f64>| {
             v.sort_by(f64::total_cmp);
@@ -77,13 +93,16 @@ fn main() {
         };
         let ((m1, p1, n1), (m0, p0, n0)) = (q(&mut on), q(&mut off));
         println!(
-            "{} stages each: checks on median {m1:.3} / p10 {p1:.3} / min {n1:.3} ms, off {m0:.3} / {p0:.3} / {n0:.3} ms; \
-             ratio on/off median {:.4}, p10 {:.4}, min {:.4}",
+            "{} stages each: {what} on median {m1:.3} / p10 {p1:.3} / min {n1:.3} ms, off {m0:.3} / {p0:.3} / {n0:.3} ms; \
+             ratio on/off median {:.4}, p10 {:.4}, min {:.4}; final states bit-identical: {identical}",
             on.len(),
             m1 / m0,
             p1 / p0,
             n1 / n0
         );
+        if what != "checks" {
+            return;
+        }
         // The check alone, on the workspace of an evaluation at the stage's
         // end state, times the stage's accepted steps: the machine's noise
         // does not enter this figure.

@@ -684,6 +684,7 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
             p: p.as_slice(),
             initial: true,
             tables: &tables,
+            hints: &[],
             ext: &[],
             ext_names: &[],
         };

@@ -243,7 +243,7 @@ pub(crate) fn eval(
             Op::Table(t, x, y) => {
                 let m = &cx.tables[t as usize];
                 let yv = if m.two_d { val(y) } else { 0.0 };
-                let (_, da, db) = crate::tables::eval(m, cx.p, val(x), yv);
+                let (_, da, db) = crate::tables::eval(m, cx.p, val(x), yv, cx.table_hints(t));
                 acc(dc, head, dptr, gather, x, da, &mut g);
                 if m.two_d {
                     acc(dc, head, dptr, gather, y, db, &mut g);

@@ -25,6 +25,6 @@ mod tables;
 mod tape;
 
 pub use compile::{compile, compile_dae};
-pub use model::set_domain_checks;
+pub use model::{set_domain_checks, set_table_hints};
 pub use model::{CompiledModel, Dependencies, ParamError, ParamSet, Stats, Workspace, HYSTERESIS};
 pub use system::{CscPattern, DomainWarning, EvalError, EventMode, Origin, OriginKind, System};

@@ -7,6 +7,7 @@ use crate::tape::{self, Ctx, Op, TableMeta, Tape};
 use kirchhoff_dae::{Builtin, Validity};
 use kirchhoff_dae::{Diagnostic, ExternalFunction, FunctionRegistry, Span};
 use serde::{Deserialize, Serialize};
+use std::cell::Cell;
 use std::fmt;
 use std::sync::Arc;
 
@@ -109,6 +110,16 @@ pub fn set_domain_checks(on: bool) {
     DOMAIN_CHECKS.store(on, std::sync::atomic::Ordering::Relaxed);
 }
 
+static TABLE_HINTS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Turns the remembered table intervals off or on, process-wide. They never
+/// change a result; this is only for measuring what they save
+/// (`examples/stage_profile.rs --compare-hints`).
+#[doc(hidden)]
+pub fn set_table_hints(on: bool) {
+    TABLE_HINTS.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// No equation: the op belongs to a relation, a `when` clause or an output.
 pub(crate) const NO_EQUATION: u32 = u32::MAX;
 
@@ -206,6 +217,25 @@ pub struct Workspace {
     /// tape may have overwritten them from another parameter vector).
     hoist_key: Vec<f64>,
     hoist_valid: bool,
+    /// The last interval of each table coordinate, two per table, for the
+    /// lookups of [`crate::tables::eval`].
+    hints: Vec<Cell<u32>>,
+}
+
+/// Calls `f` with the workspace's table hints lent out, so that `f` can
+/// build a [`Ctx`] from them while it borrows the rest of the workspace
+/// mutably. (A panic inside `f` loses only the hints, which then start
+/// afresh.)
+fn lend_hints<R>(ws: &mut Workspace, f: impl FnOnce(&[Cell<u32>], &mut Workspace) -> R) -> R {
+    let hints = std::mem::take(&mut ws.hints);
+    let lent = if TABLE_HINTS.load(std::sync::atomic::Ordering::Relaxed) {
+        &hints[..]
+    } else {
+        &[]
+    };
+    let r = f(lent, ws);
+    ws.hints = hints;
+    r
 }
 
 /// Why a parameter or table could not be changed.
@@ -270,6 +300,7 @@ impl ParamSet {
                 p,
                 initial: false,
                 tables: cx_tables,
+                hints: &[],
                 ext: &[],
                 ext_names: &[],
             };
@@ -563,7 +594,17 @@ impl CompiledModel {
         }
     }
 
-    fn ctx<'a>(&'a self, t: f64, y: &'a [f64], d: &'a [f64], pre: &'a [f64], p: &'a [f64], initial: bool) -> Ctx<'a> {
+    #[allow(clippy::too_many_arguments)]
+    fn ctx<'a>(
+        &'a self,
+        t: f64,
+        y: &'a [f64],
+        d: &'a [f64],
+        pre: &'a [f64],
+        p: &'a [f64],
+        initial: bool,
+        hints: &'a [Cell<u32>],
+    ) -> Ctx<'a> {
         Ctx {
             t,
             y,
@@ -572,6 +613,7 @@ impl CompiledModel {
             p,
             initial,
             tables: &self.params.tables,
+            hints,
             ext: &self.ext,
             ext_names: &self.ext_names,
         }
@@ -786,6 +828,7 @@ impl System for CompiledModel {
             pending: Vec::with_capacity(self.whens.iter().map(|w| w.actions.len()).sum()),
             hoist_key: vec![0.0; self.hoist.as_ref().map_or(0, |h| h.keys.len())],
             hoist_valid: false,
+            hints: (0..2 * self.params.tables.len()).map(|_| Cell::new(0)).collect(),
         }
     }
 
@@ -818,7 +861,7 @@ impl System for CompiledModel {
     fn start(&self, p: &[f64], y: &mut [f64], d: &mut [f64]) {
         let sp = &self.start;
         let mut v = vec![0.0; sp.tape.ops.len()];
-        let cx = self.ctx(0.0, &[], &[], &[], p, true);
+        let cx = self.ctx(0.0, &[], &[], &[], p, true, &[]);
         // Start tapes hold no externals, so evaluation cannot fail.
         let _ = tape::eval(&sp.tape, 0, sp.tape.ops.len(), &cx, &mut v, &mut []);
         for (yi, &s) in y.iter_mut().zip(&sp.y) {
@@ -839,19 +882,21 @@ impl System for CompiledModel {
         ws: &mut Workspace,
         out: &mut [f64],
     ) -> Result<(), EvalError> {
-        let cx = self.ctx(t, y, d, d, p, false);
-        self.run_main(&cx, ws)?;
-        let mut bad = None;
-        for (i, (o, &s)) in out.iter_mut().zip(&self.rows).enumerate() {
-            *o = ws.v[s as usize];
-            if !o.is_finite() && bad.is_none() {
-                bad = Some(i);
+        lend_hints(ws, |hints, ws| {
+            let cx = self.ctx(t, y, d, d, p, false, hints);
+            self.run_main(&cx, ws)?;
+            let mut bad = None;
+            for (i, (o, &s)) in out.iter_mut().zip(&self.rows).enumerate() {
+                *o = ws.v[s as usize];
+                if !o.is_finite() && bad.is_none() {
+                    bad = Some(i);
+                }
             }
-        }
-        match bad {
-            Some(i) => Err(self.non_finite(t, ws, i)),
-            None => Ok(()),
-        }
+            match bad {
+                Some(i) => Err(self.non_finite(t, ws, i)),
+                None => Ok(()),
+            }
+        })
     }
 
     fn jacobian_pattern(&self) -> &CscPattern {
@@ -867,10 +912,12 @@ impl System for CompiledModel {
         ws: &mut Workspace,
         values: &mut [f64],
     ) -> Result<(), EvalError> {
-        let cx = self.ctx(t, y, d, d, p, false);
-        self.run_main(&cx, ws)?;
-        let Workspace { v, dv, args, grad, .. } = ws;
-        crate::jac::eval(&self.jac, &self.tape, &self.rows, &cx, v, dv, args, grad, values)
+        lend_hints(ws, |hints, ws| {
+            let cx = self.ctx(t, y, d, d, p, false, hints);
+            self.run_main(&cx, ws)?;
+            let Workspace { v, dv, args, grad, .. } = ws;
+            crate::jac::eval(&self.jac, &self.tape, &self.rows, &cx, v, dv, args, grad, values)
+        })
     }
 
     fn roots(
@@ -882,21 +929,23 @@ impl System for CompiledModel {
         ws: &mut Workspace,
         out: &mut [f64],
     ) -> Result<(), EvalError> {
-        let cx = self.ctx(t, y, d, d, p, false);
-        if let Some(h) = &self.hoist {
-            self.ensure_hoisted(h, &cx, ws)?;
-            tape::eval_list(&self.tape, &h.root_rest, &cx, &mut ws.v, &mut ws.args)?;
-        } else if self.root_ops.is_empty() {
-            self.run(self.roots_end, &cx, ws)?;
-        } else {
-            tape::eval_list(&self.tape, &self.root_ops, &cx, &mut ws.v, &mut ws.args)?;
-        }
-        for (k, o) in out.iter_mut().enumerate().take(self.relations.len()) {
-            let (g, h) = self.rel_g(k, &ws.v);
-            let on = d[(self.n_dvars as usize) + k] != 0.0;
-            *o = if on { g + h } else { g };
-        }
-        Ok(())
+        lend_hints(ws, |hints, ws| {
+            let cx = self.ctx(t, y, d, d, p, false, hints);
+            if let Some(h) = &self.hoist {
+                self.ensure_hoisted(h, &cx, ws)?;
+                tape::eval_list(&self.tape, &h.root_rest, &cx, &mut ws.v, &mut ws.args)?;
+            } else if self.root_ops.is_empty() {
+                self.run(self.roots_end, &cx, ws)?;
+            } else {
+                tape::eval_list(&self.tape, &self.root_ops, &cx, &mut ws.v, &mut ws.args)?;
+            }
+            for (k, o) in out.iter_mut().enumerate().take(self.relations.len()) {
+                let (g, h) = self.rel_g(k, &ws.v);
+                let on = d[(self.n_dvars as usize) + k] != 0.0;
+                *o = if on { g + h } else { g };
+            }
+            Ok(())
+        })
     }
 
     fn next_time_event(&self, t: f64, _d: &[f64], p: &[f64]) -> Option<f64> {
@@ -922,66 +971,68 @@ impl System for CompiledModel {
         p: &[f64],
         ws: &mut Workspace,
     ) -> Result<bool, EvalError> {
-        let initial = mode == EventMode::Initial;
-        let mut changed = false;
-        {
-            let cx = self.ctx(t, y, d, d_pre, p, initial);
-            self.run(self.roots_end, &cx, ws)?;
-        }
-        let nd = self.n_dvars as usize;
-        for k in 0..self.relations.len() {
-            let (g, h) = self.rel_g(k, &ws.v);
-            let new = if initial {
-                if self.relations[k].inclusive {
-                    g >= 0.0
+        lend_hints(ws, |hints, ws| {
+            let initial = mode == EventMode::Initial;
+            let mut changed = false;
+            {
+                let cx = self.ctx(t, y, d, d_pre, p, initial, hints);
+                self.run(self.roots_end, &cx, ws)?;
+            }
+            let nd = self.n_dvars as usize;
+            for k in 0..self.relations.len() {
+                let (g, h) = self.rel_g(k, &ws.v);
+                let new = if initial {
+                    if self.relations[k].inclusive {
+                        g >= 0.0
+                    } else {
+                        g > 0.0
+                    }
                 } else {
-                    g > 0.0
+                    g > -0.5 * h
+                };
+                let new = if new { 1.0 } else { 0.0 };
+                if d[nd + k] != new {
+                    d[nd + k] = new;
+                    changed = true;
                 }
-            } else {
-                g > -0.5 * h
-            };
-            let new = if new { 1.0 } else { 0.0 };
-            if d[nd + k] != new {
-                d[nd + k] = new;
-                changed = true;
             }
-        }
-        // Re-run everything with the new relation values: `when`
-        // conditions read them, and action values read algebraics that may
-        // depend on them.
-        {
-            let cx = self.ctx(t, y, d, d_pre, p, initial);
-            self.run(self.events_end, &cx, ws)?;
-        }
-        ws.pending.clear();
-        for w in &self.whens {
-            let c = ws.v[w.cond as usize] != 0.0;
-            let prev = d[w.d_index as usize] != 0.0;
-            let fire = c && !prev && (!initial || w.uses_initial);
-            let cv = if c { 1.0 } else { 0.0 };
-            if d[w.d_index as usize] != cv {
-                d[w.d_index as usize] = cv;
-                changed = true;
+            // Re-run everything with the new relation values: `when`
+            // conditions read them, and action values read algebraics that may
+            // depend on them.
+            {
+                let cx = self.ctx(t, y, d, d_pre, p, initial, hints);
+                self.run(self.events_end, &cx, ws)?;
             }
-            if fire {
-                for (target, slot) in &w.actions {
-                    let val = ws.v[*slot as usize];
-                    match target {
-                        ActionTarget::D(i) => ws.pending.push((false, *i, val)),
-                        ActionTarget::Y(i) => ws.pending.push((true, *i, val)),
+            ws.pending.clear();
+            for w in &self.whens {
+                let c = ws.v[w.cond as usize] != 0.0;
+                let prev = d[w.d_index as usize] != 0.0;
+                let fire = c && !prev && (!initial || w.uses_initial);
+                let cv = if c { 1.0 } else { 0.0 };
+                if d[w.d_index as usize] != cv {
+                    d[w.d_index as usize] = cv;
+                    changed = true;
+                }
+                if fire {
+                    for (target, slot) in &w.actions {
+                        let val = ws.v[*slot as usize];
+                        match target {
+                            ActionTarget::D(i) => ws.pending.push((false, *i, val)),
+                            ActionTarget::Y(i) => ws.pending.push((true, *i, val)),
+                        }
                     }
                 }
             }
-        }
-        // Assignments take effect together, after all conditions are read.
-        for &(is_y, i, val) in &ws.pending {
-            let slot = if is_y { &mut y[i as usize] } else { &mut d[i as usize] };
-            if *slot != val {
-                *slot = val;
-                changed = true;
+            // Assignments take effect together, after all conditions are read.
+            for &(is_y, i, val) in &ws.pending {
+                let slot = if is_y { &mut y[i as usize] } else { &mut d[i as usize] };
+                if *slot != val {
+                    *slot = val;
+                    changed = true;
+                }
             }
-        }
-        Ok(changed)
+            Ok(changed)
+        })
     }
 
     fn output_names(&self) -> &[String] {
@@ -1079,24 +1130,26 @@ impl System for CompiledModel {
         ws: &mut Workspace,
         out: &mut [f64],
     ) -> Result<(), EvalError> {
-        let cx = self.ctx(t, y, d, d, p, false);
-        self.run(self.outputs_end, &cx, ws)?;
-        let mut bad = None;
-        for (i, (o, &s)) in out.iter_mut().zip(&self.output_slots).enumerate() {
-            *o = ws.v[s as usize];
-            if !o.is_finite() && bad.is_none() {
-                bad = Some(i);
+        lend_hints(ws, |hints, ws| {
+            let cx = self.ctx(t, y, d, d, p, false, hints);
+            self.run(self.outputs_end, &cx, ws)?;
+            let mut bad = None;
+            for (i, (o, &s)) in out.iter_mut().zip(&self.output_slots).enumerate() {
+                *o = ws.v[s as usize];
+                if !o.is_finite() && bad.is_none() {
+                    bad = Some(i);
+                }
             }
-        }
-        // A recorded value is never NaN or infinite: the first one stops the run.
-        match bad {
-            Some(i) => Err(EvalError::NonFinite {
-                variable: self.output_names[i].clone(),
-                time: t,
-                origin: self.origin(&ws.v, self.output_slots[i]).map(Box::new),
-            }),
-            None => Ok(()),
-        }
+            // A recorded value is never NaN or infinite: the first one stops the run.
+            match bad {
+                Some(i) => Err(EvalError::NonFinite {
+                    variable: self.output_names[i].clone(),
+                    time: t,
+                    origin: self.origin(&ws.v, self.output_slots[i]).map(Box::new),
+                }),
+                None => Ok(()),
+            }
+        })
     }
 }
 

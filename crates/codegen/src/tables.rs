@@ -3,17 +3,51 @@
 
 use crate::tape::TableMeta;
 use kirchhoff_dae::{Extrapolation, Interpolation};
+use std::cell::Cell;
+
+/// The number of breakpoints at or before `a` (`xs.partition_point(|&x| x <= a)`,
+/// exactly), starting from the count found last time. Integration moves in
+/// small steps, so the count is usually the same or a neighbour of the last
+/// one, and a 1 Hz drive cycle of 1800 points then costs two comparisons
+/// instead of a binary search on every evaluation.
+fn count_le(xs: &[f64], a: f64, hint: Option<&Cell<u32>>) -> usize {
+    let Some(hint) = hint else {
+        return xs.partition_point(|&x| x <= a);
+    };
+    let n = xs.len();
+    // `c` is the count if the predicate holds at `c - 1` and fails at `c`
+    // (the predicate is true on a prefix, as the breakpoints are sorted).
+    let is_count = |c: usize| c <= n && (c == 0 || xs[c - 1] <= a) && (c == n || !(xs[c] <= a));
+    let h = hint.get() as usize;
+    let c = if is_count(h) {
+        h
+    } else if is_count(h + 1) {
+        h + 1
+    } else if h > 0 && is_count(h - 1) {
+        h - 1
+    } else {
+        xs.partition_point(|&x| x <= a)
+    };
+    hint.set(c as u32);
+    c
+}
 
 /// Position of `a` among the breakpoints `xs`: `(i0, i1, w, dw)` such that
 /// the interpolated value is `(1 - w) * v[i0] + w * v[i1]` and `dw = dw/da`.
-fn locate(xs: &[f64], a: f64, interp: Interpolation, extrap: Extrapolation) -> (usize, usize, f64, f64) {
+fn locate(
+    xs: &[f64],
+    a: f64,
+    interp: Interpolation,
+    extrap: Extrapolation,
+    hint: Option<&Cell<u32>>,
+) -> (usize, usize, f64, f64) {
     let n = xs.len();
     if n <= 1 {
         return (0, 0, 0.0, 0.0);
     }
     if interp == Interpolation::Constant {
         // The last breakpoint at or before `a`; before the first, the first.
-        let i = xs.partition_point(|&x| x <= a);
+        let i = count_le(xs, a, hint);
         return (i.saturating_sub(1), i.saturating_sub(1), 0.0, 0.0);
     }
     if a < xs[0] && extrap == Extrapolation::Hold {
@@ -23,22 +57,25 @@ fn locate(xs: &[f64], a: f64, interp: Interpolation, extrap: Extrapolation) -> (
         return (n - 1, n - 1, 0.0, 0.0);
     }
     // Segment i with xs[i] <= a < xs[i+1], clamped to the end segments.
-    let i = xs.partition_point(|&x| x <= a).clamp(1, n - 1) - 1;
+    let i = count_le(xs, a, hint).clamp(1, n - 1) - 1;
     let h = xs[i + 1] - xs[i];
     ((i), i + 1, (a - xs[i]) / h, 1.0 / h)
 }
 
-/// Value and partial derivatives `(f, df/da, df/db)`; `b` is ignored for 1-D tables.
-pub fn eval(m: &TableMeta, p: &[f64], a: f64, b: f64) -> (f64, f64, f64) {
+/// Value and partial derivatives `(f, df/da, df/db)`; `b` is ignored for
+/// 1-D tables. `hints` are the interval counts remembered for this table's
+/// two coordinates (an empty slice remembers nothing); they change the speed
+/// of the lookup, never its result.
+pub fn eval(m: &TableMeta, p: &[f64], a: f64, b: f64, hints: &[Cell<u32>]) -> (f64, f64, f64) {
     let xs = &p[m.x_off as usize..(m.x_off + m.nx) as usize];
     let vs = &p[m.v_off as usize..];
-    let (i0, i1, w, dw) = locate(xs, a, m.interpolation, m.extrapolation);
+    let (i0, i1, w, dw) = locate(xs, a, m.interpolation, m.extrapolation, hints.first());
     if !m.two_d {
         let (v0, v1) = (vs[i0], vs[i1]);
         return (v0 + w * (v1 - v0), dw * (v1 - v0), 0.0);
     }
     let ys = &p[m.y_off as usize..(m.y_off + m.ny) as usize];
-    let (j0, j1, u, du) = locate(ys, b, m.interpolation, m.extrapolation);
+    let (j0, j1, u, du) = locate(ys, b, m.interpolation, m.extrapolation, hints.get(1));
     let ny = m.ny as usize;
     let v = |i: usize, j: usize| vs[i * ny + j];
     let (v00, v10, v01, v11) = (v(i0, j0), v(i1, j0), v(i0, j1), v(i1, j1));
@@ -48,4 +85,39 @@ pub fn eval(m: &TableMeta, p: &[f64], a: f64, b: f64) -> (f64, f64, f64) {
     let dfa = dw * ((1.0 - u) * (v10 - v00) + u * (v11 - v01));
     let dfb = du * (f1 - f0);
     (f, dfa, dfb)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_remembered_interval_finds_exactly_what_a_fresh_search_finds() {
+        let xs: Vec<f64> = (0..50).map(|i| (i as f64).powf(1.3)).collect();
+        let hint = Cell::new(0);
+        // Small steps, large jumps both ways, breakpoints hit exactly, points
+        // outside both ends, and NaN, in one sequence against one hint.
+        let mut probes: Vec<f64> = (0..400).map(|k| k as f64 * 0.37 - 5.0).collect();
+        probes.extend(xs.iter().rev().copied());
+        probes.extend([1e9, -1e9, f64::NAN, 3.0, f64::INFINITY, 40.0, f64::NEG_INFINITY, 12.5]);
+        for &a in &probes {
+            let want = xs.partition_point(|&x| x <= a);
+            assert_eq!(count_le(&xs, a, Some(&hint)), want, "a = {a}");
+            assert_eq!(hint.get() as usize, want);
+            for interp in [Interpolation::Linear, Interpolation::Constant] {
+                for extrap in [Extrapolation::Hold, Extrapolation::Linear] {
+                    let fresh = locate(&xs, a, interp, extrap, None);
+                    let hinted = locate(&xs, a, interp, extrap, Some(&hint));
+                    assert_eq!(
+                        (fresh.0, fresh.1, fresh.2.to_bits(), fresh.3.to_bits()),
+                        (hinted.0, hinted.1, hinted.2.to_bits(), hinted.3.to_bits()),
+                        "a = {a}"
+                    );
+                }
+            }
+        }
+        // A hint beyond the table (left by a longer table) is only a bad guess.
+        hint.set(1000);
+        assert_eq!(count_le(&xs, 2.0, Some(&hint)), xs.partition_point(|&x| x <= 2.0));
+    }
 }

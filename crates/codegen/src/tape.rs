@@ -6,6 +6,7 @@
 use crate::system::EvalError;
 use kirchhoff_dae::{Builtin, ExternalFunction, Extrapolation, Interpolation};
 use serde::{Deserialize, Serialize};
+use std::cell::Cell;
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -378,8 +379,20 @@ pub(crate) struct Ctx<'a> {
     pub p: &'a [f64],
     pub initial: bool,
     pub tables: &'a [TableMeta],
+    /// The remembered interval of each table coordinate, two per table (see
+    /// [`Ctx::table_hints`]); empty where nothing is remembered.
+    pub hints: &'a [Cell<u32>],
     pub ext: &'a [Option<Arc<dyn ExternalFunction>>],
     pub ext_names: &'a [String],
+}
+
+impl Ctx<'_> {
+    /// The hints of table `t`'s two coordinates, or none.
+    #[inline]
+    pub fn table_hints(&self, t: u32) -> &[Cell<u32>] {
+        let k = 2 * t as usize;
+        self.hints.get(k..k + 2).unwrap_or(&[])
+    }
 }
 
 /// Runs ops `from..to`, writing `v[from..to]`. `args` is scratch for
@@ -522,7 +535,7 @@ fn op_value(tape: &Tape, i: usize, cx: &Ctx, v: &[f64], args: &mut [f64]) -> Res
         Op::Table(t, x, y) => {
             let m = &cx.tables[t as usize];
             let yv = if m.two_d { v[y as usize] } else { 0.0 };
-            crate::tables::eval(m, cx.p, v[x as usize], yv).0
+            crate::tables::eval(m, cx.p, v[x as usize], yv, cx.table_hints(t)).0
         }
         Op::Ext(e, start, n) => {
             let f = match cx.ext.get(e as usize).and_then(|f| f.as_ref()) {
@@ -575,6 +588,7 @@ mod tests {
             p: &[],
             initial: false,
             tables: &[],
+            hints: &[],
             ext: &[],
             ext_names: &[],
         };
