@@ -15,7 +15,10 @@
 //! `STUDY_RESIM_ONLY=0,10,10,6.67,3.33,3.33` (kW per stage) to skip the study
 //! and time only that re-simulation; `STUDY_COMPARE_SEGMENTED=1` to run the
 //! study once more with the former segmented runs and list the output lines
-//! that differ.
+//! that differ; `STUDY_FULL_GRID=1` to run it once more on the full grid
+//! (without pruning, as before issue 14) and print the wall-time ratio and
+//! whether the schedules are identical; `STUDY_THREE_STATE=1` to time the
+//! three-state study (`paper_m7_3state.toml`) against the two-state one.
 
 use kirchhoff::experiment::{
     run_experiment, Backend, BackendError, ModelBackend, Results, RunOptions, RunOutcome, RunRequest, Strategy, ZERO_C,
@@ -29,6 +32,10 @@ use std::time::Instant;
 const EXPERIMENT: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/systems/ev_heat_pump/experiments/paper_m7.toml"
+);
+const THREE_STATE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/systems/ev_heat_pump/experiments/paper_m7_3state.toml"
 );
 
 /// A back end that counts and times the runs of the one it wraps. A run with
@@ -413,6 +420,53 @@ fn main() {
                 }
             }
             let _ = std::fs::remove_dir_all(&old_run.dir);
+        }
+    }
+    // `STUDY_FULL_GRID=1`: the study again on the full grid (2 threads), as before pruning.
+    if std::env::var_os("STUDY_FULL_GRID").is_some() {
+        if let Some(pruned) = runs.get(1) {
+            let mut full = exp.clone();
+            for c in &mut full.cases {
+                if let Strategy::Dp(dp) = &mut c.strategy {
+                    dp.prune = false;
+                }
+            }
+            let f = run_study(&full, &backend, 2, "full-");
+            let entries = |r: &StudyRun| r.results.matrix_entries.iter().map(|e| e.entries).sum::<usize>();
+            println!(
+                "full grid, 2 threads: wall {:.1} s, {} stage simulations ({} entries); pruned {:.1} s, {} ({} entries); \
+                 ratio full/pruned {:.2}; schedules.csv identical: {}",
+                f.wall,
+                f.stage_runs,
+                entries(&f),
+                pruned.wall,
+                pruned.stage_runs,
+                entries(pruned),
+                f.wall / pruned.wall,
+                same_file(&f.dir, &pruned.dir, "schedules.csv")
+            );
+            let _ = std::fs::remove_dir_all(&f.dir);
+        }
+    }
+    // `STUDY_THREE_STATE=1`: the three-state study (heater core as a grid state), 2 threads.
+    if std::env::var_os("STUDY_THREE_STATE").is_some() {
+        if let Some(two) = runs.get(1) {
+            let exp3 = session
+                .read_experiment(THREE_STATE)
+                .unwrap_or_else(|e| panic!("three-state experiment does not parse: {e}"));
+            let backend3 = ModelBackend::new(model.compiled(), &exp3, exp3.solver.sim_options()).expect("names bind");
+            let r3 = run_study(&exp3, &backend3, 2, "3state-");
+            let entries = |r: &StudyRun| r.results.matrix_entries.iter().map(|e| e.entries).sum::<usize>();
+            println!(
+                "three-state study, 2 threads: wall {:.1} s, {} stage simulations ({} entries); two-state {:.1} s; \
+                 ratio three/two {:.2}",
+                r3.wall,
+                r3.stage_runs,
+                entries(&r3),
+                two.wall,
+                r3.wall / two.wall
+            );
+            let _ = std::fs::remove_dir_all(&r3.dir);
         }
     }
     for r in &runs {
