@@ -782,6 +782,7 @@ pub fn compile(dae: &FlatDae, cm: &CausalModel, registry: &FunctionRegistry) -> 
         time_tables,
         ext_names: dae.externals.clone(),
         ext_ops: Vec::new(),
+        jit: Default::default(),
         ext_calls,
         max_args,
         ext: Vec::new(),

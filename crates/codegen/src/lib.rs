@@ -18,6 +18,7 @@ mod check;
 pub mod codes;
 pub mod compile;
 mod jac;
+pub mod jit;
 pub mod model;
 mod singular;
 pub mod system;
@@ -25,6 +26,7 @@ mod tables;
 mod tape;
 
 pub use compile::{compile, compile_dae};
+pub use jit::{jit_enabled, set_jit};
 pub use model::set_domain_checks;
 pub use model::{CompiledModel, Dependencies, ParamError, ParamSet, Stats, Workspace, HYSTERESIS};
 pub use system::{CscPattern, DomainWarning, EvalError, EventMode, Origin, OriginKind, System};

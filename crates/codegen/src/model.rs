@@ -133,6 +133,9 @@ pub struct CompiledModel {
     /// [`CompiledModel::bind`].
     #[serde(skip)]
     pub(crate) ext_ops: Vec<u32>,
+    /// Native code of the hot op lists, compiled on first use.
+    #[serde(skip)]
+    pub(crate) jit: crate::jit::Cache,
     pub name: String,
     pub(crate) tape: Tape,
     /// Ends of the tape segments: main (`f`), roots, outputs, events.
@@ -613,7 +616,8 @@ impl CompiledModel {
             None => self.run(self.main_end, cx, ws),
             Some(h) => {
                 self.ensure_hoisted(h, cx, ws)?;
-                tape::eval_list(&self.tape, &h.rest, cx, &mut ws.v, &mut ws.args)
+                let hot = crate::jit::Hot::Rest;
+                crate::jit::eval_list(&self.jit, hot, &self.tape, &h.rest, cx, &mut ws.v, &mut ws.args)
             }
         }
     }
@@ -885,7 +889,8 @@ impl System for CompiledModel {
         let cx = self.ctx(t, y, d, d, p, false);
         if let Some(h) = &self.hoist {
             self.ensure_hoisted(h, &cx, ws)?;
-            tape::eval_list(&self.tape, &h.root_rest, &cx, &mut ws.v, &mut ws.args)?;
+            let hot = crate::jit::Hot::Roots;
+            crate::jit::eval_list(&self.jit, hot, &self.tape, &h.root_rest, &cx, &mut ws.v, &mut ws.args)?;
         } else if self.root_ops.is_empty() {
             self.run(self.roots_end, &cx, ws)?;
         } else {

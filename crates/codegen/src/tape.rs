@@ -491,7 +491,7 @@ pub(crate) fn param_only(tape: &Tape, n: usize) -> (Vec<bool>, Vec<u32>) {
 
 /// The value of op `i`, reading its operands from `v`.
 #[inline(always)]
-fn op_value(tape: &Tape, i: usize, cx: &Ctx, v: &[f64], args: &mut [f64]) -> Result<f64, EvalError> {
+pub(crate) fn op_value(tape: &Tape, i: usize, cx: &Ctx, v: &[f64], args: &mut [f64]) -> Result<f64, EvalError> {
     Ok(match tape.ops[i] {
         Op::Const(k) => tape.consts[k as usize],
         Op::Y(k) => cx.y[k as usize],
