@@ -11,7 +11,10 @@
 //! `-- N --compare-checks` instead alternates batches of 10 stages with the
 //! external calls' domain checks (issue 17: after every accepted step and
 //! recorded point) on and off, prints both timings and their ratio, and
-//! times the check alone per accepted step.
+//! times the check alone per accepted step. `-- N --compare-jit` likewise
+//! alternates batches of 10 stages with the tape's native code (issue 14)
+//! and the interpreter, prints both timings, their ratio and the JIT's
+//! compile time, and checks that both give the same final state to the bit.
 
 use kirchhoff::codegen::System;
 use kirchhoff::sim::OutputSpec;
@@ -52,6 +55,10 @@ fn main() {
     let r = sim
         .run(&first.final_state, 1500.0, &OutputSpec::final_only())
         .unwrap_or_else(|e| panic!("{e}"));
+    if std::env::args().any(|a| a == "--compare-jit") {
+        compare_jit(n, &model, &mut sim, &first.final_state);
+        return;
+    }
     if std::env::args().any(|a| a == "--compare-checks") {
         let (mut on, mut off) = (Vec::with_capacity(n), Vec::with_capacity(n));
         for k in 0..n.div_ceil(10) * 2 {
@@ -139,4 +146,65 @@ fn main() {
         }
     }
     println!("{n} runs: mean {mean:.3} ms, median {median:.3} ms, min {min:.3} ms per stage");
+}
+
+/// `--compare-jit`: stage times with the JIT and with the interpreter, in
+/// alternating batches of 10 so that the machine's load affects both alike.
+fn compare_jit(
+    n: usize,
+    model: &kirchhoff::Model,
+    sim: &mut kirchhoff::sim::Simulator<'_, kirchhoff::codegen::CompiledModel>,
+    start: &kirchhoff::StartState,
+) {
+    use kirchhoff::codegen::jit;
+    match jit::compile_time(model.compiled()) {
+        Some((t, ops)) => println!(
+            "JIT compile time of the right-hand side ({ops} ops, tape of {}): {:.2} ms",
+            model.compiled().stats().tape_len,
+            t.as_secs_f64() * 1e3
+        ),
+        None => println!("the JIT does not compile this model here: only the interpreter runs"),
+    }
+    let mut finals = Vec::new();
+    for on in [true, false] {
+        jit::set_jit(on);
+        let r = sim
+            .run(start, 1500.0, &OutputSpec::final_only())
+            .unwrap_or_else(|e| panic!("{e}"));
+        finals.push(r.final_state.y.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+    }
+    println!(
+        "final state bit-identical with the JIT and the interpreter: {}",
+        finals[0] == finals[1]
+    );
+    let (mut on, mut off) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for k in 0..n.div_ceil(10) * 2 {
+        let native = k % 2 == 0;
+        jit::set_jit(native);
+        for _ in 0..10 {
+            let t = Instant::now();
+            sim.run(start, 1500.0, &OutputSpec::final_only())
+                .unwrap_or_else(|e| panic!("{e}"));
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            if native {
+                on.push(ms)
+            } else {
+                off.push(ms)
+            }
+        }
+    }
+    jit::set_jit(true);
+    let q = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        (v[v.len() / 2], v[v.len() / 10], v[0])
+    };
+    let ((m1, p1, n1), (m0, p0, n0)) = (q(&mut on), q(&mut off));
+    println!(
+        "{} stages each: JIT median {m1:.3} / p10 {p1:.3} / min {n1:.3} ms, interpreter {m0:.3} / {p0:.3} / {n0:.3} ms; \
+         ratio JIT/interpreter median {:.4}, p10 {:.4}, min {:.4}",
+        on.len(),
+        m1 / m0,
+        p1 / p0,
+        n1 / n0
+    );
 }

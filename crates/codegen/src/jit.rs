@@ -101,16 +101,17 @@ pub(crate) fn eval_list(
     tape::eval_list(tape, list, cx, v, args)
 }
 
-/// Compiles `list` and reports the time it took, or `None` where the JIT
-/// does not compile it. For measurements (`examples/stage_profile.rs`).
+/// Compiles a model's right-hand-side list again and reports the time it
+/// took and the list's length, or `None` where the JIT does not compile it.
+/// For measurements (`examples/stage_profile.rs`) and tests.
 #[doc(hidden)]
-pub fn compile_time(model: &crate::CompiledModel) -> Option<std::time::Duration> {
+pub fn compile_time(model: &crate::CompiledModel) -> Option<(std::time::Duration, usize)> {
     #[cfg(feature = "jit")]
     {
         let h = model.hoist.as_ref()?;
         let t = std::time::Instant::now();
         native::compile(&model.tape, &h.rest)?;
-        Some(t.elapsed())
+        Some((t.elapsed(), h.rest.len()))
     }
     #[cfg(not(feature = "jit"))]
     {
@@ -336,6 +337,9 @@ mod native {
         flags.set("use_colocated_libcalls", "false").map_err(|e| s(&e))?;
         flags.set("is_pic", "false").map_err(|e| s(&e))?;
         flags.set("opt_level", "speed").map_err(|e| s(&e))?;
+        // A long list spills many values: its frame may exceed a guard page.
+        flags.set("enable_probestack", "true").map_err(|e| s(&e))?;
+        flags.set("probestack_strategy", "inline").map_err(|e| s(&e))?;
         let isa = cranelift_native::builder()
             .map_err(|e| format!("host not supported: {e}"))?
             .finish(settings::Flags::new(flags))
@@ -942,5 +946,56 @@ mod tests {
         let want = tape::eval_list(&m.tape, &h.rest, &cx, &mut ws.v.clone(), &mut ws.args.clone()).unwrap_err();
         let got = prog.run(&m.tape, &cx, &mut ws.v, &mut ws.args).unwrap().unwrap_err();
         assert_eq!(want, got);
+    }
+
+    /// Compile time and evaluation time of a large model (`cargo test -p
+    /// kirchhoff-codegen --lib -- --ignored --nocapture large`).
+    #[test]
+    #[ignore = "a measurement, not a check"]
+    fn large_chain_compile_time() {
+        let n = std::env::var("CHAIN_N")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(10_000);
+        let m = crate::compile_dae(&kirchhoff_analysis::testing::thermal_chain(n), &FunctionRegistry::new()).unwrap();
+        let h = m.hoist.clone().expect("hoisted");
+        let t = std::time::Instant::now();
+        let prog = native::compile(&m.tape, &h.rest).expect("compiles");
+        let compile = t.elapsed();
+        let p = m.default_params();
+        let (mut y, mut d) = (vec![0.0; m.n()], vec![0.0; m.n_discrete()]);
+        m.start(&p, &mut y, &mut d);
+        let cx = Ctx {
+            t: 0.0,
+            y: &y,
+            d: &d,
+            pre: &d,
+            p: &p,
+            initial: false,
+            tables: &m.params.tables,
+            ext: &m.ext,
+            ext_names: &m.ext_names,
+        };
+        let mut v = vec![0.0; m.tape.ops.len()];
+        tape::eval(&m.tape, 0, m.main_end as usize, &cx, &mut v, &mut []).unwrap();
+        let reps = 200;
+        let t = std::time::Instant::now();
+        for _ in 0..reps {
+            tape::eval_list(&m.tape, &h.rest, &cx, &mut v, &mut []).unwrap();
+        }
+        let interp = t.elapsed() / reps;
+        let t = std::time::Instant::now();
+        for _ in 0..reps {
+            prog.run(&m.tape, &cx, &mut v, &mut []).unwrap().unwrap();
+        }
+        let native = t.elapsed() / reps;
+        println!(
+            "chain of {n}: rest list {} ops of a tape of {}; JIT compile {:.1} ms; one evaluation: interpreter {:.1} us, JIT {:.1} us",
+            h.rest.len(),
+            m.tape.ops.len(),
+            compile.as_secs_f64() * 1e3,
+            interp.as_secs_f64() * 1e6,
+            native.as_secs_f64() * 1e6
+        );
     }
 }
