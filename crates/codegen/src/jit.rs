@@ -21,9 +21,10 @@ use std::sync::atomic::{AtomicU8, Ordering};
 #[cfg(feature = "jit")]
 use std::sync::{Arc, OnceLock};
 
-/// Lists longer than this stay interpreted: compiling them would take longer
-/// than most simulations spend in them.
-pub const MAX_OPS: usize = 500_000;
+/// Lists longer than this stay interpreted: Cranelift takes about 9 us per
+/// op (0.6 s for the 70 000 ops of a 10 000-capacitor chain), which a first
+/// evaluation should not wait much longer than a second for.
+pub const MAX_OPS: usize = 100_000;
 
 /// 0: not yet read from the environment; 1: off; 2: on.
 static MODE: AtomicU8 = AtomicU8::new(0);
