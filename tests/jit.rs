@@ -34,7 +34,11 @@ fn an_ev_stage_is_bit_identical_with_the_jit_and_the_interpreter() {
             bits(out.time()),
             columns,
             bits(out.event_times()),
-            out.stats.clone(),
+            // Everything but the wall-clock time.
+            kirchhoff::Stats {
+                wall: Default::default(),
+                ..out.stats.clone()
+            },
             bits(&out.final_state.y),
             bits(&out.final_state.d),
         ));

@@ -638,9 +638,10 @@ mod tests {
     use std::sync::Arc;
 
     /// Values where IEEE semantics, `pow`'s special cases and the builtins'
-    /// domains differ: signed zeros, NaN, infinities, integers, halves,
+    /// domains differ: signed zeros, NaNs of both signs (which of two NaN
+    /// operands an op passes on must match too), infinities, integers, halves,
     /// subnormals, huge values and the integer-exponent limit of `pow`.
-    const SPECIAL: [f64; 18] = [
+    const SPECIAL: [f64; 19] = [
         0.0,
         -0.0,
         1.0,
@@ -650,6 +651,7 @@ mod tests {
         0.5,
         3.0,
         f64::NAN,
+        -f64::NAN,
         f64::INFINITY,
         f64::NEG_INFINITY,
         1e308,
