@@ -21,9 +21,10 @@ use std::sync::atomic::{AtomicU8, Ordering};
 #[cfg(feature = "jit")]
 use std::sync::{Arc, OnceLock};
 
-/// Lists longer than this stay interpreted: Cranelift takes about 9 us per
-/// op (0.6 s for the 70 000 ops of a 10 000-capacitor chain), which a first
-/// evaluation should not wait much longer than a second for.
+/// Lists longer than this stay interpreted: Cranelift takes about 4 us per
+/// op in a release build (0.27 s for the 70 000 ops of a 10 000-capacitor
+/// chain, 0.6 s in the dev profile), and a first evaluation should not wait
+/// much longer than that.
 pub const MAX_OPS: usize = 100_000;
 
 /// 0: not yet read from the environment; 1: off; 2: on.
