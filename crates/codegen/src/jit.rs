@@ -799,6 +799,21 @@ mod tests {
         }
     }
 
+    /// A context on a compiled model's tables and externals.
+    fn model_ctx<'a>(m: &'a crate::CompiledModel, t: f64, y: &'a [f64], d: &'a [f64], p: &'a [f64]) -> Ctx<'a> {
+        Ctx {
+            t,
+            y,
+            d,
+            pre: d,
+            p,
+            initial: false,
+            tables: &m.params.tables,
+            ext: &m.ext,
+            ext_names: &m.ext_names,
+        }
+    }
+
     struct Scratch {
         v: Vec<f64>,
         args: Vec<f64>,
@@ -869,17 +884,7 @@ mod tests {
             [5.0, 5.0],
         ];
         for y in states {
-            let cx = Ctx {
-                t: 0.3,
-                y: &y,
-                d: &d,
-                pre: &d,
-                p: &p,
-                initial: false,
-                tables: &m.params.tables,
-                ext: &m.ext,
-                ext_names: &m.ext_names,
-            };
+            let cx = model_ctx(&m, 0.3, &y, &d, &p);
             // The hoisted slots, as `ensure_hoisted` leaves them.
             tape::eval(&m.tape, 0, m.main_end as usize, &cx, &mut ws.v, &mut ws.args).unwrap();
             let mut v0 = ws.v.clone();
@@ -915,17 +920,7 @@ mod tests {
             args: vec![0.0; m.max_args],
         };
         let y = [-500.0, 1.0];
-        let cx = Ctx {
-            t: 0.3,
-            y: &y,
-            d: &d,
-            pre: &d,
-            p: &p,
-            initial: false,
-            tables: &m.params.tables,
-            ext: &m.ext,
-            ext_names: &m.ext_names,
-        };
+        let cx = model_ctx(&m, 0.3, &y, &d, &p);
         let prog = native::compile(&m.tape, &h.rest).unwrap();
         let mut v = ws.v.clone();
         let caught = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
@@ -969,17 +964,7 @@ mod tests {
         let p = m.default_params();
         let (mut y, mut d) = (vec![0.0; m.n()], vec![0.0; m.n_discrete()]);
         m.start(&p, &mut y, &mut d);
-        let cx = Ctx {
-            t: 0.0,
-            y: &y,
-            d: &d,
-            pre: &d,
-            p: &p,
-            initial: false,
-            tables: &m.params.tables,
-            ext: &m.ext,
-            ext_names: &m.ext_names,
-        };
+        let cx = model_ctx(&m, 0.0, &y, &d, &p);
         let mut v = vec![0.0; m.tape.ops.len()];
         tape::eval(&m.tape, 0, m.main_end as usize, &cx, &mut v, &mut []).unwrap();
         let reps = 200;
