@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 mod cpu;
 
 use kirchhoff_sim::testing::{baseline, mescd, ChemAkzo, Hand, Robertson, CHEMAKZO_REF, ROBERTSON_REF};
-use kirchhoff_sim::{simulate, OutputSpec, SimOptions, Simulator, System};
+use kirchhoff_sim::{simulate, LinearSolverChoice, OutputSpec, SimOptions, Simulator, System};
 
 fn time_runs<S: System>(m: &S, opts: &SimOptions, t_end: f64, reps: usize) -> (Vec<f64>, usize, Duration, Duration) {
     let mut sim = Simulator::new(m, opts).expect("setup");
@@ -43,10 +43,11 @@ fn main() {
     let opts = SimOptions {
         rtol: 1e-6,
         atol: Some(atol.clone()),
+        linear_solver: LinearSolverChoice::Sparse,
         ..Default::default()
     };
     let (ya, sa, ta, to) = time_runs(&rob, &opts, 1e11, reps);
-    let (yc, sc, tc) = baseline::robertson(1e-6, &atol, 1e11, reps).expect("closure run");
+    let (yc, sc, tc) = baseline::robertson(1e-6, &atol, 1e11, reps, LinearSolverChoice::Sparse).expect("closure run");
     row(
         "robertson",
         sa,
@@ -62,10 +63,11 @@ fn main() {
     let opts = SimOptions {
         rtol: 1e-6,
         atol_scale: 1e-6,
+        linear_solver: LinearSolverChoice::Sparse,
         ..Default::default()
     };
     let (ya, sa, ta, to) = time_runs(&akzo, &opts, 180.0, reps);
-    let (yc, sc, tc) = baseline::chemakzo(1e-6, 1e-6, 180.0, reps).expect("closure run");
+    let (yc, sc, tc) = baseline::chemakzo(1e-6, 1e-6, 180.0, reps, LinearSolverChoice::Sparse).expect("closure run");
     row(
         "chemakzo",
         sa,

@@ -494,6 +494,124 @@ impl diffsol_la::LinearSolver<M> for SparseLu {
     }
 }
 
+/// Dense LU of the iteration matrix: diffsol keeps writing the sparse matrix
+/// `M`, and each factorisation scatters its values into a preallocated dense
+/// matrix and factors that with faer's partial-pivoting LU. For small systems
+/// this is cheaper than the sparse LU, whose numeric phase spends most of
+/// its time on index bookkeeping (see [`crate::types::LinearSolverChoice`]
+/// for the measured crossover). Nothing is allocated after `set_sparsity`.
+#[derive(Default)]
+pub(crate) struct DenseLu {
+    lu: Option<DenseLuState>,
+}
+
+struct DenseLuState {
+    a: M,
+    /// The packed factors: `L` (unit diagonal) below, `U` on and above the diagonal.
+    lu: faer::Mat<f64>,
+    perm: Vec<usize>,
+    perm_inv: Vec<usize>,
+    factor_scratch: MemBuffer,
+    solve_scratch: RefCell<MemBuffer>,
+}
+
+impl DenseLu {
+    fn solve_impl(&self, x: &mut V, transpose: bool) -> Result<(), LaError> {
+        use faer::linalg::lu::partial_pivoting::solve;
+        let Some(lu) = self.lu.as_ref() else {
+            return Err(LaError::Other("LU not initialised".into()));
+        };
+        let x = x.inner_mut();
+        let n = x.nrows();
+        if x.ncols() != 1 || n != lu.lu.nrows() {
+            return Err(LaError::Other(format!(
+                "right-hand side is {n} x {}, matrix is {} x {}",
+                x.ncols(),
+                lu.lu.nrows(),
+                lu.lu.ncols()
+            )));
+        }
+        let rhs = MatMut::from_column_major_slice_mut(x.col_as_slice_mut(0), n, 1);
+        let perm = faer::perm::PermRef::new_checked(&lu.perm, &lu.perm_inv, n);
+        let mut scratch = lu.solve_scratch.borrow_mut();
+        let stack = MemStack::new(&mut scratch);
+        let f = lu.lu.as_ref();
+        if transpose {
+            solve::solve_transpose_in_place_with_conj(f, f, perm, Conj::No, rhs, Par::Seq, stack);
+        } else {
+            solve::solve_in_place_with_conj(f, f, perm, Conj::No, rhs, Par::Seq, stack);
+        }
+        Ok(())
+    }
+}
+
+impl diffsol_la::LinearSolver<M> for DenseLu {
+    fn set_linearisation<L: diffsol_la::LinearOp<T = T, V = V, M = M, C = C>>(&mut self, op: &L) {
+        use faer::linalg::lu::partial_pivoting::factor;
+        let st = self.lu.as_mut().expect("set_sparsity before set_linearisation");
+        op.matrix_inplace(&mut st.a);
+        // The whole matrix is cleared because the factors of the last call
+        // fill entries outside the pattern.
+        st.lu.fill(0.0);
+        let sp = st.a.inner()[0].as_ref();
+        let (cp, ri, vals) = (sp.symbolic().col_ptr(), sp.symbolic().row_idx(), sp.val());
+        for j in 0..st.lu.ncols() {
+            let col = st.lu.col_as_slice_mut(j);
+            for q in cp[j]..cp[j + 1] {
+                col[ri[q]] += vals[q];
+            }
+        }
+        factor::lu_in_place(
+            st.lu.as_mut(),
+            &mut st.perm,
+            &mut st.perm_inv,
+            Par::Seq,
+            MemStack::new(&mut st.factor_scratch),
+            Default::default(),
+        );
+        // Partial pivoting reports no failure; an exactly zero pivot is the
+        // singular matrix the sparse LU rejects, and it panics the same way
+        // (sim::E009). Non-finite values go through, as with the sparse LU,
+        // so that a NaN-poisoned evaluation fails the step instead.
+        let n = st.lu.nrows();
+        if (0..n).any(|i| st.lu[(i, i)] == 0.0) {
+            panic!("Failed to factorise matrix");
+        }
+    }
+
+    fn set_sparsity<L: diffsol_la::LinearOp<T = T, V = V, M = M, C = C>>(&mut self, op: &L) {
+        use faer::linalg::lu::partial_pivoting::{factor, solve};
+        let n = op.nrows();
+        let a = M::new_from_sparsity(n, op.ncols(), op.sparsity(), *op.context());
+        let factor_scratch = MemBuffer::new(factor::lu_in_place_scratch::<usize, f64>(
+            n,
+            n,
+            Par::Seq,
+            Default::default(),
+        ));
+        let solve_scratch = RefCell::new(MemBuffer::new(StackReq::any_of(&[
+            solve::solve_in_place_scratch::<usize, f64>(n, 1, Par::Seq),
+            solve::solve_transpose_in_place_scratch::<usize, f64>(n, 1, Par::Seq),
+        ])));
+        self.lu = Some(DenseLuState {
+            a,
+            lu: faer::Mat::zeros(n, n),
+            perm: vec![0; n],
+            perm_inv: vec![0; n],
+            factor_scratch,
+            solve_scratch,
+        });
+    }
+
+    fn solve_in_place(&self, x: &mut V) -> Result<(), LaError> {
+        self.solve_impl(x, false)
+    }
+
+    fn solve_transpose_in_place(&self, x: &mut V) -> Result<(), LaError> {
+        self.solve_impl(x, true)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -524,10 +642,8 @@ mod tests {
         }
     }
 
-    #[test]
-    fn sparse_lu_solves_and_transpose_solves_with_pivoting() {
-        // A zero (1,1) pivot forces a row exchange.
-        let dense = [[0.0, 2.0, 1.0], [1.0, 1.0, 0.0], [3.0, 0.0, 1.0]];
+    /// The operator of a 3 x 3 matrix given by rows, zeros left out of its pattern.
+    fn fixed3(dense: &[[f64; 3]; 3]) -> Fixed {
         let mut pairs = Vec::new();
         let mut vals = Vec::new();
         for j in 0..3 {
@@ -541,8 +657,14 @@ mod tests {
         let (sym, _) = SymbolicSparseColMat::try_new_from_indices(3, 3, &pairs).unwrap();
         let mut a = M::new_from_sparsity(3, 3, Some(sym), C::default());
         a.inner_mut()[0].val_mut().copy_from_slice(&vals);
-        let op = Fixed(a);
-        let mut lu = SparseLu::default();
+        Fixed(a)
+    }
+
+    fn solves_and_transpose_solves_with_pivoting<LS: diffsol_la::LinearSolver<M> + Default>() {
+        // A zero (1,1) pivot forces a row exchange.
+        let dense = [[0.0, 2.0, 1.0], [1.0, 1.0, 0.0], [3.0, 0.0, 1.0]];
+        let op = fixed3(&dense);
+        let mut lu = LS::default();
         let mut x = V::zeros(3, C::default());
         assert!(lu.solve_in_place(&mut x).is_err(), "no factorisation yet");
         lu.set_sparsity(&op);
@@ -568,5 +690,25 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn sparse_lu_solves_and_transpose_solves_with_pivoting() {
+        solves_and_transpose_solves_with_pivoting::<SparseLu>();
+    }
+
+    #[test]
+    fn dense_lu_solves_and_transpose_solves_with_pivoting() {
+        solves_and_transpose_solves_with_pivoting::<DenseLu>();
+    }
+
+    #[test]
+    #[should_panic(expected = "Failed to factorise matrix")]
+    fn dense_lu_rejects_a_singular_matrix() {
+        // The third row is the sum of the first two.
+        let op = fixed3(&[[1.0, 2.0, 0.0], [0.0, 1.0, 1.0], [1.0, 3.0, 1.0]]);
+        let mut lu = DenseLu::default();
+        lu.set_sparsity(&op);
+        lu.set_linearisation(&op);
     }
 }

@@ -54,4 +54,4 @@ pub use error::SimError;
 pub use exchange::Exchange;
 pub use kirchhoff_codegen::{EvalError, EventMode, System};
 pub use sim::{panic_message, simulate, Simulator};
-pub use types::{Method, OutputSpec, OutputTimes, SimOptions, SimResult, StartState, Stats};
+pub use types::{LinearSolverChoice, Method, OutputSpec, OutputTimes, SimOptions, SimResult, StartState, Stats};

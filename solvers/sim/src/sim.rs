@@ -44,7 +44,9 @@ use crate::error::SimError;
 use crate::types::*;
 
 /// diffsol's `FaerSparseLU` with a faster solve (see [`crate::adapter::SparseLu`]).
-type LS = crate::adapter::SparseLu;
+type SparseLs = crate::adapter::SparseLu;
+/// The dense LU of small systems (see [`crate::adapter::DenseLu`]).
+type DenseLs = crate::adapter::DenseLu;
 
 /// Buffers and helpers of one simulator, separate from the diffsol problem so
 /// that a solver can borrow the problem while these are mutated.
@@ -72,6 +74,8 @@ pub struct Simulator<'m, S: System> {
     problem: OdeSolverProblem<Adapter<'m, S>>,
     work: Work,
     opts: SimOptions,
+    /// `opts.linear_solver` resolved for this model: the dense LU, or the sparse one.
+    dense_lu: bool,
     /// Outputs whose least and greatest values each run tracks ([`Simulator::track_extremes`]).
     extremes: Vec<usize>,
 }
@@ -206,8 +210,15 @@ impl<'m, S: System> Simulator<'m, S> {
             problem,
             work,
             opts: opts.clone(),
+            dense_lu: opts.linear_solver.resolve(n, model.jacobian_pattern().nnz()),
             extremes: Vec::new(),
         })
+    }
+
+    /// Whether runs factorise the iteration matrix with the dense LU
+    /// (`SimOptions::linear_solver` resolved for this model's size).
+    pub fn dense_lu(&self) -> bool {
+        self.dense_lu
     }
 
     pub fn model(&self) -> &'m S {
@@ -406,27 +417,40 @@ impl<'m, S: System> Simulator<'m, S> {
         a.y0.borrow_mut().copy_from_slice(&w.y);
         sched.emit_start(a, w, out, t, &mut rec)?;
 
-        match self.opts.method {
-            Method::Bdf => {
-                let mut state: BdfState<V> =
-                    BdfState::new_without_initialise(problem).map_err(|e| map_err(e, a, w, t, 0.0))?;
-                init_state(&mut state, problem, w, t, self.opts.h0);
-                let solver = problem.bdf_solver::<LS>(state).map_err(|e| map_err(e, a, w, t, 0.0))?;
-                drive(
-                    solver, problem, w, &self.opts, out, &mut sched, &mut snaps, &mut t, t_end, &mut rec,
-                )?;
-            }
-            Method::Esdirk34 => {
-                let mut state: RkState<V> =
-                    RkState::new_without_initialise(problem).map_err(|e| map_err(e, a, w, t, 0.0))?;
-                init_state(&mut state, problem, w, t, self.opts.h0);
-                let solver = problem
-                    .sdirk_solver::<LS, _>(state, Tableau::esdirk34())
-                    .map_err(|e| map_err(e, a, w, t, 0.0))?;
-                drive(
-                    solver, problem, w, &self.opts, out, &mut sched, &mut snaps, &mut t, t_end, &mut rec,
-                )?;
-            }
+        // One monomorphised solver per linear solver: diffsol creates the
+        // linear solver by `Default`, so the choice is a type.
+        macro_rules! solve_with {
+            ($ls:ty) => {
+                match self.opts.method {
+                    Method::Bdf => {
+                        let mut state: BdfState<V> =
+                            BdfState::new_without_initialise(problem).map_err(|e| map_err(e, a, w, t, 0.0))?;
+                        init_state(&mut state, problem, w, t, self.opts.h0);
+                        let solver = problem
+                            .bdf_solver::<$ls>(state)
+                            .map_err(|e| map_err(e, a, w, t, 0.0))?;
+                        drive(
+                            solver, problem, w, &self.opts, out, &mut sched, &mut snaps, &mut t, t_end, &mut rec,
+                        )?;
+                    }
+                    Method::Esdirk34 => {
+                        let mut state: RkState<V> =
+                            RkState::new_without_initialise(problem).map_err(|e| map_err(e, a, w, t, 0.0))?;
+                        init_state(&mut state, problem, w, t, self.opts.h0);
+                        let solver = problem
+                            .sdirk_solver::<$ls, _>(state, Tableau::esdirk34())
+                            .map_err(|e| map_err(e, a, w, t, 0.0))?;
+                        drive(
+                            solver, problem, w, &self.opts, out, &mut sched, &mut snaps, &mut t, t_end, &mut rec,
+                        )?;
+                    }
+                }
+            };
+        }
+        if self.dense_lu {
+            solve_with!(DenseLs);
+        } else {
+            solve_with!(SparseLs);
         }
         // Snapshots within rounding of `t_end` are the final state.
         snaps.take(a, w, t_end, &mut rec);

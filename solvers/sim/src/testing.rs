@@ -277,6 +277,29 @@ pub const ROBERTSON_REF: [f64; 3] = [0.2083340149701255e-7, 0.8333360770334713e-
 /// unknowns; parameters `k1 k2 k3 k4 kbig kla ks po2 hen`.
 pub struct ChemAkzo;
 
+/// HIRES (Schäfer 1975; Hairer & Wanner, Solving ODEs II, §IV.10) rate
+/// constants `k1..k9` and the source term `Oks`, as in the Bari test set
+/// (Mazzia & Magherini, `hires.f`).
+pub const HIRES_K: [f64; 10] = [1.71, 0.43, 8.32, 0.69, 0.035, 8.32, 280.0, 0.69, 0.69, 0.0007];
+/// HIRES initial state (Bari test set).
+pub const HIRES_Y0: [f64; 8] = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0057];
+/// HIRES reference at t = 321.8122 (Bari test set, `hires.f` `solut`).
+#[allow(clippy::excessive_precision)]
+pub const HIRES_REF: [f64; 8] = [
+    0.7371312573325668e-3,
+    0.1442485726316185e-3,
+    0.5888729740967575e-4,
+    0.1175651343283149e-2,
+    0.2386356198831331e-2,
+    0.6238968252742796e-2,
+    0.2849998395185769e-2,
+    0.2850001604814231e-2,
+];
+/// OREGO (Field & Noyes 1974; Hairer & Wanner, Solving ODEs II, §IV.10)
+/// reference at t = 360 (Bari test set, `orego.f` `solut`).
+#[allow(clippy::excessive_precision)]
+pub const OREGO_REF: [f64; 3] = [0.1000814870318523e1, 0.1228178521549917e4, 0.1320554942846706e3];
+
 /// Reference solution of CHEMAKZO at t = 180.
 pub const CHEMAKZO_REF: [f64; 6] = [
     0.1150794920661702,
@@ -615,13 +638,17 @@ impl HandModel for BouncingBall {
 
 /// The same problems written directly as diffsol closures (`OdeBuilder`
 /// with rhs, Jacobian-vector product and mass), the baseline the generic
-/// adapter is measured against.
+/// adapter is measured against. diffsol detects the Jacobian's sparsity from
+/// the products; the iteration matrix is factorised by the simulator's own
+/// sparse or dense LU ([`crate::LinearSolverChoice`]), so that a comparison
+/// with a compiled model uses the same linear algebra on both sides.
 pub mod baseline {
-    use diffsol::{FaerSparseLU, FaerSparseMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason, VectorCommon};
+    use crate::adapter::{DenseLu, SparseLu};
+    use crate::LinearSolverChoice;
+    use diffsol::{FaerSparseMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason, VectorCommon};
     // `faer::Mat` is the inner type of `FaerVec`.
 
     type M = FaerSparseMat<f64>;
-    type LS = FaerSparseLU<f64>;
 
     /// Final state, step count and mean wall time of one solve (problem
     /// construction, including diffsol's sparsity detection, excluded), or
@@ -629,10 +656,29 @@ pub mod baseline {
     pub type Outcome = Result<(Vec<f64>, usize, std::time::Duration), String>;
 
     /// Solves `reps` times from the problem's initial state (state creation
-    /// and consistent initialisation included in the timing).
-    fn solve_reps<E>(problem: &diffsol::OdeSolverProblem<E>, t_end: f64, reps: usize) -> Outcome
+    /// and consistent initialisation included in the timing) with the LU
+    /// `lin` resolves to for `n` unknowns (`Auto` as for a full Jacobian).
+    fn solve_reps<E>(
+        problem: &diffsol::OdeSolverProblem<E>,
+        t_end: f64,
+        reps: usize,
+        lin: LinearSolverChoice,
+    ) -> Outcome
     where
         E: diffsol::OdeEquationsImplicit<T = f64, V = diffsol::FaerVec<f64>, M = M, C = diffsol::FaerContext>,
+    {
+        let n = diffsol::Op::nstates(&problem.eqn);
+        if lin.resolve(n, n * n) {
+            solve_reps_with::<E, DenseLu>(problem, t_end, reps)
+        } else {
+            solve_reps_with::<E, SparseLu>(problem, t_end, reps)
+        }
+    }
+
+    fn solve_reps_with<E, LS>(problem: &diffsol::OdeSolverProblem<E>, t_end: f64, reps: usize) -> Outcome
+    where
+        E: diffsol::OdeEquationsImplicit<T = f64, V = diffsol::FaerVec<f64>, M = M, C = diffsol::FaerContext>,
+        LS: diffsol_la::LinearSolver<M> + Default,
     {
         let reps = reps.max(1);
         let t0 = std::time::Instant::now();
@@ -656,7 +702,7 @@ pub mod baseline {
         Ok((y, steps, t0.elapsed() / reps as u32))
     }
 
-    pub fn robertson(rtol: f64, atol: &[f64], t_end: f64, reps: usize) -> Outcome {
+    pub fn robertson(rtol: f64, atol: &[f64], t_end: f64, reps: usize, lin: LinearSolverChoice) -> Outcome {
         let problem = OdeBuilder::<M>::new()
             .rtol(rtol)
             .atol(atol.to_vec())
@@ -683,10 +729,10 @@ pub mod baseline {
             .map_err(|e| e.to_string())?;
         let mut problem = problem;
         problem.ode_options.max_number_timesteps = usize::MAX;
-        solve_reps(&problem, t_end, reps)
+        solve_reps(&problem, t_end, reps, lin)
     }
 
-    pub fn van_der_pol(rtol: f64, atol: f64, t_end: f64, reps: usize) -> Outcome {
+    pub fn van_der_pol(rtol: f64, atol: f64, t_end: f64, reps: usize, lin: LinearSolverChoice) -> Outcome {
         let problem = OdeBuilder::<M>::new()
             .rtol(rtol)
             .atol([atol])
@@ -706,11 +752,11 @@ pub mod baseline {
             .map_err(|e| e.to_string())?;
         let mut problem = problem;
         problem.ode_options.max_number_timesteps = usize::MAX;
-        solve_reps(&problem, t_end, reps)
+        solve_reps(&problem, t_end, reps, lin)
     }
 
     /// CHEMAKZO with the parameters of [`super::ChemAkzo`].
-    pub fn chemakzo(rtol: f64, atol: f64, t_end: f64, reps: usize) -> Outcome {
+    pub fn chemakzo(rtol: f64, atol: f64, t_end: f64, reps: usize, lin: LinearSolverChoice) -> Outcome {
         use super::HandModel;
         let p = super::ChemAkzo.params();
         let mut y0 = vec![0.0; 6];
@@ -751,7 +797,71 @@ pub mod baseline {
             .map_err(|e| e.to_string())?;
         let mut problem = problem;
         problem.ode_options.max_number_timesteps = usize::MAX;
-        solve_reps(&problem, t_end, reps)
+        solve_reps(&problem, t_end, reps, lin)
+    }
+
+    /// HIRES with the rate constants of [`super::HIRES_K`], to `t_end` from
+    /// the test set's initial state.
+    pub fn hires(rtol: f64, atol: f64, t_end: f64, reps: usize, lin: LinearSolverChoice) -> Outcome {
+        let problem = OdeBuilder::<M>::new()
+            .rtol(rtol)
+            .atol([atol])
+            .p(super::HIRES_K)
+            .rhs_implicit(
+                |y, k, _t, f| {
+                    f[0] = -k[0] * y[0] + k[1] * y[1] + k[5] * y[2] + k[9];
+                    f[1] = k[0] * y[0] - (k[1] + k[2]) * y[1];
+                    f[2] = -(k[5] + k[0]) * y[2] + k[1] * y[3] + k[4] * y[4];
+                    f[3] = k[2] * y[1] + k[0] * y[2] - (k[3] + k[1]) * y[3];
+                    f[4] = -(k[4] + k[0]) * y[4] + k[1] * (y[5] + y[6]);
+                    f[5] = -k[6] * y[5] * y[7] + k[7] * y[3] + k[0] * y[4] - k[1] * y[5] + k[7] * y[6];
+                    f[6] = k[6] * y[5] * y[7] - (k[1] + k[7] + k[8]) * y[6];
+                    f[7] = -k[6] * y[5] * y[7] + (k[1] + k[7] + k[8]) * y[6];
+                },
+                |y, k, _t, v, f| {
+                    let bind = k[6] * (y[7] * v[5] + y[5] * v[7]);
+                    f[0] = -k[0] * v[0] + k[1] * v[1] + k[5] * v[2];
+                    f[1] = k[0] * v[0] - (k[1] + k[2]) * v[1];
+                    f[2] = -(k[5] + k[0]) * v[2] + k[1] * v[3] + k[4] * v[4];
+                    f[3] = k[2] * v[1] + k[0] * v[2] - (k[3] + k[1]) * v[3];
+                    f[4] = -(k[4] + k[0]) * v[4] + k[1] * (v[5] + v[6]);
+                    f[5] = -bind + k[7] * v[3] + k[0] * v[4] - k[1] * v[5] + k[7] * v[6];
+                    f[6] = bind - (k[1] + k[7] + k[8]) * v[6];
+                    f[7] = -bind + (k[1] + k[7] + k[8]) * v[6];
+                },
+            )
+            .init(|_p, _t, y| y.copy_from_slice(&super::HIRES_Y0), 8)
+            .build()
+            .map_err(|e| e.to_string())?;
+        let mut problem = problem;
+        problem.ode_options.max_number_timesteps = usize::MAX;
+        solve_reps(&problem, t_end, reps, lin)
+    }
+
+    /// OREGO (the Oregonator) with the test set's constants, from (1, 2, 3).
+    pub fn orego(rtol: f64, atol: f64, t_end: f64, reps: usize, lin: LinearSolverChoice) -> Outcome {
+        let problem = OdeBuilder::<M>::new()
+            .rtol(rtol)
+            .atol([atol])
+            .p([77.27, 8.375e-6, 0.161])
+            .rhs_implicit(
+                |y, p, _t, f| {
+                    f[0] = p[0] * (y[1] + y[0] * (1.0 - p[1] * y[0] - y[1]));
+                    f[1] = (y[2] - (1.0 + y[0]) * y[1]) / p[0];
+                    f[2] = p[2] * (y[0] - y[2]);
+                },
+                |y, p, _t, v, f| {
+                    f[0] = p[0] * ((1.0 - 2.0 * p[1] * y[0] - y[1]) * v[0] + (1.0 - y[0]) * v[1]);
+                    f[1] = (v[2] - y[1] * v[0] - (1.0 + y[0]) * v[1]) / p[0];
+                    f[2] = p[2] * (v[0] - v[2]);
+                },
+            )
+            .init(|_p, _t, y| y.copy_from_slice(&[1.0, 2.0, 3.0]), 3)
+            .build()
+            .map_err(|e| e.to_string())?;
+        let mut problem = problem;
+        problem.ode_options.max_number_timesteps = usize::MAX;
+        solve_reps(&problem, t_end, reps, lin)
     }
 }
 
@@ -773,4 +883,86 @@ pub fn bench_chain() -> HeatChain {
     let nodes = 50;
     let t_start = (0..nodes).map(|i| 293.15 + 0.2 * i as f64).collect();
     HeatChain::new(nodes, t_start, [5.0e3, 20.0, 5.0, 273.15, 500.0])
+}
+
+/// Mean time of one numeric factorisation plus one solve of an `n x n`
+/// matrix with the Jacobian pattern `pat` (and the full diagonal, as in the
+/// iteration matrix `M - h*gamma*J`), with the sparse and with the dense LU
+/// of the simulator: `(sparse, dense)`. The symbolic analysis and all
+/// allocation happen once, outside the timing, as in a run. The values are
+/// fixed pseudo-random numbers with a dominant diagonal, so that pivoting
+/// keeps the natural order; the cost of either LU depends on the pattern,
+/// not on the values.
+pub fn lu_times(pat: &CscPattern, reps: usize) -> (std::time::Duration, std::time::Duration) {
+    use crate::adapter::{DenseLu, SparseLu, C, M, V};
+    use diffsol::{Matrix, MatrixCommon, Vector, VectorCommon};
+    use diffsol_la::LinearSolver;
+    use faer::sparse::{Pair, SymbolicSparseColMat};
+
+    struct Fixed(M);
+    impl diffsol_la::LinearOp for Fixed {
+        type T = f64;
+        type V = V;
+        type M = M;
+        type C = C;
+        fn nrows(&self) -> usize {
+            self.0.nrows()
+        }
+        fn ncols(&self) -> usize {
+            self.0.ncols()
+        }
+        fn context(&self) -> &C {
+            self.0.context()
+        }
+        fn matrix_inplace(&self, y: &mut M) {
+            y.inner_mut()[0].val_mut().copy_from_slice(self.0.inner()[0].val());
+        }
+        fn sparsity(&self) -> Option<SymbolicSparseColMat<usize>> {
+            Some(self.0.inner()[0].symbolic().to_owned().expect("pattern"))
+        }
+    }
+
+    let n = pat.n;
+    let mut pairs: Vec<Pair<usize, usize>> = (0..n).map(|i| Pair::new(i, i)).collect();
+    for j in 0..n {
+        for k in pat.col_ptr[j]..pat.col_ptr[j + 1] {
+            pairs.push(Pair::new(pat.row_idx[k], j));
+        }
+    }
+    let (sym, _) = SymbolicSparseColMat::try_new_from_indices(n, n, &pairs).expect("valid pattern");
+    let mut a = M::new_from_sparsity(n, n, Some(sym.clone()), C::default());
+    let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+    {
+        let (cp, ri) = (sym.col_ptr(), sym.row_idx());
+        let vals = a.inner_mut()[0].val_mut();
+        for j in 0..n {
+            for q in cp[j]..cp[j + 1] {
+                seed ^= seed << 13;
+                seed ^= seed >> 7;
+                seed ^= seed << 17;
+                let r = (seed >> 11) as f64 / (1u64 << 53) as f64;
+                vals[q] = if ri[q] == j { 2.0 * n as f64 } else { r - 0.5 };
+            }
+        }
+    }
+    let op = Fixed(a);
+    fn time<LS: LinearSolver<M> + Default>(op: &Fixed, n: usize, reps: usize) -> std::time::Duration {
+        let mut lu = LS::default();
+        lu.set_sparsity(op);
+        let mut x = V::zeros(n, C::default());
+        let reps = reps.max(1);
+        let t0 = std::time::Instant::now();
+        for _ in 0..reps {
+            lu.set_linearisation(op);
+            x.inner_mut().col_as_slice_mut(0).fill(1.0);
+            lu.solve_in_place(&mut x).expect("solves");
+        }
+        let el = t0.elapsed() / reps as u32;
+        assert!(
+            x.inner().col_as_slice(0).iter().all(|v| v.is_finite()),
+            "finite solution"
+        );
+        el
+    }
+    (time::<SparseLu>(&op, n, reps), time::<DenseLu>(&op, n, reps))
 }

@@ -13,9 +13,52 @@ pub enum Method {
     Esdirk34,
 }
 
+/// Which LU factorises the Newton iteration matrix `M - h*gamma*J`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum LinearSolverChoice {
+    /// Dense for small systems, sparse otherwise ([`LinearSolverChoice::resolve`]).
+    #[default]
+    Auto,
+    /// faer's sparse LU, with its symbolic analysis once per run.
+    Sparse,
+    /// faer's dense partial-pivoting LU of the scattered sparse matrix.
+    Dense,
+}
+
+impl LinearSolverChoice {
+    /// Largest `n` for which `Auto` picks the dense LU (0 until the crossover
+    /// is measured: `Auto` is the sparse LU).
+    pub const DENSE_MAX_N: usize = 0;
+
+    /// Whether this choice factorises a system of `n` unknowns and `nnz`
+    /// Jacobian entries densely.
+    pub fn resolve(self, n: usize, nnz: usize) -> bool {
+        let _ = nnz;
+        match self {
+            LinearSolverChoice::Sparse => false,
+            LinearSolverChoice::Dense => true,
+            LinearSolverChoice::Auto => n <= Self::DENSE_MAX_N,
+        }
+    }
+}
+
+impl std::str::FromStr for LinearSolverChoice {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(LinearSolverChoice::Auto),
+            "sparse" => Ok(LinearSolverChoice::Sparse),
+            "dense" => Ok(LinearSolverChoice::Dense),
+            _ => Err(format!("unknown linear solver `{s}` (expected auto, sparse or dense)")),
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct SimOptions {
     pub method: Method,
+    /// The LU of the Newton iteration matrix.
+    pub linear_solver: LinearSolverChoice,
     /// Relative tolerance.
     pub rtol: f64,
     /// Absolute tolerance per variable = `atol_scale * nominal_i` (unless `atol` is given).
@@ -40,6 +83,7 @@ impl Default for SimOptions {
     fn default() -> Self {
         Self {
             method: Method::Bdf,
+            linear_solver: LinearSolverChoice::Auto,
             rtol: 1e-6,
             atol_scale: 1e-6,
             atol: None,
