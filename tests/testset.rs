@@ -2,7 +2,7 @@
 //! and simulated through the facade, against their published references.
 //! Absolute tolerances are the default `1e-6 * nominal` per variable.
 
-use kirchhoff::sim::testing::{mescd, CHEMAKZO_REF, ROBERTSON_REF};
+use kirchhoff::sim::testing::{mescd, CHEMAKZO_REF, HIRES_REF, OREGO_REF, ROBERTSON_REF};
 use kirchhoff::{Session, SimSpec};
 
 fn final_values(file: &str, t_end: f64, names: &[&str]) -> Vec<f64> {
@@ -36,6 +36,22 @@ fn chemakzo_toml_reaches_the_reference() {
     );
     let sc = mescd(&y, &CHEMAKZO_REF, 1e-6, 1e-6);
     assert!(sc >= 6.3, "mescd {sc}, y = {y:?}");
+}
+
+#[test]
+fn hires_toml_reaches_the_reference() {
+    let names = ["Pr", "Pfr", "PrX", "PfrX", "PrX2", "PfrX2", "PfrX2E", "E"];
+    let y = final_values("systems/testset/hires.toml", 321.8122, &names);
+    // Mixed error with the run's own atol (1e-8 from nominal 1e-2) and rtol (1e-6).
+    let sc = mescd(&y, &HIRES_REF, 1e-8, 1e-6);
+    assert!(sc >= 4.0, "mescd {sc}, y = {y:?}");
+}
+
+#[test]
+fn orego_toml_reaches_the_reference() {
+    let y = final_values("systems/testset/orego.toml", 360.0, &["y1", "y2", "y3"]);
+    let sc = mescd(&y, &OREGO_REF, 1e-6, 1e-6);
+    assert!(sc >= 4.5, "mescd {sc}, y = {y:?}");
 }
 
 #[test]

@@ -108,3 +108,63 @@ fn van_der_pol_mu_1000() {
         .fold(0.0, f64::max);
     assert!(d < 1e-6, "reference not converged: {d}");
 }
+
+/// The dense LU reaches the references as the sparse one does, with BDF and
+/// ESDIRK34, and agrees with it to well inside the tolerances (the two
+/// factorisations pivot differently, so the results differ by round-off
+/// amplified through the step-size control).
+#[test]
+fn dense_and_sparse_lu_agree_on_the_dae_problems() {
+    use kirchhoff_sim::{LinearSolverChoice, Simulator};
+    let rob = Hand::new(Robertson);
+    let akzo = Hand::new(ChemAkzo);
+    for method in [Method::Bdf, Method::Esdirk34] {
+        let run = |lin: LinearSolverChoice, akzo_problem: bool| {
+            let opts = SimOptions {
+                method,
+                rtol: 1e-6,
+                atol: (!akzo_problem).then(|| vec![1e-8, 1e-10, 1e-8]),
+                atol_scale: 1e-6,
+                linear_solver: lin,
+                ..Default::default()
+            };
+            let r = if akzo_problem {
+                assert_eq!(
+                    Simulator::new(&akzo, &opts).unwrap().dense_lu(),
+                    lin == LinearSolverChoice::Dense
+                );
+                simulate(
+                    &akzo,
+                    &akzo.default_params(),
+                    0.0,
+                    180.0,
+                    &opts,
+                    &OutputSpec::final_only(),
+                )
+            } else {
+                simulate(&rob, &rob.default_params(), 0.0, 1e11, &opts, &OutputSpec::final_only())
+            };
+            r.unwrap().final_state.y
+        };
+        for (akzo_problem, reference, digits) in [(false, &ROBERTSON_REF[..], 6.0), (true, &CHEMAKZO_REF[..], 5.0)] {
+            let sparse = run(LinearSolverChoice::Sparse, akzo_problem);
+            let dense = run(LinearSolverChoice::Dense, akzo_problem);
+            let (ss, sd) = (
+                mescd(&sparse, reference, 1e-6, 1e-6),
+                mescd(&dense, reference, 1e-6, 1e-6),
+            );
+            eprintln!("{method:?} akzo={akzo_problem}: mescd sparse {ss:.2}, dense {sd:.2}");
+            assert!(
+                sd >= digits && ss >= digits,
+                "{method:?}: mescd sparse {ss}, dense {sd}"
+            );
+            // Agreement to a tenth of the accuracy reached, relative to 1 + |y|.
+            for (a, b) in sparse.iter().zip(&dense) {
+                assert!(
+                    (a - b).abs() / (1.0 + b.abs()) < 1e-7,
+                    "{method:?}: {sparse:?} vs {dense:?}"
+                );
+            }
+        }
+    }
+}
