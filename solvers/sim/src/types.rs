@@ -16,7 +16,8 @@ pub enum Method {
 /// Which LU factorises the Newton iteration matrix `M - h*gamma*J`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum LinearSolverChoice {
-    /// Dense for small systems, sparse otherwise ([`LinearSolverChoice::resolve`]).
+    /// Dense for small or dense-enough systems, sparse otherwise
+    /// ([`LinearSolverChoice::resolve`]).
     #[default]
     Auto,
     /// faer's sparse LU, with its symbolic analysis once per run.
@@ -26,18 +27,37 @@ pub enum LinearSolverChoice {
 }
 
 impl LinearSolverChoice {
-    /// Largest `n` for which `Auto` picks the dense LU (0 until the crossover
-    /// is measured: `Auto` is the sparse LU).
-    pub const DENSE_MAX_N: usize = 0;
+    /// `Auto` picks the dense LU for every system of at most this many unknowns.
+    pub const DENSE_ALWAYS_N: usize = 8;
+    /// ... and up to this many when at least [`Self::DENSE_MIN_DENSITY`] of the
+    /// Jacobian's `n * n` entries are structurally nonzero.
+    pub const DENSE_MAX_N: usize = 192;
+    /// See [`Self::DENSE_MAX_N`].
+    pub const DENSE_MIN_DENSITY: f64 = 0.15;
 
     /// Whether this choice factorises a system of `n` unknowns and `nnz`
     /// Jacobian entries densely.
+    ///
+    /// The `Auto` rule comes from `cargo bench --bench lu_crossover` (one
+    /// numeric LU plus one solve, least of 7 rounds, on a shared 2-core
+    /// machine; the table is in ARCHITECTURE.md). Up to n = 8 the dense LU
+    /// was as fast or faster on every pattern (0.57 to 1.03 of the sparse
+    /// time). Above, what decides is the fill-in of the sparse LU, which the
+    /// density only approximates: banded patterns without fill stay cheaper
+    /// sparse (the EV heat-pump model, n = 43 at density 0.10, is 2.5 times
+    /// slower dense, its ESDIRK34 stage 1.4 times), while scattered entries
+    /// that fill in make the dense LU 2 to 20 times faster. At density 0.15
+    /// and above the worst measured loss of choosing dense is 1.6 times on a
+    /// tridiagonal n = 16 (0.6 µs); below it, sparse. Beyond n = 192 nothing
+    /// was measured, so sparse.
     pub fn resolve(self, n: usize, nnz: usize) -> bool {
-        let _ = nnz;
         match self {
             LinearSolverChoice::Sparse => false,
             LinearSolverChoice::Dense => true,
-            LinearSolverChoice::Auto => n <= Self::DENSE_MAX_N,
+            LinearSolverChoice::Auto => {
+                n <= Self::DENSE_ALWAYS_N
+                    || (n <= Self::DENSE_MAX_N && nnz as f64 >= Self::DENSE_MIN_DENSITY * (n * n) as f64)
+            }
         }
     }
 }
@@ -214,5 +234,24 @@ impl SimResult {
     pub fn column(&self, name: &str) -> Option<Vec<f64>> {
         let j = self.names.iter().position(|n| n == name)?;
         Some(self.values.iter().map(|r| r[j]).collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::LinearSolverChoice as L;
+
+    #[test]
+    fn auto_is_dense_for_small_or_dense_systems_only() {
+        // The test-set problems (n <= 8) and the EV heat-pump model (n = 43, nnz = 184).
+        assert!(L::Auto.resolve(2, 4));
+        assert!(L::Auto.resolve(8, 25));
+        assert!(!L::Auto.resolve(43, 184));
+        assert!(L::Auto.resolve(43, 347));
+        assert!(!L::Auto.resolve(193, 193 * 193));
+        assert!(!L::Sparse.resolve(2, 4));
+        assert!(L::Dense.resolve(1000, 1000));
+        assert_eq!("dense".parse::<L>(), Ok(L::Dense));
+        assert!("lu".parse::<L>().is_err());
     }
 }
