@@ -38,7 +38,7 @@ pub use kirchhoff_syntax as syntax;
 
 pub use kirchhoff_codegen::{CompiledModel, ParamError, ParamSet};
 pub use kirchhoff_dae::{Diagnostic, FlatDae, FunctionRegistry};
-pub use kirchhoff_sim::{Method, SimError, StartState, Stats};
+pub use kirchhoff_sim::{LinearSolverChoice, Method, SimError, StartState, Stats};
 
 pub mod codes;
 pub mod cycles;
@@ -1027,6 +1027,8 @@ pub struct SimSpec {
     /// Variables to record (flat names); `None` records all.
     pub vars: Option<Vec<String>>,
     pub method: Method,
+    /// The LU of the Newton iteration matrix: dense for small models under `Auto`.
+    pub linear_solver: LinearSolverChoice,
     /// The strict domain policy: an external function extrapolated beyond its accurate range
     /// stops the run (`sim::E011`) instead of giving a warning.
     pub strict_domains: bool,
@@ -1042,6 +1044,7 @@ impl Default for SimSpec {
             atol_scale: 1e-6,
             vars: None,
             method: Method::Bdf,
+            linear_solver: LinearSolverChoice::Auto,
             strict_domains: false,
         }
     }
@@ -1053,6 +1056,7 @@ impl SimSpec {
             method: self.method,
             rtol: self.rtol,
             atol_scale: self.atol_scale,
+            linear_solver: self.linear_solver,
             strict_domains: self.strict_domains,
             ..SimOptions::default()
         }

@@ -2,7 +2,7 @@
 //! library returns values and diagnostics.
 
 use clap::{Parser, Subcommand, ValueEnum};
-use kirchhoff::{codes, Error, Method, Session, SimSpec};
+use kirchhoff::{codes, Error, LinearSolverChoice, Method, Session, SimSpec};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -48,6 +48,13 @@ enum FmuKindArg {
 enum MethodArg {
     Bdf,
     Esdirk34,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum LinearSolverArg {
+    Auto,
+    Sparse,
+    Dense,
 }
 
 #[derive(Subcommand)]
@@ -99,6 +106,10 @@ enum Command {
         atol: f64,
         #[arg(long, value_enum, default_value = "bdf")]
         method: MethodArg,
+        /// LU of the Newton iteration matrix: `auto` is dense for small models (the
+        /// measured crossover is in ARCHITECTURE.md), `sparse` or `dense` forces one.
+        #[arg(long, value_enum, default_value = "auto")]
+        linear_solver: LinearSolverArg,
         /// Make a function's extrapolation beyond its accurate range an error (`sim::E011`)
         /// instead of a `media::W001` warning.
         #[arg(long)]
@@ -416,6 +427,7 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             rtol,
             atol,
             method,
+            linear_solver,
             strict_domains,
             output,
         } => {
@@ -459,6 +471,11 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
                 method: match method {
                     MethodArg::Bdf => Method::Bdf,
                     MethodArg::Esdirk34 => Method::Esdirk34,
+                },
+                linear_solver: match linear_solver {
+                    LinearSolverArg::Auto => LinearSolverChoice::Auto,
+                    LinearSolverArg::Sparse => LinearSolverChoice::Sparse,
+                    LinearSolverArg::Dense => LinearSolverChoice::Dense,
                 },
                 strict_domains: *strict_domains,
             };

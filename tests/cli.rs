@@ -757,3 +757,31 @@ fn plot_draws_a_simulation_csv_and_refuses_other_files() {
     std::fs::write(&bad, "a,b\n1,2\n").unwrap();
     fails(&["plot", bad.to_str().unwrap()], "cli::E020");
 }
+
+/// `--linear-solver` forces either LU; both reach the same final state of a stiff problem to
+/// well inside the run's tolerance (rtol 1e-6), and a misspelt choice is refused by clap.
+#[test]
+fn linear_solver_choice_gives_the_same_run() {
+    let orego = concat!(env!("CARGO_MANIFEST_DIR"), "/systems/testset/orego.toml");
+    let last = |lin: &str| {
+        let csv = ok(&[
+            "simulate",
+            orego,
+            "--stop",
+            "360",
+            "--interval",
+            "360",
+            "--vars",
+            "y2",
+            "--linear-solver",
+            lin,
+        ]);
+        *column(&csv, "y2").last().expect("a final row")
+    };
+    let (sparse, dense) = (last("sparse"), last("dense"));
+    assert!((sparse - dense).abs() < 1e-6 * sparse.abs(), "{sparse} vs {dense}");
+    // The Bari test set's reference y2(360) = 1228.178521549917, to the run's accuracy.
+    assert!((dense - 1228.178521549917).abs() < 1e-4 * 1228.2, "{dense}");
+    let (success, _, stderr) = run(&["simulate", orego, "--stop", "1", "--linear-solver", "lu"]);
+    assert!(!success && stderr.contains("--linear-solver"), "{stderr}");
+}

@@ -231,6 +231,7 @@ pub(crate) fn run_case(case: &Case, sources: &SourceMap, color: bool) -> Result<
         atol_scale: case.atol,
         vars: Some(recorded),
         method: case.method,
+        linear_solver: Default::default(),
         strict_domains: false,
     };
     let out = model.simulate_rows(&p, &spec, true).map_err(|e| {

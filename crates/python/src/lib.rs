@@ -342,6 +342,7 @@ impl PyModel {
             atol_scale: atol_scale.unwrap_or(defaults.atol_scale),
             vars,
             method: self::method(method)?.unwrap_or(defaults.method),
+            linear_solver: defaults.linear_solver,
             strict_domains: defaults.strict_domains,
         };
         let p = params.map(|p| p.p.clone()).unwrap_or_else(|| self.model.params());
