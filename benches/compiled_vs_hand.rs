@@ -14,10 +14,10 @@
 //! compiled model is the index-0 form); Akzo Nobel's `y6` is declared
 //! `irreducible`, so it is the same index-1 DAE as the hand-written one.
 //! References: the Bari test set's (Mazzia & Magherini) for ROBER, CHEMAKZO,
-//! HIRES and OREGO (see `kirchhoff::sim::testing`); for Van der Pol
+//! HIRES, OREGO and POLLU (see `kirchhoff::sim::testing`); for Van der Pol
 //! (mu = 1000, not the test set's scaling) a hand-written run at rtol 1e-10.
 
-use kirchhoff::sim::testing::{baseline, mescd, CHEMAKZO_REF, HIRES_REF, OREGO_REF, ROBERTSON_REF};
+use kirchhoff::sim::testing::{baseline, mescd, CHEMAKZO_REF, HIRES_REF, OREGO_REF, POLLU_REF, ROBERTSON_REF};
 use kirchhoff::sim::{LinearSolverChoice as Lin, OutputSpec, SimOptions};
 use kirchhoff::Session;
 use std::time::{Duration, Instant};
@@ -120,6 +120,8 @@ fn main() {
     // Van der Pol has no test-set reference at mu = 1000; a tight hand-written run stands in.
     let (vdp_ref, _, _) = baseline::van_der_pol(1e-10, 1e-12, 2000.0, 1, Lin::Sparse).expect("reference run");
     let rob_atol = [1e-8, 1e-10, 1e-8];
+    let pollu_names: Vec<String> = (1..=20).map(|i| format!("y{i}")).collect();
+    let pollu_names: Vec<&str> = pollu_names.iter().map(String::as_str).collect();
     let problems = [
         // Robertson: rtol 1e-6, per-component atol (1e-8, 1e-10, 1e-8), as in the sim tests.
         Problem {
@@ -194,6 +196,21 @@ fn main() {
                 ..SimOptions::default()
             },
             reference: &OREGO_REF,
+            scd: (1e-6, 1e-6),
+        },
+        // POLLU: rtol = atol = 1e-6, the test set's uniform setting.
+        Problem {
+            name: "pollution",
+            hand: &|lin, reps| baseline::pollution(1e-6, 1e-6, 60.0, reps, lin),
+            file: "systems/testset/pollution.toml",
+            names: &pollu_names,
+            t_end: 60.0,
+            opts: SimOptions {
+                rtol: 1e-6,
+                atol: Some(vec![1e-6; 20]),
+                ..SimOptions::default()
+            },
+            reference: &POLLU_REF,
             scd: (1e-6, 1e-6),
         },
     ];

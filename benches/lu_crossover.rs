@@ -76,6 +76,7 @@ fn main() {
         ("chemakzo", "systems/testset/chemakzo.toml"),
         ("hires", "systems/testset/hires.toml"),
         ("orego", "systems/testset/orego.toml"),
+        ("pollution", "systems/testset/pollution.toml"),
         ("ev_heat_pump", "systems/ev_heat_pump/model.toml"),
     ];
     let mut compiled = Vec::new();
@@ -98,6 +99,7 @@ fn main() {
             "chemakzo" => (180.0, Method::Bdf, 1e-6, 1e-6, 20),
             "hires" => (321.8122, Method::Bdf, 1e-6, 1e-6, 20),
             "orego" => (360.0, Method::Bdf, 1e-6, 1e-6, 20),
+            "pollution" => (60.0, Method::Bdf, 1e-6, 1e-6, 20),
             _ => (900.0, Method::Esdirk34, 1e-4, 1e-5, 5),
         };
         let time = |lin: LinearSolverChoice| {

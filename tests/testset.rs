@@ -2,7 +2,7 @@
 //! and simulated through the facade, against their published references.
 //! Absolute tolerances are the default `1e-6 * nominal` per variable.
 
-use kirchhoff::sim::testing::{mescd, CHEMAKZO_REF, HIRES_REF, OREGO_REF, ROBERTSON_REF};
+use kirchhoff::sim::testing::{mescd, CHEMAKZO_REF, HIRES_REF, OREGO_REF, POLLU_REF, ROBERTSON_REF};
 use kirchhoff::{Session, SimSpec};
 
 fn final_values(file: &str, t_end: f64, names: &[&str]) -> Vec<f64> {
@@ -52,6 +52,15 @@ fn orego_toml_reaches_the_reference() {
     let y = final_values("systems/testset/orego.toml", 360.0, &["y1", "y2", "y3"]);
     let sc = mescd(&y, &OREGO_REF, 1e-6, 1e-6);
     assert!(sc >= 4.5, "mescd {sc}, y = {y:?}");
+}
+
+#[test]
+fn pollution_toml_reaches_the_reference() {
+    let names: Vec<String> = (1..=20).map(|i| format!("y{i}")).collect();
+    let names: Vec<&str> = names.iter().map(String::as_str).collect();
+    let y = final_values("systems/testset/pollution.toml", 60.0, &names);
+    let sc = mescd(&y, &POLLU_REF, 1e-6, 1e-6);
+    assert!(sc >= 6.5, "mescd {sc}, y = {y:?}");
 }
 
 #[test]

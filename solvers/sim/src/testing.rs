@@ -300,6 +300,104 @@ pub const HIRES_REF: [f64; 8] = [
 #[allow(clippy::excessive_precision)]
 pub const OREGO_REF: [f64; 3] = [0.1000814870318523e1, 0.1228178521549917e4, 0.1320554942846706e3];
 
+/// POLLU (Verwer 1994; the Bari test set's `pollu.f`) rate constants `k1..k25`.
+pub const POLLU_K: [f64; 25] = [
+    0.35, 26.6, 1.23e4, 8.6e-4, 8.2e-4, 1.5e4, 1.3e-4, 2.4e4, 1.65e4, 9.0e3, 2.2e-2, 1.2e4, 1.88, 1.63e4, 4.8e6,
+    3.5e-4, 1.75e-2, 1.0e8, 4.44e11, 1.24e3, 2.1, 5.78, 4.74e-2, 1.78e3, 3.12,
+];
+/// POLLU reference at t = 60 (Bari test set, `pollu.f` `solut`).
+#[allow(clippy::excessive_precision)]
+pub const POLLU_REF: [f64; 20] = [
+    0.5646255480022769e-1,
+    0.1342484130422339,
+    0.4139734331099427e-8,
+    0.5523140207484359e-2,
+    0.2018977262302196e-6,
+    0.1464541863493966e-6,
+    0.7784249118997964e-1,
+    0.3245075353396018,
+    0.7494013383880406e-2,
+    0.1622293157301561e-7,
+    0.1135863833257075e-7,
+    0.2230505975721359e-2,
+    0.2087162882798630e-3,
+    0.1396921016840158e-4,
+    0.8964884856898295e-2,
+    0.4352846369330103e-17,
+    0.6899219696263405e-2,
+    0.1007803037365946e-3,
+    0.1772146513969984e-5,
+    0.5682943292316392e-4,
+];
+
+/// POLLU's 25 reaction rates at `y`, or (with `v` given) their derivatives
+/// along `v`: every rate is a product of a constant and one or two species.
+fn pollu_rates(k: &[f64], y: &[f64], v: Option<&[f64]>, r: &mut [f64; 25]) {
+    // (constant, first species, second species or none), 0-based.
+    const TERMS: [(usize, Option<usize>); 25] = [
+        (0, None),
+        (1, Some(3)),
+        (4, Some(1)),
+        (6, None),
+        (6, None),
+        (6, Some(5)),
+        (8, None),
+        (8, Some(5)),
+        (10, Some(1)),
+        (10, Some(0)),
+        (12, None),
+        (9, Some(1)),
+        (13, None),
+        (0, Some(5)),
+        (2, None),
+        (3, None),
+        (3, None),
+        (15, None),
+        (15, None),
+        (16, Some(5)),
+        (18, None),
+        (18, None),
+        (0, Some(3)),
+        (18, Some(0)),
+        (19, None),
+    ];
+    for (j, &(a, b)) in TERMS.iter().enumerate() {
+        r[j] = k[j]
+            * match (b, v) {
+                (None, None) => y[a],
+                (None, Some(v)) => v[a],
+                (Some(b), None) => y[a] * y[b],
+                (Some(b), Some(v)) => v[a] * y[b] + y[a] * v[b],
+            };
+    }
+}
+
+/// POLLU's right-hand side from its rates (linear in them, so from rate
+/// derivatives it gives the Jacobian-vector product).
+fn pollu_combine(r: &[f64; 25], f: &mut [f64]) {
+    let r = |j: usize| r[j - 1];
+    f[0] = -r(1) - r(10) - r(14) - r(23) - r(24) + r(2) + r(3) + r(9) + r(11) + r(12) + r(22) + r(25);
+    f[1] = -r(2) - r(3) - r(9) - r(12) + r(1) + r(21);
+    f[2] = -r(15) + r(1) + r(17) + r(19) + r(22);
+    f[3] = -r(2) - r(16) - r(17) - r(23) + r(15);
+    f[4] = -r(3) + 2.0 * r(4) + r(6) + r(7) + r(13) + r(20);
+    f[5] = -r(6) - r(8) - r(14) - r(20) + r(3) + 2.0 * r(18);
+    f[6] = -r(4) - r(5) - r(6) + r(13);
+    f[7] = r(4) + r(5) + r(6) + r(7);
+    f[8] = -r(7) - r(8);
+    f[9] = -r(12) + r(7) + r(9);
+    f[10] = -r(9) - r(10) + r(8) + r(11);
+    f[11] = r(9);
+    f[12] = -r(11) + r(10);
+    f[13] = -r(13) + r(12);
+    f[14] = r(14);
+    f[15] = -r(18) - r(19) + r(16);
+    f[16] = -r(20);
+    f[17] = r(20);
+    f[18] = -r(21) - r(22) - r(24) + r(23) + r(25);
+    f[19] = -r(25) + r(24);
+}
+
 /// Reference solution of CHEMAKZO at t = 180.
 pub const CHEMAKZO_REF: [f64; 6] = [
     0.1150794920661702,
@@ -831,6 +929,36 @@ pub mod baseline {
                 },
             )
             .init(|_p, _t, y| y.copy_from_slice(&super::HIRES_Y0), 8)
+            .build()
+            .map_err(|e| e.to_string())?;
+        let mut problem = problem;
+        problem.ode_options.max_number_timesteps = usize::MAX;
+        solve_reps(&problem, t_end, reps, lin)
+    }
+
+    /// POLLU with the constants of [`super::POLLU_K`], from the test set's initial state.
+    pub fn pollution(rtol: f64, atol: f64, t_end: f64, reps: usize, lin: LinearSolverChoice) -> Outcome {
+        let mut y0 = [0.0; 20];
+        for (i, v) in [(1, 0.2), (3, 0.04), (6, 0.1), (7, 0.3), (8, 0.01), (16, 0.007)] {
+            y0[i] = v;
+        }
+        let problem = OdeBuilder::<M>::new()
+            .rtol(rtol)
+            .atol([atol])
+            .p(super::POLLU_K)
+            .rhs_implicit(
+                |y, k, _t, f| {
+                    let mut r = [0.0; 25];
+                    super::pollu_rates(k, y, None, &mut r);
+                    super::pollu_combine(&r, f);
+                },
+                |y, k, _t, v, f| {
+                    let mut r = [0.0; 25];
+                    super::pollu_rates(k, y, Some(v), &mut r);
+                    super::pollu_combine(&r, f);
+                },
+            )
+            .init(move |_p, _t, y| y.copy_from_slice(&y0), 20)
             .build()
             .map_err(|e| e.to_string())?;
         let mut problem = problem;
