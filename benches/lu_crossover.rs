@@ -3,7 +3,8 @@
 //! `kirchhoff::sim::LinearSolverChoice::DENSE_MAX_N`.
 //!
 //! `cargo bench --bench lu_crossover` prints, first, the mean time of one
-//! numeric factorisation plus one solve (`kirchhoff::sim::testing::lu_times`)
+//! numeric factorisation plus one solve, and of one solve alone
+//! (`kirchhoff::sim::testing::lu_times`)
 //! for synthetic patterns of growing size and density and for the Jacobian
 //! patterns of real models, then whole simulations of the real models with
 //! either LU forced. `REPS` scales the repetitions. Every figure is the least
@@ -40,26 +41,31 @@ fn us(d: Duration) -> f64 {
 
 fn main() {
     let reps: usize = std::env::var("REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(2000);
-    println!("one numeric LU + one solve (µs), same pattern both ways");
-    println!("pattern            |    n |  nnz | density | sparse | dense | dense/sparse");
-    println!("-------------------|------|------|---------|--------|-------|-------------");
+    println!("one numeric LU + one solve, and one solve alone (µs), same pattern both ways");
+    println!("pattern            |    n |  nnz | density | LU+solve sparse | dense | dense/sparse | solve sparse | dense | dense/sparse");
+    println!("-------------------|------|------|---------|-----------------|-------|--------------|--------------|-------|-------------");
     let rounds = 7;
     let show = |name: &str, p: &CscPattern| {
-        let (mut s, mut d) = (Duration::MAX, Duration::MAX);
+        let mut best = [(Duration::MAX, Duration::MAX); 2];
         for _ in 0..rounds {
-            let (a, b) = lu_times(p, reps / rounds);
-            s = s.min(a);
-            d = d.min(b);
+            let t = lu_times(p, reps / rounds);
+            for (b, t) in best.iter_mut().zip(t) {
+                *b = (b.0.min(t.0), b.1.min(t.1));
+            }
         }
         let dens = p.nnz() as f64 / (p.n * p.n) as f64;
+        let [(fs, fd), (ss, sd)] = best;
         println!(
-            "{name:<18} | {:>4} | {:>4} | {:>7.3} | {:>6.2} | {:>5.2} | {:>6.2}",
+            "{name:<18} | {:>4} | {:>4} | {:>7.3} | {:>15.2} | {:>5.2} | {:>12.2} | {:>12.3} | {:>5.3} | {:>6.2}",
             p.n,
             p.nnz(),
             dens,
-            us(s),
-            us(d),
-            us(d) / us(s)
+            us(fs),
+            us(fd),
+            us(fd) / us(fs),
+            us(ss),
+            us(sd),
+            us(sd) / us(ss)
         );
     };
     for n in [4, 8, 12, 16, 24, 32, 43, 48, 64, 96, 128, 192] {

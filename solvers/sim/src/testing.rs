@@ -1013,15 +1013,17 @@ pub fn bench_chain() -> HeatChain {
     HeatChain::new(nodes, t_start, [5.0e3, 20.0, 5.0, 273.15, 500.0])
 }
 
-/// Mean time of one numeric factorisation plus one solve of an `n x n`
-/// matrix with the Jacobian pattern `pat` (and the full diagonal, as in the
-/// iteration matrix `M - h*gamma*J`), with the sparse and with the dense LU
-/// of the simulator: `(sparse, dense)`. The symbolic analysis and all
+/// Mean times of one numeric factorisation plus one solve, and of one solve
+/// alone, of an `n x n` matrix with the Jacobian pattern `pat` (and the full
+/// diagonal, as in the iteration matrix `M - h*gamma*J`), with the sparse and
+/// with the dense LU of the simulator: `[(sparse, dense); 2]`, factorisation
+/// first. A run solves several times per factorisation (once per Newton
+/// iteration), so both matter. The symbolic analysis and all
 /// allocation happen once, outside the timing, as in a run. The values are
 /// fixed pseudo-random numbers with a dominant diagonal, so that pivoting
 /// keeps the natural order; the cost of either LU depends on the pattern,
 /// not on the values.
-pub fn lu_times(pat: &CscPattern, reps: usize) -> (std::time::Duration, std::time::Duration) {
+pub fn lu_times(pat: &CscPattern, reps: usize) -> [(std::time::Duration, std::time::Duration); 2] {
     use crate::adapter::{DenseLu, SparseLu, C, M, V};
     use diffsol::{Matrix, MatrixCommon, Vector, VectorCommon};
     use diffsol_la::LinearSolver;
@@ -1074,7 +1076,11 @@ pub fn lu_times(pat: &CscPattern, reps: usize) -> (std::time::Duration, std::tim
         }
     }
     let op = Fixed(a);
-    fn time<LS: LinearSolver<M> + Default>(op: &Fixed, n: usize, reps: usize) -> std::time::Duration {
+    fn time<LS: LinearSolver<M> + Default>(
+        op: &Fixed,
+        n: usize,
+        reps: usize,
+    ) -> (std::time::Duration, std::time::Duration) {
         let mut lu = LS::default();
         lu.set_sparsity(op);
         let mut x = V::zeros(n, C::default());
@@ -1085,12 +1091,20 @@ pub fn lu_times(pat: &CscPattern, reps: usize) -> (std::time::Duration, std::tim
             x.inner_mut().col_as_slice_mut(0).fill(1.0);
             lu.solve_in_place(&mut x).expect("solves");
         }
-        let el = t0.elapsed() / reps as u32;
+        let factor = t0.elapsed() / reps as u32;
+        let t0 = std::time::Instant::now();
+        for _ in 0..reps {
+            x.inner_mut().col_as_slice_mut(0).fill(1.0);
+            lu.solve_in_place(&mut x).expect("solves");
+        }
+        let solve = t0.elapsed() / reps as u32;
         assert!(
             x.inner().col_as_slice(0).iter().all(|v| v.is_finite()),
             "finite solution"
         );
-        el
+        (factor, solve)
     }
-    (time::<SparseLu>(&op, n, reps), time::<DenseLu>(&op, n, reps))
+    let (sf, ss) = time::<SparseLu>(&op, n, reps);
+    let (df, ds) = time::<DenseLu>(&op, n, reps);
+    [(sf, df), (ss, ds)]
 }

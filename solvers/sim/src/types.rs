@@ -33,23 +33,27 @@ impl LinearSolverChoice {
     /// Jacobian's `n * n` entries are structurally nonzero.
     pub const DENSE_MAX_N: usize = 192;
     /// See [`Self::DENSE_MAX_N`].
-    pub const DENSE_MIN_DENSITY: f64 = 0.15;
+    pub const DENSE_MIN_DENSITY: f64 = 0.35;
 
     /// Whether this choice factorises a system of `n` unknowns and `nnz`
     /// Jacobian entries densely.
     ///
-    /// The `Auto` rule comes from `cargo bench --bench lu_crossover` (one
-    /// numeric LU plus one solve, least of 7 rounds, on a shared 2-core
-    /// machine; the table is in ARCHITECTURE.md). Up to n = 8 the dense LU
-    /// was as fast or faster on every pattern (0.57 to 1.03 of the sparse
-    /// time). Above, what decides is the fill-in of the sparse LU, which the
-    /// density only approximates: banded patterns without fill stay cheaper
-    /// sparse (the EV heat-pump model, n = 43 at density 0.10, is 2.5 times
-    /// slower dense, its ESDIRK34 stage 1.4 times), while scattered entries
-    /// that fill in make the dense LU 2 to 20 times faster. At density 0.15
-    /// and above the worst measured loss of choosing dense is 1.6 times on a
-    /// tridiagonal n = 16 (0.6 µs); below it, sparse. Beyond n = 192 nothing
-    /// was measured, so sparse.
+    /// The `Auto` rule comes from `cargo bench --bench lu_crossover` (per
+    /// pattern, one numeric LU plus one solve, and one solve alone, least of
+    /// 7 rounds on a shared 2-core machine; the table is in ARCHITECTURE.md).
+    /// A run solves several times per factorisation, so both count. Up to
+    /// n = 8 the dense LU plus solve took 0.50 to 0.94 of the sparse time and
+    /// a solve alone at most 1.26 times as long; whole runs of the test-set
+    /// problems were 0.92 to 1.05 times the sparse ones. Above, the dense
+    /// solve (`2 n^2` flops) is slower than the sparse one unless the sparse
+    /// factors fill in, which the density only approximates: POLLU (n = 20,
+    /// density 0.22) solves 2.3 times slower dense and runs 1.18 times slower;
+    /// the EV heat-pump model (n = 43, density 0.10) factorises 2.6 times and
+    /// solves 4.7 times slower dense, and its ESDIRK34 stage is 1.45 times
+    /// slower. At density 0.35 and above the synthetic patterns factorise 1.2
+    /// to 14 times faster dense, with a solve at most 1.74 times slower
+    /// (band 3, n = 16); below it, sparse. Beyond n = 192 nothing was
+    /// measured, so sparse.
     pub fn resolve(self, n: usize, nnz: usize) -> bool {
         match self {
             LinearSolverChoice::Sparse => false,
@@ -243,11 +247,13 @@ mod tests {
 
     #[test]
     fn auto_is_dense_for_small_or_dense_systems_only() {
-        // The test-set problems (n <= 8) and the EV heat-pump model (n = 43, nnz = 184).
+        // The small test-set problems (n <= 8), POLLU (n = 20, nnz = 86) and the EV
+        // heat-pump model (n = 43, nnz = 184).
         assert!(L::Auto.resolve(2, 4));
         assert!(L::Auto.resolve(8, 25));
+        assert!(!L::Auto.resolve(20, 86));
         assert!(!L::Auto.resolve(43, 184));
-        assert!(L::Auto.resolve(43, 347));
+        assert!(L::Auto.resolve(43, 783));
         assert!(!L::Auto.resolve(193, 193 * 193));
         assert!(!L::Sparse.resolve(2, 4));
         assert!(L::Dense.resolve(1000, 1000));
