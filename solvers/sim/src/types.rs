@@ -13,9 +13,76 @@ pub enum Method {
     Esdirk34,
 }
 
+/// Which LU factorises the Newton iteration matrix `M - h*gamma*J`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum LinearSolverChoice {
+    /// Dense for small or dense-enough systems, sparse otherwise
+    /// ([`LinearSolverChoice::resolve`]).
+    #[default]
+    Auto,
+    /// faer's sparse LU, with its symbolic analysis once per run.
+    Sparse,
+    /// faer's dense partial-pivoting LU of the scattered sparse matrix.
+    Dense,
+}
+
+impl LinearSolverChoice {
+    /// `Auto` picks the dense LU for every system of at most this many unknowns.
+    pub const DENSE_ALWAYS_N: usize = 8;
+    /// ... and up to this many when at least [`Self::DENSE_MIN_DENSITY`] of the
+    /// Jacobian's `n * n` entries are structurally nonzero.
+    pub const DENSE_MAX_N: usize = 192;
+    /// See [`Self::DENSE_MAX_N`].
+    pub const DENSE_MIN_DENSITY: f64 = 0.35;
+
+    /// Whether this choice factorises a system of `n` unknowns and `nnz`
+    /// Jacobian entries densely.
+    ///
+    /// The `Auto` rule comes from `cargo bench --bench lu_crossover` (per
+    /// pattern, one numeric LU plus one solve, and one solve alone, least of
+    /// 7 rounds on a shared 2-core machine; the table is in ARCHITECTURE.md).
+    /// A run solves several times per factorisation, so both count. Up to
+    /// n = 8 the dense LU plus solve took 0.50 to 0.94 of the sparse time and
+    /// a solve alone at most 1.26 times as long; whole runs of the test-set
+    /// problems were 0.92 to 1.05 times the sparse ones. Above, the dense
+    /// solve (`2 n^2` flops) is slower than the sparse one unless the sparse
+    /// factors fill in, which the density only approximates: POLLU (n = 20,
+    /// density 0.22) solves 2.3 times slower dense and runs 1.18 times slower;
+    /// the EV heat-pump model (n = 43, density 0.10) factorises 2.6 times and
+    /// solves 4.7 times slower dense, and its ESDIRK34 stage is 1.45 times
+    /// slower. At density 0.35 and above the synthetic patterns factorise 1.2
+    /// to 14 times faster dense, with a solve at most 1.74 times slower
+    /// (band 3, n = 16); below it, sparse. Beyond n = 192 nothing was
+    /// measured, so sparse.
+    pub fn resolve(self, n: usize, nnz: usize) -> bool {
+        match self {
+            LinearSolverChoice::Sparse => false,
+            LinearSolverChoice::Dense => true,
+            LinearSolverChoice::Auto => {
+                n <= Self::DENSE_ALWAYS_N
+                    || (n <= Self::DENSE_MAX_N && nnz as f64 >= Self::DENSE_MIN_DENSITY * (n * n) as f64)
+            }
+        }
+    }
+}
+
+impl std::str::FromStr for LinearSolverChoice {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(LinearSolverChoice::Auto),
+            "sparse" => Ok(LinearSolverChoice::Sparse),
+            "dense" => Ok(LinearSolverChoice::Dense),
+            _ => Err(format!("unknown linear solver `{s}` (expected auto, sparse or dense)")),
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct SimOptions {
     pub method: Method,
+    /// The LU of the Newton iteration matrix.
+    pub linear_solver: LinearSolverChoice,
     /// Relative tolerance.
     pub rtol: f64,
     /// Absolute tolerance per variable = `atol_scale * nominal_i` (unless `atol` is given).
@@ -40,6 +107,7 @@ impl Default for SimOptions {
     fn default() -> Self {
         Self {
             method: Method::Bdf,
+            linear_solver: LinearSolverChoice::Auto,
             rtol: 1e-6,
             atol_scale: 1e-6,
             atol: None,
@@ -170,5 +238,26 @@ impl SimResult {
     pub fn column(&self, name: &str) -> Option<Vec<f64>> {
         let j = self.names.iter().position(|n| n == name)?;
         Some(self.values.iter().map(|r| r[j]).collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::LinearSolverChoice as L;
+
+    #[test]
+    fn auto_is_dense_for_small_or_dense_systems_only() {
+        // The small test-set problems (n <= 8), POLLU (n = 20, nnz = 86) and the EV
+        // heat-pump model (n = 43, nnz = 184).
+        assert!(L::Auto.resolve(2, 4));
+        assert!(L::Auto.resolve(8, 25));
+        assert!(!L::Auto.resolve(20, 86));
+        assert!(!L::Auto.resolve(43, 184));
+        assert!(L::Auto.resolve(43, 783));
+        assert!(!L::Auto.resolve(193, 193 * 193));
+        assert!(!L::Sparse.resolve(2, 4));
+        assert!(L::Dense.resolve(1000, 1000));
+        assert_eq!("dense".parse::<L>(), Ok(L::Dense));
+        assert!("lu".parse::<L>().is_err());
     }
 }
