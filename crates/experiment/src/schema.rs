@@ -288,6 +288,11 @@ pub struct SolverSettings {
     /// run (`sim::E011`), which `on_solver_failure` then treats like any failed run.
     #[serde(default)]
     pub strict_domains: bool,
+    /// The LU of the Newton matrix: `"auto"` (the simulator's size-and-density rule),
+    /// `"sparse"` or `"dense"`. Unset is `auto`, and leaves the experiment's hash (and
+    /// so its checkpoints' stamp) as it was before the setting existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub linear_solver: Option<String>,
 }
 
 impl SolverSettings {
@@ -305,6 +310,10 @@ impl SolverSettings {
             o.method = kirchhoff_sim::Method::Esdirk34;
         }
         o.strict_domains = self.strict_domains;
+        // The parser admits only the names `LinearSolverChoice` reads.
+        if let Some(ls) = self.linear_solver.as_deref().and_then(|s| s.parse().ok()) {
+            o.linear_solver = ls;
+        }
         o
     }
 }
@@ -1712,7 +1721,11 @@ impl Reader {
         let outputs = self.outputs(top.get("outputs").map(|(_, v)| v));
         let mut solver = SolverSettings::default();
         if let Some((_, v)) = top.get("solver") {
-            if let Some(f) = self.fields(v, "[solver]", &["method", "rtol", "atol", "strict_domains"]) {
+            if let Some(f) = self.fields(
+                v,
+                "[solver]",
+                &["method", "rtol", "atol", "strict_domains", "linear_solver"],
+            ) {
                 if let Some((_, v)) = f.get("method") {
                     if let Some(m) = self.string(v) {
                         if m == "bdf" || m == "esdirk34" {
@@ -1733,6 +1746,20 @@ impl Reader {
                     match v.get_ref() {
                         DeValue::Boolean(b) => solver.strict_domains = *b,
                         _ => self.type_err("true or false for `strict_domains`", v),
+                    }
+                }
+                if let Some((_, v)) = f.get("linear_solver") {
+                    if let Some(m) = self.string(v) {
+                        if m.parse::<kirchhoff_sim::LinearSolverChoice>().is_ok() {
+                            solver.linear_solver = Some(m);
+                        } else {
+                            let span = self.span(v.span());
+                            self.invalid(
+                                format!("unknown linear solver `{m}`"),
+                                span,
+                                "use \"auto\", \"sparse\" or \"dense\"",
+                            );
+                        }
                     }
                 }
             }

@@ -640,6 +640,24 @@ fn solver_strict_domains_is_a_boolean_that_reaches_the_simulator() {
     assert_eq!(covered, "\"yes\"");
 }
 
+#[test]
+fn solver_linear_solver_reaches_the_simulator_and_leaves_the_hash_alone_when_unset() {
+    use kirchhoff_sim::LinearSolverChoice as L;
+    for (name, want) in [("auto", L::Auto), ("sparse", L::Sparse), ("dense", L::Dense)] {
+        let text = file(&format!("{NONE}\n[solver]\nlinear_solver = \"{name}\"\n"));
+        let e = parse_experiment(7, &text).unwrap_or_else(|d| panic!("{d:#?}"));
+        assert_eq!(e.solver.sim_options().linear_solver, want, "{name}");
+    }
+    // Unset, the serialized experiment (which the checkpoint stamp hashes) has no such field.
+    let default = parse_experiment(7, &file(NONE)).unwrap();
+    assert_eq!(default.solver.sim_options().linear_solver, L::Auto);
+    let json = serde_json::to_string(&default.solver).unwrap();
+    assert!(!json.contains("linear_solver"), "{json}");
+    let (d, covered) = one(&file(&format!("{NONE}\n[solver]\nlinear_solver = \"lu\"\n")));
+    assert_eq!((d.code.as_str(), covered.as_str()), ("experiment::E006", "\"lu\""));
+    assert!(d.help.as_deref().is_some_and(|h| h.contains("\"dense\"")), "{d:#?}");
+}
+
 /// Formulas that name something unknown, call an unknown function or misuse `start`/`final`/
 /// `change` are `experiment::E013` on the offending text.
 #[test]
