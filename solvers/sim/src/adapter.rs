@@ -399,6 +399,20 @@ fn _uses_vector(v: &V) -> usize {
     v.len()
 }
 
+/// `x` as the column-major `n x 1` right-hand side of a factorised
+/// `nrows x ncols` matrix, or the shape mismatch as an error.
+fn rhs_column(x: &mut V, nrows: usize, ncols: usize) -> Result<MatMut<'_, f64>, LaError> {
+    let x = x.inner_mut();
+    let n = x.nrows();
+    if x.ncols() != 1 || n != nrows {
+        return Err(LaError::Other(format!(
+            "right-hand side is {n} x {}, matrix is {nrows} x {ncols}",
+            x.ncols()
+        )));
+    }
+    Ok(MatMut::from_column_major_slice_mut(x.col_as_slice_mut(0), n, 1))
+}
+
 /// Sparse LU of the iteration matrix for diffsol's Newton solves: faer's
 /// LU with the symbolic analysis done once per solver (in `set_sparsity`) and
 /// only the numeric factorisation repeated, like diffsol's `FaerSparseLU`.
@@ -427,17 +441,7 @@ impl SparseLu {
         let Some(lu) = self.lu.as_ref() else {
             return Err(LaError::Other("LU not initialised".into()));
         };
-        let x = x.inner_mut();
-        let n = x.nrows();
-        if x.ncols() != 1 || n != lu.a.nrows() {
-            return Err(LaError::Other(format!(
-                "right-hand side is {n} x {}, matrix is {} x {}",
-                x.ncols(),
-                lu.a.nrows(),
-                lu.a.ncols()
-            )));
-        }
-        let rhs = MatMut::from_column_major_slice_mut(x.col_as_slice_mut(0), n, 1);
+        let rhs = rhs_column(x, lu.a.nrows(), lu.a.ncols())?;
         let f = LuRef::new_unchecked(&lu.symbolic, &lu.numeric);
         let mut scratch = lu.solve_scratch.borrow_mut();
         let stack = MemStack::new(&mut scratch);
@@ -521,17 +525,8 @@ impl DenseLu {
         let Some(lu) = self.lu.as_ref() else {
             return Err(LaError::Other("LU not initialised".into()));
         };
-        let x = x.inner_mut();
-        let n = x.nrows();
-        if x.ncols() != 1 || n != lu.lu.nrows() {
-            return Err(LaError::Other(format!(
-                "right-hand side is {n} x {}, matrix is {} x {}",
-                x.ncols(),
-                lu.lu.nrows(),
-                lu.lu.ncols()
-            )));
-        }
-        let rhs = MatMut::from_column_major_slice_mut(x.col_as_slice_mut(0), n, 1);
+        let rhs = rhs_column(x, lu.lu.nrows(), lu.lu.ncols())?;
+        let n = rhs.nrows();
         let perm = faer::perm::PermRef::new_checked(&lu.perm, &lu.perm_inv, n);
         let mut scratch = lu.solve_scratch.borrow_mut();
         let stack = MemStack::new(&mut scratch);
@@ -612,38 +607,39 @@ impl diffsol_la::LinearSolver<M> for DenseLu {
     }
 }
 
+/// A fixed sparse matrix as a diffsol linear operator, for feeding the LUs
+/// directly (their unit tests and `testing::lu_times`).
+pub(crate) struct FixedOp(pub(crate) M);
+
+impl diffsol_la::LinearOp for FixedOp {
+    type T = T;
+    type V = V;
+    type M = M;
+    type C = C;
+    fn nrows(&self) -> usize {
+        self.0.nrows()
+    }
+    fn ncols(&self) -> usize {
+        self.0.ncols()
+    }
+    fn context(&self) -> &C {
+        self.0.context()
+    }
+    fn matrix_inplace(&self, y: &mut M) {
+        y.inner_mut()[0].val_mut().copy_from_slice(self.0.inner()[0].val());
+    }
+    fn sparsity(&self) -> Option<SymbolicSparseColMat<usize>> {
+        self.0.inner()[0].symbolic().to_owned().ok()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use diffsol_la::LinearSolver as _;
 
-    /// A fixed sparse matrix as a diffsol linear operator.
-    struct Fixed(M);
-
-    impl diffsol_la::LinearOp for Fixed {
-        type T = T;
-        type V = V;
-        type M = M;
-        type C = C;
-        fn nrows(&self) -> usize {
-            self.0.nrows()
-        }
-        fn ncols(&self) -> usize {
-            self.0.ncols()
-        }
-        fn context(&self) -> &C {
-            self.0.context()
-        }
-        fn matrix_inplace(&self, y: &mut M) {
-            y.inner_mut()[0].val_mut().copy_from_slice(self.0.inner()[0].val());
-        }
-        fn sparsity(&self) -> Option<SymbolicSparseColMat<usize>> {
-            Some(self.0.inner()[0].symbolic().to_owned().unwrap())
-        }
-    }
-
     /// The operator of a 3 x 3 matrix given by rows, zeros left out of its pattern.
-    fn fixed3(dense: &[[f64; 3]; 3]) -> Fixed {
+    fn fixed3(dense: &[[f64; 3]; 3]) -> FixedOp {
         let mut pairs = Vec::new();
         let mut vals = Vec::new();
         for j in 0..3 {
@@ -657,7 +653,7 @@ mod tests {
         let (sym, _) = SymbolicSparseColMat::try_new_from_indices(3, 3, &pairs).unwrap();
         let mut a = M::new_from_sparsity(3, 3, Some(sym), C::default());
         a.inner_mut()[0].val_mut().copy_from_slice(&vals);
-        Fixed(a)
+        FixedOp(a)
     }
 
     fn solves_and_transpose_solves_with_pivoting<LS: diffsol_la::LinearSolver<M> + Default>() {

@@ -1024,33 +1024,10 @@ pub fn bench_chain() -> HeatChain {
 /// keeps the natural order; the cost of either LU depends on the pattern,
 /// not on the values.
 pub fn lu_times(pat: &CscPattern, reps: usize) -> [(std::time::Duration, std::time::Duration); 2] {
-    use crate::adapter::{DenseLu, SparseLu, C, M, V};
-    use diffsol::{Matrix, MatrixCommon, Vector, VectorCommon};
+    use crate::adapter::{DenseLu, FixedOp, SparseLu, C, M, V};
+    use diffsol::{Matrix, Vector, VectorCommon};
     use diffsol_la::LinearSolver;
     use faer::sparse::{Pair, SymbolicSparseColMat};
-
-    struct Fixed(M);
-    impl diffsol_la::LinearOp for Fixed {
-        type T = f64;
-        type V = V;
-        type M = M;
-        type C = C;
-        fn nrows(&self) -> usize {
-            self.0.nrows()
-        }
-        fn ncols(&self) -> usize {
-            self.0.ncols()
-        }
-        fn context(&self) -> &C {
-            self.0.context()
-        }
-        fn matrix_inplace(&self, y: &mut M) {
-            y.inner_mut()[0].val_mut().copy_from_slice(self.0.inner()[0].val());
-        }
-        fn sparsity(&self) -> Option<SymbolicSparseColMat<usize>> {
-            Some(self.0.inner()[0].symbolic().to_owned().expect("pattern"))
-        }
-    }
 
     let n = pat.n;
     let mut pairs: Vec<Pair<usize, usize>> = (0..n).map(|i| Pair::new(i, i)).collect();
@@ -1075,9 +1052,9 @@ pub fn lu_times(pat: &CscPattern, reps: usize) -> [(std::time::Duration, std::ti
             }
         }
     }
-    let op = Fixed(a);
+    let op = FixedOp(a);
     fn time<LS: LinearSolver<M> + Default>(
-        op: &Fixed,
+        op: &FixedOp,
         n: usize,
         reps: usize,
     ) -> (std::time::Duration, std::time::Duration) {
