@@ -864,18 +864,25 @@ mod tests {
         }
     }
 
-    /// The right-hand side's list of a model with tables, an external,
-    /// selects, comparisons and builtins, at ordinary and special states.
-    #[test]
-    fn a_models_rest_list_is_bit_identical() {
+    /// The test model with its hoisted lists, default parameters, discrete
+    /// values and an evaluation scratch.
+    fn fixture() -> (crate::CompiledModel, crate::model::Hoist, Vec<f64>, Vec<f64>, Scratch) {
         let m = model();
         let h = m.hoist.clone().expect("hoisted");
         let p = m.default_params();
         let d = vec![0.0; m.n_discrete()];
-        let mut ws = Scratch {
+        let ws = Scratch {
             v: vec![0.0; m.tape.ops.len()],
             args: vec![0.0; m.max_args],
         };
+        (m, h, p, d, ws)
+    }
+
+    /// The right-hand side's list of a model with tables, an external,
+    /// selects, comparisons and builtins, at ordinary and special states.
+    #[test]
+    fn a_models_rest_list_is_bit_identical() {
+        let (m, h, p, d, mut ws) = fixture();
         let states: Vec<[f64; 2]> = vec![
             [0.4, 1.3],
             [2.2, 2.7],
@@ -913,14 +920,7 @@ mod tests {
     /// external reaches the caller as a panic.
     #[test]
     fn errors_and_panics_of_externals_are_the_interpreters() {
-        let m = model();
-        let h = m.hoist.clone().expect("hoisted");
-        let p = m.default_params();
-        let d = vec![0.0; m.n_discrete()];
-        let mut ws = Scratch {
-            v: vec![0.0; m.tape.ops.len()],
-            args: vec![0.0; m.max_args],
-        };
+        let (m, h, p, d, mut ws) = fixture();
         let y = [-500.0, 1.0];
         let cx = model_ctx(&m, 0.3, &y, &d, &p);
         let prog = native::compile(&m.tape, &h.rest).unwrap();
