@@ -106,6 +106,10 @@ fn main() {
     // Runs per round: `REPS`, or as many as fill about 200 ms of the first hand-written run's
     // time, since the kernel updates a running thread's on-CPU time only at ticks (ms).
     let reps_env: Option<usize> = std::env::var("REPS").ok().and_then(|s| s.parse().ok());
+    // `ONLY=hires,orego` runs only those problems (for a profiler).
+    let only: Option<Vec<String>> = std::env::var("ONLY")
+        .ok()
+        .map(|s| s.split(',').map(|n| n.trim().to_string()).collect());
     println!(
         "Each ratio compares compiled and hand-written runs with the same LU; times are per run, on-CPU ({}), the least of 7 round means (rounds of about 200 ms).",
         if on_cpu().is_some() { "schedstat" } else { "wall, no schedstat" },
@@ -219,7 +223,10 @@ fn main() {
     // round by round. Each side's set-up (problem or simulator) is inside its round.
     const ROUNDS: usize = 7;
     let us = |d: Duration| d.as_secs_f64() * 1e6;
-    for p in &problems {
+    for p in problems
+        .iter()
+        .filter(|p| only.as_ref().is_none_or(|o| o.iter().any(|n| n == p.name)))
+    {
         let compiled = Compiled::new(p.file, p.names, p.t_end);
         let nc = kirchhoff::sim::System::n(compiled.model.compiled());
         let auto_dense = compiled.auto_dense(&p.opts);

@@ -609,8 +609,10 @@ impl diffsol_la::LinearSolver<M> for DenseLu {
 
 /// A fixed sparse matrix as a diffsol linear operator, for feeding the LUs
 /// directly (their unit tests and `testing::lu_times`).
+#[cfg(any(test, feature = "testing"))]
 pub(crate) struct FixedOp(pub(crate) M);
 
+#[cfg(any(test, feature = "testing"))]
 impl diffsol_la::LinearOp for FixedOp {
     type T = T;
     type V = V;
