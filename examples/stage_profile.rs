@@ -15,7 +15,8 @@
 //! same with the remembered table intervals on and off (issue 14), and also
 //! checks that both give the same final state, bit for bit. `-- N --compare-jit`
 //! likewise alternates the tape's native code (issue 14) with the
-//! interpreter, and also prints the JIT's compile time.
+//! interpreter, and also prints the JIT's compile time. `STAGE_LU=dense` runs
+//! everything with the dense LU instead of the one `Auto` picks (sparse).
 
 use kirchhoff::codegen::System;
 use kirchhoff::sim::OutputSpec;
@@ -48,6 +49,10 @@ fn main() {
         rtol: 1e-4,
         atol_scale: 1e-5,
         method: Method::Esdirk34,
+        linear_solver: match std::env::var("STAGE_LU").as_deref() {
+            Ok("dense") => kirchhoff::sim::LinearSolverChoice::Dense,
+            _ => kirchhoff::sim::LinearSolverChoice::Auto,
+        },
         ..SimSpec::default()
     };
     let first = model.simulate(&p, &spec).unwrap_or_else(|e| panic!("{e}"));

@@ -21,6 +21,8 @@ use faer::sparse::{Pair, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par};
 use kirchhoff_codegen::{EvalError, System};
 
+use crate::refactor::Refactor;
+
 pub(crate) type T = f64;
 pub(crate) type V = FaerVec<f64>;
 pub(crate) type M = FaerSparseMat<f64>;
@@ -413,16 +415,20 @@ fn rhs_column(x: &mut V, nrows: usize, ncols: usize) -> Result<MatMut<'_, f64>, 
     Ok(MatMut::from_column_major_slice_mut(x.col_as_slice_mut(0), n, 1))
 }
 
-/// Sparse LU of the iteration matrix for diffsol's Newton solves: faer's
-/// LU with the symbolic analysis done once per solver (in `set_sparsity`) and
-/// only the numeric factorisation repeated, like diffsol's `FaerSparseLU`.
+/// Sparse LU of the iteration matrix for diffsol's Newton solves.
 ///
-/// The difference is the solve: `FaerSparseLU` hands faer the right-hand
-/// side as a one-column matrix with column stride 0, which sends faer's row
-/// permutations down a per-row copy path that cost more than both triangular
-/// solves together (about an eighth of an EV stage). Here the right-hand
-/// side is passed as a column-major `n x 1` matrix; the arithmetic is the
-/// same, so results are bit-identical.
+/// faer chooses the fill-reducing column order (once, in `set_sparsity`) and
+/// the row pivots (at the first factorisation, and again whenever the kept
+/// pivots stop being acceptable); [`Refactor`] then refactorises on that
+/// pivot sequence and solves, without faer's per-call pivot search and fill
+/// analysis (see [`crate::refactor`] for the measured reason). If even fresh
+/// pivots fail its tolerance (a NaN-poisoned matrix, or one so ill-conditioned
+/// that faer's own choice is below it), faer's factors solve instead.
+///
+/// faer's solve is called with the right-hand side as a column-major `n x 1`
+/// matrix: diffsol's `FaerSparseLU` hands it a one-column matrix with column
+/// stride 0, which sends faer's row permutations down a per-row copy path
+/// that cost more than both triangular solves together.
 #[derive(Default)]
 pub(crate) struct SparseLu {
     lu: Option<SparseLuState>,
@@ -434,6 +440,40 @@ struct SparseLuState {
     numeric: NumericLu<usize, f64>,
     factor_scratch: MemBuffer,
     solve_scratch: RefCell<MemBuffer>,
+    /// The refactorisation on faer's last pivots, once there are any.
+    refactor: Option<Refactor>,
+    /// Whether `refactor` holds the current factors (else `numeric` does).
+    own: bool,
+    /// Scratch vector for `refactor`'s solves.
+    work: RefCell<Vec<f64>>,
+    /// Factorisations that pivoted afresh with faer (for tests).
+    repivots: usize,
+}
+
+impl SparseLuState {
+    /// faer's factorisation with pivoting, then a refactorisation on its pivots.
+    fn pivot(&mut self) {
+        let a = self.a.inner()[0].as_ref();
+        // As in diffsol's `FaerSparseLU`: a failed factorisation panics, and
+        // the simulator reports the caught panic as an error (sim::E009).
+        self.symbolic
+            .factorize_numeric_lu(
+                &mut self.numeric,
+                a,
+                Par::Seq,
+                MemStack::new(&mut self.factor_scratch),
+                Default::default(),
+            )
+            .expect("Failed to factorise matrix");
+        self.repivots += 1;
+        let f = LuRef::new_unchecked(&self.symbolic, &self.numeric);
+        let (p, _) = f.row_perm().arrays();
+        let (q, _) = f.col_perm().arrays();
+        let sym = a.symbolic();
+        let mut r = Refactor::new(sym.col_ptr(), sym.row_idx(), p, q);
+        self.own = r.factor(a.val());
+        self.refactor = Some(r);
+    }
 }
 
 impl SparseLu {
@@ -442,6 +482,20 @@ impl SparseLu {
             return Err(LaError::Other("LU not initialised".into()));
         };
         let rhs = rhs_column(x, lu.a.nrows(), lu.a.ncols())?;
+        if let (true, Some(r)) = (lu.own, lu.refactor.as_ref()) {
+            let x = rhs
+                .col_mut(0)
+                .try_as_col_major_mut()
+                .expect("a contiguous column")
+                .as_slice_mut();
+            let mut c = lu.work.borrow_mut();
+            if transpose {
+                r.solve_transpose(x, &mut c);
+            } else {
+                r.solve(x, &mut c);
+            }
+            return Ok(());
+        }
         let f = LuRef::new_unchecked(&lu.symbolic, &lu.numeric);
         let mut scratch = lu.solve_scratch.borrow_mut();
         let stack = MemStack::new(&mut scratch);
@@ -452,23 +506,25 @@ impl SparseLu {
         }
         Ok(())
     }
+
+    /// How many factorisations pivoted afresh (the rest kept the pivots).
+    #[cfg(test)]
+    fn repivots(&self) -> usize {
+        self.lu.as_ref().map_or(0, |l| l.repivots)
+    }
 }
 
 impl diffsol_la::LinearSolver<M> for SparseLu {
     fn set_linearisation<L: diffsol_la::LinearOp<T = T, V = V, M = M, C = C>>(&mut self, op: &L) {
         let lu = self.lu.as_mut().expect("set_sparsity before set_linearisation");
         op.matrix_inplace(&mut lu.a);
-        // As in diffsol's `FaerSparseLU`: a failed factorisation panics, and
-        // the simulator reports the caught panic as an error (sim::E009).
-        lu.symbolic
-            .factorize_numeric_lu(
-                &mut lu.numeric,
-                lu.a.inner()[0].as_ref(),
-                Par::Seq,
-                MemStack::new(&mut lu.factor_scratch),
-                Default::default(),
-            )
-            .expect("Failed to factorise matrix");
+        if let Some(r) = lu.refactor.as_mut() {
+            if r.factor(lu.a.inner()[0].val()) {
+                lu.own = true;
+                return;
+            }
+        }
+        lu.pivot();
     }
 
     fn set_sparsity<L: diffsol_la::LinearOp<T = T, V = V, M = M, C = C>>(&mut self, op: &L) {
@@ -480,12 +536,17 @@ impl diffsol_la::LinearSolver<M> for SparseLu {
             symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
             symbolic.solve_transpose_in_place_scratch::<f64>(1, Par::Seq),
         ])));
+        let n = op.nrows();
         self.lu = Some(SparseLuState {
             a,
             symbolic,
             numeric: NumericLu::new(),
             factor_scratch,
             solve_scratch,
+            refactor: None,
+            own: false,
+            work: RefCell::new(vec![0.0; n]),
+            repivots: 0,
         });
     }
 
@@ -708,5 +769,40 @@ mod tests {
         let mut lu = DenseLu::default();
         lu.set_sparsity(&op);
         lu.set_linearisation(&op);
+    }
+
+    /// The residual `max |A x - b|` after solving with `lu`.
+    fn residual(lu: &SparseLu, dense: &[[f64; 3]; 3], b: [f64; 3]) -> f64 {
+        let mut x = V::zeros(3, C::default());
+        sl_mut(&mut x).copy_from_slice(&b);
+        lu.solve_in_place(&mut x).unwrap();
+        let x = sl(&x);
+        (0..3)
+            .map(|i| ((0..3).map(|j| dense[i][j] * x[j]).sum::<f64>() - b[i]).abs())
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn sparse_lu_keeps_its_pivots_until_they_fail_and_then_pivots_afresh() {
+        let first = [[4.0, 1.0, 0.5], [1.0, 3.0, 1.0], [0.5, 1.0, 5.0]];
+        let mut lu = SparseLu::default();
+        let op = fixed3(&first);
+        lu.set_sparsity(&op);
+        lu.set_linearisation(&op);
+        assert_eq!(lu.repivots(), 1);
+        assert!(residual(&lu, &first, [1.0, 2.0, 3.0]) < 1e-12);
+        // New values on the same pattern: the old pivots still serve.
+        let second = [[8.0, 1.5, 0.5], [1.0, 6.0, 2.0], [0.5, 1.0, 9.0]];
+        lu.set_linearisation(&fixed3(&second));
+        assert_eq!(lu.repivots(), 1, "refactorised on the kept pivots");
+        assert!(residual(&lu, &second, [1.0, 2.0, 3.0]) < 1e-12);
+        // Every diagonal entry far below the entries under it: faer pivots again.
+        let third = [[1e-9, 1.0, 0.5], [1.0, 1e-9, 1.0], [0.5, 1.0, 1e-9]];
+        lu.set_linearisation(&fixed3(&third));
+        assert_eq!(lu.repivots(), 2, "pivoted afresh");
+        assert!(residual(&lu, &third, [1.0, 2.0, 3.0]) < 1e-9);
+        // And the first matrix again, on whatever pivots are current.
+        lu.set_linearisation(&fixed3(&first));
+        assert!(residual(&lu, &first, [1.0, 2.0, 3.0]) < 1e-12);
     }
 }

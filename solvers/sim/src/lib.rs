@@ -44,6 +44,7 @@ pub mod codes;
 mod consistent;
 mod error;
 mod exchange;
+mod refactor;
 mod sim;
 // Hand-written test systems only for the tests and benchmarks that enable them.
 #[cfg(feature = "testing")]

@@ -16,20 +16,21 @@ pub enum Method {
 /// Which LU factorises the Newton iteration matrix `M - h*gamma*J`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum LinearSolverChoice {
-    /// Dense for small or dense-enough systems, sparse otherwise
+    /// Dense for mid-sized dense-enough systems, sparse otherwise
     /// ([`LinearSolverChoice::resolve`]).
     #[default]
     Auto,
-    /// faer's sparse LU, with its symbolic analysis once per run.
+    /// The sparse LU: faer's symbolic analysis once per run and its pivots,
+    /// refactorised on them while they stay acceptable (`refactor.rs`).
     Sparse,
     /// faer's dense partial-pivoting LU of the scattered sparse matrix.
     Dense,
 }
 
 impl LinearSolverChoice {
-    /// `Auto` picks the dense LU for every system of at most this many unknowns.
-    pub const DENSE_ALWAYS_N: usize = 8;
-    /// ... and up to this many when at least [`Self::DENSE_MIN_DENSITY`] of the
+    /// `Auto` picks the dense LU only from this many unknowns...
+    pub const DENSE_MIN_N: usize = 40;
+    /// ... up to this many, when at least [`Self::DENSE_MIN_DENSITY`] of the
     /// Jacobian's `n * n` entries are structurally nonzero.
     pub const DENSE_MAX_N: usize = 192;
     /// See [`Self::DENSE_MAX_N`].
@@ -41,26 +42,23 @@ impl LinearSolverChoice {
     /// The `Auto` rule comes from `cargo bench --bench lu_crossover` (per
     /// pattern, one numeric LU plus one solve, and one solve alone, least of
     /// 7 rounds on a shared 2-core machine; the table is in ARCHITECTURE.md).
-    /// A run solves several times per factorisation, so both count. Up to
-    /// n = 8 the dense LU plus solve took 0.50 to 0.94 of the sparse time and
-    /// a solve alone at most 1.26 times as long; whole runs of the test-set
-    /// problems were 0.92 to 1.05 times the sparse ones. Above, the dense
-    /// solve (`2 n^2` flops) is slower than the sparse one unless the sparse
-    /// factors fill in, which the density only approximates: POLLU (n = 20,
-    /// density 0.22) solves 2.3 times slower dense and runs 1.18 times slower;
-    /// the EV heat-pump model (n = 43, density 0.10) factorises 2.6 times and
-    /// solves 4.7 times slower dense, and its ESDIRK34 stage is 1.45 times
-    /// slower. At density 0.35 and above the synthetic patterns factorise 1.2
-    /// to 14 times faster dense, with a solve at most 1.74 times slower
-    /// (band 3, n = 16); below it, sparse. Beyond n = 192 nothing was
-    /// measured, so sparse.
+    /// A run solves many times per factorisation (about 23 per LU in an EV
+    /// stage), so the solve counts most. Since the sparse LU refactorises on
+    /// kept pivots, its solve is faster than the dense one for every
+    /// synthetic pattern up to n = 32, full ones included (1.15 to 4.9
+    /// times), and its LU plus solve too up to n = 16. From n = 43 the dense
+    /// LU wins where the sparse factors fill in: at density 0.35 and above,
+    /// LU plus solve 0.08 to 0.58 of the sparse time and a solve 0.34 to 1.28
+    /// times as long. Below that density the sparse LU is kept; it is 2.6
+    /// times faster on the whole EV model run (n = 43, density 0.10). Beyond
+    /// n = 192 nothing was measured, so sparse.
     pub fn resolve(self, n: usize, nnz: usize) -> bool {
         match self {
             LinearSolverChoice::Sparse => false,
             LinearSolverChoice::Dense => true,
             LinearSolverChoice::Auto => {
-                n <= Self::DENSE_ALWAYS_N
-                    || (n <= Self::DENSE_MAX_N && nnz as f64 >= Self::DENSE_MIN_DENSITY * (n * n) as f64)
+                (Self::DENSE_MIN_N..=Self::DENSE_MAX_N).contains(&n)
+                    && nnz as f64 >= Self::DENSE_MIN_DENSITY * (n * n) as f64
             }
         }
     }
@@ -246,11 +244,13 @@ mod tests {
     use super::LinearSolverChoice as L;
 
     #[test]
-    fn auto_is_dense_for_small_or_dense_systems_only() {
+    fn auto_is_dense_for_mid_sized_dense_systems_only() {
         // The small test-set problems (n <= 8), POLLU (n = 20, nnz = 86) and the EV
         // heat-pump model (n = 43, nnz = 184).
-        assert!(L::Auto.resolve(2, 4));
-        assert!(L::Auto.resolve(8, 25));
+        assert!(!L::Auto.resolve(2, 4));
+        assert!(!L::Auto.resolve(8, 25));
+        assert!(!L::Auto.resolve(32, 32 * 32));
+        assert!(L::Auto.resolve(40, 40 * 40));
         assert!(!L::Auto.resolve(20, 86));
         assert!(!L::Auto.resolve(43, 184));
         assert!(L::Auto.resolve(43, 783));
