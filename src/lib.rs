@@ -1027,7 +1027,7 @@ pub struct SimSpec {
     /// Variables to record (flat names); `None` records all.
     pub vars: Option<Vec<String>>,
     pub method: Method,
-    /// The LU of the Newton iteration matrix: dense for small models under `Auto`.
+    /// The LU of the Newton iteration matrix: under `Auto`, dense only for mid-sized dense ones.
     pub linear_solver: LinearSolverChoice,
     /// The strict domain policy: an external function extrapolated beyond its accurate range
     /// stops the run (`sim::E011`) instead of giving a warning.

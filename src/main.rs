@@ -106,8 +106,9 @@ enum Command {
         atol: f64,
         #[arg(long, value_enum, default_value = "bdf")]
         method: MethodArg,
-        /// LU of the Newton iteration matrix: `auto` is dense for small models (the
-        /// measured crossover is in ARCHITECTURE.md), `sparse` or `dense` forces one.
+        /// LU of the Newton iteration matrix: `auto` is dense only for mid-sized dense
+        /// models (the measured crossover is in ARCHITECTURE.md), `sparse` or `dense`
+        /// forces one.
         #[arg(long, value_enum, default_value = "auto")]
         linear_solver: LinearSolverArg,
         /// Make a function's extrapolation beyond its accurate range an error (`sim::E011`)

@@ -561,10 +561,10 @@ impl diffsol_la::LinearSolver<M> for SparseLu {
 
 /// Dense LU of the iteration matrix: diffsol keeps writing the sparse matrix
 /// `M`, and each factorisation scatters its values into a preallocated dense
-/// matrix and factors that with faer's partial-pivoting LU. For small systems
-/// this is cheaper than the sparse LU, whose numeric phase spends most of
-/// its time on index bookkeeping (see [`crate::types::LinearSolverChoice`]
-/// for the measured crossover). Nothing is allocated after `set_sparsity`.
+/// matrix and factors that with faer's partial-pivoting LU. For mid-sized
+/// systems whose sparse factors fill in, this is cheaper than the sparse LU
+/// (see [`crate::types::LinearSolverChoice`] for the measured crossover).
+/// Nothing is allocated after `set_sparsity`.
 #[derive(Default)]
 pub(crate) struct DenseLu {
     lu: Option<DenseLuState>,

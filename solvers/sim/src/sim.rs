@@ -43,9 +43,9 @@ use crate::consistent::{worst, Consistency};
 use crate::error::SimError;
 use crate::types::*;
 
-/// diffsol's `FaerSparseLU` with a faster solve (see [`crate::adapter::SparseLu`]).
+/// The sparse LU that refactorises on kept pivots (see [`crate::adapter::SparseLu`]).
 type SparseLs = crate::adapter::SparseLu;
-/// The dense LU of small systems (see [`crate::adapter::DenseLu`]).
+/// The dense LU (see [`crate::adapter::DenseLu`]).
 type DenseLs = crate::adapter::DenseLu;
 
 /// Buffers and helpers of one simulator, separate from the diffsol problem so
