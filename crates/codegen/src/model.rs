@@ -220,9 +220,40 @@ pub struct Workspace {
     /// tape may have overwritten them from another parameter vector).
     hoist_key: Vec<f64>,
     hoist_valid: bool,
+    /// `Hoist::keys` as runs of consecutive parameters `(first, count)`, so
+    /// that the check compares slices (the EV model's 121 keys are 14 runs).
+    hoist_runs: Vec<(u32, u32)>,
     /// The last interval of each table coordinate, two per table, for the
     /// lookups of [`crate::tables::eval`].
     hints: Vec<Cell<u32>>,
+}
+
+/// Sorted parameter indices as runs `(first, count)` of consecutive ones.
+fn key_runs(keys: &[u32]) -> Vec<(u32, u32)> {
+    let mut runs: Vec<(u32, u32)> = Vec::new();
+    for &k in keys {
+        match runs.last_mut() {
+            Some((first, count)) if *first + *count == k => *count += 1,
+            _ => runs.push((k, 1)),
+        }
+    }
+    runs
+}
+
+/// Whether the parameters of `runs` in `p` equal `old` (their values in run
+/// order) bit for bit. Each run is compared without an early exit, which
+/// the compiler vectorises.
+fn keys_unchanged(runs: &[(u32, u32)], p: &[f64], old: &[f64]) -> bool {
+    let mut at = 0;
+    runs.iter().all(|&(first, count)| {
+        let (first, count) = (first as usize, count as usize);
+        let diff = p[first..first + count]
+            .iter()
+            .zip(&old[at..at + count])
+            .fold(0u64, |acc, (a, b)| acc | (a.to_bits() ^ b.to_bits()));
+        at += count;
+        diff == 0
+    })
 }
 
 /// Calls `f` with the workspace's table hints lent out, so that `f` can
@@ -634,12 +665,7 @@ impl CompiledModel {
     /// evaluating them only if a parameter they read changed (compared
     /// bitwise, so NaN parameters are handled like any other value).
     fn ensure_hoisted(&self, h: &Hoist, cx: &Ctx, ws: &mut Workspace) -> Result<(), EvalError> {
-        if ws.hoist_valid
-            && h.keys
-                .iter()
-                .zip(&ws.hoist_key)
-                .all(|(&k, old)| cx.p[k as usize].to_bits() == old.to_bits())
-        {
+        if ws.hoist_valid && keys_unchanged(&ws.hoist_runs, cx.p, &ws.hoist_key) {
             return Ok(());
         }
         ws.hoist_valid = false;
@@ -832,6 +858,7 @@ impl System for CompiledModel {
             pending: Vec::with_capacity(self.whens.iter().map(|w| w.actions.len()).sum()),
             hoist_key: vec![0.0; self.hoist.as_ref().map_or(0, |h| h.keys.len())],
             hoist_valid: false,
+            hoist_runs: self.hoist.as_ref().map_or_else(Vec::new, |h| key_runs(&h.keys)),
             hints: (0..2 * self.params.tables.len()).map(|_| Cell::new(0)).collect(),
         }
     }
@@ -1163,6 +1190,35 @@ mod tests {
     use crate::system::{EventMode, System};
     use kirchhoff_analysis::testing::DaeBuilder;
     use kirchhoff_dae::FunctionRegistry;
+
+    #[test]
+    fn the_hoisting_key_check_compares_runs_of_parameters_bit_for_bit() {
+        use super::{key_runs, keys_unchanged};
+        assert_eq!(key_runs(&[]), vec![]);
+        assert_eq!(key_runs(&[0, 1, 2, 5, 7, 8]), vec![(0, 3), (5, 1), (7, 2)]);
+        let keys = [1, 2, 3, 6, 9, 10];
+        let runs = key_runs(&keys);
+        let p: Vec<f64> = (0..12).map(|i| i as f64 * 0.5).collect();
+        let old: Vec<f64> = keys.iter().map(|&k| p[k as usize]).collect();
+        assert!(keys_unchanged(&runs, &p, &old));
+        // A parameter outside the keys may change.
+        let mut q = p.clone();
+        q[4] = 99.0;
+        assert!(keys_unchanged(&runs, &q, &old));
+        // Any key, in any run, may not; nor may its sign of zero or NaN payload.
+        for k in keys {
+            let mut q = p.clone();
+            q[k as usize] = f64::from_bits(q[k as usize].to_bits() ^ 1);
+            assert!(!keys_unchanged(&runs, &q, &old), "key {k}");
+        }
+        let (mut q, mut old0) = (p.clone(), old.clone());
+        q[1] = -0.0;
+        old0[0] = 0.0;
+        assert!(!keys_unchanged(&runs, &q, &old0));
+        q[1] = f64::NAN;
+        old0[0] = f64::NAN;
+        assert!(keys_unchanged(&runs, &q, &old0), "the same NaN bits are unchanged");
+    }
 
     /// Hoisted parameter expressions stay correct when the parameters change
     /// between calls on one workspace, also across full runs of the tape.
