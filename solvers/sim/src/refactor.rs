@@ -39,21 +39,18 @@ pub(crate) struct Refactor {
     lp: Vec<usize>,
     li: Vec<usize>,
     lx: Vec<f64>,
-    /// Strictly upper part of `U` by columns, rows ascending (the order the
-    /// left-looking elimination needs).
-    up: Vec<usize>,
-    ui: Vec<usize>,
-    ux: Vec<f64>,
     /// The diagonal of `U`: the pivots.
     ud: Vec<f64>,
     /// `U = U' D` with `U'` unit upper triangular and `D` the pivots: the
     /// strictly upper entries of `U'` (row, column, value), columns in
-    /// descending order, for the solves. A solve is then one flat loop per
-    /// factor, without per-column bookkeeping (most columns hold one to three
-    /// entries).
+    /// descending order and rows ascending within a column (the order the
+    /// left-looking elimination needs). Column `j` is `ubound[j + 1]..ubound[j]`.
+    /// A solve is then one flat loop per factor, without per-column
+    /// bookkeeping (most columns hold one to three entries).
     urow: Vec<u32>,
     ucol: Vec<u32>,
     uval: Vec<f64>,
+    ubound: Vec<usize>,
     /// The column of each strictly lower entry of `L` (rows in `li`).
     lcol: Vec<u32>,
     /// Zero between calls.
@@ -82,7 +79,8 @@ impl Refactor {
             }
             bptr.push(bmap.len());
         }
-        let (mut lp, mut li, mut up, mut ui) = (vec![0], Vec::new(), vec![0], Vec::new());
+        let (mut lp, mut li) = (vec![0], Vec::new());
+        let mut upper: Vec<Vec<u32>> = Vec::with_capacity(n);
         // `mark[r] == j + 1`: row `r` is already in column `j`'s pattern.
         let mut mark = vec![0usize; n];
         let mut heap = BinaryHeap::new();
@@ -107,13 +105,14 @@ impl Refactor {
             // Rows above the diagonal in ascending order: column `i` of `L`
             // only reaches rows below `i`, so a row joins the heap before it
             // is popped.
+            let mut rows = Vec::new();
             while let Some(Reverse(i)) = heap.pop() {
-                ui.push(i);
+                rows.push(i as u32);
                 for s in lp[i]..lp[i + 1] {
                     add(li[s], &mut mark, &mut heap, &mut lower);
                 }
             }
-            up.push(ui.len());
+            upper.push(rows);
             lower.sort_unstable();
             li.extend_from_slice(&lower);
             lp.push(li.len());
@@ -122,29 +121,27 @@ impl Refactor {
         for j in 0..n {
             lcol.extend(std::iter::repeat_n(j as u32, lp[j + 1] - lp[j]));
         }
-        let (mut urow, mut ucol) = (Vec::with_capacity(ui.len()), Vec::with_capacity(ui.len()));
-        for j in (0..n).rev() {
-            for &i in &ui[up[j]..up[j + 1]] {
-                urow.push(i as u32);
-                ucol.push(j as u32);
-            }
+        let (mut urow, mut ucol) = (Vec::new(), Vec::new());
+        let mut ubound = vec![0; n + 1];
+        for (j, rows) in upper.iter().enumerate().rev() {
+            urow.extend_from_slice(rows);
+            ucol.extend(std::iter::repeat_n(j as u32, rows.len()));
+            ubound[j] = urow.len();
         }
         Self {
             n,
+            uval: vec![0.0; urow.len()],
             urow,
             ucol,
-            uval: vec![0.0; ui.len()],
+            ubound,
             lcol,
             p: p.to_vec(),
             q: q.to_vec(),
             bptr,
             bmap,
             lx: vec![0.0; li.len()],
-            ux: vec![0.0; ui.len()],
             lp,
             li,
-            up,
-            ui,
             ud: vec![0.0; n],
             work: vec![0.0; n],
         }
@@ -153,7 +150,7 @@ impl Refactor {
     /// Entries of `L` and `U` together, the diagonal included.
     #[cfg(test)]
     pub(crate) fn nnz(&self) -> usize {
-        self.li.len() + self.ui.len() + self.n
+        self.li.len() + self.urow.len() + self.n
     }
 
     /// Factorises `A` with values `vals` (in the order of the pattern given
@@ -166,11 +163,12 @@ impl Refactor {
             for &(k, r) in &self.bmap[self.bptr[j]..self.bptr[j + 1]] {
                 w[r] += vals[k];
             }
-            let (u0, u1) = (self.up[j], self.up[j + 1]);
-            for (&i, ux) in self.ui[u0..u1].iter().zip(&mut self.ux[u0..u1]) {
+            let (u0, u1) = (self.ubound[j + 1], self.ubound[j]);
+            for (&i, u) in self.urow[u0..u1].iter().zip(&mut self.uval[u0..u1]) {
+                let i = i as usize;
                 let xi = w[i];
                 w[i] = 0.0;
-                *ux = xi;
+                *u = xi;
                 let (l0, l1) = (self.lp[i], self.lp[i + 1]);
                 for (&r, &l) in self.li[l0..l1].iter().zip(&self.lx[l0..l1]) {
                     w[r] -= l * xi;
@@ -198,12 +196,9 @@ impl Refactor {
                 *lx = w[r] / pivot;
                 w[r] = 0.0;
             }
-        }
-        let mut k = 0;
-        for j in (0..self.n).rev() {
-            for &ux in &self.ux[self.up[j]..self.up[j + 1]] {
-                self.uval[k] = ux / self.ud[j];
-                k += 1;
+            // Column j of U', now that its pivot is known.
+            for u in &mut self.uval[u0..u1] {
+                *u /= pivot;
             }
         }
         true
