@@ -9,6 +9,8 @@
 //! LU (`LinearSolverChoice::Sparse`) for the first ratio, its dense LU
 //! (`Dense`) for the second; the hand-written closures get the same LU type
 //! (`kirchhoff::sim::testing::baseline`). `auto` names the one `Auto` picks.
+//! For a profiler, `ONLY=hires,orego`, `LU=sparse|dense` and `SIDE=hand|compiled`
+//! narrow the run, and `REPS=n` fixes the runs per round (7 rounds).
 //! The compiled models are the test-set files in `systems/testset/`.
 //! Robertson's algebraic equation is solved explicitly by the analysis (the
 //! compiled model is the index-0 form); Akzo Nobel's `y6` is declared
@@ -110,6 +112,17 @@ fn main() {
     let only: Option<Vec<String>> = std::env::var("ONLY")
         .ok()
         .map(|s| s.split(',').map(|n| n.trim().to_string()).collect());
+    // `SIDE=hand` or `SIDE=compiled` runs only that side (for a profiler: the
+    // instructions of one side per run are then the whole process's, less its set-up).
+    let side = std::env::var("SIDE").ok();
+    let run_hand = side.as_deref() != Some("compiled");
+    let run_compiled = side.as_deref() != Some("hand");
+    // `LU=sparse` or `LU=dense` runs only that LU.
+    let lus: Vec<Lin> = match std::env::var("LU").as_deref() {
+        Ok("sparse") => vec![Lin::Sparse],
+        Ok("dense") => vec![Lin::Dense],
+        _ => vec![Lin::Sparse, Lin::Dense],
+    };
     println!(
         "Each ratio compares compiled and hand-written runs with the same LU; times are per run, on-CPU ({}), the least of 7 round means (rounds of about 200 ms).",
         if on_cpu().is_some() { "schedstat" } else { "wall, no schedstat" },
@@ -222,7 +235,14 @@ fn main() {
     // on-CPU time of `per_round` runs, the hand-written and the compiled runs alternating
     // round by round. Each side's set-up (problem or simulator) is inside its round.
     const ROUNDS: usize = 7;
-    let us = |d: Duration| d.as_secs_f64() * 1e6;
+    // A side that did not run (`SIDE`) shows as NaN.
+    let us = |d: Duration| {
+        if d == Duration::MAX {
+            f64::NAN
+        } else {
+            d.as_secs_f64() * 1e6
+        }
+    };
     for p in problems
         .iter()
         .filter(|p| only.as_ref().is_none_or(|o| o.iter().any(|n| n == p.name)))
@@ -231,9 +251,14 @@ fn main() {
         let nc = kirchhoff::sim::System::n(compiled.model.compiled());
         let auto_dense = compiled.auto_dense(&p.opts);
         // The estimate is wall time (never less than on-CPU time), so rounds are at most 200 ms.
-        let (_, _, one) = (p.hand)(Lin::Sparse, 10).expect("baseline");
-        let per_round = reps_env.unwrap_or((0.2 / one.as_secs_f64().max(1e-6)) as usize).max(1);
-        for lin in [Lin::Sparse, Lin::Dense] {
+        let per_round = match reps_env {
+            Some(r) => r.max(1),
+            None => {
+                let (_, _, one) = (p.hand)(Lin::Sparse, 10).expect("baseline");
+                ((0.2 / one.as_secs_f64().max(1e-6)) as usize).max(1)
+            }
+        };
+        for &lin in &lus {
             let opts = SimOptions {
                 linear_solver: lin,
                 ..p.opts.clone()
@@ -241,14 +266,19 @@ fn main() {
             let (mut th, mut tc) = (Duration::MAX, Duration::MAX);
             let (mut hand, mut comp) = (None, None);
             for _ in 0..ROUNDS {
-                let ((yh, sh, _), t) = timed(|| (p.hand)(lin, per_round).expect("baseline"));
-                th = th.min(t / per_round as u32);
-                hand = Some((yh, sh));
-                let ((yc, sc), t) = timed(|| compiled.run(&opts, per_round));
-                tc = tc.min(t / per_round as u32);
-                comp = Some((yc, sc));
+                if run_hand {
+                    let ((yh, sh, _), t) = timed(|| (p.hand)(lin, per_round).expect("baseline"));
+                    th = th.min(t / per_round as u32);
+                    hand = Some((yh, sh));
+                }
+                if run_compiled {
+                    let ((yc, sc), t) = timed(|| compiled.run(&opts, per_round));
+                    tc = tc.min(t / per_round as u32);
+                    comp = Some((yc, sc));
+                }
             }
-            let ((yh, sh), (yc, sc)) = (hand.expect("a round"), comp.expect("a round"));
+            let none = || (vec![f64::NAN; p.reference.len()], 0);
+            let ((yh, sh), (yc, sc)) = (hand.unwrap_or_else(none), comp.unwrap_or_else(none));
             let (a, r) = p.scd;
             println!(
                 "{:<10} | {:>2}/{:<2} | {:<6} | {:>17.1} | {:>13.1} | {:>5.2} | {:>9} / {:<9} | {:>9.2} / {:<9.2} | {}",

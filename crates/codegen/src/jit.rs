@@ -39,6 +39,7 @@ pub fn set_jit(on: bool) {
 
 /// Whether compiled models evaluate their hot lists as native code (false
 /// without the `jit` feature).
+#[inline]
 pub fn jit_enabled() -> bool {
     if !cfg!(feature = "jit") {
         return false;
@@ -46,12 +47,16 @@ pub fn jit_enabled() -> bool {
     match MODE.load(Ordering::Relaxed) {
         1 => false,
         2 => true,
-        _ => {
-            let on = std::env::var("KIRCHHOFF_JIT").map_or(true, |v| v.trim() != "0");
-            MODE.store(if on { 2 } else { 1 }, Ordering::Relaxed);
-            on
-        }
+        _ => read_jit_env(),
     }
+}
+
+/// The first [`jit_enabled`]: reads `KIRCHHOFF_JIT` once.
+#[cold]
+fn read_jit_env() -> bool {
+    let on = std::env::var("KIRCHHOFF_JIT").map_or(true, |v| v.trim() != "0");
+    MODE.store(if on { 2 } else { 1 }, Ordering::Relaxed);
+    on
 }
 
 /// Which hot list of a model a cache entry holds.
@@ -75,6 +80,7 @@ impl Cache {
     /// The compiled form of `list`, compiling it on the first call for
     /// `which` (each `which` must always be given the same list).
     #[cfg(feature = "jit")]
+    #[inline]
     fn program(&self, which: Hot, tape: &Tape, list: &[u32]) -> Option<&native::Program> {
         self.lists[which as usize]
             .get_or_init(|| native::compile(tape, list).map(Arc::new))
@@ -83,6 +89,7 @@ impl Cache {
 }
 
 /// [`tape::eval_list`], as native code where it is available and enabled.
+#[inline]
 pub(crate) fn eval_list(
     cache: &Cache,
     which: Hot,
@@ -198,6 +205,7 @@ mod native {
         /// Runs the list; `None` (nothing evaluated) if the inputs are
         /// shorter than the list reads, which the interpreter then reports
         /// as it always did.
+        #[inline]
         pub fn run(&self, tape: &Tape, cx: &Ctx, v: &mut [f64], args: &mut [f64]) -> Option<Result<(), EvalError>> {
             let lens = [cx.y.len(), cx.d.len(), cx.pre.len(), cx.p.len()];
             if lens.iter().zip(&self.need).any(|(have, need)| have < need) || v.len() < self.need_v {
@@ -263,6 +271,25 @@ mod native {
                 env.panic = Some(p);
                 f64::NAN
             }
+        }
+    }
+
+    /// Table `t` at `(a, b)` (op `i`): the interpreter's own interpolation,
+    /// called directly. A table whose data does not fit the parameter vector
+    /// goes through [`slow`], which keeps the interpreter's panic for it.
+    extern "C" fn table(env: *mut u8, i: u32, t: u32, a: f64, b: f64) -> f64 {
+        // SAFETY: as in `slow`; this shim only reads through `env`.
+        let e = unsafe { &*env.cast::<Env>() };
+        if e.err.is_some() || e.panic.is_some() {
+            return f64::NAN;
+        }
+        let cx = e.cx;
+        match cx.tables.get(t as usize) {
+            Some(m) if crate::tables::fits(m, cx.p.len()) => {
+                let b = if m.two_d { b } else { 0.0 };
+                crate::tables::eval(m, cx.p, a, b, cx.table_hints(t)).0
+            }
+            _ => slow(env, i),
         }
     }
 
@@ -367,6 +394,10 @@ mod native {
         sig_slow.params.push(AbiParam::new(ptr));
         sig_slow.params.push(AbiParam::new(types::I32));
         sig_slow.returns.push(AbiParam::new(types::F64));
+        let mut sig_table = sig_slow.clone();
+        sig_table.params.push(AbiParam::new(types::I32));
+        sig_table.params.push(AbiParam::new(types::F64));
+        sig_table.params.push(AbiParam::new(types::F64));
 
         let mut ctx = module.make_context();
         let mut fbc = FunctionBuilderContext::new();
@@ -392,6 +423,7 @@ mod native {
                     sig1: b.import_signature(f64s(1, None)),
                     sig2: b.import_signature(f64s(2, None)),
                     sig_slow: b.import_signature(sig_slow.clone()),
+                    sig_table: b.import_signature(sig_table.clone()),
                     b,
                     ptr,
                     env,
@@ -458,6 +490,7 @@ mod native {
         sig1: SigRef,
         sig2: SigRef,
         sig_slow: SigRef,
+        sig_table: SigRef,
     }
 
     impl Emitter<'_, '_> {
@@ -566,6 +599,15 @@ mod native {
                         _ => ins.fdiv(a, b),
                     }
                 }
+                // `tape::pow` squares by one multiplication: so does this,
+                // for a constant exponent 2.
+                Op::Pow(a, b)
+                    if matches!(self.tape.ops.get(b as usize), Some(&Op::Const(k))
+                        if self.tape.consts.get(k as usize).is_some_and(|&c| c == 2.0)) =>
+                {
+                    let a = self.val(a)?;
+                    self.b.ins().fmul(a, a)
+                }
                 Op::Pow(a, b) => {
                     let (a, b) = (self.val(a)?, self.val(b)?);
                     self.call(self.sig2, pow as extern "C" fn(f64, f64) -> f64 as usize, &[a, b])
@@ -612,11 +654,41 @@ mod native {
                     let a = self.val(a)?;
                     self.call(self.sig1, f1_fn(f) as usize, &[a])
                 }
+                // `tape::min` and `tape::max`: `b` if it is strictly beyond
+                // `a` or `a` is NaN, else `a`.
+                Op::F2(f @ (Builtin::Min | Builtin::Max), a, b) => {
+                    let (a, b) = (self.val(a)?, self.val(b)?);
+                    let cc = if f == Builtin::Min {
+                        FloatCC::LessThan
+                    } else {
+                        FloatCC::GreaterThan
+                    };
+                    let beyond = self.b.ins().fcmp(cc, b, a);
+                    let nan = self.b.ins().fcmp(FloatCC::Unordered, a, a);
+                    let take_b = self.b.ins().bor(beyond, nan);
+                    self.b.ins().select(take_b, b, a)
+                }
                 Op::F2(f, a, b) => {
                     let (a, b) = (self.val(a)?, self.val(b)?);
                     self.call(self.sig2, f2_fn(f) as usize, &[a, b])
                 }
-                Op::Table(..) | Op::Ext(..) => {
+                Op::Table(t, x, y) => {
+                    // A 1-D table has no second operand (`u32::MAX`).
+                    let x = self.val(x)?;
+                    let y = if y == u32::MAX {
+                        self.b.ins().f64const(0.0)
+                    } else {
+                        self.val(y)?
+                    };
+                    let idx = self.b.ins().iconst(types::I32, i as i64);
+                    let t = self.b.ins().iconst(types::I32, t as i64);
+                    self.call(
+                        self.sig_table,
+                        table as extern "C" fn(*mut u8, u32, u32, f64, f64) -> f64 as usize,
+                        &[self.env, idx, t, x, y],
+                    )
+                }
+                Op::Ext(..) => {
                     let idx = self.b.ins().iconst(types::I32, i as i64);
                     self.call(
                         self.sig_slow,
@@ -714,6 +786,8 @@ mod tests {
             b.constant(f64::NAN),
             b.constant(-0.0),
             b.constant(1.5),
+            // The exponent the native code squares for.
+            b.constant(2.0),
         ];
         let mut ins = y.clone();
         ins.extend_from_slice(&leaves);
@@ -914,6 +988,30 @@ mod tests {
         super::set_jit(true);
         assert_eq!(res[0], res[1]);
         assert_eq!(out[0].map(f64::to_bits), out[1].map(f64::to_bits));
+    }
+
+    /// A table whose data lies beyond the parameter vector is not read by
+    /// the direct table shim: it panics as the interpreter does, and the
+    /// panic reaches the caller.
+    #[test]
+    fn a_table_outside_the_parameters_panics_as_in_the_interpreter() {
+        let (m, h, p, d, mut ws) = fixture();
+        // The scalar parameters stay (the list's own loads need them); the
+        // table data after them is cut off.
+        let first_table = m.params.tables.iter().map(|t| t.x_off as usize).min().unwrap();
+        let short = &p[..first_table];
+        let y = [0.4, 1.3];
+        let cx = model_ctx(&m, 0.3, &y, &d, short);
+        assert!(m.params.tables.iter().all(|t| !crate::tables::fits(t, short.len())));
+        let prog = native::compile(&m.tape, &h.rest).unwrap();
+        let (mut v, mut args) = (ws.v.clone(), ws.args.clone());
+        let native = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            prog.run(&m.tape, &cx, &mut v, &mut args)
+        }));
+        let interpreted = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            tape::eval_list(&m.tape, &h.rest, &cx, &mut ws.v, &mut ws.args)
+        }));
+        assert!(native.is_err() && interpreted.is_err());
     }
 
     /// An unbound external gives the interpreter's error, and a panic in an

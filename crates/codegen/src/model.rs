@@ -220,6 +220,9 @@ pub struct Workspace {
     /// tape may have overwritten them from another parameter vector).
     hoist_key: Vec<f64>,
     hoist_valid: bool,
+    /// Set by [`System::pin_params`]: the caller promises the same
+    /// parameters on every call, so a valid hoist needs no key check.
+    pinned: bool,
     /// `Hoist::keys` as runs of consecutive parameters `(first, count)`, so
     /// that the check compares slices (the EV model's 121 keys are 14 runs).
     hoist_runs: Vec<(u32, u32)>,
@@ -260,6 +263,7 @@ fn keys_unchanged(runs: &[(u32, u32)], p: &[f64], old: &[f64]) -> bool {
 /// build a [`Ctx`] from them while it borrows the rest of the workspace
 /// mutably. (A panic inside `f` loses only the hints, which then start
 /// afresh.)
+#[inline]
 fn lend_hints<R>(ws: &mut Workspace, f: impl FnOnce(&[Cell<u32>], &mut Workspace) -> R) -> R {
     let hints = std::mem::take(&mut ws.hints);
     let lent = if TABLE_HINTS.load(std::sync::atomic::Ordering::Relaxed) {
@@ -629,6 +633,7 @@ impl CompiledModel {
     }
 
     #[allow(clippy::too_many_arguments)]
+    #[inline]
     fn ctx<'a>(
         &'a self,
         t: f64,
@@ -664,10 +669,25 @@ impl CompiledModel {
     /// Makes the hoisted slots of `ws.v` hold their values for `cx.p`,
     /// evaluating them only if a parameter they read changed (compared
     /// bitwise, so NaN parameters are handled like any other value).
+    #[inline]
     fn ensure_hoisted(&self, h: &Hoist, cx: &Ctx, ws: &mut Workspace) -> Result<(), EvalError> {
-        if ws.hoist_valid && keys_unchanged(&ws.hoist_runs, cx.p, &ws.hoist_key) {
+        if ws.hoist_valid && (ws.pinned || keys_unchanged(&ws.hoist_runs, cx.p, &ws.hoist_key)) {
+            // A broken promise would silently reuse stale values: tests and
+            // debug builds check it.
+            debug_assert!(
+                keys_unchanged(&ws.hoist_runs, cx.p, &ws.hoist_key),
+                "parameters changed while pinned"
+            );
             return Ok(());
         }
+        self.compute_hoisted(h, cx, ws)
+    }
+
+    /// The hoisted ops for `cx.p`, and their keys: once per parameter set,
+    /// so kept out of line from the per-evaluation path.
+    #[cold]
+    #[inline(never)]
+    fn compute_hoisted(&self, h: &Hoist, cx: &Ctx, ws: &mut Workspace) -> Result<(), EvalError> {
         ws.hoist_valid = false;
         tape::eval_list(&self.tape, &h.ops, cx, &mut ws.v, &mut ws.args)?;
         for (old, &k) in ws.hoist_key.iter_mut().zip(&h.keys) {
@@ -679,6 +699,7 @@ impl CompiledModel {
 
     /// Runs the main segment (`f`), skipping the hoisted ops when their
     /// values are current.
+    #[inline]
     fn run_main(&self, cx: &Ctx, ws: &mut Workspace) -> Result<(), EvalError> {
         match &self.hoist {
             None => self.run(self.main_end, cx, ws),
@@ -697,6 +718,8 @@ impl CompiledModel {
         (g, HYSTERESIS * (1.0 + l.abs() + rh.abs()))
     }
 
+    #[cold]
+    #[inline(never)]
     fn non_finite(&self, t: f64, ws: &Workspace, row: usize) -> EvalError {
         let named = self.named_slots.iter().find(|(s, _)| !ws.v[*s as usize].is_finite());
         let (variable, slot) = match named {
@@ -858,6 +881,7 @@ impl System for CompiledModel {
             pending: Vec::with_capacity(self.whens.iter().map(|w| w.actions.len()).sum()),
             hoist_key: vec![0.0; self.hoist.as_ref().map_or(0, |h| h.keys.len())],
             hoist_valid: false,
+            pinned: false,
             hoist_runs: self.hoist.as_ref().map_or_else(Vec::new, |h| key_runs(&h.keys)),
             hints: (0..2 * self.params.tables.len()).map(|_| Cell::new(0)).collect(),
         }
@@ -932,6 +956,13 @@ impl System for CompiledModel {
 
     fn jacobian_pattern(&self) -> &CscPattern {
         &self.pattern
+    }
+
+    fn pin_params(&self, ws: &mut Workspace, p: Option<&[f64]>) {
+        // The next evaluation computes the hoisted values afresh (for the
+        // pinned parameters) and records their keys.
+        ws.hoist_valid = false;
+        ws.pinned = p.is_some();
     }
 
     fn jacobian(

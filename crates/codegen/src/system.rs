@@ -252,6 +252,15 @@ pub trait System: Send + Sync {
         out: &mut [f64],
     ) -> Result<(), EvalError>;
 
+    /// Promises (`Some(p)`) that every evaluation with `ws` until the next
+    /// call gets parameters equal to `p`, bit for bit, or withdraws the
+    /// promise (`None`). A model may then skip checking which parameters
+    /// changed between calls; the caller that owns the parameter vector (the
+    /// simulator's adapter) makes the promise again whenever it replaces it.
+    fn pin_params(&self, ws: &mut Self::Workspace, p: Option<&[f64]>) {
+        let _ = (ws, p);
+    }
+
     /// Names of the `d` entries, for event and chattering reports; empty if
     /// the model does not name them.
     fn d_names(&self) -> &[String] {

@@ -62,6 +62,16 @@ fn locate(
     ((i), i + 1, (a - xs[i]) / h, 1.0 / h)
 }
 
+/// Whether [`eval`] of `m` reads only inside a parameter vector of length
+/// `len` (so cannot panic).
+pub fn fits(m: &TableMeta, len: usize) -> bool {
+    let (nx, ny) = (m.nx as usize, m.ny as usize);
+    let values = if m.two_d { nx * ny } else { nx };
+    m.x_off as usize + nx <= len
+        && (!m.two_d || m.y_off as usize + ny <= len)
+        && m.v_off as usize + values.max(1) <= len
+}
+
 /// Value and partial derivatives `(f, df/da, df/db)`; `b` is ignored for
 /// 1-D tables. `hints` are the interval counts remembered for this table's
 /// two coordinates (an empty slice remembers nothing); they change the speed

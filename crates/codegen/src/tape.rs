@@ -282,11 +282,32 @@ pub(crate) fn df1(f: Builtin, a: f64) -> f64 {
 
 pub(crate) fn f2(f: Builtin, a: f64, b: f64) -> f64 {
     match f {
-        Builtin::Min => a.min(b),
-        Builtin::Max => a.max(b),
+        Builtin::Min => min(a, b),
+        Builtin::Max => max(a, b),
         Builtin::Atan2 => a.atan2(b),
         Builtin::Pow => pow(a, b),
         _ => f64::NAN,
+    }
+}
+
+/// `min(a, b)`: the other operand if one is NaN (as `f64::min`), and `a`
+/// for equal operands, so that the sign of a zero result is defined (it is
+/// not for `f64::min`) and the native code can do exactly the same with
+/// comparisons and selects.
+pub(crate) fn min(a: f64, b: f64) -> f64 {
+    if b < a || a.is_nan() {
+        b
+    } else {
+        a
+    }
+}
+
+/// `max(a, b)`, as [`min`]: the other operand if one is NaN, `a` if equal.
+pub(crate) fn max(a: f64, b: f64) -> f64 {
+    if b > a || a.is_nan() {
+        b
+    } else {
+        a
     }
 }
 
@@ -599,5 +620,25 @@ mod tests {
         assert_eq!(part[sel as usize], 3.0);
         assert_eq!(part[sel as usize], full[sel as usize]);
         assert!(part[unrelated as usize].is_nan() && part[after as usize].is_nan());
+    }
+
+    #[test]
+    fn min_and_max_pass_over_nan_and_keep_the_first_of_equal_operands() {
+        let bits = |x: f64| x.to_bits();
+        for (f, lo) in [(min as fn(f64, f64) -> f64, true), (max, false)] {
+            let (small, large) = (-1.5, 2.0);
+            assert_eq!(f(small, large), if lo { small } else { large });
+            assert_eq!(f(large, small), if lo { small } else { large });
+            assert_eq!(f(f64::NAN, 3.0), 3.0);
+            assert_eq!(f(3.0, f64::NAN), 3.0);
+            assert!(f(f64::NAN, f64::NAN).is_nan());
+            // Equal operands, signed zeros included: the first.
+            assert_eq!(bits(f(0.0, -0.0)), bits(0.0));
+            assert_eq!(bits(f(-0.0, 0.0)), bits(-0.0));
+            assert_eq!(
+                f(f64::NEG_INFINITY, f64::INFINITY),
+                if lo { f64::NEG_INFINITY } else { f64::INFINITY }
+            );
+        }
     }
 }

@@ -38,7 +38,8 @@ pub(crate) struct Counters {
 pub(crate) struct Adapter<'m, S: System> {
     pub model: &'m S,
     pub n: usize,
-    pub p: Vec<f64>,
+    /// Written only by [`Adapter::set_params`], which keeps the workspace pinned to it.
+    p: Vec<f64>,
     pub d: RefCell<Vec<f64>>,
     pub ws: RefCell<S::Workspace>,
     /// The first evaluation error since the last [`Adapter::take_error`].
@@ -107,12 +108,14 @@ impl<'m, S: System> Adapter<'m, S> {
             .iter()
             .map(|&b| if b { 1.0 } else { 0.0 })
             .collect();
+        let mut ws = model.workspace();
+        model.pin_params(&mut ws, Some(&p));
         Ok(Self {
             model,
             n,
             p,
             d: RefCell::new(d),
-            ws: RefCell::new(model.workspace()),
+            ws: RefCell::new(ws),
             err: RefCell::new(None),
             counters: Counters::default(),
             y0: RefCell::new(vec![0.0; n]),
@@ -123,6 +126,27 @@ impl<'m, S: System> Adapter<'m, S> {
             mass_sparsity,
             mass_diag,
         })
+    }
+
+    /// Replaces the parameters, renewing the workspace's promise that every
+    /// evaluation gets them ([`System::pin_params`]). Nothing else may write
+    /// `p`.
+    pub fn set_params(&mut self, p: &[f64]) {
+        self.p.clear();
+        self.p.extend_from_slice(p);
+        self.model.pin_params(self.ws.get_mut(), Some(&self.p));
+    }
+
+    pub fn p(&self) -> &[f64] {
+        &self.p
+    }
+
+    /// A fresh workspace (after a panic left the old one in an unknown
+    /// state), pinned to the current parameters.
+    pub fn reset_workspace(&mut self) {
+        let mut ws = self.model.workspace();
+        self.model.pin_params(&mut ws, Some(&self.p));
+        self.ws = RefCell::new(ws);
     }
 
     pub fn has_mass(&self) -> bool {

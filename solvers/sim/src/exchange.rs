@@ -74,12 +74,11 @@ impl<'m, S: System> Exchange<'m, S> {
 
     /// Replaces the parameter vector (length `n_params`).
     pub fn set_params(&mut self, p: &[f64]) {
-        self.adapter.p.clear();
-        self.adapter.p.extend_from_slice(p);
+        self.adapter.set_params(p);
     }
 
     pub fn params(&self) -> &[f64] {
-        &self.adapter.p
+        self.adapter.p()
     }
 
     /// The discrete values `d`.
@@ -97,7 +96,7 @@ impl<'m, S: System> Exchange<'m, S> {
         let model = self.adapter.model;
         let mut y = vec![0.0; model.n()];
         let mut d = vec![0.0; model.n_discrete()];
-        model.start(&self.adapter.p, &mut y, &mut d);
+        model.start(self.adapter.p(), &mut y, &mut d);
         self.set_discrete(&d);
         y
     }
@@ -140,7 +139,7 @@ impl<'m, S: System> Exchange<'m, S> {
         let d = self.adapter.d.borrow();
         self.adapter
             .model
-            .outputs(t, y, &d, &self.adapter.p, &mut self.adapter.ws.borrow_mut(), out)
+            .outputs(t, y, &d, self.adapter.p(), &mut self.adapter.ws.borrow_mut(), out)
             .map_err(SimError::Eval)
     }
 
@@ -173,6 +172,6 @@ impl<'m, S: System> Exchange<'m, S> {
     /// The first time event strictly after `t`, if any.
     pub fn next_time_event(&self, t: f64) -> Option<f64> {
         let d = self.adapter.d.borrow();
-        self.adapter.model.next_time_event(t, &d, &self.adapter.p)
+        self.adapter.model.next_time_event(t, &d, self.adapter.p())
     }
 }

@@ -123,7 +123,7 @@ fn track_point<S: System>(
     }
     let d = a.d.borrow();
     let y = y.unwrap_or(&w.y);
-    a.model.outputs(t, y, &d, &a.p, &mut a.ws.borrow_mut(), &mut w.outs)?;
+    a.model.outputs(t, y, &d, a.p(), &mut a.ws.borrow_mut(), &mut w.outs)?;
     rec.track(&w.outs);
     Ok(())
 }
@@ -234,13 +234,11 @@ impl<'m, S: System> Simulator<'m, S> {
 
     /// Replaces the parameter vector (length `n_params`).
     pub fn set_params(&mut self, p: &[f64]) {
-        let a = self.problem.eqn_mut();
-        a.p.clear();
-        a.p.extend_from_slice(p);
+        self.problem.eqn_mut().set_params(p);
     }
 
     pub fn params(&self) -> &[f64] {
-        &self.problem.eqn().p
+        self.problem.eqn().p()
     }
 
     /// The model's start values at `t0` under the current parameters.
@@ -312,7 +310,7 @@ impl<'m, S: System> Simulator<'m, S> {
 
     fn reset_after_panic(&mut self) {
         let a = self.problem.eqn_mut();
-        a.ws = std::cell::RefCell::new(a.model.workspace());
+        a.reset_workspace();
         a.err = std::cell::RefCell::new(None);
     }
 
@@ -355,7 +353,7 @@ impl<'m, S: System> Simulator<'m, S> {
         } else if start.y.len() == w.n_states {
             // Algebraic guesses from the model's start values.
             let mut dd = vec![0.0; model.n_discrete()];
-            model.start(&self.problem.eqn().p, &mut w.y, &mut dd);
+            model.start(self.problem.eqn().p(), &mut w.y, &mut dd);
             for (k, &i) in w.state_idx.iter().enumerate() {
                 w.y[i] = start.y[k];
             }
@@ -580,7 +578,7 @@ pub(crate) fn iterate_events<S: System>(
         let changed = {
             let mut d = a.d.borrow_mut();
             a.model
-                .update_discrete(mode, t, y, &ev.d_pre, &mut d, &a.p, &mut a.ws.borrow_mut())?
+                .update_discrete(mode, t, y, &ev.d_pre, &mut d, a.p(), &mut a.ws.borrow_mut())?
         };
         if !changed {
             return Ok(any);
@@ -709,7 +707,7 @@ impl Schedule {
 fn row_values<S: System>(a: &Adapter<'_, S>, w: &mut Work, out: &OutputSpec, t: f64) -> Result<Vec<f64>, SimError> {
     let d = a.d.borrow();
     a.model
-        .outputs(t, &w.y, &d, &a.p, &mut a.ws.borrow_mut(), &mut w.outs)?;
+        .outputs(t, &w.y, &d, a.p(), &mut a.ws.borrow_mut(), &mut w.outs)?;
     Ok(match &out.vars {
         None => w.outs.clone(),
         Some(v) => v.iter().map(|&i| w.outs[i]).collect(),
@@ -727,7 +725,7 @@ fn push_row<S: System>(
 ) -> Result<(), SimError> {
     let d = a.d.borrow();
     let y = y.unwrap_or(&w.y);
-    a.model.outputs(t, y, &d, &a.p, &mut a.ws.borrow_mut(), &mut w.outs)?;
+    a.model.outputs(t, y, &d, a.p(), &mut a.ws.borrow_mut(), &mut w.outs)?;
     check_domains(a.model, t, &a.ws.borrow(), true, rec)?;
     let row = match &out.vars {
         None => w.outs.clone(),
@@ -884,7 +882,7 @@ fn fill_stats<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S
 /// or `t_end` after it is merged into that stop.
 fn next_stop<S: System>(a: &Adapter<'_, S>, t: f64, t_end: f64, snaps: &Snapshots) -> (f64, bool) {
     let d = a.d.borrow();
-    let te = match a.model.next_time_event(t, &d, &a.p) {
+    let te = match a.model.next_time_event(t, &d, a.p()) {
         Some(te) if te > t && te < t_end => Some(te),
         _ => None,
     };
