@@ -287,7 +287,7 @@ mod native {
         match cx.tables.get(t as usize) {
             Some(m) if crate::tables::fits(m, cx.p.len()) => {
                 let b = if m.two_d { b } else { 0.0 };
-                crate::tables::eval(m, cx.p, a, b, cx.table_hints(t)).0
+                crate::tables::value(m, cx.p, a, b, cx.table_hints(t))
             }
             _ => slow(env, i),
         }

@@ -940,17 +940,17 @@ impl System for CompiledModel {
         lend_hints(ws, |hints, ws| {
             let cx = self.ctx(t, y, d, d, p, false, hints);
             self.run_main(&cx, ws)?;
-            let mut bad = None;
-            for (i, (o, &s)) in out.iter_mut().zip(&self.rows).enumerate() {
+            for (o, &s) in out.iter_mut().zip(&self.rows) {
                 *o = ws.v[s as usize];
-                if !o.is_finite() && bad.is_none() {
-                    bad = Some(i);
-                }
             }
-            match bad {
-                Some(i) => Err(self.non_finite(t, ws, i)),
-                None => Ok(()),
+            // One branch-free pass (it vectorises); the first bad row is
+            // searched for only when there is one.
+            let finite = out.iter().fold(true, |ok, x| ok & x.is_finite());
+            if finite {
+                return Ok(());
             }
+            let i = out.iter().position(|x| !x.is_finite()).unwrap_or(0);
+            Err(self.non_finite(t, ws, i))
         })
     }
 
@@ -1117,7 +1117,7 @@ impl System for CompiledModel {
         outputs: bool,
         warnings: &mut Vec<DomainWarning>,
     ) -> Result<(), EvalError> {
-        if !DOMAIN_CHECKS.load(std::sync::atomic::Ordering::Relaxed) {
+        if self.ext_ops.is_empty() || !DOMAIN_CHECKS.load(std::sync::atomic::Ordering::Relaxed) {
             return Ok(());
         }
         let end = if outputs { self.outputs_end } else { self.main_end };

@@ -62,6 +62,57 @@ fn locate(
     ((i), i + 1, (a - xs[i]) / h, 1.0 / h)
 }
 
+/// [`locate`] without the derivative: `(i0, i1, w)`, the same arithmetic.
+#[inline]
+fn position(
+    xs: &[f64],
+    a: f64,
+    interp: Interpolation,
+    extrap: Extrapolation,
+    hint: Option<&Cell<u32>>,
+) -> (usize, usize, f64) {
+    let n = xs.len();
+    if n <= 1 {
+        return (0, 0, 0.0);
+    }
+    if interp == Interpolation::Constant {
+        let i = count_le(xs, a, hint).saturating_sub(1);
+        return (i, i, 0.0);
+    }
+    if extrap == Extrapolation::Hold {
+        if a < xs[0] {
+            return (0, 0, 0.0);
+        }
+        if a > xs[n - 1] {
+            return (n - 1, n - 1, 0.0);
+        }
+    }
+    let i = count_le(xs, a, hint).clamp(1, n - 1) - 1;
+    let h = xs[i + 1] - xs[i];
+    (i, i + 1, (a - xs[i]) / h)
+}
+
+/// The value of [`eval`] alone, bit for bit, for the evaluations that need
+/// no derivative (the right-hand side, roots and outputs).
+#[inline]
+pub fn value(m: &TableMeta, p: &[f64], a: f64, b: f64, hints: &[Cell<u32>]) -> f64 {
+    let xs = &p[m.x_off as usize..(m.x_off + m.nx) as usize];
+    let vs = &p[m.v_off as usize..];
+    let (i0, i1, w) = position(xs, a, m.interpolation, m.extrapolation, hints.first());
+    if !m.two_d {
+        let (v0, v1) = (vs[i0], vs[i1]);
+        return v0 + w * (v1 - v0);
+    }
+    let ys = &p[m.y_off as usize..(m.y_off + m.ny) as usize];
+    let (j0, j1, u) = position(ys, b, m.interpolation, m.extrapolation, hints.get(1));
+    let ny = m.ny as usize;
+    let v = |i: usize, j: usize| vs[i * ny + j];
+    let (v00, v10, v01, v11) = (v(i0, j0), v(i1, j0), v(i0, j1), v(i1, j1));
+    let f0 = v00 + w * (v10 - v00);
+    let f1 = v01 + w * (v11 - v01);
+    f0 + u * (f1 - f0)
+}
+
 /// Whether [`eval`] of `m` reads only inside a parameter vector of length
 /// `len` (so cannot panic).
 pub fn fits(m: &TableMeta, len: usize) -> bool {
@@ -123,6 +174,38 @@ mod tests {
                         (hinted.0, hinted.1, hinted.2.to_bits(), hinted.3.to_bits()),
                         "a = {a}"
                     );
+                }
+            }
+        }
+        // The value alone is `eval`'s, bit for bit, 1-D and 2-D, with and without hints.
+        let ys: Vec<f64> = vec![-1.0, 0.5, 2.0, 2.0, 7.0];
+        let mut p: Vec<f64> = xs.clone();
+        p.extend(&ys);
+        let nv = xs.len() * ys.len();
+        p.extend((0..nv).map(|k| ((k * 37) % 11) as f64 - 4.5));
+        let v_off = (xs.len() + ys.len()) as u32;
+        for two_d in [false, true] {
+            for interpolation in [Interpolation::Linear, Interpolation::Constant] {
+                for extrapolation in [Extrapolation::Hold, Extrapolation::Linear] {
+                    let m = TableMeta {
+                        name: "t".into(),
+                        two_d,
+                        x_off: 0,
+                        nx: xs.len() as u32,
+                        y_off: xs.len() as u32,
+                        ny: if two_d { ys.len() as u32 } else { 0 },
+                        v_off,
+                        interpolation,
+                        extrapolation,
+                    };
+                    let hints = [Cell::new(0), Cell::new(0)];
+                    for (k, &a) in probes.iter().enumerate() {
+                        let b = probes[(k * 7) % probes.len()] * 0.1;
+                        for h in [&hints[..], &[]] {
+                            let want = eval(&m, &p, a, b, h).0;
+                            assert_eq!(value(&m, &p, a, b, h).to_bits(), want.to_bits(), "a = {a}, b = {b}");
+                        }
+                    }
                 }
             }
         }

@@ -556,7 +556,7 @@ pub(crate) fn op_value(tape: &Tape, i: usize, cx: &Ctx, v: &[f64], args: &mut [f
         Op::Table(t, x, y) => {
             let m = &cx.tables[t as usize];
             let yv = if m.two_d { v[y as usize] } else { 0.0 };
-            crate::tables::eval(m, cx.p, v[x as usize], yv, cx.table_hints(t)).0
+            crate::tables::value(m, cx.p, v[x as usize], yv, cx.table_hints(t))
         }
         Op::Ext(e, start, n) => {
             let f = match cx.ext.get(e as usize).and_then(|f| f.as_ref()) {
