@@ -3,14 +3,14 @@
 //! the same linear algebra.
 //!
 //! `cargo bench --bench compiled_vs_hand` prints, per problem and per LU, the
-//! time per run of both (this thread's on-CPU time, the least of 7 round
-//! means, rounds of about 200 ms or of `REPS` runs), their ratio, step counts
+//! time per run of both (this thread's on-CPU time, the least of 15 round
+//! means, rounds of about 100 ms or of `REPS` runs), their ratio, step counts
 //! and the accuracy (mescd) reached. Each comparison uses one LU on both sides: the simulator's sparse
 //! LU (`LinearSolverChoice::Sparse`) for the first ratio, its dense LU
 //! (`Dense`) for the second; the hand-written closures get the same LU type
 //! (`kirchhoff::sim::testing::baseline`). `auto` names the one `Auto` picks.
 //! For a profiler, `ONLY=hires,orego`, `LU=sparse|dense` and `SIDE=hand|compiled`
-//! narrow the run, and `REPS=n` fixes the runs per round (7 rounds).
+//! narrow the run, and `REPS=n` fixes the runs per round (15 rounds).
 //! The compiled models are the test-set files in `systems/testset/`.
 //! Robertson's algebraic equation is solved explicitly by the analysis (the
 //! compiled model is the index-0 form); Akzo Nobel's `y6` is declared
@@ -105,7 +105,7 @@ struct Problem<'a> {
 }
 
 fn main() {
-    // Runs per round: `REPS`, or as many as fill about 200 ms of the first hand-written run's
+    // Runs per round: `REPS`, or as many as fill about 100 ms of the first hand-written run's
     // time, since the kernel updates a running thread's on-CPU time only at ticks (ms).
     let reps_env: Option<usize> = std::env::var("REPS").ok().and_then(|s| s.parse().ok());
     // `ONLY=hires,orego` runs only those problems (for a profiler).
@@ -124,7 +124,7 @@ fn main() {
         _ => vec![Lin::Sparse, Lin::Dense],
     };
     println!(
-        "Each ratio compares compiled and hand-written runs with the same LU; times are per run, on-CPU ({}), the least of 7 round means (rounds of about 200 ms).",
+        "Each ratio compares compiled and hand-written runs with the same LU; times are per run, on-CPU ({}), the least of 15 round means (rounds of about 100 ms).",
         if on_cpu().is_some() { "schedstat" } else { "wall, no schedstat" },
     );
     println!(
@@ -234,7 +234,9 @@ fn main() {
     // The machine is shared: each figure is the least, over `ROUNDS` rounds, of the mean
     // on-CPU time of `per_round` runs, the hand-written and the compiled runs alternating
     // round by round. Each side's set-up (problem or simulator) is inside its round.
-    const ROUNDS: usize = 7;
+    // The machine's speed also changes by tens of percent for seconds at a time: many
+    // short rounds give both sides a round at its fast speed.
+    const ROUNDS: usize = 15;
     // A side that did not run (`SIDE`) shows as NaN.
     let us = |d: Duration| {
         if d == Duration::MAX {
@@ -250,12 +252,12 @@ fn main() {
         let compiled = Compiled::new(p.file, p.names, p.t_end);
         let nc = kirchhoff::sim::System::n(compiled.model.compiled());
         let auto_dense = compiled.auto_dense(&p.opts);
-        // The estimate is wall time (never less than on-CPU time), so rounds are at most 200 ms.
+        // The estimate is wall time (never less than on-CPU time), so rounds are at most 100 ms.
         let per_round = match reps_env {
             Some(r) => r.max(1),
             None => {
                 let (_, _, one) = (p.hand)(Lin::Sparse, 10).expect("baseline");
-                ((0.2 / one.as_secs_f64().max(1e-6)) as usize).max(1)
+                ((0.1 / one.as_secs_f64().max(1e-6)) as usize).max(1)
             }
         };
         for &lin in &lus {

@@ -157,6 +157,15 @@ impl<'m, S: System> Adapter<'m, S> {
         self.err.borrow_mut().take()
     }
 
+    /// Keeps the first error and poisons `out`, so the solver rejects the
+    /// step. Out of line: the per-evaluation path stays short.
+    #[cold]
+    #[inline(never)]
+    fn fail(&self, e: EvalError, out: &mut [f64]) {
+        out.iter_mut().for_each(|v| *v = f64::NAN);
+        self.park(e);
+    }
+
     fn park(&self, e: EvalError) {
         let mut slot = self.err.borrow_mut();
         if slot.is_none() {
@@ -165,13 +174,13 @@ impl<'m, S: System> Adapter<'m, S> {
     }
 
     /// `out = f(t, y)` with the current `d`, `p`; NaN-poisoned on error.
+    #[inline]
     pub fn eval_rhs(&self, t: f64, y: &[f64], out: &mut [f64]) {
         self.counters.rhs.set(self.counters.rhs.get() + 1);
         let d = self.d.borrow();
         let r = self.model.rhs(t, y, &d, &self.p, &mut self.ws.borrow_mut(), out);
         if let Err(e) = r {
-            out.iter_mut().for_each(|v| *v = f64::NAN);
-            self.park(e);
+            self.fail(e, out);
         }
     }
 
@@ -181,8 +190,7 @@ impl<'m, S: System> Adapter<'m, S> {
         let d = self.d.borrow();
         let r = self.model.jacobian(t, y, &d, &self.p, &mut self.ws.borrow_mut(), vals);
         if let Err(e) = r {
-            vals.iter_mut().for_each(|v| *v = f64::NAN);
-            self.park(e);
+            self.fail(e, vals);
         }
     }
 
@@ -190,15 +198,16 @@ impl<'m, S: System> Adapter<'m, S> {
         let d = self.d.borrow();
         let r = self.model.roots(t, y, &d, &self.p, &mut self.ws.borrow_mut(), out);
         if let Err(e) = r {
-            out.iter_mut().for_each(|v| *v = f64::NAN);
-            self.park(e);
+            self.fail(e, out);
         }
     }
 }
 
+#[inline]
 fn sl(v: &V) -> &[f64] {
     v.inner().col_as_slice(0)
 }
+#[inline]
 fn sl_mut(v: &mut V) -> &mut [f64] {
     v.inner_mut().col_as_slice_mut(0)
 }

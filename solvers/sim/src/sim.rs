@@ -737,9 +737,33 @@ fn push_row<S: System>(
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
 /// Writes interpolated rows for pending times `< t_hi` (or `<= t_hi` if `inclusive`).
+/// The check that none is due, which most steps end with, is inlined into
+/// the step loop; the recording is not.
+#[allow(clippy::too_many_arguments)]
+#[inline]
 fn emit_interpolated<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
+    solver: &Sol,
+    a: &Adapter<'_, S>,
+    w: &mut Work,
+    out: &OutputSpec,
+    sched: &mut Schedule,
+    t_hi: f64,
+    inclusive: bool,
+    rec: &mut Recorded,
+) -> Result<(), SimError> {
+    match sched.times.get(sched.next) {
+        // The loop's own stopping test, negated.
+        Some(&tk) if !(tk > t_hi || (!inclusive && tk == t_hi)) => {
+            emit_due(solver, a, w, out, sched, t_hi, inclusive, rec)
+        }
+        _ => Ok(()),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn emit_due<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
     solver: &Sol,
     a: &Adapter<'_, S>,
     w: &mut Work,
