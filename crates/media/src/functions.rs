@@ -30,6 +30,10 @@ const ONE: Dimension = Dimension::NONE;
 /// Computes the value and writes the partials into `grad` (which has one
 /// slot per argument).
 type Kernel = fn(&[f64], &mut [f64]) -> f64;
+/// The value alone, where carrying the partials through a composition
+/// costs more than the value (the cycle functions): bit for bit the
+/// kernel's value, since a dual number's value never depends on its partials.
+type ValueFn = fn(&[f64]) -> f64;
 
 struct Func {
     name: &'static str,
@@ -37,6 +41,7 @@ struct Func {
     args: &'static [Dimension],
     result: Dimension,
     kernel: Kernel,
+    value: Option<ValueFn>,
     ranges: &'static [ArgRange],
     phase: Option<&'static PhaseCheck>,
 }
@@ -121,6 +126,9 @@ impl ExternalFunction for Func {
         let mut g = [0.0; 8];
         if args.len() != self.args.len() {
             return f64::NAN;
+        }
+        if let Some(value) = self.value {
+            return value(args);
         }
         (self.kernel)(args, &mut g[..args.len()])
     }
@@ -236,14 +244,9 @@ fn vars<const N: usize>(a: &[f64]) -> [Dual<N>; N] {
     std::array::from_fn(|i| Dual::var(a[i], i))
 }
 
-fn h_evap_out(a: &[f64], g: &mut [f64]) -> f64 {
-    let [te, sh] = vars::<2>(a);
-    write(cycle::evap_out(te, sh).1, g)
-}
-
-fn h_cond_out(a: &[f64], g: &mut [f64]) -> f64 {
-    let [tc, sc] = vars::<2>(a);
-    write(cycle::cond_out(tc, sc).1, g)
+/// Plain values as dual numbers without partials, for the value-only paths.
+fn consts<const K: usize>(a: &[f64]) -> [Dual<0>; K] {
+    std::array::from_fn(|i| Dual::constant(a[i]))
 }
 
 fn compressor<const N: usize>(x: &[Dual<N>]) -> (Dual<N>, Dual<N>, Dual<N>) {
@@ -254,25 +257,43 @@ fn compressor<const N: usize>(x: &[Dual<N>]) -> (Dual<N>, Dual<N>, Dual<N>) {
     (h1, h2, p_cond)
 }
 
-fn h_compressor_out(a: &[f64], g: &mut [f64]) -> f64 {
-    write(compressor(&vars::<4>(a)).1, g)
+// The cycle functions, generic in the number of partials: `N` = the number
+// of arguments for the kernels, 0 for the values.
+fn d_h_evap_out<const N: usize>(x: &[Dual<N>]) -> Dual<N> {
+    cycle::evap_out(x[0], x[1]).1
 }
 
-fn t_compressor_out(a: &[f64], g: &mut [f64]) -> f64 {
-    let (_, h2, p) = compressor(&vars::<4>(a));
+fn d_h_cond_out<const N: usize>(x: &[Dual<N>]) -> Dual<N> {
+    cycle::cond_out(x[0], x[1]).1
+}
+
+fn d_h_compressor_out<const N: usize>(x: &[Dual<N>]) -> Dual<N> {
+    compressor(x).1
+}
+
+fn d_t_compressor_out<const N: usize>(x: &[Dual<N>]) -> Dual<N> {
+    let (_, h2, p) = compressor(x);
     let (t, t_p, t_h) = fast::t_ph(p.v, h2.v);
-    write(Dual::chain2(p, h2, t, t_p, t_h), g)
+    Dual::chain2(p, h2, t, t_p, t_h)
 }
 
-fn mdot(a: &[f64], g: &mut [f64]) -> f64 {
-    let x = vars::<5>(a);
-    let (h1, h2, _) = compressor(&x);
-    write(x[4] / (h2 - h1), g)
+fn d_mdot<const N: usize>(x: &[Dual<N>]) -> Dual<N> {
+    let (h1, h2, _) = compressor(x);
+    x[4] / (h2 - h1)
 }
 
-fn cop_heating(a: &[f64], g: &mut [f64]) -> f64 {
-    let [te, tc, sh, sc, eta] = vars::<5>(a);
-    write(cycle::points(te, tc, sh, sc, eta).cop(), g)
+fn d_cop_heating<const N: usize>(x: &[Dual<N>]) -> Dual<N> {
+    cycle::points(x[0], x[1], x[2], x[3], x[4]).cop()
+}
+
+/// A cycle function's kernel (value and all partials) and its value alone.
+macro_rules! cycle_fn {
+    ($d:ident, $k:literal) => {
+        (
+            (|a: &[f64], g: &mut [f64]| write($d(&vars::<$k>(a)), g)) as Kernel,
+            Some((|a: &[f64]| $d(&consts::<$k>(a)).v) as ValueFn),
+        )
+    };
 }
 
 const T1: &[Dimension] = &[TEMP];
@@ -365,7 +386,7 @@ fn ranges_of(name: &str) -> (&'static [ArgRange], Option<&'static PhaseCheck>) {
 
 /// Every media function, named as equations call them.
 pub fn all() -> Vec<Arc<dyn ExternalFunction>> {
-    let f = |name, doc, args: &'static [Dimension], result, kernel: Kernel| -> Arc<dyn ExternalFunction> {
+    let fv = |name, doc, args: &'static [Dimension], result, (kernel, value): (Kernel, Option<ValueFn>)| {
         let (ranges, phase) = ranges_of(name);
         assert_eq!(ranges.len(), args.len(), "{name}: one range per argument");
         Arc::new(Func {
@@ -374,10 +395,12 @@ pub fn all() -> Vec<Arc<dyn ExternalFunction>> {
             args,
             result,
             kernel,
+            value,
             ranges,
             phase,
-        })
+        }) as Arc<dyn ExternalFunction>
     };
+    let f = |name, doc, args: &'static [Dimension], result, kernel: Kernel| fv(name, doc, args, result, (kernel, None));
     vec![
         f(
             "r134a_psat",
@@ -470,47 +493,47 @@ pub fn all() -> Vec<Arc<dyn ExternalFunction>> {
             SPEC_ENERGY,
             |a, g| two(fast::h_subcooled(a[0], a[1]), g),
         ),
-        f(
+        fv(
             "r134a_h_evap_out",
             "R134a evaporator-outlet enthalpy h1(T_evap, dT_sh) [J/kg] at p_sat(T_evap); K, K.",
             &[TEMP, TEMP],
             SPEC_ENERGY,
-            h_evap_out,
+            cycle_fn!(d_h_evap_out, 2),
         ),
-        f(
+        fv(
             "r134a_h_cond_out",
             "R134a condenser-outlet enthalpy h3(T_cond, dT_sc) [J/kg] at p_sat(T_cond); K, K.",
             &[TEMP, TEMP],
             SPEC_ENERGY,
-            h_cond_out,
+            cycle_fn!(d_h_cond_out, 2),
         ),
-        f(
+        fv(
             "r134a_h_compressor_out",
             "R134a compressor-outlet enthalpy h2(T_evap, T_cond, dT_sh, eta_is) [J/kg]; K, K, K, 1.",
             &[TEMP, TEMP, TEMP, ONE],
             SPEC_ENERGY,
-            h_compressor_out,
+            cycle_fn!(d_h_compressor_out, 4),
         ),
-        f(
+        fv(
             "r134a_T_compressor_out",
             "R134a compressor-outlet temperature T2(T_evap, T_cond, dT_sh, eta_is) [K]; K, K, K, 1.",
             &[TEMP, TEMP, TEMP, ONE],
             TEMP,
-            t_compressor_out,
+            cycle_fn!(d_t_compressor_out, 4),
         ),
-        f(
+        fv(
             "r134a_cop_heating",
             "R134a heating COP (h2-h3)/(h2-h1) (T_evap, T_cond, dT_sh, dT_sc, eta_is) [1]; K, K, K, K, 1.",
             &[TEMP, TEMP, TEMP, TEMP, ONE],
             ONE,
-            cop_heating,
+            cycle_fn!(d_cop_heating, 5),
         ),
-        f(
+        fv(
             "r134a_mdot",
             "R134a mass flow P/(h2-h1) (T_evap, T_cond, dT_sh, eta_is, P_comp) [kg/s]; K, K, K, 1, W.",
             &[TEMP, TEMP, TEMP, ONE, POWER],
             MASS_FLOW,
-            mdot,
+            cycle_fn!(d_mdot, 5),
         ),
         f(
             "coolant_cp",

@@ -90,7 +90,13 @@ fn every_gradient_matches_central_differences() {
             let mut g = vec![0.0; x.len()];
             let v = f.eval_grad(&x, &mut g);
             assert!(v.is_finite(), "{} at {x:?}", f.name());
-            assert_eq!(v, f.eval(&x), "{}: eval and eval_grad differ", f.name());
+            // Bit for bit: the cycle functions' values have a path of their own.
+            assert_eq!(
+                v.to_bits(),
+                f.eval(&x).to_bits(),
+                "{}: eval and eval_grad differ",
+                f.name()
+            );
             for i in 0..x.len() {
                 let h = 1e-5 * x[i].abs().max(1e-3);
                 let (mut xp, mut xm) = (x.clone(), x.clone());
