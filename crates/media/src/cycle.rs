@@ -115,7 +115,13 @@ pub(crate) fn evap_out<const N: usize>(t_evap: Dual<N>, sh: Dual<N>) -> (Dual<N>
     let (pe, pe_t) = fast::p_sat(t_evap.v);
     let p_evap = t_evap.chain(pe, pe_t);
     let t1 = t_evap + sh;
-    let ((h, h_t, h_p), (s, s_t, s_p)) = fast::hs_tp(t1.v, p_evap.v);
+    // Without partials (`N == 0`, a value-only call) the tables' values alone.
+    let ((h, h_t, h_p), (s, s_t, s_p)) = if N == 0 {
+        let (h, s) = fast::hs_tp_value(t1.v, p_evap.v);
+        ((h, 0.0, 0.0), (s, 0.0, 0.0))
+    } else {
+        fast::hs_tp(t1.v, p_evap.v)
+    };
     (
         p_evap,
         Dual::chain2(t1, p_evap, h, h_t, h_p),
@@ -128,7 +134,11 @@ pub(crate) fn cond_out<const N: usize>(t_cond: Dual<N>, sc: Dual<N>) -> (Dual<N>
     let (pc, pc_t) = fast::p_sat(t_cond.v);
     let p_cond = t_cond.chain(pc, pc_t);
     let t3 = t_cond - sc;
-    let (h3, h3_t, h3_p) = fast::h_subcooled(t3.v, p_cond.v);
+    let (h3, h3_t, h3_p) = if N == 0 {
+        (fast::h_subcooled_value(t3.v, p_cond.v), 0.0, 0.0)
+    } else {
+        fast::h_subcooled(t3.v, p_cond.v)
+    };
     (p_cond, Dual::chain2(t3, p_cond, h3, h3_t, h3_p))
 }
 
@@ -139,7 +149,11 @@ pub(crate) fn compressor_out<const N: usize>(
     p_cond: Dual<N>,
     eta: Dual<N>,
 ) -> (Dual<N>, Dual<N>) {
-    let (h, h_p, h_s) = fast::h_ps(p_cond.v, s1.v);
+    let (h, h_p, h_s) = if N == 0 {
+        (fast::h_ps_value(p_cond.v, s1.v), 0.0, 0.0)
+    } else {
+        fast::h_ps(p_cond.v, s1.v)
+    };
     let h2s = Dual::chain2(p_cond, s1, h, h_p, h_s);
     (h2s, h1 + (h2s - h1) / eta)
 }

@@ -116,6 +116,10 @@ pub struct Hermite2 {
     /// Per cell, the monomial coefficients c[k·4 + l] of
     /// f = Σ c_kl a^k b^l in the local coordinates a, b ∈ [0, 1].
     coef: Vec<[f64; 16]>,
+    /// Every coefficient finite and small enough that no partial of a cell
+    /// polynomial on [0, 1]² can overflow: then, inside the grid, the value
+    /// needs none of the partials ([`Hermite2::value`]).
+    tame: bool,
 }
 
 // Monomial coefficients of h00, h10, h01, h11.
@@ -158,7 +162,16 @@ impl Hermite2 {
                 coef.push(c);
             }
         }
-        Hermite2 { gx, gy, nodes, coef }
+        let biggest = coef.iter().flatten().fold(0.0f64, |m, c| m.max(c.abs()));
+        let scale = 48.0 * (1.0 / gx.dx).max(1.0) * (1.0 / gy.dx).max(1.0);
+        let tame = coef.iter().flatten().all(|c| c.is_finite()) && biggest * scale < 1e300;
+        Hermite2 {
+            gx,
+            gy,
+            nodes,
+            coef,
+            tame,
+        }
     }
 
     /// Builds the table from a node function.
@@ -197,6 +210,36 @@ impl Hermite2 {
             out[3] += dr[l] * db[l];
         }
         out
+    }
+
+    /// `eval(x, y).0`, bit for bit, computing the partials only where the
+    /// value needs them (outside the grid, or for a zero value, whose sign
+    /// the partials' zero terms decide).
+    #[inline]
+    pub fn value(&self, x: f64, y: f64) -> f64 {
+        let (i, a, xc) = self.gx.locate(x);
+        let (j, b, yc) = self.gy.locate(y);
+        if self.tame && x - xc == 0.0 && y - yc == 0.0 {
+            // `cell`'s `out[0]`, in the same order of operations.
+            let c = &self.coef[i * (self.gy.n - 1) + j];
+            let pa = [1.0, a, a * a, a * a * a];
+            let pb = [1.0, b, b * b, b * b * b];
+            let mut r = [0.0; 4];
+            for k in 0..4 {
+                for l in 0..4 {
+                    r[l] += c[k * 4 + l] * pa[k];
+                }
+            }
+            let mut f = 0.0;
+            for l in 0..4 {
+                f += r[l] * pb[l];
+            }
+            // With finite partials, `f + f_x·0 + f_y·0` is `f` unless `f` is a zero.
+            if f != 0.0 {
+                return f;
+            }
+        }
+        self.eval(x, y).0
     }
 
     /// Value and the partials (f, f_x, f_y) at (x, y). Outside the grid the
@@ -245,6 +288,47 @@ mod tests {
         let e = poly(2.0, 1.0);
         assert!((f - (e[0] + 0.5 * e[1])).abs() < 1e-12 && (fx - e[1]).abs() < 1e-11);
         assert!((fy - (e[2] + 0.5 * e[3])).abs() < 1e-11);
+    }
+
+    #[test]
+    fn the_value_alone_is_evals_bit_for_bit() {
+        let (gx, gy) = (Grid::new(-1.0, 2.0, 7), Grid::new(0.5, 3.0, 5));
+        let t = Hermite2::build(gx.clone(), gy.clone(), |i, j| poly(gx.x(i), gy.x(j)));
+        // Zero node values make zero cell values somewhere inside.
+        let z = Hermite2::build(gx.clone(), gy.clone(), |i, j| {
+            if (i + j) % 2 == 0 {
+                [0.0; 4]
+            } else {
+                poly(gx.x(i), gy.x(j))
+            }
+        });
+        let mut probes: Vec<(f64, f64)> = (0..400)
+            .map(|k| {
+                (
+                    -1.5 + 4.0 * (k as f64 * 0.61803).fract(),
+                    0.0 + 3.5 * (k as f64 * 0.41421).fract(),
+                )
+            })
+            .collect();
+        // Nodes and cell edges, both ends, outside, NaN and infinities.
+        for i in 0..7 {
+            for j in 0..5 {
+                probes.push((gx.x(i), gy.x(j)));
+            }
+        }
+        probes.extend([
+            (f64::NAN, 1.0),
+            (1.0, f64::NAN),
+            (f64::INFINITY, 1.0),
+            (0.3, f64::NEG_INFINITY),
+            (2.0, 3.0),
+        ]);
+        for tab in [&t, &z] {
+            assert!(tab.tame);
+            for &(x, y) in &probes {
+                assert_eq!(tab.value(x, y).to_bits(), tab.eval(x, y).0.to_bits(), "({x}, {y})");
+            }
+        }
     }
 
     #[test]

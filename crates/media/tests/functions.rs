@@ -271,3 +271,43 @@ fn cycle_rejects_meaningless_operating_points() {
         assert!(matches!(quasi_steady(&bad), Err(MediaError::OutOfRange(_))), "{bad:?}");
     }
 }
+
+/// The value-only R134a functions give the full functions' values to the bit
+/// over and beyond the tables: superheated vapour, subcooled liquid in the
+/// table and in its blend into the equation of state, the pressure blend at
+/// the top, and outside the grids.
+#[test]
+fn value_only_refrigerant_functions_are_the_full_ones_to_the_bit() {
+    use kirchhoff_media::r134a::fast;
+    let mut n = 0;
+    for i in 0..60 {
+        // 0.2 to 45 bar on a log scale, so the top blend and beyond are hit.
+        let p = 0.2e5 * (225.0f64).powf(i as f64 / 59.0);
+        let ts = fast::t_sat(p).0;
+        for k in 0..40 {
+            let dt = -60.0 + 4.0 * k as f64;
+            let t = ts + dt;
+            let (h, s) = fast::hs_tp(t, p);
+            let (hv, sv) = fast::hs_tp_value(t, p);
+            assert_eq!(
+                (hv.to_bits(), sv.to_bits()),
+                (h.0.to_bits(), s.0.to_bits()),
+                "hs_tp({t}, {p})"
+            );
+            let hl = fast::h_subcooled(t, p).0;
+            assert_eq!(
+                fast::h_subcooled_value(t, p).to_bits(),
+                hl.to_bits(),
+                "h_subcooled({t}, {p})"
+            );
+            let s = 900.0 + 30.0 * k as f64;
+            assert_eq!(
+                fast::h_ps_value(p, s).to_bits(),
+                fast::h_ps(p, s).0.to_bits(),
+                "h_ps({p}, {s})"
+            );
+            n += 1;
+        }
+    }
+    assert_eq!(n, 2400);
+}

@@ -431,6 +431,17 @@ pub fn h_ps(p: f64, s: f64) -> (f64, f64, f64) {
     }
 }
 
+/// `h_ps(p, s).0`, bit for bit, without the partials where the table alone
+/// gives it (below the blend into the equation of state).
+pub fn h_ps_value(p: f64, s: f64) -> f64 {
+    let tb = tables();
+    if eos_weight(tb, p).0 != 0.0 {
+        return h_ps(p, s).0;
+    }
+    let u = p.ln();
+    tb.h_ps.value(u, s - tb.sat_p.s_vap.eval(u).0)
+}
+
 fn h_ps_table(tb: &Tables, p: f64, s: f64) -> (f64, f64, f64) {
     let u = p.ln();
     let (sv, sv_u) = tb.sat_p.s_vap.eval(u);
@@ -480,6 +491,19 @@ pub fn hs_tp(t: f64, p: f64) -> ((f64, f64, f64), (f64, f64, f64)) {
     }
 }
 
+/// The values of `hs_tp(t, p)`, bit for bit, without the partials where the
+/// tables alone give them.
+pub fn hs_tp_value(t: f64, p: f64) -> (f64, f64) {
+    let tb = tables();
+    if eos_weight(tb, p).0 != 0.0 {
+        let (h, s) = hs_tp(t, p);
+        return (h.0, s.0);
+    }
+    let u = p.ln();
+    let d = t - tb.sat_p.t.eval(u).0;
+    (tb.h_tp.value(u, d), tb.s_tp.value(u, d))
+}
+
 fn hs_tp_table(tb: &Tables, t: f64, p: f64) -> ((f64, f64, f64), (f64, f64, f64)) {
     let u = p.ln();
     let (ts, ts_u) = tb.sat_p.t.eval(u);
@@ -487,6 +511,19 @@ fn hs_tp_table(tb: &Tables, t: f64, p: f64) -> ((f64, f64, f64), (f64, f64, f64)
     let (h, h_u, h_d) = tb.h_tp.eval(u, d);
     let (s, s_u, s_d) = tb.s_tp.eval(u, d);
     ((h, h_d, (h_u - h_d * ts_u) / p), (s, s_d, (s_u - s_d * ts_u) / p))
+}
+
+/// `h_subcooled(t, p).0`, bit for bit, without the partials where the
+/// table alone gives it.
+pub fn h_subcooled_value(t: f64, p: f64) -> f64 {
+    let tb = tables();
+    let u = p.ln();
+    let ts = tb.sat_p.t.eval(u).0;
+    let wd = ramp(ts - t, DT_SUB_MAX - BLEND_SUB, DT_SUB_MAX).0;
+    if eos_weight(tb, p).0 != 0.0 || wd != 0.0 {
+        return h_subcooled(t, p).0;
+    }
+    tb.h_liq_tp.value(u, ts - t)
 }
 
 /// Enthalpy of subcooled (compressed) liquid at temperature `t` and
