@@ -615,6 +615,17 @@ struct Schedule {
 }
 
 impl Schedule {
+    /// The next output time if it lies before `t_hi` (or at it, if `inclusive`).
+    #[inline]
+    fn due(&self, t_hi: f64, inclusive: bool) -> Option<f64> {
+        let tk = *self.times.get(self.next)?;
+        if tk > t_hi || (!inclusive && tk == t_hi) {
+            None
+        } else {
+            Some(tk)
+        }
+    }
+
     fn new(spec: &OutputTimes, t0: f64, t_end: f64) -> Result<Self, SimError> {
         let tol = 1e-12 * (t_end.abs().max(t0.abs()).max(1.0));
         let mut times = Vec::new();
@@ -738,10 +749,10 @@ fn push_row<S: System>(
 }
 
 /// Writes interpolated rows for pending times `< t_hi` (or `<= t_hi` if `inclusive`).
-/// The check that none is due, which most steps end with, is inlined into
-/// the step loop; the recording is not.
+/// Called only when [`Schedule::due`] has one, so that the step loop's usual
+/// case (none due) stays a short inlined check.
 #[allow(clippy::too_many_arguments)]
-#[inline]
+#[inline(never)]
 fn emit_interpolated<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
     solver: &Sol,
     a: &Adapter<'_, S>,
@@ -752,32 +763,7 @@ fn emit_interpolated<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapte
     inclusive: bool,
     rec: &mut Recorded,
 ) -> Result<(), SimError> {
-    match sched.times.get(sched.next) {
-        // The loop's own stopping test, negated.
-        Some(&tk) if !(tk > t_hi || (!inclusive && tk == t_hi)) => {
-            emit_due(solver, a, w, out, sched, t_hi, inclusive, rec)
-        }
-        _ => Ok(()),
-    }
-}
-
-#[allow(clippy::too_many_arguments)]
-#[inline(never)]
-fn emit_due<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
-    solver: &Sol,
-    a: &Adapter<'_, S>,
-    w: &mut Work,
-    out: &OutputSpec,
-    sched: &mut Schedule,
-    t_hi: f64,
-    inclusive: bool,
-    rec: &mut Recorded,
-) -> Result<(), SimError> {
-    while sched.next < sched.times.len() {
-        let tk = sched.times[sched.next];
-        if tk > t_hi || (!inclusive && tk == t_hi) {
-            break;
-        }
+    while let Some(tk) = sched.due(t_hi, inclusive) {
         let mut v = std::mem::replace(&mut w.interp, V::zeros(0, Default::default()));
         let r = solver.interpolate_inplace(tk, &mut v);
         let res = match r {
@@ -836,7 +822,9 @@ fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
         }
         match reason {
             OdeSolverStopReason::InternalTimestep => {
-                emit_interpolated(&solver, a, w, out, sched, tn, true, rec)?;
+                if sched.due(tn, true).is_some() {
+                    emit_interpolated(&solver, a, w, out, sched, tn, true, rec)?;
+                }
                 if sched.steps {
                     let y = solver.state().y.inner().col_as_slice(0).to_vec();
                     push_row(a, w, out, tn, Some(&y), rec)?;
@@ -846,7 +834,9 @@ fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
                 }
             }
             OdeSolverStopReason::TstopReached => {
-                emit_interpolated(&solver, a, w, out, sched, tn, false, rec)?;
+                if sched.due(tn, false).is_some() {
+                    emit_interpolated(&solver, a, w, out, sched, tn, false, rec)?;
+                }
                 w.y.copy_from_slice(solver.state().y.inner().col_as_slice(0));
                 track_point(a, w, tn, None, rec)?;
                 *t = tn;
@@ -870,7 +860,9 @@ fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
                 set_stop(&mut solver, stop, a, w)?;
             }
             OdeSolverStopReason::RootFound(tr, _idx) => {
-                emit_interpolated(&solver, a, w, out, sched, tr, false, rec)?;
+                if sched.due(tr, false).is_some() {
+                    emit_interpolated(&solver, a, w, out, sched, tr, false, rec)?;
+                }
                 let mut v = std::mem::replace(&mut w.interp, V::zeros(0, Default::default()));
                 let r = solver.interpolate_inplace(tr, &mut v);
                 w.y.copy_from_slice(v.inner().col_as_slice(0));
