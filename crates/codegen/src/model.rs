@@ -265,6 +265,10 @@ fn keys_unchanged(runs: &[(u32, u32)], p: &[f64], old: &[f64]) -> bool {
 /// afresh.)
 #[inline]
 fn lend_hints<R>(ws: &mut Workspace, f: impl FnOnce(&[Cell<u32>], &mut Workspace) -> R) -> R {
+    // A model without tables has nothing to lend.
+    if ws.hints.is_empty() {
+        return f(&[], ws);
+    }
     let hints = std::mem::take(&mut ws.hints);
     let lent = if TABLE_HINTS.load(std::sync::atomic::Ordering::Relaxed) {
         &hints[..]
@@ -711,6 +715,79 @@ impl CompiledModel {
         }
     }
 
+    /// [`System::check_domains`] for a model with external calls.
+    #[inline(never)]
+    fn check_external_domains(
+        &self,
+        t: f64,
+        ws: &Workspace,
+        outputs: bool,
+        warnings: &mut Vec<DomainWarning>,
+    ) -> Result<(), EvalError> {
+        let end = if outputs { self.outputs_end } else { self.main_end };
+        let mut args = [0.0; 16];
+        for &op in &self.ext_ops {
+            if op >= end {
+                break;
+            }
+            let Op::Ext(e, start, n) = self.tape.ops[op as usize] else {
+                continue;
+            };
+            let Some(Some(f)) = self.ext.get(e as usize) else {
+                continue;
+            };
+            let n = n as usize;
+            // A call with more arguments than the buffer holds is left
+            // unchecked rather than truncated into a false verdict.
+            if n > args.len() {
+                continue;
+            }
+            for (a, &k) in args[..n].iter_mut().zip(&self.tape.ext_args[start as usize..]) {
+                *a = ws.v[k as usize];
+            }
+            if f.in_range(&args[..n]) {
+                continue;
+            }
+            match f.validity(&args[..n]) {
+                Validity::Inside => {}
+                Validity::Extrapolated { code, reason } => {
+                    if let Some(w) = warnings.iter_mut().find(|w| w.op == op) {
+                        w.count += 1;
+                        continue;
+                    }
+                    let (equation, span) = self.site(op);
+                    warnings.push(DomainWarning {
+                        code,
+                        cause: format!("{}: {reason}", self.call_text(op, &ws.v)),
+                        time: t,
+                        count: 1,
+                        equation,
+                        span,
+                        location: None,
+                        op,
+                    });
+                }
+                Validity::Outside { code, reason } => {
+                    let (equation, span) = self.site(op);
+                    return Err(EvalError::OutOfDomain {
+                        time: t,
+                        origin: Box::new(Origin {
+                            kind: OriginKind::External {
+                                function: f.name().to_string(),
+                                code: Some(code),
+                            },
+                            cause: format!("{}: {reason}", self.call_text(op, &ws.v)),
+                            equation,
+                            span,
+                            location: None,
+                        }),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
     fn rel_g(&self, k: usize, v: &[f64]) -> (f64, f64) {
         let r = &self.relations[k];
         let (l, rh) = (v[r.lhs as usize], v[r.rhs as usize]);
@@ -1110,6 +1187,7 @@ impl System for CompiledModel {
         &self.d_names
     }
 
+    #[inline]
     fn check_domains(
         &self,
         t: f64,
@@ -1117,71 +1195,11 @@ impl System for CompiledModel {
         outputs: bool,
         warnings: &mut Vec<DomainWarning>,
     ) -> Result<(), EvalError> {
+        // After every accepted step: the common case, nothing to check, stays inline.
         if self.ext_ops.is_empty() || !DOMAIN_CHECKS.load(std::sync::atomic::Ordering::Relaxed) {
             return Ok(());
         }
-        let end = if outputs { self.outputs_end } else { self.main_end };
-        let mut args = [0.0; 16];
-        for &op in &self.ext_ops {
-            if op >= end {
-                break;
-            }
-            let Op::Ext(e, start, n) = self.tape.ops[op as usize] else {
-                continue;
-            };
-            let Some(Some(f)) = self.ext.get(e as usize) else {
-                continue;
-            };
-            let n = n as usize;
-            // A call with more arguments than the buffer holds is left
-            // unchecked rather than truncated into a false verdict.
-            if n > args.len() {
-                continue;
-            }
-            for (a, &k) in args[..n].iter_mut().zip(&self.tape.ext_args[start as usize..]) {
-                *a = ws.v[k as usize];
-            }
-            if f.in_range(&args[..n]) {
-                continue;
-            }
-            match f.validity(&args[..n]) {
-                Validity::Inside => {}
-                Validity::Extrapolated { code, reason } => {
-                    if let Some(w) = warnings.iter_mut().find(|w| w.op == op) {
-                        w.count += 1;
-                        continue;
-                    }
-                    let (equation, span) = self.site(op);
-                    warnings.push(DomainWarning {
-                        code,
-                        cause: format!("{}: {reason}", self.call_text(op, &ws.v)),
-                        time: t,
-                        count: 1,
-                        equation,
-                        span,
-                        location: None,
-                        op,
-                    });
-                }
-                Validity::Outside { code, reason } => {
-                    let (equation, span) = self.site(op);
-                    return Err(EvalError::OutOfDomain {
-                        time: t,
-                        origin: Box::new(Origin {
-                            kind: OriginKind::External {
-                                function: f.name().to_string(),
-                                code: Some(code),
-                            },
-                            cause: format!("{}: {reason}", self.call_text(op, &ws.v)),
-                            equation,
-                            span,
-                            location: None,
-                        }),
-                    });
-                }
-            }
-        }
-        Ok(())
+        self.check_external_domains(t, ws, outputs, warnings)
     }
 
     fn outputs(

@@ -131,6 +131,7 @@ fn track_point<S: System>(
 /// The domain checks of the model's external calls at an accepted point: an error far
 /// outside a range; slightly outside, a warning per call site, or under the strict policy
 /// `sim::E011` at the first call site that extrapolates.
+#[inline]
 fn check_domains<S: System>(
     model: &S,
     t: f64,
