@@ -173,6 +173,14 @@ mod native {
         panic: Option<Box<dyn Any + Send>>,
     }
 
+    impl Env<'_, '_> {
+        /// Whether an earlier shim failed: the interpreter would have stopped
+        /// there, so the shims evaluate nothing more.
+        fn failed(&self) -> bool {
+            self.err.is_some() || self.panic.is_some()
+        }
+    }
+
     type NativeFn = unsafe extern "C" fn(*mut u8, *mut f64);
 
     pub(crate) struct Program {
@@ -249,7 +257,7 @@ mod native {
         // SAFETY: the native code passes the `Env` that `Program::run` made
         // and is borrowing for the call; nothing else references it now.
         let env = unsafe { &mut *env.cast::<Env>() };
-        if env.err.is_some() || env.panic.is_some() {
+        if env.failed() {
             return f64::NAN;
         }
         // SAFETY: `v` and `args` are the caller's slices, which the native
@@ -280,7 +288,7 @@ mod native {
     extern "C" fn table(env: *mut u8, i: u32, t: u32, a: f64, b: f64) -> f64 {
         // SAFETY: as in `slow`; this shim only reads through `env`.
         let e = unsafe { &*env.cast::<Env>() };
-        if e.err.is_some() || e.panic.is_some() {
+        if e.failed() {
             return f64::NAN;
         }
         let cx = e.cx;

@@ -32,37 +32,8 @@ fn count_le(xs: &[f64], a: f64, hint: Option<&Cell<u32>>) -> usize {
     c
 }
 
-/// Position of `a` among the breakpoints `xs`: `(i0, i1, w, dw)` such that
-/// the interpolated value is `(1 - w) * v[i0] + w * v[i1]` and `dw = dw/da`.
-fn locate(
-    xs: &[f64],
-    a: f64,
-    interp: Interpolation,
-    extrap: Extrapolation,
-    hint: Option<&Cell<u32>>,
-) -> (usize, usize, f64, f64) {
-    let n = xs.len();
-    if n <= 1 {
-        return (0, 0, 0.0, 0.0);
-    }
-    if interp == Interpolation::Constant {
-        // The last breakpoint at or before `a`; before the first, the first.
-        let i = count_le(xs, a, hint);
-        return (i.saturating_sub(1), i.saturating_sub(1), 0.0, 0.0);
-    }
-    if a < xs[0] && extrap == Extrapolation::Hold {
-        return (0, 0, 0.0, 0.0);
-    }
-    if a > xs[n - 1] && extrap == Extrapolation::Hold {
-        return (n - 1, n - 1, 0.0, 0.0);
-    }
-    // Segment i with xs[i] <= a < xs[i+1], clamped to the end segments.
-    let i = count_le(xs, a, hint).clamp(1, n - 1) - 1;
-    let h = xs[i + 1] - xs[i];
-    ((i), i + 1, (a - xs[i]) / h, 1.0 / h)
-}
-
-/// [`locate`] without the derivative: `(i0, i1, w)`, the same arithmetic.
+/// Position of `a` among the breakpoints `xs`: `(i0, i1, w)` such that the
+/// interpolated value is `(1 - w) * v[i0] + w * v[i1]`.
 #[inline]
 fn position(
     xs: &[f64],
@@ -76,6 +47,7 @@ fn position(
         return (0, 0, 0.0);
     }
     if interp == Interpolation::Constant {
+        // The last breakpoint at or before `a`; before the first, the first.
         let i = count_le(xs, a, hint).saturating_sub(1);
         return (i, i, 0.0);
     }
@@ -87,9 +59,24 @@ fn position(
             return (n - 1, n - 1, 0.0);
         }
     }
+    // Segment i with xs[i] <= a < xs[i+1], clamped to the end segments.
     let i = count_le(xs, a, hint).clamp(1, n - 1) - 1;
     let h = xs[i + 1] - xs[i];
     (i, i + 1, (a - xs[i]) / h)
+}
+
+/// [`position`] and `dw = dw/da`: the reciprocal of the segment's width
+/// where the value interpolates between two breakpoints, zero where it holds.
+fn locate(
+    xs: &[f64],
+    a: f64,
+    interp: Interpolation,
+    extrap: Extrapolation,
+    hint: Option<&Cell<u32>>,
+) -> (usize, usize, f64, f64) {
+    let (i0, i1, w) = position(xs, a, interp, extrap, hint);
+    let dw = if i1 > i0 { 1.0 / (xs[i1] - xs[i0]) } else { 0.0 };
+    (i0, i1, w, dw)
 }
 
 /// The value of [`eval`] alone, bit for bit, for the evaluations that need

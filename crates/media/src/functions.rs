@@ -123,13 +123,13 @@ impl ExternalFunction for Func {
         self.result
     }
     fn eval(&self, args: &[f64]) -> f64 {
-        let mut g = [0.0; 8];
         if args.len() != self.args.len() {
             return f64::NAN;
         }
         if let Some(value) = self.value {
             return value(args);
         }
+        let mut g = [0.0; 8];
         (self.kernel)(args, &mut g[..args.len()])
     }
     /// A call with the wrong number of arguments or partial slots (which

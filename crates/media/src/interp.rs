@@ -122,6 +122,36 @@ pub struct Hermite2 {
     tame: bool,
 }
 
+/// `[1, t, t², t³]`.
+#[inline(always)]
+fn powers(t: f64) -> [f64; 4] {
+    [1.0, t, t * t, t * t * t]
+}
+
+/// The cell polynomial summed over the powers of `a` with weights `w`: per
+/// power `l` of `b`, `Σ_k c[k·4 + l] w[k]` (in ascending `k`, which every
+/// caller relies on for identical rounding).
+#[inline(always)]
+fn in_a(c: &[f64; 16], w: &[f64; 4]) -> [f64; 4] {
+    let mut r = [0.0; 4];
+    for k in 0..4 {
+        for l in 0..4 {
+            r[l] += c[k * 4 + l] * w[k];
+        }
+    }
+    r
+}
+
+/// `Σ_l r[l] w[l]`, in ascending `l`.
+#[inline(always)]
+fn dot4(r: &[f64; 4], w: &[f64; 4]) -> f64 {
+    let mut s = 0.0;
+    for l in 0..4 {
+        s += r[l] * w[l];
+    }
+    s
+}
+
 // Monomial coefficients of h00, h10, h01, h11.
 const HB: [[f64; 4]; 4] = [
     [1.0, 0.0, -3.0, 2.0],
@@ -190,26 +220,11 @@ impl Hermite2 {
     fn cell(&self, i: usize, a: f64, j: usize, b: f64) -> [f64; 4] {
         let c = &self.coef[i * (self.gy.n - 1) + j];
         let (ix, iy) = (1.0 / self.gx.dx, 1.0 / self.gy.dx);
-        let pa = [1.0, a, a * a, a * a * a];
         let da = [0.0, ix, 2.0 * a * ix, 3.0 * a * a * ix];
-        let pb = [1.0, b, b * b, b * b * b];
         let db = [0.0, iy, 2.0 * b * iy, 3.0 * b * b * iy];
-        let mut r = [0.0; 4];
-        let mut dr = [0.0; 4];
-        for k in 0..4 {
-            for l in 0..4 {
-                r[l] += c[k * 4 + l] * pa[k];
-                dr[l] += c[k * 4 + l] * da[k];
-            }
-        }
-        let mut out = [0.0; 4];
-        for l in 0..4 {
-            out[0] += r[l] * pb[l];
-            out[1] += dr[l] * pb[l];
-            out[2] += r[l] * db[l];
-            out[3] += dr[l] * db[l];
-        }
-        out
+        let (pa, pb) = (powers(a), powers(b));
+        let (r, dr) = (in_a(c, &pa), in_a(c, &da));
+        [dot4(&r, &pb), dot4(&dr, &pb), dot4(&r, &db), dot4(&dr, &db)]
     }
 
     /// `eval(x, y).0`, bit for bit, computing the partials only where the
@@ -220,20 +235,9 @@ impl Hermite2 {
         let (i, a, xc) = self.gx.locate(x);
         let (j, b, yc) = self.gy.locate(y);
         if self.tame && x - xc == 0.0 && y - yc == 0.0 {
-            // `cell`'s `out[0]`, in the same order of operations.
+            // `cell`'s first entry alone.
             let c = &self.coef[i * (self.gy.n - 1) + j];
-            let pa = [1.0, a, a * a, a * a * a];
-            let pb = [1.0, b, b * b, b * b * b];
-            let mut r = [0.0; 4];
-            for k in 0..4 {
-                for l in 0..4 {
-                    r[l] += c[k * 4 + l] * pa[k];
-                }
-            }
-            let mut f = 0.0;
-            for l in 0..4 {
-                f += r[l] * pb[l];
-            }
+            let f = dot4(&in_a(c, &powers(a)), &powers(b));
             // With finite partials, `f + f_x·0 + f_y·0` is `f` unless `f` is a zero.
             if f != 0.0 {
                 return f;

@@ -108,8 +108,7 @@ impl<'m, S: System> Adapter<'m, S> {
             .iter()
             .map(|&b| if b { 1.0 } else { 0.0 })
             .collect();
-        let mut ws = model.workspace();
-        model.pin_params(&mut ws, Some(&p));
+        let ws = pinned_workspace(model, &p);
         Ok(Self {
             model,
             n,
@@ -144,9 +143,7 @@ impl<'m, S: System> Adapter<'m, S> {
     /// A fresh workspace (after a panic left the old one in an unknown
     /// state), pinned to the current parameters.
     pub fn reset_workspace(&mut self) {
-        let mut ws = self.model.workspace();
-        self.model.pin_params(&mut ws, Some(&self.p));
-        self.ws = RefCell::new(ws);
+        self.ws = RefCell::new(pinned_workspace(self.model, &self.p));
     }
 
     pub fn has_mass(&self) -> bool {
@@ -201,6 +198,13 @@ impl<'m, S: System> Adapter<'m, S> {
             self.fail(e, out);
         }
     }
+}
+
+/// A fresh workspace of `model`, pinned to the parameters `p`.
+fn pinned_workspace<S: System>(model: &S, p: &[f64]) -> S::Workspace {
+    let mut ws = model.workspace();
+    model.pin_params(&mut ws, Some(p));
+    ws
 }
 
 #[inline]
