@@ -110,6 +110,36 @@ pub(crate) fn eval_list(
     tape::eval_list(tape, list, cx, v, args)
 }
 
+/// The right-hand side's rest list ([`Hot::Rest`]) as native code, for a
+/// list without tables or external calls that an earlier [`eval_list`] has
+/// compiled: the inputs go straight to the code. The call is `rhs` at
+/// `initial() = false`, whose `pre` is `d`. False, with nothing evaluated,
+/// where that path does not apply; the caller then takes [`eval_list`].
+#[inline]
+pub(crate) fn run_pure_rest(cache: &Cache, y: &[f64], d: &[f64], p: &[f64], t: f64, v: &mut [f64]) -> bool {
+    #[cfg(feature = "jit")]
+    if jit_enabled() {
+        if let Some(Some(prog)) = cache.lists[Hot::Rest as usize].get() {
+            return prog.run_pure(y, d, p, t, v);
+        }
+    }
+    #[cfg(not(feature = "jit"))]
+    let _ = (cache, y, d, p, t, v);
+    false
+}
+
+/// Whether the right-hand side's rest list has been compiled, and if so
+/// whether it is pure (the direct path of `CompiledModel::rhs` applies).
+#[cfg(test)]
+pub(crate) fn rest_is_pure(cache: &Cache) -> Option<bool> {
+    #[cfg(feature = "jit")]
+    if let Some(Some(prog)) = cache.lists[Hot::Rest as usize].get() {
+        return Some(prog.pure);
+    }
+    let _ = cache;
+    None
+}
+
 /// Compiles a model's right-hand-side list again and reports the time it
 /// took and the list's length, or `None` where the JIT does not compile it.
 /// For measurements (`examples/stage_profile.rs`) and tests.
@@ -151,16 +181,21 @@ mod native {
     /// simply reloaded from `v`.
     const CHUNK: usize = 2000;
 
-    /// What the native code reads (the first fields, at fixed offsets) and
-    /// what the shims need.
+    /// What the native code itself reads, at fixed offsets.
     #[repr(C)]
-    struct Env<'a, 'c> {
+    struct Head {
         y: *const f64,
         d: *const f64,
         pre: *const f64,
         p: *const f64,
         t: f64,
         initial: f64,
+    }
+
+    /// The native code's inputs (`head`, first) and what the shims need.
+    #[repr(C)]
+    struct Env<'a, 'c> {
+        head: Head,
         tape: &'a Tape,
         cx: &'a Ctx<'c>,
         v: *mut f64,
@@ -190,6 +225,9 @@ mod native {
         /// The input lengths the direct loads need.
         need: [usize; 4],
         need_v: usize,
+        /// No table or external call in the list: the code calls no shim
+        /// that reads the environment past its `Head`.
+        pub pure: bool,
     }
 
     // SAFETY: after `finalize_definitions` the module is only kept to free
@@ -221,12 +259,14 @@ mod native {
             }
             let vp = v.as_mut_ptr();
             let mut env = Env {
-                y: cx.y.as_ptr(),
-                d: cx.d.as_ptr(),
-                pre: cx.pre.as_ptr(),
-                p: cx.p.as_ptr(),
-                t: cx.t,
-                initial: if cx.initial { 1.0 } else { 0.0 },
+                head: Head {
+                    y: cx.y.as_ptr(),
+                    d: cx.d.as_ptr(),
+                    pre: cx.pre.as_ptr(),
+                    p: cx.p.as_ptr(),
+                    t: cx.t,
+                    initial: if cx.initial { 1.0 } else { 0.0 },
+                },
                 tape,
                 cx,
                 v: vp,
@@ -249,6 +289,35 @@ mod native {
                 std::panic::resume_unwind(p);
             }
             Some(env.err.take().map_or(Ok(()), Err))
+        }
+
+        /// Runs a [`pure`](Self::pure) list with only the inputs the code
+        /// reads: no evaluation context, no shims' state, nothing that can
+        /// fail. False (nothing evaluated) for a list that is not pure or
+        /// inputs shorter than it reads.
+        #[inline]
+        pub fn run_pure(&self, y: &[f64], d: &[f64], p: &[f64], t: f64, v: &mut [f64]) -> bool {
+            // The right-hand side's `pre` is its `d` (as in `CompiledModel::rhs`).
+            let [ny, nd, npre, np] = self.need;
+            if !self.pure || y.len() < ny || d.len() < nd.max(npre) || p.len() < np || v.len() < self.need_v {
+                return false;
+            }
+            let mut head = Head {
+                y: y.as_ptr(),
+                d: d.as_ptr(),
+                pre: d.as_ptr(),
+                p: p.as_ptr(),
+                t,
+                initial: 0.0,
+            };
+            let (e, vp) = ((&mut head as *mut Head).cast::<u8>(), v.as_mut_ptr());
+            for f in &self.fns {
+                // SAFETY: as in `run`, for the lengths checked here; the code
+                // of a pure list reads only `head` of its environment, since
+                // it calls no shim that takes the environment.
+                unsafe { f(e, vp) };
+            }
+            true
         }
     }
 
@@ -476,6 +545,9 @@ mod native {
             module: Some(module),
             need,
             need_v: tape.ops.len(),
+            pure: list
+                .iter()
+                .all(|&i| !matches!(tape.ops[i as usize], Op::Table(..) | Op::Ext(..))),
         })
     }
 
@@ -519,10 +591,10 @@ mod native {
 
         fn input(&mut self, which: usize, k: u32) -> Result<Value, String> {
             let off = [
-                offset_of!(Env, y),
-                offset_of!(Env, d),
-                offset_of!(Env, pre),
-                offset_of!(Env, p),
+                offset_of!(Env, head.y),
+                offset_of!(Env, head.d),
+                offset_of!(Env, head.pre),
+                offset_of!(Env, head.p),
             ][which];
             let base = match self.bases[which] {
                 Some(b) => b,
@@ -578,11 +650,11 @@ mod native {
                 Op::D(k) => self.input(1, k)?,
                 Op::Pre(k) => self.input(2, k)?,
                 Op::P(k) => self.input(3, k)?,
-                Op::Time => self.env_f64(offset_of!(Env, t)),
+                Op::Time => self.env_f64(offset_of!(Env, head.t)),
                 Op::Initial => match self.initial {
                     Some(x) => x,
                     None => {
-                        let x = self.env_f64(offset_of!(Env, initial));
+                        let x = self.env_f64(offset_of!(Env, head.initial));
                         self.initial = Some(x);
                         x
                     }

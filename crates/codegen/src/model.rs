@@ -662,6 +662,44 @@ impl CompiledModel {
         }
     }
 
+    /// [`System::rhs`] through the evaluation context: kept out of line, so
+    /// that the direct path of `rhs` stays a short function.
+    #[inline(never)]
+    fn rhs_general(
+        &self,
+        t: f64,
+        y: &[f64],
+        d: &[f64],
+        p: &[f64],
+        ws: &mut Workspace,
+        out: &mut [f64],
+    ) -> Result<(), EvalError> {
+        lend_hints(ws, |hints, ws| {
+            let cx = self.ctx(t, y, d, d, p, false, hints);
+            self.run_main(&cx, ws)?;
+            self.rhs_rows(t, ws, out)
+        })
+    }
+
+    /// The right-hand side's rows from an evaluated `ws.v`, and the error for
+    /// the first one that is not finite.
+    #[inline]
+    fn rhs_rows(&self, t: f64, ws: &Workspace, out: &mut [f64]) -> Result<(), EvalError> {
+        // The finiteness test rides along the copy, without a branch; the
+        // first bad row is searched for only when there is one.
+        let mut finite = true;
+        for (o, &s) in out.iter_mut().zip(&self.rows) {
+            let x = ws.v[s as usize];
+            *o = x;
+            finite &= x.is_finite();
+        }
+        if finite {
+            return Ok(());
+        }
+        let i = out.iter().position(|x| !x.is_finite()).unwrap_or(0);
+        Err(self.non_finite(t, ws, i))
+    }
+
     /// Runs the tape prefix `0..to` (all ops, hoisted ones included).
     fn run(&self, to: u32, cx: &Ctx, ws: &mut Workspace) -> Result<(), EvalError> {
         // The hoisted slots get this call's parameters, which need not be
@@ -1014,21 +1052,21 @@ impl System for CompiledModel {
         ws: &mut Workspace,
         out: &mut [f64],
     ) -> Result<(), EvalError> {
-        lend_hints(ws, |hints, ws| {
-            let cx = self.ctx(t, y, d, d, p, false, hints);
-            self.run_main(&cx, ws)?;
-            for (o, &s) in out.iter_mut().zip(&self.rows) {
-                *o = ws.v[s as usize];
-            }
-            // One branch-free pass (it vectorises); the first bad row is
-            // searched for only when there is one.
-            let finite = out.iter().fold(true, |ok, x| ok & x.is_finite());
-            if finite {
-                return Ok(());
-            }
-            let i = out.iter().position(|x| !x.is_finite()).unwrap_or(0);
-            Err(self.non_finite(t, ws, i))
-        })
+        // With the hoisted values current and a native list that needs no
+        // context (no tables or external calls), the inputs go straight to
+        // the code: for a small model the layers cost more than its
+        // arithmetic. The values are those of the general path, bit for bit.
+        if ws.hoist_valid
+            && (ws.pinned || keys_unchanged(&ws.hoist_runs, p, &ws.hoist_key))
+            && crate::jit::run_pure_rest(&self.jit, y, d, p, t, &mut ws.v)
+        {
+            debug_assert!(
+                keys_unchanged(&ws.hoist_runs, p, &ws.hoist_key),
+                "parameters changed while pinned"
+            );
+            return self.rhs_rows(t, ws, out);
+        }
+        self.rhs_general(t, y, d, p, ws, out)
     }
 
     fn jacobian_pattern(&self) -> &CscPattern {
@@ -1267,6 +1305,96 @@ mod tests {
         q[1] = f64::NAN;
         old0[0] = f64::NAN;
         assert!(keys_unchanged(&runs, &q, &old0), "the same NaN bits are unchanged");
+    }
+
+    /// The right-hand side's direct native path (no context, for a list
+    /// without tables or external calls) gives the interpreter's values to
+    /// the bit, pinned or not, and its non-finite error names the same
+    /// variable; a list with a table keeps the general path.
+    #[test]
+    fn the_direct_native_rhs_matches_the_interpreter() {
+        use kirchhoff_dae::{Extrapolation, Interpolation};
+        let build = |with_table: bool| {
+            let mut b = DaeBuilder::new("direct");
+            b.param("a", 2.0);
+            b.param("g", 0.5);
+            if with_table {
+                b.table1(
+                    "lin",
+                    &[0.0, 1.0, 3.0],
+                    &[1.0, 0.5, 2.0],
+                    Interpolation::Linear,
+                    Extrapolation::Linear,
+                );
+            }
+            b.state("x", 1.0);
+            b.state("z", 0.3);
+            b.var("u");
+            b.eq("u = a * g + exp(a) / (1 + g) + x ^ 2 - max(z, 0.1) * time");
+            b.eq(if with_table {
+                "der(x) = u * x - lin(z) / x"
+            } else {
+                "der(x) = u * x - a / x"
+            });
+            b.eq("der(z) = -z * (if x > a * g then 1 else 2) + sqrt(abs(x))");
+            crate::compile_dae(&b.build(), &FunctionRegistry::new()).unwrap()
+        };
+        for with_table in [false, true] {
+            let m = build(with_table);
+            let p = m.default_params();
+            // Every relation's mode on (`abs`, `max` and `if` become selects on
+            // them), so that `abs(x)` is `x` for the points below.
+            let d = vec![1.0; m.n_discrete()];
+            // The interpreter over the whole prefix, on a fresh workspace.
+            let reference = |y: &[f64], p: &[f64]| {
+                let mut ws = m.workspace();
+                let cx = m.ctx(0.7, y, &d, &d, p, false, &[]);
+                m.run(m.main_end, &cx, &mut ws)
+                    .map(|_| m.rows.iter().map(|&s| ws.v[s as usize].to_bits()).collect::<Vec<_>>())
+            };
+            let mut pinned = m.workspace();
+            m.pin_params(&mut pinned, Some(&p));
+            let mut free = m.workspace();
+            let mut q = p.clone();
+            q[0] = 0.75;
+            // The unknowns in the model's order (an algebraic `u`, if kept, gets 0.3).
+            let at = |x: f64, z: f64| -> Vec<f64> {
+                let pick = |n: &String| match n.as_str() {
+                    "x" => x,
+                    "z" => z,
+                    _ => 0.3,
+                };
+                m.y_names().iter().map(pick).collect()
+            };
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let mut out = vec![0.0; m.n()];
+            for (k, y) in [at(0.8, 0.2), at(1.5, -0.4), at(0.8, 0.2)].iter().enumerate() {
+                m.rhs(0.7, y, &d, &p, &mut pinned, &mut out).unwrap();
+                assert_eq!(bits(&out), reference(y, &p).unwrap(), "pinned, point {k}");
+                // Unpinned, with a hoisted parameter changing between calls.
+                for pv in [&q, &p] {
+                    m.rhs(0.7, y, &d, pv, &mut free, &mut out).unwrap();
+                    assert_eq!(bits(&out), reference(y, pv).unwrap(), "free, point {k}");
+                }
+            }
+            // x = 0 divides by zero: the same error both ways.
+            let y0 = at(0.0, 0.2);
+            let direct = m.rhs(0.7, &y0, &d, &p, &mut pinned, &mut out).unwrap_err();
+            let general = m.rhs(0.7, &y0, &d, &p, &mut m.workspace(), &mut out).unwrap_err();
+            assert_eq!(direct.to_string(), general.to_string());
+            assert!(direct.to_string().contains("der(x)"), "{direct}");
+            if cfg!(all(
+                feature = "jit",
+                any(target_arch = "x86_64", target_arch = "aarch64")
+            )) && crate::jit::jit_enabled()
+            {
+                assert_eq!(
+                    crate::jit::rest_is_pure(&m.jit),
+                    Some(!with_table),
+                    "table {with_table}"
+                );
+            }
+        }
     }
 
     /// Hoisted parameter expressions stay correct when the parameters change
