@@ -245,8 +245,12 @@ fn init_tracing(verbose: bool, quiet: bool) {
     } else {
         "warn"
     };
-    let filter = tracing_subscriber::EnvFilter::try_from_env("KIRCHHOFF_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(format!("{level},diffsol=warn")));
+    // Cranelift logs every function it compiles, IR included, at `info`:
+    // `-v` is for Kirchhoff's own phases and statistics, so the code
+    // generator's crates stay at warnings (`KIRCHHOFF_LOG` can still ask).
+    let filter = tracing_subscriber::EnvFilter::try_from_env("KIRCHHOFF_LOG").unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new(format!("{level},diffsol=warn,cranelift=warn,regalloc2=warn"))
+    });
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)

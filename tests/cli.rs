@@ -100,6 +100,27 @@ fn set_with_degc_gives_the_same_run_as_kelvin() {
     assert!((column(&default, "batt.T")[0] - 266.15).abs() < 1e-9, "{default}");
 }
 
+/// `-v` adds the solver statistics, not the JIT's compiled code (Cranelift
+/// logs every function's IR at `info`).
+#[test]
+fn verbose_output_shows_statistics_not_compiler_internals() {
+    let (success, _, stderr) = run(&["simulate", EV, "--stop", "5", "--interval", "5", "-v"]);
+    assert!(success, "{stderr}");
+    assert!(
+        stderr.contains("solver statistics:") && stderr.contains("rhs evaluations"),
+        "{stderr}"
+    );
+    assert!(
+        !stderr.contains("cranelift") && !stderr.contains("function u0:"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.lines().count() < 40,
+        "{} lines:\n{stderr}",
+        stderr.lines().count()
+    );
+}
+
 #[test]
 fn set_with_kw_gives_the_same_run_as_watts() {
     let base = [
