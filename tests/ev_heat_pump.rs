@@ -421,3 +421,49 @@ fn table3_c_eff(t_c: f64) -> f64 {
     }
     T[T.len() - 1].1
 }
+
+/// A root that the solver locates where the consistent state is still on the
+/// relation's old side switches its relation at the end of its step, and the
+/// step's later outputs are still written. Here the cell voltage collapses
+/// through its minimum (the run starts mid-cycle from rest, so the driver
+/// demands far more than the pack gives) at tolerances of 1e-8: this failed
+/// with `sim::E009` (an output interpolated outside the step), and where no
+/// output fell in that step the relation was never switched.
+#[test]
+fn an_unconfirmed_root_switches_its_relation_at_the_step_end() {
+    let model = Session::new().compile_file(MODEL).unwrap_or_else(|e| panic!("{e}"));
+    let p = model.params();
+    let spec = SimSpec {
+        t0: 1400.0,
+        t_end: 1400.09,
+        interval: Some(0.002),
+        rtol: 1e-8,
+        atol_scale: 1e-8,
+        method: Method::Esdirk34,
+        vars: Some(vec!["batt.v_cell".into(), "batt.low_voltage".into()]),
+        ..SimSpec::default()
+    };
+    let out = model.simulate(&p, &spec).unwrap_or_else(|e| panic!("{e}"));
+    let (t, v, low) = (
+        out.time(),
+        out.series("batt.v_cell").unwrap(),
+        out.series("batt.low_voltage").unwrap(),
+    );
+    let v_min = p.get("batt.V_cell_min").expect("a parameter");
+    assert_eq!(t.len(), 46, "{t:?}");
+    assert!(v[0] > v_min && *v.last().unwrap() < v_min, "{v:?}");
+    // Switched once, within one step (about 4 ms) of the crossing, and never
+    // on above the minimum.
+    let cross = v.iter().position(|&x| x < v_min).unwrap();
+    let on = low.iter().position(|&x| x == 1.0).expect("the relation switched");
+    assert!(
+        on >= cross && t[on] - t[cross] < 0.005,
+        "crossing at {}, switched at {}",
+        t[cross],
+        t[on]
+    );
+    assert!(low[on..].iter().all(|&x| x == 1.0), "{low:?}");
+    let events = out.event_times();
+    assert_eq!(events.len(), 1, "{events:?}");
+    assert!(events[0] > t[cross - 1] && events[0] <= t[on], "{events:?}");
+}

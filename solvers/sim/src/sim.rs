@@ -781,6 +781,32 @@ fn emit_interpolated<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapte
     Ok(())
 }
 
+/// The outputs of a step that ended at `tn`: the output times it passed, by
+/// interpolation, and its end point where every step is recorded (or
+/// tracked, for the externals' range checks).
+#[allow(clippy::too_many_arguments)]
+fn step_outputs<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
+    solver: &Sol,
+    a: &Adapter<'_, S>,
+    w: &mut Work,
+    out: &OutputSpec,
+    sched: &mut Schedule,
+    tn: f64,
+    rec: &mut Recorded,
+) -> Result<(), SimError> {
+    if sched.due(tn, true).is_some() {
+        emit_interpolated(solver, a, w, out, sched, tn, true, rec)?;
+    }
+    if sched.steps {
+        let y = solver.state().y.inner().col_as_slice(0).to_vec();
+        push_row(a, w, out, tn, Some(&y), rec)?;
+    } else if !rec.ext_vars.is_empty() {
+        let y = solver.state().y.inner().col_as_slice(0).to_vec();
+        track_point(a, w, tn, Some(&y), rec)?;
+    }
+    Ok(())
+}
+
 #[allow(clippy::too_many_arguments)]
 fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
     mut solver: Sol,
@@ -822,18 +848,7 @@ fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
             return Err(e);
         }
         match reason {
-            OdeSolverStopReason::InternalTimestep => {
-                if sched.due(tn, true).is_some() {
-                    emit_interpolated(&solver, a, w, out, sched, tn, true, rec)?;
-                }
-                if sched.steps {
-                    let y = solver.state().y.inner().col_as_slice(0).to_vec();
-                    push_row(a, w, out, tn, Some(&y), rec)?;
-                } else if !rec.ext_vars.is_empty() {
-                    let y = solver.state().y.inner().col_as_slice(0).to_vec();
-                    track_point(a, w, tn, Some(&y), rec)?;
-                }
-            }
+            OdeSolverStopReason::InternalTimestep => step_outputs(&solver, a, w, out, sched, tn, rec)?,
             OdeSolverStopReason::TstopReached => {
                 if sched.due(tn, false).is_some() {
                     emit_interpolated(&solver, a, w, out, sched, tn, false, rec)?;
@@ -871,13 +886,34 @@ fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
                 r.map_err(|e| map_err(e, a, w, tr, h_before))?;
                 *t = tr;
                 snaps.take(a, w, tr, rec);
-                let changed = handle_event(&mut solver, problem, w, opts, out, sched, rec, tr, h_before, false)?;
+                let mut changed = handle_event(&mut solver, problem, w, opts, out, sched, rec, tr, h_before, false)?;
                 if tr >= t_end {
                     break;
                 }
-                // Discrete changes can move the next time event.
+                if !changed {
+                    // The consistent state at the root is still on the
+                    // relation's old side (its algebraics moved when made
+                    // consistent), so nothing changed, and the solver stays at
+                    // the end of its step. That step's later outputs are due
+                    // now, and the relations are evaluated again there, as at
+                    // a stop: else a crossing the step made would never switch
+                    // its relation, since the next step starts past it.
+                    let tn = solver.state().t;
+                    if sched.due(tn, false).is_some() {
+                        emit_interpolated(&solver, a, w, out, sched, tn, false, rec)?;
+                    }
+                    w.y.copy_from_slice(solver.state().y.inner().col_as_slice(0));
+                    track_point(a, w, tn, None, rec)?;
+                    *t = tn;
+                    snaps.take(a, w, tn, rec);
+                    changed = handle_event(&mut solver, problem, w, opts, out, sched, rec, tn, h_before, true)?;
+                    if tn >= t_end {
+                        break;
+                    }
+                }
                 if changed {
-                    (stop, stop_is_event) = next_stop(a, tr, t_end, snaps);
+                    // Discrete changes can move the next time event.
+                    (stop, stop_is_event) = next_stop(a, *t, t_end, snaps);
                     set_stop(&mut solver, stop, a, w)?;
                 }
             }
