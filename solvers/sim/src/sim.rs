@@ -403,7 +403,8 @@ impl<'m, S: System> Simulator<'m, S> {
             // next rising edge (c becoming true) would go unseen.
             event_iteration(a, w, &self.opts, EventMode::Event, t)?;
         }
-        let mut sched = Schedule::new(&out.times, t, t_end)?;
+        let columns = out.vars.as_ref().map_or(model.output_names().len(), Vec::len);
+        let mut sched = Schedule::new(&out.times, t, t_end, columns)?;
         let mut snaps = Snapshots::new(&out.snapshots, t, t_end);
         // A snapshot within rounding of `t0` cannot be a stop time; it is the start state.
         snaps.take(a, w, t, &mut rec);
@@ -627,7 +628,13 @@ impl Schedule {
         }
     }
 
-    fn new(spec: &OutputTimes, t0: f64, t_end: f64) -> Result<Self, SimError> {
+    /// Recorded values (rows times variables) beyond which an output grid is
+    /// refused before the run: the results live in memory (about 2.4 GB for
+    /// this many, with the CSV text), and a run that would be killed for
+    /// memory should say so at once instead.
+    const MAX_VALUES: usize = 100_000_000;
+
+    fn new(spec: &OutputTimes, t0: f64, t_end: f64, columns: usize) -> Result<Self, SimError> {
         let tol = 1e-12 * (t_end.abs().max(t0.abs()).max(1.0));
         let mut times = Vec::new();
         let mut steps = false;
@@ -644,6 +651,19 @@ impl Schedule {
                 if k_max > 10_000_000 {
                     return Err(SimError::InvalidInput {
                         message: format!("output interval {dt} gives more than 10^7 rows"),
+                    });
+                }
+                let values = (k_max + 2).saturating_mul(columns.max(1));
+                if values > Self::MAX_VALUES {
+                    return Err(SimError::InvalidInput {
+                        message: format!(
+                            "output interval {dt} s over {} s records {} rows of {columns} variables ({:.1e} values, \
+                             more than the {:.0e} a run keeps in memory); record fewer variables (`--vars`) or use a longer interval",
+                            t_end - t0,
+                            k_max + 1,
+                            values as f64,
+                            Self::MAX_VALUES as f64
+                        ),
                     });
                 }
                 times.extend((0..=k_max).map(|k| t0 + k as f64 * dt));
@@ -1158,6 +1178,24 @@ impl<'m, S: System> Simulator<'m, S> {
 #[cfg(test)]
 mod tests {
     use super::quiet_unwind;
+
+    /// An output grid is refused by its recorded values (rows times
+    /// variables), not its rows alone: the same grid passes for a few
+    /// variables.
+    #[test]
+    fn an_output_grid_too_large_for_memory_is_refused_before_the_run() {
+        use super::{OutputTimes, Schedule};
+        let grid = OutputTimes::Interval(5e-4);
+        let ok = Schedule::new(&grid, 0.0, 1480.0, 3).expect("3 variables fit");
+        assert_eq!(ok.times.len(), 2_960_001);
+        let err = Schedule::new(&grid, 0.0, 1480.0, 326).map(|_| ()).unwrap_err();
+        assert_eq!(err.code(), crate::codes::INVALID_INPUT);
+        let text = err.to_string();
+        assert!(
+            text.contains("2960001 rows of 326 variables") && text.contains("--vars"),
+            "{text}"
+        );
+    }
 
     #[test]
     fn solver_panics_become_errors_and_the_flag_is_restored() {
