@@ -1032,6 +1032,9 @@ pub struct SimSpec {
     /// The strict domain policy: an external function extrapolated beyond its accurate range
     /// stops the run (`sim::E011`) instead of giving a warning.
     pub strict_domains: bool,
+    /// The step budget of one run (accepted steps): a run that needs more
+    /// stops with `sim::E003`, so that a stalled one ends.
+    pub max_steps: usize,
 }
 
 impl Default for SimSpec {
@@ -1046,6 +1049,7 @@ impl Default for SimSpec {
             method: Method::Bdf,
             linear_solver: LinearSolverChoice::Auto,
             strict_domains: false,
+            max_steps: SimOptions::default().max_steps,
         }
     }
 }
@@ -1058,6 +1062,7 @@ impl SimSpec {
             atol_scale: self.atol_scale,
             linear_solver: self.linear_solver,
             strict_domains: self.strict_domains,
+            max_steps: self.max_steps,
             ..SimOptions::default()
         }
     }

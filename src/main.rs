@@ -115,6 +115,9 @@ enum Command {
         /// instead of a `media::W001` warning.
         #[arg(long)]
         strict_domains: bool,
+        /// Step budget of the run: more steps stop it with `sim::E003`.
+        #[arg(long, default_value_t = kirchhoff::SimSpec::default().max_steps)]
+        max_steps: usize,
         /// Output file (default: standard output).
         #[arg(short, long)]
         output: Option<PathBuf>,
@@ -434,6 +437,7 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
             method,
             linear_solver,
             strict_domains,
+            max_steps,
             output,
         } => {
             // Clap makes `--stop` required unless `--list-vars` is given. The
@@ -483,6 +487,7 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
                     LinearSolverArg::Dense => LinearSolverChoice::Dense,
                 },
                 strict_domains: *strict_domains,
+                max_steps: *max_steps,
             };
             let out = model.simulate(&p, &spec)?;
             for w in &out.warnings {

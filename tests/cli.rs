@@ -121,6 +121,20 @@ fn verbose_output_shows_statistics_not_compiler_internals() {
     );
 }
 
+/// The step budget is the user's: too small a one stops the run with
+/// `sim::E003` and a help line that names the flag, and the flag is obeyed.
+#[test]
+fn max_steps_bounds_a_run_and_its_error_says_how_to_raise_it() {
+    let args = ["simulate", EV, "--stop", "20", "--interval", "20", "--max-steps"];
+    let err = fails(&[&args[..], &["5"]].concat(), "sim::E003");
+    assert!(
+        err.contains("too many steps (5)") && err.contains("help: raise the step budget (`--max-steps`"),
+        "{err}"
+    );
+    let out = ok(&[&args[..], &["100000"]].concat());
+    assert_eq!(out.lines().count(), 3, "{out}");
+}
+
 #[test]
 fn set_with_kw_gives_the_same_run_as_watts() {
     let base = [

@@ -1362,3 +1362,31 @@ fn flat_text_of_a_heat_pump_between_two_loops() {
 fn flat_text_of_a_battery_on_a_drive_cycle() {
     snapshot("battery_on_drive_cycle", "tests/components/battery_drive.toml");
 }
+
+/// Flat-plate convection is continuous at its laminar/turbulent transition,
+/// for the default Re_crit and another (the mixed layer's laminar part follows
+/// Re_crit): across the crossing, h moves no more than the smooth trend next
+/// to it. A jump there is marked by no event, and stalled BDF at 1e-8 on the
+/// EV model (a 0.07 % jump with the textbook's rounded 871; with Re_crit =
+/// 3e5 the fixed constant dropped h by a factor of 16). The standstill floor
+/// is lowered out of the way.
+#[test]
+fn flat_plate_h_is_continuous_at_the_transition() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/components/plate_transition.toml");
+    for re_crit in [5e5, 3e5] {
+        let sets = [("plate.Re_crit", re_crit), ("plate.h_rest", 0.1)];
+        let r = run_with(path, &sets, 30.0, 1e-3, 1e-8, &["plate.Re", "plate.h"]);
+        let (re, h) = (&r.series[0], &r.series[1]);
+        let k = re.iter().position(|&x| x >= re_crit).expect("Re passes Re_crit");
+        assert!(k >= 2 && k + 2 < re.len(), "crossing at sample {k}");
+        let step = |i: usize| (h[i] - h[i - 1]).abs();
+        let trend = step(k - 1).max(step(k + 1));
+        assert!(
+            step(k) <= 2.0 * trend,
+            "Re_crit {re_crit}: h {} -> {} across, steps of {trend:.3e} beside",
+            h[k - 1],
+            h[k]
+        );
+        assert!(h[k] > 10.0 * 0.1, "h {} is not far above its standstill floor", h[k]);
+    }
+}

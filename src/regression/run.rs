@@ -233,6 +233,7 @@ pub(crate) fn run_case(case: &Case, sources: &SourceMap, color: bool) -> Result<
         method: case.method,
         linear_solver: Default::default(),
         strict_domains: false,
+        ..SimSpec::default()
     };
     let out = model.simulate_rows(&p, &spec, true).map_err(|e| {
         Error::input(

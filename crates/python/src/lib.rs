@@ -344,6 +344,7 @@ impl PyModel {
             method: self::method(method)?.unwrap_or(defaults.method),
             linear_solver: defaults.linear_solver,
             strict_domains: defaults.strict_domains,
+            max_steps: defaults.max_steps,
         };
         let p = params.map(|p| p.p.clone()).unwrap_or_else(|| self.model.params());
         let state = start_state.map(|s| s.state.clone());

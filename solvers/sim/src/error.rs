@@ -33,7 +33,9 @@ pub enum SimError {
     /// More than `steps` steps in one run; `step` is the last step size and
     /// `worst` the variables that kept it small.
     #[error(
-        "{code}: too many steps ({steps}) before t = {time} (h = {step:e}); worst variables: {}",
+        "{code}: too many steps ({steps}) before t = {time} (h = {step:e}); worst variables: {}\n  \
+         help: raise the step budget (`--max-steps`, `SimSpec::max_steps`), relax the tolerances, or try \
+         `--method esdirk34`, which steps through input kinks (a 1 Hz drive cycle) in fewer steps than BDF",
         fmt_worst(worst),
         code = codes::TOO_MANY_STEPS
     )]
