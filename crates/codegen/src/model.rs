@@ -674,10 +674,26 @@ impl CompiledModel {
         ws: &mut Workspace,
         out: &mut [f64],
     ) -> Result<(), EvalError> {
+        self.after_main(t, y, d, p, ws, |_, ws| self.rhs_rows(t, ws, out))
+    }
+
+    /// Runs the main segment at `(t, y, d, p)` through the evaluation context
+    /// (the right-hand side's, whose `pre` is `d`), then `then` with that
+    /// context and the evaluated workspace.
+    #[inline]
+    fn after_main<R>(
+        &self,
+        t: f64,
+        y: &[f64],
+        d: &[f64],
+        p: &[f64],
+        ws: &mut Workspace,
+        then: impl FnOnce(&Ctx, &mut Workspace) -> Result<R, EvalError>,
+    ) -> Result<R, EvalError> {
         lend_hints(ws, |hints, ws| {
             let cx = self.ctx(t, y, d, d, p, false, hints);
             self.run_main(&cx, ws)?;
-            self.rhs_rows(t, ws, out)
+            then(&cx, ws)
         })
     }
 
@@ -1089,11 +1105,9 @@ impl System for CompiledModel {
         ws: &mut Workspace,
         values: &mut [f64],
     ) -> Result<(), EvalError> {
-        lend_hints(ws, |hints, ws| {
-            let cx = self.ctx(t, y, d, d, p, false, hints);
-            self.run_main(&cx, ws)?;
+        self.after_main(t, y, d, p, ws, |cx, ws| {
             let Workspace { v, dv, args, grad, .. } = ws;
-            crate::jac::eval(&self.jac, &self.tape, &self.rows, &cx, v, dv, args, grad, values)
+            crate::jac::eval(&self.jac, &self.tape, &self.rows, cx, v, dv, args, grad, values)
         })
     }
 
