@@ -100,10 +100,12 @@ class Model:
         start_state: State | None = None,
         method: str | None = None,
         atol_scale: float | None = None,
+        max_steps: int | None = None,
     ) -> Result:
         """Simulates to `t_end` from `start` (or from `start_state`, whose time
         is then the start). `interval=None` records every accepted step;
-        `method` is "bdf" (default) or "esdirk34". The GIL is released."""
+        `method` is "bdf" (default) or "esdirk34"; `max_steps` is the step
+        budget (100 000 by default; more raises sim::E003). The GIL is released."""
     def save(self, path: _Path, *, binary: bool = False) -> None: ...
     def to_bytes(self, *, binary: bool = True) -> bytes: ...
 

@@ -319,7 +319,7 @@ impl PyModel {
     /// Simulates from `start` (or from `start_state`, whose time is then the
     /// start) to `t_end`; `interval=None` records every accepted step.
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (t_end, start=0.0, interval=None, vars=None, rtol=None, params=None, *, start_state=None, method=None, atol_scale=None))]
+    #[pyo3(signature = (t_end, start=0.0, interval=None, vars=None, rtol=None, params=None, *, start_state=None, method=None, atol_scale=None, max_steps=None))]
     fn simulate(
         &self,
         py: Python<'_>,
@@ -332,6 +332,7 @@ impl PyModel {
         start_state: Option<PyRef<'_, PyState>>,
         method: Option<&str>,
         atol_scale: Option<f64>,
+        max_steps: Option<usize>,
     ) -> PyResult<PyRun> {
         let defaults = SimSpec::default();
         let spec = SimSpec {
@@ -344,7 +345,7 @@ impl PyModel {
             method: self::method(method)?.unwrap_or(defaults.method),
             linear_solver: defaults.linear_solver,
             strict_domains: defaults.strict_domains,
-            max_steps: defaults.max_steps,
+            max_steps: max_steps.unwrap_or(defaults.max_steps),
         };
         let p = params.map(|p| p.p.clone()).unwrap_or_else(|| self.model.params());
         let state = start_state.map(|s| s.state.clone());

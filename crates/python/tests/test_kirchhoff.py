@@ -315,3 +315,37 @@ def test_package_ships_type_information():
     files = {p.name for p in resources.files("kirchhoff").iterdir()}
     assert "py.typed" in files
     assert any(f.endswith(".pyi") for f in files)
+
+
+def test_the_ev_example_of_docs_python_md_prints_what_the_doc_says():
+    """The first example of docs/python.md, run as written, prints the
+    values of the doc's "which prints" block (so the doc follows the model)."""
+    text = (ROOT / "docs" / "python.md").read_text()
+    block = re.search(r"which prints.*?```\n(.*?)```", text, re.S).group(1)
+    want = dict(re.findall(r"^(\w[\w ]*?)\s{2,}(-?[\d.]+)", block, re.M))
+    assert set(want) == {"consumption", "range", "mean cabin", "battery end"}, block
+    ev = kirchhoff.compile(str(EV_MODEL))
+    p = ev.params()
+    p["T_amb"] = 273.15 - 15.0
+    x = p.table_x("batt_heat")
+    p.set_table("batt_heat", x, np.where(x < 900.0, 3000.0, 0.0))
+    run = ev.simulate(1800.0, interval=10.0, params=p, rtol=1e-4, atol_scale=1e-5,
+                      method="esdirk34",
+                      vars=["energy_Wh_per_km", "range_km", "mean_cabin_C", "batt.T", "cabinAir.T"])
+    got = {
+        "consumption": f"{run['energy_Wh_per_km'][-1]:.1f}",
+        "range": f"{run['range_km'][-1]:.1f}",
+        "mean cabin": f"{run['mean_cabin_C'][-1]:.1f}",
+        "battery end": f"{run['batt.T'][-1] - 273.15:.1f}",
+    }
+    assert got == want
+
+
+def test_max_steps_is_the_step_budget():
+    """Too small a step budget raises sim::E003, whose text names the way out."""
+    ev = kirchhoff.compile(str(EV_MODEL))
+    with pytest.raises(kirchhoff.KirchhoffError) as e:
+        ev.simulate(20.0, interval=20.0, max_steps=5)
+    assert e.value.code == "sim::E003"
+    assert "--max-steps" in str(e.value)
+    assert len(ev.simulate(20.0, interval=20.0, max_steps=100_000)) == 2
