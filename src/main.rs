@@ -450,6 +450,7 @@ fn run(cli: &Cli, session: &mut Session) -> Result<(), Error> {
                 }
                 check_positive("--rtol", *rtol)?;
                 check_positive("--atol", *atol)?;
+                check_positive("--max-steps", *max_steps as f64)?;
             }
             let model = session.compile_file(file)?;
             print_warnings(session);

@@ -133,6 +133,9 @@ fn max_steps_bounds_a_run_and_its_error_says_how_to_raise_it() {
     );
     let out = ok(&[&args[..], &["100000"]].concat());
     assert_eq!(out.lines().count(), 3, "{out}");
+    // A budget of no steps is a setting error, found before compiling.
+    let err = fails(&[&args[..], &["0"]].concat(), "cli::E011");
+    assert!(err.contains("--max-steps 0: must be a positive"), "{err}");
 }
 
 #[test]
