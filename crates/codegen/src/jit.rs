@@ -86,6 +86,13 @@ impl Cache {
             .get_or_init(|| native::compile(tape, list).map(Arc::new))
             .as_deref()
     }
+
+    /// The compiled form for `which`, if an earlier [`Cache::program`] made one.
+    #[cfg(feature = "jit")]
+    #[inline]
+    fn compiled(&self, which: Hot) -> Option<&native::Program> {
+        self.lists[which as usize].get().and_then(|p| p.as_deref())
+    }
 }
 
 /// [`tape::eval_list`], as native code where it is available and enabled.
@@ -119,7 +126,7 @@ pub(crate) fn eval_list(
 pub(crate) fn run_pure_rest(cache: &Cache, y: &[f64], d: &[f64], p: &[f64], t: f64, v: &mut [f64]) -> bool {
     #[cfg(feature = "jit")]
     if jit_enabled() {
-        if let Some(Some(prog)) = cache.lists[Hot::Rest as usize].get() {
+        if let Some(prog) = cache.compiled(Hot::Rest) {
             return prog.run_pure(y, d, p, t, v);
         }
     }
@@ -133,11 +140,12 @@ pub(crate) fn run_pure_rest(cache: &Cache, y: &[f64], d: &[f64], p: &[f64], t: f
 #[cfg(test)]
 pub(crate) fn rest_is_pure(cache: &Cache) -> Option<bool> {
     #[cfg(feature = "jit")]
-    if let Some(Some(prog)) = cache.lists[Hot::Rest as usize].get() {
-        return Some(prog.pure);
+    return cache.compiled(Hot::Rest).map(|prog| prog.pure);
+    #[cfg(not(feature = "jit"))]
+    {
+        let _ = cache;
+        None
     }
-    let _ = cache;
-    None
 }
 
 /// Compiles a model's right-hand-side list again and reports the time it
@@ -253,8 +261,7 @@ mod native {
         /// as it always did.
         #[inline]
         pub fn run(&self, tape: &Tape, cx: &Ctx, v: &mut [f64], args: &mut [f64]) -> Option<Result<(), EvalError>> {
-            let lens = [cx.y.len(), cx.d.len(), cx.pre.len(), cx.p.len()];
-            if lens.iter().zip(&self.need).any(|(have, need)| have < need) || v.len() < self.need_v {
+            if !self.reads_within([cx.y.len(), cx.d.len(), cx.pre.len(), cx.p.len()], v.len()) {
                 return None;
             }
             let vp = v.as_mut_ptr();
@@ -291,6 +298,13 @@ mod native {
             Some(env.err.take().map_or(Ok(()), Err))
         }
 
+        /// Whether inputs of these lengths (`y`, `d`, `pre`, `p`) and a `v`
+        /// of `v_len` hold everything the code reads.
+        #[inline]
+        fn reads_within(&self, lens: [usize; 4], v_len: usize) -> bool {
+            lens.iter().zip(&self.need).all(|(have, need)| have >= need) && v_len >= self.need_v
+        }
+
         /// Runs a [`pure`](Self::pure) list with only the inputs the code
         /// reads: no evaluation context, no shims' state, nothing that can
         /// fail. False (nothing evaluated) for a list that is not pure or
@@ -298,8 +312,7 @@ mod native {
         #[inline]
         pub fn run_pure(&self, y: &[f64], d: &[f64], p: &[f64], t: f64, v: &mut [f64]) -> bool {
             // The right-hand side's `pre` is its `d` (as in `CompiledModel::rhs`).
-            let [ny, nd, npre, np] = self.need;
-            if !self.pure || y.len() < ny || d.len() < nd.max(npre) || p.len() < np || v.len() < self.need_v {
+            if !self.pure || !self.reads_within([y.len(), d.len(), d.len(), p.len()], v.len()) {
                 return false;
             }
             let mut head = Head {

@@ -231,6 +231,21 @@ pub struct Workspace {
     hints: Vec<Cell<u32>>,
 }
 
+/// Whether the hoisted slots of `ws.v` hold the values for `p`: computed and
+/// not overwritten since, for the same key parameters (taken on trust for a
+/// pinned workspace).
+#[inline]
+fn hoist_current(ws: &Workspace, p: &[f64]) -> bool {
+    let current = ws.hoist_valid && (ws.pinned || keys_unchanged(&ws.hoist_runs, p, &ws.hoist_key));
+    // A broken promise would silently reuse stale values: tests and debug
+    // builds check it.
+    debug_assert!(
+        !current || keys_unchanged(&ws.hoist_runs, p, &ws.hoist_key),
+        "parameters changed while pinned"
+    );
+    current
+}
+
 /// Sorted parameter indices as runs `(first, count)` of consecutive ones.
 fn key_runs(keys: &[u32]) -> Vec<(u32, u32)> {
     let mut runs: Vec<(u32, u32)> = Vec::new();
@@ -729,13 +744,7 @@ impl CompiledModel {
     /// bitwise, so NaN parameters are handled like any other value).
     #[inline]
     fn ensure_hoisted(&self, h: &Hoist, cx: &Ctx, ws: &mut Workspace) -> Result<(), EvalError> {
-        if ws.hoist_valid && (ws.pinned || keys_unchanged(&ws.hoist_runs, cx.p, &ws.hoist_key)) {
-            // A broken promise would silently reuse stale values: tests and
-            // debug builds check it.
-            debug_assert!(
-                keys_unchanged(&ws.hoist_runs, cx.p, &ws.hoist_key),
-                "parameters changed while pinned"
-            );
+        if hoist_current(ws, cx.p) {
             return Ok(());
         }
         self.compute_hoisted(h, cx, ws)
@@ -1072,14 +1081,7 @@ impl System for CompiledModel {
         // context (no tables or external calls), the inputs go straight to
         // the code: for a small model the layers cost more than its
         // arithmetic. The values are those of the general path, bit for bit.
-        if ws.hoist_valid
-            && (ws.pinned || keys_unchanged(&ws.hoist_runs, p, &ws.hoist_key))
-            && crate::jit::run_pure_rest(&self.jit, y, d, p, t, &mut ws.v)
-        {
-            debug_assert!(
-                keys_unchanged(&ws.hoist_runs, p, &ws.hoist_key),
-                "parameters changed while pinned"
-            );
+        if hoist_current(ws, p) && crate::jit::run_pure_rest(&self.jit, y, d, p, t, &mut ws.v) {
             return self.rhs_rows(t, ws, out);
         }
         self.rhs_general(t, y, d, p, ws, out)

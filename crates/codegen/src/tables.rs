@@ -101,7 +101,8 @@ pub fn value(m: &TableMeta, p: &[f64], a: f64, b: f64, hints: &[Cell<u32>]) -> f
 }
 
 /// Whether [`eval`] of `m` reads only inside a parameter vector of length
-/// `len` (so cannot panic).
+/// `len` (so cannot panic). The native code's table shim asks it.
+#[cfg_attr(not(feature = "jit"), allow(dead_code))]
 pub fn fits(m: &TableMeta, len: usize) -> bool {
     let (nx, ny) = (m.nx as usize, m.ny as usize);
     let values = if m.two_d { nx * ny } else { nx };

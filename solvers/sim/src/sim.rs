@@ -801,30 +801,24 @@ fn emit_interpolated<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapte
     Ok(())
 }
 
-/// The outputs of a step that ended at `tn`: the output times it passed, by
-/// interpolation, and its end point where every step is recorded (or
-/// tracked, for the externals' range checks).
-#[allow(clippy::too_many_arguments)]
-fn step_outputs<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
+/// Arrival at the end `tn` of the solver's last step, treated as a stop:
+/// the output times before it (interpolated), then `w.y` and the externals'
+/// range tracking at it. Returns `tn`.
+fn arrive_at_step_end<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
     solver: &Sol,
     a: &Adapter<'_, S>,
     w: &mut Work,
     out: &OutputSpec,
     sched: &mut Schedule,
-    tn: f64,
     rec: &mut Recorded,
-) -> Result<(), SimError> {
-    if sched.due(tn, true).is_some() {
-        emit_interpolated(solver, a, w, out, sched, tn, true, rec)?;
+) -> Result<f64, SimError> {
+    let tn = solver.state().t;
+    if sched.due(tn, false).is_some() {
+        emit_interpolated(solver, a, w, out, sched, tn, false, rec)?;
     }
-    if sched.steps {
-        let y = solver.state().y.inner().col_as_slice(0).to_vec();
-        push_row(a, w, out, tn, Some(&y), rec)?;
-    } else if !rec.ext_vars.is_empty() {
-        let y = solver.state().y.inner().col_as_slice(0).to_vec();
-        track_point(a, w, tn, Some(&y), rec)?;
-    }
-    Ok(())
+    w.y.copy_from_slice(solver.state().y.inner().col_as_slice(0));
+    track_point(a, w, tn, None, rec)?;
+    Ok(tn)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -868,14 +862,20 @@ fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
             return Err(e);
         }
         match reason {
-            OdeSolverStopReason::InternalTimestep => step_outputs(&solver, a, w, out, sched, tn, rec)?,
-            OdeSolverStopReason::TstopReached => {
-                if sched.due(tn, false).is_some() {
-                    emit_interpolated(&solver, a, w, out, sched, tn, false, rec)?;
+            OdeSolverStopReason::InternalTimestep => {
+                if sched.due(tn, true).is_some() {
+                    emit_interpolated(&solver, a, w, out, sched, tn, true, rec)?;
                 }
-                w.y.copy_from_slice(solver.state().y.inner().col_as_slice(0));
-                track_point(a, w, tn, None, rec)?;
-                *t = tn;
+                if sched.steps {
+                    let y = solver.state().y.inner().col_as_slice(0).to_vec();
+                    push_row(a, w, out, tn, Some(&y), rec)?;
+                } else if !rec.ext_vars.is_empty() {
+                    let y = solver.state().y.inner().col_as_slice(0).to_vec();
+                    track_point(a, w, tn, Some(&y), rec)?;
+                }
+            }
+            OdeSolverStopReason::TstopReached => {
+                *t = arrive_at_step_end(&solver, a, w, out, sched, rec)?;
                 if tn >= t_end {
                     sched.emit_at(a, w, out, tn, rec)?;
                     break;
@@ -918,12 +918,7 @@ fn drive<'a, 'm: 'a, S: System + 'm, Sol: OdeSolverMethod<'a, Adapter<'m, S>>>(
                     // now, and the relations are evaluated again there, as at
                     // a stop: else a crossing the step made would never switch
                     // its relation, since the next step starts past it.
-                    let tn = solver.state().t;
-                    if sched.due(tn, false).is_some() {
-                        emit_interpolated(&solver, a, w, out, sched, tn, false, rec)?;
-                    }
-                    w.y.copy_from_slice(solver.state().y.inner().col_as_slice(0));
-                    track_point(a, w, tn, None, rec)?;
+                    let tn = arrive_at_step_end(&solver, a, w, out, sched, rec)?;
                     *t = tn;
                     snaps.take(a, w, tn, rec);
                     changed = handle_event(&mut solver, problem, w, opts, out, sched, rec, tn, h_before, true)?;
